@@ -1,0 +1,1 @@
+"""Functional core: dynamics, sensors, estimation, FDI, control, supervision (no ROS)."""

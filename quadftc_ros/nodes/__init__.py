@@ -1,0 +1,1 @@
+"""Thin rclpy nodes, one per executable: parameters in, messages in, core call, messages out."""

@@ -1,0 +1,146 @@
+"""Lockstep input alignment for one node: compute step k only when its inputs for k are in.
+
+The rule (docs/architecture.md, "Lockstep pipelining"): a node has one *primary* input (the
+one that triggers computation, e.g. odom(k)) and *secondary* inputs, each expected at a fixed
+step offset from the primary (e.g. rate_setpoint(k) -> offset 0, fdi_status(k-1) -> offset -1).
+Step k fires when the primary for k and every secondary for k + offset have arrived. Liveness
+without giving up determinism in the normal case: a pending step also fires, marked stale and
+using the newest secondary at hand, when a newer primary arrives or after a wall-time timeout.
+In realtime mode (``lockstep=False``) every primary fires at once with the newest secondaries.
+
+Pure Python: the node passes step indices (from stamps) and monotonic wall times in.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+__all__ = ['StepSync', 'ReadyStep']
+
+
+@dataclass
+class ReadyStep:
+    """One step ready to compute.
+
+    Attributes:
+        step: primary step index k.
+        primary: the primary message/sample of step k.
+        secondary: input name -> the value used (None if none ever arrived).
+        stale: names of secondaries that were not the expected step (timeout/newer primary).
+    """
+
+    step: int
+    primary: Any
+    secondary: dict[str, Any]
+    stale: list[str] = field(default_factory=list)
+
+
+class StepSync:
+    """Aligns one primary input stream with secondary streams by step index.
+
+    Args:
+        offsets: secondary name -> step offset relative to the primary (0 or negative
+            usually; a secondary stamped k + offset is the one step k needs).
+        lockstep: True waits for exact steps; False fires on every primary (realtime).
+        timeout_s: wall seconds a pending primary waits before firing stale.
+        optional_before: secondaries not required while no message of theirs has ever
+            arrived (e.g. fdi_status before the fdi node is up).
+        max_buffer: per-stream message buffer (older steps are dropped).
+    """
+
+    def __init__(self, offsets: dict[str, int], *, lockstep: bool = True,
+                 timeout_s: float = 0.25, optional_before: tuple[str, ...] = (),
+                 max_buffer: int = 64) -> None:
+        if timeout_s <= 0.0:
+            raise ValueError(f'timeout_s must be > 0, got {timeout_s}')
+        self._offsets = dict(offsets)
+        self._lockstep = lockstep
+        self._timeout_s = timeout_s
+        self._optional_before = set(optional_before)
+        self._max_buffer = max_buffer
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget every buffered input (after a sim reset)."""
+        self._pending: dict[int, tuple[Any, float]] = {}
+        self._secondary: dict[str, dict[int, Any]] = {name: {} for name in self._offsets}
+        self._latest: dict[str, tuple[int, Any] | None] = {name: None for name in self._offsets}
+        self._last_fired: int | None = None
+        self.stale_count = 0
+        self.duplicate_count = 0
+
+    @property
+    def last_fired(self) -> int | None:
+        """Step index of the last primary that fired, or None."""
+        return self._last_fired
+
+    def push_secondary(self, name: str, step: int, value: Any) -> None:
+        """Store a secondary input stamped ``step``."""
+        if name not in self._secondary:
+            raise KeyError(f'unknown secondary input {name!r}')
+        buffer = self._secondary[name]
+        buffer[step] = value
+        latest = self._latest[name]
+        if latest is None or step >= latest[0]:
+            self._latest[name] = (step, value)
+        if len(buffer) > self._max_buffer:
+            for old in sorted(buffer)[: len(buffer) - self._max_buffer]:
+                del buffer[old]
+
+    def push_primary(self, step: int, value: Any, wall_time: float) -> None:
+        """Store the primary input of ``step`` (a repeat of an already-fired step is ignored)."""
+        if (self._last_fired is not None and step <= self._last_fired) or step in self._pending:
+            self.duplicate_count += 1
+            return
+        self._pending[step] = (value, wall_time)
+
+    def _needed(self, name: str, step: int) -> bool:
+        return not (name in self._optional_before and self._latest[name] is None)
+
+    def _complete(self, step: int) -> bool:
+        return all(step + offset in self._secondary[name]
+                   for name, offset in self._offsets.items() if self._needed(name, step))
+
+    def _build(self, step: int, value: Any, stale_ok: bool) -> ReadyStep:
+        secondary: dict[str, Any] = {}
+        stale: list[str] = []
+        for name, offset in self._offsets.items():
+            wanted = step + offset
+            buffer = self._secondary[name]
+            if wanted in buffer:
+                secondary[name] = buffer[wanted]
+                continue
+            # Newest value not from the future of this step; else the newest at all.
+            older = [s for s in buffer if s <= wanted]
+            if older:
+                secondary[name] = buffer[max(older)]
+            else:
+                latest = self._latest[name]
+                secondary[name] = latest[1] if latest else None
+            if self._needed(name, step) or secondary[name] is not None:
+                stale.append(name)
+        if stale:
+            self.stale_count += 1
+        return ReadyStep(step, value, secondary, stale)
+
+    def poll(self, wall_time: float) -> list[ReadyStep]:
+        """Return the steps that can be computed now, oldest first."""
+        ready: list[ReadyStep] = []
+        for step in sorted(self._pending):
+            value, arrived = self._pending[step]
+            newer_exists = any(other > step for other in self._pending)
+            timed_out = wall_time - arrived >= self._timeout_s
+            if not self._lockstep or self._complete(step) or newer_exists or timed_out:
+                ready.append(self._build(step, value, stale_ok=True))
+                del self._pending[step]
+                self._last_fired = step
+            else:
+                break
+        return ready
+
+    def next_deadline(self) -> float | None:
+        """Wall time at which the oldest pending step times out, or None."""
+        if not self._pending:
+            return None
+        return min(arrived for _, arrived in self._pending.values()) + self._timeout_s

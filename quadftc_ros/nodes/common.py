@@ -1,0 +1,165 @@
+"""Shared node plumbing: the Jazzy main, QoS profiles, parameter declaration and validation."""
+
+from __future__ import annotations
+
+import math
+import sys
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import rclpy
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                SetParametersResult)
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+__all__ = ['RELIABLE_QOS', 'LATCHED_QOS', 'ParamSpec', 'declare_parameters', 'run_node',
+           'validate_value']
+
+#: Per-step data: reliable so lockstep never loses a step, depth 10 to absorb bursts.
+RELIABLE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                          reliability=ReliabilityPolicy.RELIABLE,
+                          durability=DurabilityPolicy.VOLATILE)
+#: State that late joiners must see (mode, episode counter): transient local, last value.
+LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """One parameter: default, description with unit, optional numeric range and length.
+
+    Attributes:
+        name: parameter name. default: default value (its type is the parameter's type).
+        description: what it is, with the unit in brackets. minimum/maximum: inclusive
+        bounds for numbers (and for each element of numeric arrays). length: required
+        array length, or None. choices: allowed string values, or None.
+    """
+
+    name: str
+    default: Any
+    description: str
+    minimum: float | None = None
+    maximum: float | None = None
+    length: int | None = None
+    choices: tuple[str, ...] | None = None
+    read_only: bool = False
+
+
+def _descriptor(spec: ParamSpec) -> ParameterDescriptor:
+    descriptor = ParameterDescriptor(description=spec.description, read_only=spec.read_only)
+    constraints = []
+    if spec.choices:
+        constraints.append('one of: ' + ', '.join(spec.choices))
+    if spec.length is not None:
+        constraints.append(f'length {spec.length}')
+    is_scalar_number = isinstance(spec.default, (int, float)) and not isinstance(
+        spec.default, bool)
+    if is_scalar_number and spec.minimum is not None and spec.maximum is not None:
+        if isinstance(spec.default, int):
+            descriptor.integer_range = [IntegerRange(from_value=int(spec.minimum),
+                                                     to_value=int(spec.maximum), step=0)]
+        else:
+            descriptor.floating_point_range = [FloatingPointRange(
+                from_value=float(spec.minimum), to_value=float(spec.maximum), step=0.0)]
+    elif spec.minimum is not None or spec.maximum is not None:
+        constraints.append(f'range [{spec.minimum}, {spec.maximum}]')
+    descriptor.additional_constraints = '; '.join(constraints)
+    return descriptor
+
+
+def validate_value(spec: ParamSpec, value: Any) -> str | None:
+    """Return the reason ``value`` is invalid for ``spec``, or None when it is valid."""
+    items: Sequence[Any]
+    if isinstance(spec.default, (list, tuple)):
+        if not isinstance(value, (list, tuple)) and not hasattr(value, '__len__'):
+            return f'{spec.name} must be an array'
+        items = list(value)
+        if spec.length is not None and len(items) != spec.length:
+            return f'{spec.name} must have {spec.length} elements, got {len(items)}'
+    else:
+        items = [value]
+    for item in items:
+        if isinstance(item, (int, float)) and not isinstance(item, bool):
+            if isinstance(item, float) and not math.isfinite(item):
+                return f'{spec.name} must be finite, got {item}'
+            if spec.minimum is not None and item < spec.minimum:
+                return f'{spec.name} must be >= {spec.minimum}, got {item}'
+            if spec.maximum is not None and item > spec.maximum:
+                return f'{spec.name} must be <= {spec.maximum}, got {item}'
+    if spec.choices is not None and value not in spec.choices:
+        return f'{spec.name} must be one of {list(spec.choices)}, got {value!r}'
+    return None
+
+
+def declare_parameters(node: Node, specs: Sequence[ParamSpec],
+                       on_change: Callable[[dict[str, Any]], str | None] | None = None
+                       ) -> dict[str, Any]:
+    """Declare ``specs`` on ``node`` with descriptors; validate every later change in one place.
+
+    Values given at start-up (YAML or --ros-args) are validated too: an invalid one raises
+    ValueError so the node refuses to start with a clear reason.
+
+    Args:
+        node: the node. specs: the parameters.
+        on_change: called with {name: new value} after the per-parameter checks pass; it
+            returns a reason string to reject the whole change, or None to accept it (and
+            then applies it).
+
+    Returns:
+        The start-up values {name: value}.
+    """
+    table = {spec.name: spec for spec in specs}
+    values: dict[str, Any] = {}
+    for spec in specs:
+        param = node.declare_parameter(spec.name, spec.default, _descriptor(spec))
+        reason = validate_value(spec, param.value)
+        if reason is not None:
+            raise ValueError(f'invalid start-up parameter: {reason}')
+        values[spec.name] = param.value
+
+    def _on_set(params) -> SetParametersResult:
+        changes: dict[str, Any] = {}
+        for param in params:
+            spec = table.get(param.name)
+            if spec is None:
+                continue  # use_sim_time and friends
+            reason = validate_value(spec, param.value)
+            if reason is not None:
+                return SetParametersResult(successful=False, reason=reason)
+            changes[param.name] = param.value
+        if changes and on_change is not None:
+            reason = on_change(changes)
+            if reason is not None:
+                return SetParametersResult(successful=False, reason=reason)
+        return SetParametersResult(successful=True)
+
+    node.add_on_set_parameters_callback(_on_set)
+    return values
+
+
+def run_node(node_factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
+    """The Jazzy ``main``: init -> spin -> destroy_node -> shutdown; returns an exit code.
+
+    A node that fails to construct (e.g. an invalid parameter) prints the reason and exits 2.
+    """
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = node_factory()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ValueError as error:
+        print(f'[{getattr(node, "get_name", lambda: "node")()}] error: {error}', file=sys.stderr)
+        code = 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.try_shutdown()
+    return code

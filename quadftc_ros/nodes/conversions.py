@@ -1,0 +1,451 @@
+"""Message <-> core-type conversions, the only place where message fields meet numpy.
+
+Stamps are exact: sim time t [s] <-> builtin_interfaces/Time via integer nanoseconds, so that
+a lockstep step index k = round(t / Ts) survives the round trip.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import (PointStamped, Quaternion, Transform, Twist, Vector3,
+                               Vector3Stamped, WrenchStamped)
+from nav_msgs.msg import Odometry
+from sensor_msgs.msg import Imu, JointState
+from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
+
+from quadftc_ros.core.frames import (body_rates_from_euler_rates, euler_from_quat,
+                                     euler_rates_from_body_rates, quat_from_euler,
+                                     rotation_matrix_from_quat)
+from quadftc_ros.core.rotors import MOTOR_NAMES
+from quadftc_ros.core.types import (AttitudeSetpoint, EstimatedState, FaultEstimate,
+                                    RateSetpoint, SensorSample, Setpoint, Wrench)
+
+__all__ = [
+    'stamp_from_time', 'time_from_stamp', 'step_from_time', 'step_from_stamp',
+    'joint_state_from_speeds', 'speeds_from_joint_state', 'odometry_from_state',
+    'state_from_odometry', 'estimated_state_to_odometry', 'odometry_to_estimated_state',
+    'imu_from_sample', 'point_stamped', 'vector3_stamped', 'sensor_sample_from_msgs',
+    'wrench_to_msg', 'wrench_from_msg', 'rate_setpoint_to_msg', 'rate_setpoint_from_msg',
+    'attitude_setpoint_to_msg', 'attitude_setpoint_from_msg', 'setpoint_to_trajectory',
+    'trajectory_to_setpoint', 'fault_estimate_to_diagnostics',
+    'diagnostics_to_fault_estimate', 'MessageError',
+]
+
+NANOSECONDS_PER_SECOND = 1_000_000_000
+RATE_SETPOINT_NAMES = ('roll_rate', 'pitch_rate', 'yaw_rate', 'thrust', 'motors_armed',
+                       'yaw_enabled')
+ATTITUDE_SETPOINT_NAMES = ('roll', 'pitch', 'yaw', 'thrust', 'motors_armed', 'yaw_enabled')
+SETPOINT_JOINTS = ('base_link', 'flags/motors_armed', 'flags/yaw_enabled')
+
+
+class MessageError(ValueError):
+    """A message that cannot be converted (wrong names, wrong sizes, NaN where not allowed)."""
+
+
+# --- time -----------------------------------------------------------------------------------
+
+def stamp_from_time(t: float) -> Time:
+    """Sim time [s] -> builtin_interfaces/Time, rounded to the nearest nanosecond."""
+    total_ns = int(round(t * NANOSECONDS_PER_SECOND))
+    return Time(sec=total_ns // NANOSECONDS_PER_SECOND,
+                nanosec=total_ns % NANOSECONDS_PER_SECOND)
+
+
+def time_from_stamp(stamp: Time) -> float:
+    """builtin_interfaces/Time -> sim time [s]."""
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def stamp_nanoseconds(stamp: Time) -> int:
+    """builtin_interfaces/Time -> integer nanoseconds."""
+    return stamp.sec * NANOSECONDS_PER_SECOND + stamp.nanosec
+
+
+def step_from_time(t: float, period: float) -> int:
+    """Sim time [s] -> lockstep step index k = round(t / Ts)."""
+    return int(round(t / period))
+
+
+def step_from_stamp(stamp: Time, period: float) -> int:
+    """Header stamp -> lockstep step index, computed in integer nanoseconds (exact)."""
+    period_ns = int(round(period * NANOSECONDS_PER_SECOND))
+    total_ns = stamp_nanoseconds(stamp)
+    return (total_ns + period_ns // 2) // period_ns
+
+
+# --- small helpers --------------------------------------------------------------------------
+
+def _quaternion_msg(q) -> Quaternion:
+    return Quaternion(w=float(q[0]), x=float(q[1]), y=float(q[2]), z=float(q[3]))
+
+
+def _quaternion_array(msg: Quaternion) -> np.ndarray:
+    return np.array([msg.w, msg.x, msg.y, msg.z])
+
+
+def _vector3(v) -> Vector3:
+    return Vector3(x=float(v[0]), y=float(v[1]), z=float(v[2]))
+
+
+def _array3(msg) -> np.ndarray:
+    return np.array([msg.x, msg.y, msg.z])
+
+
+def _covariance36(matrix) -> list[float]:
+    matrix = np.asarray(matrix, dtype=float).reshape(6, 6)
+    return [float(v) for v in matrix.ravel()]
+
+
+def _named_values(msg: JointState, field_name: str, names) -> dict[str, float]:
+    values = getattr(msg, field_name)
+    if len(values) != len(msg.name):
+        raise MessageError(f'{field_name} has {len(values)} entries for {len(msg.name)} names')
+    table = dict(zip(msg.name, values, strict=True))
+    missing = [name for name in names if name not in table]
+    if missing:
+        raise MessageError(f'missing joint names {missing} (got {list(msg.name)})')
+    return table
+
+
+# --- motor speeds ---------------------------------------------------------------------------
+
+def joint_state_from_speeds(t: float, speeds, names=MOTOR_NAMES) -> JointState:
+    """Rotor speeds [rad/s] -> JointState (velocity field, names motor_1..4)."""
+    msg = JointState()
+    msg.header.stamp = stamp_from_time(t)
+    msg.name = list(names)
+    msg.velocity = [float(v) for v in speeds]
+    return msg
+
+
+def speeds_from_joint_state(msg: JointState, names=MOTOR_NAMES) -> tuple[float, np.ndarray]:
+    """JointState -> (t [s], speeds [rad/s] ordered motor_1..4); MessageError if malformed."""
+    table = _named_values(msg, 'velocity', names)
+    speeds = np.array([table[name] for name in names], dtype=float)
+    if not np.all(np.isfinite(speeds)):
+        raise MessageError(f'non-finite motor speed in {speeds}')
+    return time_from_stamp(msg.header.stamp), speeds
+
+
+# --- odometry -------------------------------------------------------------------------------
+
+def odometry_from_state(t: float, position, velocity_map, quaternion, body_rates,
+                        frame_id: str = 'map', child_frame_id: str = 'base_link',
+                        pose_covariance=None, twist_covariance=None) -> Odometry:
+    """State -> nav_msgs/Odometry: pose in ``frame_id``, twist in ``child_frame_id`` (body).
+
+    Args:
+        t: stamp [s]. position: [m, map]. velocity_map: [m/s, map] (rotated into the body
+        frame, as nav_msgs requires). quaternion: [w, x, y, z] body -> map.
+        body_rates: [rad/s, FLU].
+    """
+    msg = Odometry()
+    msg.header.stamp = stamp_from_time(t)
+    msg.header.frame_id = frame_id
+    msg.child_frame_id = child_frame_id
+    msg.pose.pose.position.x = float(position[0])
+    msg.pose.pose.position.y = float(position[1])
+    msg.pose.pose.position.z = float(position[2])
+    msg.pose.pose.orientation = _quaternion_msg(quaternion)
+    rotation = rotation_matrix_from_quat(quaternion)
+    velocity_body = rotation.T @ np.asarray(velocity_map, dtype=float)
+    msg.twist.twist = Twist(linear=_vector3(velocity_body), angular=_vector3(body_rates))
+    if pose_covariance is not None:
+        msg.pose.covariance = _covariance36(pose_covariance)
+    if twist_covariance is not None:
+        msg.twist.covariance = _covariance36(twist_covariance)
+    return msg
+
+
+def state_from_odometry(msg: Odometry) -> tuple[float, np.ndarray, np.ndarray, np.ndarray,
+                                                np.ndarray]:
+    """Odometry -> (t [s], position [m, map], velocity [m/s, map], quaternion, rates [rad/s])."""
+    pose = msg.pose.pose
+    position = np.array([pose.position.x, pose.position.y, pose.position.z])
+    quaternion = _quaternion_array(pose.orientation)
+    norm = float(np.linalg.norm(quaternion))
+    if not math.isfinite(norm) or norm < 1e-9:
+        raise MessageError(f'invalid orientation quaternion {quaternion}')
+    quaternion = quaternion / norm
+    rotation = rotation_matrix_from_quat(quaternion)
+    velocity_map = rotation @ _array3(msg.twist.twist.linear)
+    rates = _array3(msg.twist.twist.angular)
+    return time_from_stamp(msg.header.stamp), position, velocity_map, quaternion, rates
+
+
+def estimated_state_to_odometry(est: EstimatedState) -> Odometry:
+    """EstimatedState -> /ekf/odom (covariances included)."""
+    quaternion = quat_from_euler(*est.euler)
+    return odometry_from_state(est.t, est.position, est.velocity, quaternion, est.body_rates,
+                               pose_covariance=est.pose_covariance,
+                               twist_covariance=est.twist_covariance)
+
+
+def odometry_to_estimated_state(msg: Odometry) -> EstimatedState:
+    """/ekf/odom -> EstimatedState (valid = False when any field is NaN)."""
+    t, position, velocity, quaternion, rates = state_from_odometry(msg)
+    euler = np.array(euler_from_quat(quaternion))
+    euler_rates = euler_rates_from_body_rates(euler[0], euler[1], rates)
+    finite = all(np.all(np.isfinite(a)) for a in (position, velocity, quaternion, rates))
+    return EstimatedState(
+        t=t, position=position, velocity=velocity, euler=euler, euler_rates=euler_rates,
+        body_rates=rates,
+        pose_covariance=np.array(msg.pose.covariance, dtype=float).reshape(6, 6),
+        twist_covariance=np.array(msg.twist.covariance, dtype=float).reshape(6, 6),
+        valid=finite)
+
+
+# --- sensors --------------------------------------------------------------------------------
+
+def imu_from_sample(sample: SensorSample, gyro_variance: float = 0.0,
+                    accel_variance: float = 0.0, attitude_variance: float = 0.0,
+                    frame_id: str = 'base_link') -> Imu:
+    """SensorSample -> sensor_msgs/Imu (orientation = attitude measurement), diag covariances."""
+    msg = Imu()
+    msg.header.stamp = stamp_from_time(sample.t)
+    msg.header.frame_id = frame_id
+    msg.orientation = _quaternion_msg(sample.attitude)
+    msg.angular_velocity = _vector3(sample.gyro)
+    msg.linear_acceleration = _vector3(sample.accel)
+    msg.orientation_covariance = [float(attitude_variance), 0.0, 0.0, 0.0,
+                                  float(attitude_variance), 0.0, 0.0, 0.0,
+                                  float(attitude_variance)]
+    msg.angular_velocity_covariance = [float(gyro_variance), 0.0, 0.0, 0.0,
+                                       float(gyro_variance), 0.0, 0.0, 0.0,
+                                       float(gyro_variance)]
+    msg.linear_acceleration_covariance = [float(accel_variance), 0.0, 0.0, 0.0,
+                                          float(accel_variance), 0.0, 0.0, 0.0,
+                                          float(accel_variance)]
+    return msg
+
+
+def point_stamped(t: float, xyz, frame_id: str = 'map') -> PointStamped:
+    """Position [m] -> PointStamped."""
+    msg = PointStamped()
+    msg.header.stamp = stamp_from_time(t)
+    msg.header.frame_id = frame_id
+    msg.point.x, msg.point.y, msg.point.z = (float(v) for v in xyz)
+    return msg
+
+
+def vector3_stamped(t: float, vector, frame_id: str = 'map') -> Vector3Stamped:
+    """3-vector -> Vector3Stamped."""
+    msg = Vector3Stamped()
+    msg.header.stamp = stamp_from_time(t)
+    msg.header.frame_id = frame_id
+    msg.vector = _vector3(vector)
+    return msg
+
+
+def sensor_sample_from_msgs(imu: Imu, position: PointStamped, velocity: Vector3Stamped,
+                            motor_speeds: JointState) -> SensorSample:
+    """The sim's four sensor messages of one step -> SensorSample (NaNs are kept for the EKF
+    to reject; a wrong motor name set raises MessageError)."""
+    _, speeds = speeds_from_joint_state(motor_speeds) if all(
+        math.isfinite(v) for v in motor_speeds.velocity) else (
+        0.0, np.array(list(motor_speeds.velocity), dtype=float))
+    return SensorSample(
+        t=time_from_stamp(imu.header.stamp),
+        gyro=_array3(imu.angular_velocity),
+        accel=_array3(imu.linear_acceleration),
+        attitude=_quaternion_array(imu.orientation),
+        position=np.array([position.point.x, position.point.y, position.point.z]),
+        velocity=_array3(velocity.vector),
+        rotor_speeds=speeds,
+    )
+
+
+# --- wrench ---------------------------------------------------------------------------------
+
+def wrench_to_msg(wrench: Wrench, frame_id: str = 'base_link') -> WrenchStamped:
+    """Wrench -> WrenchStamped: force.z = u_z [N], torque = (u_phi, u_theta, u_psi) [N m]."""
+    msg = WrenchStamped()
+    msg.header.stamp = stamp_from_time(wrench.t)
+    msg.header.frame_id = frame_id
+    msg.wrench.force.z = float(wrench.thrust)
+    msg.wrench.torque = _vector3(wrench.torque)
+    return msg
+
+
+def wrench_from_msg(msg: WrenchStamped) -> Wrench:
+    """WrenchStamped -> Wrench."""
+    return Wrench(t=time_from_stamp(msg.header.stamp), thrust=float(msg.wrench.force.z),
+                  torque=_array3(msg.wrench.torque))
+
+
+# --- setpoints ------------------------------------------------------------------------------
+
+def rate_setpoint_to_msg(sp: RateSetpoint, armed: bool = True) -> JointState:
+    """RateSetpoint -> JointState (names roll_rate, pitch_rate, yaw_rate, thrust, flags)."""
+    msg = JointState()
+    msg.header.stamp = stamp_from_time(sp.t)
+    msg.header.frame_id = 'base_link'
+    msg.name = list(RATE_SETPOINT_NAMES)
+    msg.position = [float(sp.body_rates[0]), float(sp.body_rates[1]), float(sp.body_rates[2]),
+                    float(sp.thrust), 1.0 if armed else 0.0, 1.0 if sp.yaw_enabled else 0.0]
+    return msg
+
+
+def rate_setpoint_from_msg(msg: JointState) -> tuple[RateSetpoint, bool]:
+    """JointState -> (RateSetpoint, motors_armed)."""
+    table = _named_values(msg, 'position', RATE_SETPOINT_NAMES[:4])
+    sp = RateSetpoint(t=time_from_stamp(msg.header.stamp),
+                      body_rates=np.array([table['roll_rate'], table['pitch_rate'],
+                                           table['yaw_rate']]),
+                      thrust=float(table['thrust']),
+                      yaw_enabled=bool(table.get('yaw_enabled', 1.0) > 0.5))
+    return sp, bool(table.get('motors_armed', 1.0) > 0.5)
+
+
+def attitude_setpoint_to_msg(sp: AttitudeSetpoint, armed: bool = True) -> JointState:
+    """AttitudeSetpoint -> JointState (names roll, pitch, yaw, thrust, flags; velocity = ff)."""
+    msg = JointState()
+    msg.header.stamp = stamp_from_time(sp.t)
+    msg.header.frame_id = 'map'
+    msg.name = list(ATTITUDE_SETPOINT_NAMES)
+    msg.position = [float(sp.euler[0]), float(sp.euler[1]), float(sp.euler[2]),
+                    float(sp.thrust), 1.0 if armed else 0.0, 1.0 if sp.yaw_enabled else 0.0]
+    msg.velocity = [float(sp.euler_rates_ff[0]), float(sp.euler_rates_ff[1]),
+                    float(sp.euler_rates_ff[2]), 0.0, 0.0, 0.0]
+    return msg
+
+
+def attitude_setpoint_from_msg(msg: JointState) -> tuple[AttitudeSetpoint, bool]:
+    """JointState -> (AttitudeSetpoint, motors_armed)."""
+    table = _named_values(msg, 'position', ATTITUDE_SETPOINT_NAMES[:4])
+    feed_forward = np.zeros(3)
+    if len(msg.velocity) == len(msg.name):
+        rates = dict(zip(msg.name, msg.velocity, strict=True))
+        feed_forward = np.array([rates.get('roll', 0.0), rates.get('pitch', 0.0),
+                                 rates.get('yaw', 0.0)])
+    sp = AttitudeSetpoint(t=time_from_stamp(msg.header.stamp),
+                          euler=np.array([table['roll'], table['pitch'], table['yaw']]),
+                          thrust=float(table['thrust']), euler_rates_ff=feed_forward,
+                          yaw_enabled=bool(table.get('yaw_enabled', 1.0) > 0.5))
+    return sp, bool(table.get('motors_armed', 1.0) > 0.5)
+
+
+def _flag_transform(value: bool) -> Transform:
+    transform = Transform()
+    transform.translation.x = 1.0 if value else 0.0
+    transform.rotation.w = 1.0
+    return transform
+
+
+def setpoint_to_trajectory(sp: Setpoint) -> MultiDOFJointTrajectory:
+    """Setpoint -> MultiDOFJointTrajectory with one point.
+
+    Joint `base_link`: transform = position [m, map] and yaw (as a rotation about z),
+    velocity (linear [m/s], angular.z = yaw rate [rad/s]), acceleration [m/s^2]. Two flag
+    joints, `flags/motors_armed` and `flags/yaw_enabled`, carry 1.0/0.0 in translation.x.
+    """
+    msg = MultiDOFJointTrajectory()
+    msg.header.stamp = stamp_from_time(sp.t)
+    msg.header.frame_id = 'map'
+    msg.joint_names = list(SETPOINT_JOINTS)
+    point = MultiDOFJointTrajectoryPoint()
+    pose = Transform()
+    pose.translation.x, pose.translation.y, pose.translation.z = (float(v) for v in
+                                                                  sp.position)
+    pose.rotation = _quaternion_msg(quat_from_euler(0.0, 0.0, sp.yaw))
+    velocity = Twist(linear=_vector3(sp.velocity), angular=Vector3(z=float(sp.yaw_rate)))
+    acceleration = Twist(linear=_vector3(sp.acceleration))
+    point.transforms = [pose, _flag_transform(sp.motors_armed),
+                        _flag_transform(sp.yaw_enabled)]
+    point.velocities = [velocity, Twist(), Twist()]
+    point.accelerations = [acceleration, Twist(), Twist()]
+    msg.points = [point]
+    return msg
+
+
+def trajectory_to_setpoint(msg: MultiDOFJointTrajectory) -> Setpoint:
+    """MultiDOFJointTrajectory (first point) -> Setpoint; MessageError if malformed."""
+    if not msg.points or not msg.joint_names or msg.joint_names[0] != 'base_link':
+        raise MessageError('setpoint needs at least one point and joint base_link first')
+    point = msg.points[0]
+    if not point.transforms:
+        raise MessageError('setpoint point has no transform')
+    pose = point.transforms[0]
+    flags = {name: point.transforms[i].translation.x > 0.5
+             for i, name in enumerate(msg.joint_names) if i < len(point.transforms)}
+    velocity = point.velocities[0] if point.velocities else Twist()
+    acceleration = point.accelerations[0] if point.accelerations else Twist()
+    _, _, yaw = euler_from_quat(_quaternion_array(pose.rotation))
+    position = _array3(pose.translation)
+    if not np.all(np.isfinite(position)):
+        raise MessageError(f'non-finite setpoint position {position}')
+    return Setpoint(t=time_from_stamp(msg.header.stamp), position=position,
+                    velocity=_array3(velocity.linear),
+                    acceleration=_array3(acceleration.linear), yaw=yaw,
+                    yaw_rate=float(velocity.angular.z),
+                    motors_armed=flags.get('flags/motors_armed', True),
+                    yaw_enabled=flags.get('flags/yaw_enabled', True))
+
+
+# --- fault status ---------------------------------------------------------------------------
+
+def fault_estimate_to_diagnostics(fault: FaultEstimate, warn_loss: float = 0.0,
+                                  hardware_id: str = 'quadftc_fdi') -> DiagnosticArray:
+    """FaultEstimate -> DiagnosticArray, one status per motor (GRAPH.md, Fixed).
+
+    Level: OK when healthy, WARN when a fault is detected with loss below 50 %, ERROR above
+    (the vehicle must give up yaw). Keys: effectiveness, estimated_loss, detected_at (only
+    once detected, sim seconds).
+    """
+    msg = DiagnosticArray()
+    msg.header.stamp = stamp_from_time(fault.t)
+    for index, name in enumerate(MOTOR_NAMES):
+        status = DiagnosticStatus()
+        status.name = name
+        status.hardware_id = hardware_id
+        effectiveness = float(fault.effectiveness[index])
+        loss = 1.0 - effectiveness
+        if not fault.detected[index]:
+            status.level = DiagnosticStatus.OK
+            status.message = 'healthy'
+        elif loss <= 0.5:
+            status.level = DiagnosticStatus.WARN
+            status.message = f'partial thrust loss {100.0 * loss:.1f} %'
+        else:
+            status.level = DiagnosticStatus.ERROR
+            status.message = f'severe thrust loss {100.0 * loss:.1f} %'
+        status.values = [KeyValue(key='effectiveness', value=f'{effectiveness:.6f}'),
+                         KeyValue(key='estimated_loss', value=f'{loss:.6f}')]
+        if fault.detected[index] and math.isfinite(float(fault.detected_at[index])):
+            status.values.append(KeyValue(key='detected_at',
+                                          value=f'{float(fault.detected_at[index]):.6f}'))
+        msg.status.append(status)
+    return msg
+
+
+def diagnostics_to_fault_estimate(msg: DiagnosticArray) -> FaultEstimate:
+    """/fdi/status -> FaultEstimate (statuses matched by name; unknown names ignored)."""
+    fault = FaultEstimate(t=time_from_stamp(msg.header.stamp))
+    found = 0
+    for status in msg.status:
+        if status.name not in MOTOR_NAMES:
+            continue
+        index = MOTOR_NAMES.index(status.name)
+        values = {kv.key: kv.value for kv in status.values}
+        try:
+            effectiveness = float(values.get('effectiveness', '1.0'))
+        except ValueError as error:
+            raise MessageError(f'bad effectiveness for {status.name}: {error}') from error
+        if not math.isfinite(effectiveness):
+            raise MessageError(f'non-finite effectiveness for {status.name}')
+        fault.effectiveness[index] = min(1.0, max(0.0, effectiveness))
+        fault.detected[index] = status.level != DiagnosticStatus.OK
+        if 'detected_at' in values:
+            fault.detected_at[index] = float(values['detected_at'])
+        found += 1
+    if found != len(MOTOR_NAMES):
+        raise MessageError(f'/fdi/status carries {found} of {len(MOTOR_NAMES)} motors')
+    return fault
+
+
+# Euler-rate helpers re-exported for nodes that need them with the conversions.
+__all__ += ['body_rates_from_euler_rates', 'euler_rates_from_body_rates']

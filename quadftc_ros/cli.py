@@ -1,0 +1,173 @@
+"""`quadftc`: the command for people. Subcommands: run, analyze, fault, calibrate-fdi, list."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+
+__all__ = ['main']
+
+
+def _cmd_list(args: argparse.Namespace) -> int:
+    from quadftc_ros.core.airframe import default_config_dir
+    from quadftc_ros.runner.scenario import load_scenario
+
+    for path in sorted((default_config_dir() / 'scenarios').glob('*.yaml')):
+        scenario = load_scenario(str(path))
+        print(f'{path.stem:<26} {scenario.description}')
+    return 0
+
+
+def _bag_for(run_label: str, requested: str | None, several: bool) -> Path:
+    if requested is None:
+        return Path('out') / (run_label.replace('/', '_') + '.mcap')
+    path = Path(requested)
+    if several:
+        variant = run_label.split('/', 1)[1] if '/' in run_label else run_label
+        path = path.with_name(f'{path.stem}_{variant}{path.suffix or ".mcap"}')
+    return path
+
+
+def _print_summary(bag: Path) -> None:
+    try:
+        from quadftc_ros.analysis import main as analyze_main
+    except ImportError:
+        print(f'(analysis not available; bag at {bag})')
+        return
+    analyze_main([str(bag)])
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from quadftc_ros.runner.graph import run_scenario
+    from quadftc_ros.runner.scenario import ScenarioError, load_scenario
+
+    try:
+        scenario = load_scenario(args.scenario)
+    except ScenarioError as error:
+        print(f'quadftc run: {error}', file=sys.stderr)
+        return 2
+    if args.mode:
+        scenario.mode = args.mode
+    if args.no_faults:
+        scenario = scenario.without_faults()
+    runs = scenario.expand()
+    if args.no_faults:
+        runs = [run.without_faults() for run in runs]
+    if args.mode:
+        for run in runs:
+            run.mode = args.mode
+    if args.duration:
+        for run in runs:
+            run.duration_s = args.duration
+    exit_code = 0
+    for run in runs:
+        bag = None if args.no_bag else _bag_for(run.label, args.bag, len(runs) > 1)
+        faults = ', '.join(f'{100 * f.loss:.0f} % on motor {f.motor} at {f.t:g} s'
+                           for f in run.faults) or 'none scheduled'
+        print(f'== {run.label}: {run.description}\n   mode {run.mode}, {run.duration_s:g} s, '
+              f'rate loop {run.rate_loop}, faults: {faults}', flush=True)
+        result = run_scenario(run, bag=bag, domain=args.domain_id, quiet=args.quiet,
+                              log_dir=Path(args.log_dir) / run.label.replace('/', '_')
+                              if args.log_dir else None)
+        print(f'   ended: {result.reason} after {result.sim_time_s:.2f} s sim time in '
+              f'{result.wall_time_s:.1f} s wall ({result.real_time_factor:.1f}x real time); '
+              f'logs in {result.log_dir}', flush=True)
+        if result.modes:
+            print('   modes: ' + ' -> '.join(m.split(':')[0] for m in result.modes))
+        if bag is not None and bag.exists():
+            print(f'   bag: {bag} ({bag.stat().st_size / 1e6:.1f} MB)')
+            _print_summary(bag)
+        if result.exit_code != 0 and exit_code == 0:
+            exit_code = result.exit_code
+        if result.exit_code == 130:
+            break
+    return exit_code
+
+
+def _cmd_analyze(args: argparse.Namespace, rest: list[str]) -> int:
+    from quadftc_ros.analysis import main as analyze_main
+
+    return int(analyze_main(rest) or 0)
+
+
+def _cmd_fault(args: argparse.Namespace) -> int:
+    import rclpy
+    from rclpy.node import Node
+
+    from quadftc_ros.runner.monitor import get_remote_parameters, set_remote_parameters
+
+    if args.domain_id is not None:
+        os.environ['ROS_DOMAIN_ID'] = str(args.domain_id)
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    if not 1 <= args.motor <= 4:
+        print('quadftc fault: --motor must be 1..4', file=sys.stderr)
+        return 2
+    rclpy.init(args=[])
+    node = Node('quadftc_fault')
+    try:
+        current = get_remote_parameters(node, args.node, ['motor_loss'], args.timeout)
+        loss = list(current[0].double_array_value) if current else [0.0] * 4
+        if len(loss) != 4:
+            loss = [0.0] * 4
+        loss[args.motor - 1] = args.loss
+        ok, reason = set_remote_parameters(node, args.node, {'motor_loss': loss},
+                                           args.timeout)[0]
+    except TimeoutError as error:
+        print(f'quadftc fault: {error} (is a graph running on ROS_DOMAIN_ID='
+              f'{os.environ.get("ROS_DOMAIN_ID", "0")}?)', file=sys.stderr)
+        return 1
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    if not ok:
+        print(f'quadftc fault: rejected: {reason}', file=sys.stderr)
+        return 1
+    print(f'motor_loss = {loss}')
+    return 0
+
+
+def _cmd_calibrate(args: argparse.Namespace, rest: list[str]) -> int:
+    from quadftc_ros.core.fdi_calibration import main as calibrate_main
+
+    return int(calibrate_main(rest) or 0)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the `quadftc` command."""
+    parser = argparse.ArgumentParser(prog='quadftc', description=__doc__)
+    sub = parser.add_subparsers(dest='command', required=True)
+    run = sub.add_parser('run', help='run a scenario as a graph of node processes')
+    run.add_argument('scenario', help='name under config/scenarios/ or a YAML path')
+    run.add_argument('--bag', help='MCAP output path (default out/<scenario>.mcap)')
+    run.add_argument('--no-bag', action='store_true', help='do not record')
+    run.add_argument('--mode', choices=('lockstep', 'realtime'))
+    run.add_argument('--domain-id', type=int, help='ROS_DOMAIN_ID (default: a free one)')
+    run.add_argument('--no-faults', action='store_true',
+                     help='remove the fault schedule (inject live with `quadftc fault`)')
+    run.add_argument('--duration', type=float, help='override the duration [s]')
+    run.add_argument('--log-dir', help='where node logs go (default a temp dir)')
+    run.add_argument('--quiet', action='store_true', help='no progress line')
+    sub.add_parser('list', help='list the scenarios')
+    sub.add_parser('analyze', help='metrics and plots of a bag (see quadftc analyze -h)',
+                   add_help=False)
+    fault = sub.add_parser('fault', help='inject a fault into a running sim')
+    fault.add_argument('--motor', type=int, required=True, help='motor 1..4')
+    fault.add_argument('--loss', type=float, required=True, help='thrust loss 0..1')
+    fault.add_argument('--domain-id', type=int, help='the running graph\'s ROS_DOMAIN_ID')
+    fault.add_argument('--node', default='sim', help='simulator node name')
+    fault.add_argument('--timeout', type=float, default=5.0, help='service timeout [s]')
+    sub.add_parser('calibrate-fdi', help='measure the FDI table (see -h)', add_help=False)
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] == 'analyze':
+        return _cmd_analyze(argparse.Namespace(), argv[1:])
+    if argv and argv[0] == 'calibrate-fdi':
+        return _cmd_calibrate(argparse.Namespace(), argv[1:])
+    args = parser.parse_args(argv)
+    handlers = {'run': _cmd_run, 'list': _cmd_list, 'fault': _cmd_fault}
+    return handlers[args.command](args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

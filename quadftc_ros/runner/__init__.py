@@ -1,0 +1,1 @@
+"""The `quadftc run` machinery: scenarios, isolated ROS environments, node processes."""

@@ -1,0 +1,169 @@
+"""Run one scenario as a graph of separate node processes, record it, and end cleanly.
+
+The runner is itself a small rclpy node on the run's private domain: it waits until every
+node is discovered and every topic of the chain is connected, releases the simulator, shows
+progress on one line, watches for crashes, and stops everything in order (simulator first,
+recorder last so that the bag holds the whole run).
+"""
+
+from __future__ import annotations
+
+import signal
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from quadftc_ros.core.airframe import default_config_dir
+from quadftc_ros.runner.environment import executable_path, graph_environment, isolated_domain
+from quadftc_ros.runner.processes import NodeCrashed, ProcessGroup
+from quadftc_ros.runner.scenario import GRAPH_NODES, Scenario
+
+__all__ = ['RunResult', 'run_scenario', 'write_parameter_file', 'node_command']
+
+#: (topic, nodes that must publish it, nodes that must subscribe to it) for the chain.
+CHAIN_CONNECTIONS = (
+    ('/sim/imu', ('sim',), ('ekf',)),
+    ('/ekf/odom', ('ekf',), ('rate_controller', 'attitude_controller', 'position_controller',
+                             'fdi', 'supervisor')),
+    ('/control/motor_command', ('rate_controller',), ('sim',)),
+    ('/control/rate_setpoint', ('attitude_controller',), ('rate_controller',)),
+    ('/control/attitude_setpoint', ('position_controller',), ('attitude_controller',)),
+    ('/aela/setpoint', ('supervisor',), ('position_controller',)),
+    ('/fdi/status', ('fdi',), ('rate_controller', 'supervisor')),
+    ('/control/wrench', ('rate_controller',), ('fdi',)),
+)
+
+
+@dataclass
+class RunResult:
+    """What a finished run reports."""
+
+    scenario: str
+    bag: Path | None
+    exit_code: int
+    reason: str
+    sim_time_s: float
+    wall_time_s: float
+    modes: list[str] = field(default_factory=list)
+    crashed: str | None = None
+    log_dir: Path | None = None
+
+    @property
+    def real_time_factor(self) -> float:
+        """Simulated seconds per wall second."""
+        return self.sim_time_s / self.wall_time_s if self.wall_time_s > 0 else 0.0
+
+
+def write_parameter_file(path: Path, node: str, params: dict[str, Any]) -> Path:
+    """Write a ``/<node>: ros__parameters:`` YAML that --params-file loads."""
+    path.write_text(yaml.safe_dump({f'/{node}': {'ros__parameters': params}},
+                                   default_flow_style=None, sort_keys=True))
+    return path
+
+
+def node_command(node: str, override_file: Path | None,
+                 config_dir: Path | None = None) -> list[str]:
+    """The command line of one node: its executable, config/<node>.yaml, then overrides."""
+    command = [str(executable_path(node)), '--ros-args']
+    base = (config_dir or default_config_dir()) / f'{node}.yaml'
+    if base.exists():
+        command += ['--params-file', str(base)]
+    if override_file is not None:
+        command += ['--params-file', str(override_file)]
+    return command
+
+
+class _Interrupted(Exception):
+    pass
+
+
+def run_scenario(scenario: Scenario, *, bag: Path | None, domain: int | None = None,
+                 log_dir: Path | None = None, quiet: bool = False,
+                 discovery_timeout_s: float = 30.0, nodes: tuple[str, ...] = GRAPH_NODES
+                 ) -> RunResult:
+    """Run ``scenario`` end to end; returns how it ended (never leaves a process behind)."""
+    log_dir = Path(log_dir or tempfile.mkdtemp(prefix=f'quadftc-{scenario.name}-'))
+    log_dir.mkdir(parents=True, exist_ok=True)
+    params = scenario.node_parameters()
+    if bag is not None:
+        bag = Path(bag).resolve()
+        bag.parent.mkdir(parents=True, exist_ok=True)
+        if bag.exists():
+            bag.unlink()
+        params['recorder']['output'] = str(bag)
+    if bag is None:
+        nodes = tuple(n for n in nodes if n != 'recorder')
+    params['sim']['paused'] = True  # released once the whole chain is connected
+
+    interrupted = {'flag': False}
+
+    def _on_sigint(signum, frame):  # noqa: ARG001
+        interrupted['flag'] = True
+
+    previous_int = signal.signal(signal.SIGINT, _on_sigint)
+    previous_term = signal.signal(signal.SIGTERM, _on_sigint)
+    start_wall = time.monotonic()
+    result = RunResult(scenario.label, bag, 1, 'not started', 0.0, 0.0, log_dir=log_dir)
+    try:
+        with isolated_domain(domain) as domain_id:
+            env = graph_environment(domain_id)
+            # The runner's own node joins the same private domain.
+            import os
+            os.environ.update({k: env[k] for k in ('ROS_DOMAIN_ID',
+                                                   'ROS_AUTOMATIC_DISCOVERY_RANGE',
+                                                   'RMW_IMPLEMENTATION',
+                                                   'AMENT_PREFIX_PATH')})
+            from quadftc_ros.runner.monitor import GraphMonitor
+
+            with ProcessGroup(env, log_dir) as group, GraphMonitor() as monitor:
+                for node in nodes:
+                    override = write_parameter_file(log_dir / f'{node}.params.yaml', node,
+                                                    params[node])
+                    group.start(node, node_command(node, override))
+                    if node == 'recorder':
+                        # Let the recorder subscribe before anything publishes.
+                        monitor.wait_for_nodes(['recorder'], group, discovery_timeout_s,
+                                               lambda: interrupted['flag'])
+                monitor.wait_for_nodes(list(nodes), group, discovery_timeout_s,
+                                       lambda: interrupted['flag'])
+                connections = [c for c in CHAIN_CONNECTIONS
+                               if all(n in nodes for n in c[1] + c[2])]
+                monitor.wait_for_connections(connections, group, discovery_timeout_s,
+                                             lambda: interrupted['flag'])
+                if 'recorder' in nodes:
+                    monitor.wait_for_recorder(group, discovery_timeout_s,
+                                              lambda: interrupted['flag'])
+                monitor.release_sim()
+                reason = monitor.follow(scenario, group, quiet=quiet,
+                                        stop=lambda: interrupted['flag'])
+                result.reason = reason
+                result.exit_code = 0 if reason in ('completed', 'landed') else 1
+                result.sim_time_s = monitor.sim_time
+                result.modes = list(monitor.modes)
+                # Simulator first (no more data), recorder last (it closes the bag).
+                order = ['sim'] + [n for n in nodes if n not in ('sim', 'recorder')]
+                group.stop_all(order=order)
+    except NodeCrashed as crash:
+        result.exit_code = 3
+        result.crashed = crash.name
+        result.reason = f'node {crash.name} crashed with exit code {crash.returncode}'
+        print(f'\n{crash}', file=sys.stderr)
+    except _Interrupted:
+        result.reason = 'interrupted'
+        result.exit_code = 130
+    except TimeoutError as error:
+        result.exit_code = 4
+        result.reason = str(error)
+    finally:
+        signal.signal(signal.SIGINT, previous_int)
+        signal.signal(signal.SIGTERM, previous_term)
+        result.wall_time_s = time.monotonic() - start_wall
+    if interrupted['flag'] and result.reason not in ('completed', 'landed'):
+        result.reason = 'interrupted (Ctrl-C)'
+        result.exit_code = 130
+    return result

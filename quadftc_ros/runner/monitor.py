@@ -1,0 +1,193 @@
+"""The runner's own rclpy node: discovery checks, releasing the simulator, progress, end."""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Callable
+
+import rclpy
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import GetParameters, SetParameters
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import String
+
+from quadftc_ros.nodes.common import LATCHED_QOS, RELIABLE_QOS
+from quadftc_ros.nodes.conversions import time_from_stamp
+from quadftc_ros.runner.processes import ProcessGroup
+from quadftc_ros.runner.scenario import Scenario
+
+__all__ = ['GraphMonitor', 'set_remote_parameters', 'get_remote_parameters']
+
+RECORDED_PROBE_TOPICS = ('/sim/ground_truth', '/ekf/odom', '/control/motor_command')
+
+
+def _parameter_value(value) -> ParameterValue:
+    if isinstance(value, bool):
+        return ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=value)
+    if isinstance(value, int):
+        return ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=value)
+    if isinstance(value, float):
+        return ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value)
+    if isinstance(value, str):
+        return ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=value)
+    if isinstance(value, (list, tuple)) and all(isinstance(v, (int, float)) for v in value):
+        return ParameterValue(type=ParameterType.PARAMETER_DOUBLE_ARRAY,
+                              double_array_value=[float(v) for v in value])
+    raise TypeError(f'unsupported parameter value {value!r}')
+
+
+def set_remote_parameters(node: Node, target: str, values: dict, timeout_s: float = 5.0
+                          ) -> list[tuple[bool, str]]:
+    """Call ``/<target>/set_parameters`` (the standard parameter service, as `ros2 param set`).
+
+    Returns one (successful, reason) per parameter; raises TimeoutError if nobody answers.
+    """
+    client = node.create_client(SetParameters, f'/{target}/set_parameters')
+    try:
+        if not client.wait_for_service(timeout_sec=timeout_s):
+            raise TimeoutError(f'no parameter service /{target}/set_parameters')
+        request = SetParameters.Request(parameters=[
+            Parameter(name=name, value=_parameter_value(value)) for name, value in values.items()])
+        future = client.call_async(request)
+        rclpy.spin_until_future_complete(node, future, timeout_sec=timeout_s)
+        if not future.done() or future.result() is None:
+            raise TimeoutError(f'/{target}/set_parameters did not answer')
+        return [(r.successful, r.reason) for r in future.result().results]
+    finally:
+        node.destroy_client(client)
+
+
+def get_remote_parameters(node: Node, target: str, names: list[str],
+                          timeout_s: float = 5.0) -> list[ParameterValue]:
+    """Call ``/<target>/get_parameters``."""
+    client = node.create_client(GetParameters, f'/{target}/get_parameters')
+    try:
+        if not client.wait_for_service(timeout_sec=timeout_s):
+            raise TimeoutError(f'no parameter service /{target}/get_parameters')
+        future = client.call_async(GetParameters.Request(names=names))
+        rclpy.spin_until_future_complete(node, future, timeout_sec=timeout_s)
+        if not future.done() or future.result() is None:
+            raise TimeoutError(f'/{target}/get_parameters did not answer')
+        return list(future.result().values)
+    finally:
+        node.destroy_client(client)
+
+
+class GraphMonitor:
+    """Context manager owning rclpy and the runner node for one run."""
+
+    def __init__(self) -> None:
+        self.sim_time = 0.0
+        self.modes: list[str] = []
+        self._landed_at: float | None = None
+
+    def __enter__(self) -> GraphMonitor:
+        rclpy.init(args=[])
+        self.node = Node('quadftc_runner')
+        self.node.create_subscription(Clock, '/clock', self._on_clock, RELIABLE_QOS)
+        self.node.create_subscription(String, '/aela/mode', self._on_mode, LATCHED_QOS)
+        return self
+
+    def __exit__(self, *exc_info) -> None:
+        self.node.destroy_node()
+        rclpy.try_shutdown()
+
+    def _on_clock(self, msg: Clock) -> None:
+        self.sim_time = max(self.sim_time, time_from_stamp(msg.clock))
+
+    def _on_mode(self, msg: String) -> None:
+        if not self.modes or self.modes[-1] != msg.data:
+            self.modes.append(msg.data)
+        if msg.data.startswith('LANDED') and self._landed_at is None:
+            self._landed_at = self.sim_time
+
+    def _wait(self, done: Callable[[], bool], what: Callable[[], str], group: ProcessGroup,
+              timeout_s: float, stop: Callable[[], bool]) -> None:
+        deadline = time.monotonic() + timeout_s
+        while not done():
+            group.check()
+            if stop():
+                raise KeyboardInterrupt
+            if time.monotonic() > deadline:
+                raise TimeoutError(f'timed out after {timeout_s:.0f} s waiting for {what()}')
+            rclpy.spin_once(self.node, timeout_sec=0.05)
+
+    def wait_for_nodes(self, names: list[str], group: ProcessGroup, timeout_s: float,
+                       stop: Callable[[], bool]) -> None:
+        """Block until every node in ``names`` is discovered."""
+        def missing() -> list[str]:
+            present = set(self.node.get_node_names())
+            return [n for n in names if n not in present]
+        self._wait(lambda: not missing(), lambda: f'nodes {missing()}', group, timeout_s, stop)
+
+    def wait_for_connections(self, connections, group: ProcessGroup, timeout_s: float,
+                             stop: Callable[[], bool]) -> None:
+        """Block until each topic has its publishers and subscribers discovered."""
+        def missing() -> list[str]:
+            gaps = []
+            for topic, publishers, subscribers in connections:
+                pubs = {i.node_name for i in self.node.get_publishers_info_by_topic(topic)}
+                subs = {i.node_name for i in self.node.get_subscriptions_info_by_topic(topic)}
+                gaps += [f'{n} -> {topic}' for n in publishers if n not in pubs]
+                gaps += [f'{topic} -> {n}' for n in subscribers if n not in subs]
+            return gaps
+        self._wait(lambda: not missing(), lambda: f'connections {missing()}', group,
+                   timeout_s, stop)
+
+    def wait_for_recorder(self, group: ProcessGroup, timeout_s: float,
+                          stop: Callable[[], bool]) -> None:
+        """Block until the recorder subscribes the graph's main topics, then let matching
+        settle (discovery of a subscription precedes its match by a few milliseconds)."""
+        def missing() -> list[str]:
+            return [t for t in RECORDED_PROBE_TOPICS if 'recorder' not in
+                    {i.node_name for i in self.node.get_subscriptions_info_by_topic(t)}]
+        self._wait(lambda: not missing(), lambda: f'recorder on {missing()}', group,
+                   timeout_s, stop)
+        settle = time.monotonic() + 0.5
+        while time.monotonic() < settle:
+            rclpy.spin_once(self.node, timeout_sec=0.05)
+
+    def release_sim(self) -> None:
+        """Un-pause the simulator (it held step 0 while the graph connected)."""
+        results = set_remote_parameters(self.node, 'sim', {'paused': False})
+        if not results[0][0]:
+            print(f'warning: could not release the sim: {results[0][1]}', file=sys.stderr)
+
+    def follow(self, scenario: Scenario, group: ProcessGroup, *, quiet: bool,
+               stop: Callable[[], bool], stall_timeout_s: float = 30.0) -> str:
+        """Spin until the scenario ends; returns 'completed', 'landed', 'interrupted' or
+        'stalled'."""
+        wall_start = time.monotonic()
+        last_print = 0.0
+        last_progress = (time.monotonic(), self.sim_time)
+        while True:
+            rclpy.spin_once(self.node, timeout_sec=0.05)
+            group.check()
+            now = time.monotonic()
+            if stop():
+                reason = 'interrupted'
+                break
+            if self.sim_time >= scenario.duration_s:
+                reason = 'completed'
+                break
+            if (scenario.end_on_landed and self._landed_at is not None
+                    and self.sim_time >= self._landed_at + scenario.settle_after_landed_s):
+                reason = 'landed'
+                break
+            if self.sim_time > last_progress[1]:
+                last_progress = (now, self.sim_time)
+            elif now - last_progress[0] > stall_timeout_s:
+                reason = 'stalled'
+                break
+            if not quiet and now - last_print > 0.25:
+                last_print = now
+                mode = self.modes[-1].split(':')[0] if self.modes else '-'
+                rtf = self.sim_time / max(now - wall_start, 1e-6)
+                sys.stderr.write(f'\r  t = {self.sim_time:7.2f} / {scenario.duration_s:.0f} s'
+                                 f'   mode {mode:<18}  {rtf:5.1f}x real time ')
+                sys.stderr.flush()
+        if not quiet:
+            sys.stderr.write('\n')
+        return reason

@@ -1,0 +1,131 @@
+"""A graph of real node processes on an isolated DDS domain, for plain-pytest integration tests.
+
+Usage (see conftest.py's ``ros_graph`` fixture)::
+
+    def test_x(ros_graph):
+        ros_graph.start('sim', {'mode': 'lockstep'})
+        ros_graph.wait_for_nodes(['sim'])
+        clock = ros_graph.collect('/clock', Clock)
+        ros_graph.spin_until(lambda: clock, timeout_s=10)
+
+Everything started is stopped at teardown, even when the test fails.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import QoSProfile
+
+from quadftc_ros.nodes.common import RELIABLE_QOS
+from quadftc_ros.runner.environment import graph_environment, isolated_domain
+from quadftc_ros.runner.graph import node_command, write_parameter_file
+from quadftc_ros.runner.monitor import get_remote_parameters, set_remote_parameters
+from quadftc_ros.runner.processes import NodeProcess, ProcessGroup
+
+__all__ = ['RosGraph']
+
+
+class RosGraph:
+    """Node processes plus an in-test rclpy node, all on one private domain."""
+
+    def __init__(self, work_dir: Path) -> None:
+        self.work_dir = Path(work_dir)
+        self._stack = contextlib.ExitStack()
+        self.domain = self._stack.enter_context(isolated_domain())
+        self.env = graph_environment(self.domain)
+        self.group = self._stack.enter_context(ProcessGroup(self.env, self.work_dir / 'logs'))
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=self.domain)
+        self.node = Node('test_probe', context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+
+    def close(self) -> None:
+        """Stop every process and the in-test node."""
+        try:
+            self.group.stop_all()
+        finally:
+            self.executor.shutdown()
+            self.node.destroy_node()
+            rclpy.try_shutdown(context=self.context)
+            self._stack.close()
+
+    def start(self, name: str, params: dict[str, Any] | None = None,
+              use_config: bool = True) -> NodeProcess:
+        """Start executable ``name`` with config/<name>.yaml and ``params`` on top."""
+        params = {'use_sim_time': name != 'sim', **(params or {})}
+        override = write_parameter_file(self.work_dir / f'{name}.params.yaml', name, params)
+        command = node_command(name, override)
+        if not use_config:
+            command = [c for c in command if not c.endswith(f'/config/{name}.yaml')]
+        return self.group.start(name, command)
+
+    def spin_until(self, predicate: Callable[[], Any], timeout_s: float = 10.0,
+                   what: str = 'condition') -> Any:
+        """Spin the test node until ``predicate()`` is truthy; fail the test on timeout."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            value = predicate()
+            if value:
+                return value
+            self.group.check()
+            if time.monotonic() > deadline:
+                raise AssertionError(f'timed out after {timeout_s} s waiting for {what}')
+            self.executor.spin_once(timeout_sec=0.02)
+
+    def spin_for(self, seconds: float) -> None:
+        """Spin the test node for a wall-time interval."""
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.02)
+
+    def wait_for_nodes(self, names: list[str], timeout_s: float = 20.0) -> None:
+        """Block until every node in ``names`` is discovered."""
+        self.spin_until(lambda: set(names) <= set(self.node.get_node_names()), timeout_s,
+                        f'nodes {names}')
+
+    def collect(self, topic: str, msg_type, qos: QoSProfile = RELIABLE_QOS,
+                keep: int = 100_000) -> list:
+        """Subscribe ``topic`` and return the (growing) list of received messages."""
+        received: list = []
+
+        def _on_message(msg) -> None:
+            received.append(msg)
+            if len(received) > keep:
+                del received[0]
+
+        self.node.create_subscription(msg_type, topic, _on_message, qos)
+        return received
+
+    def publisher(self, topic: str, msg_type, qos: QoSProfile = RELIABLE_QOS):
+        """Create a publisher on the test node."""
+        return self.node.create_publisher(msg_type, topic, qos)
+
+    def set_parameters(self, target: str, values: dict[str, Any],
+                       timeout_s: float = 5.0) -> list[tuple[bool, str]]:
+        """The standard parameter service call (what `ros2 param set` does)."""
+        return set_remote_parameters(self.node, target, values, timeout_s)
+
+    def get_parameters(self, target: str, names: list[str], timeout_s: float = 5.0):
+        """The standard get_parameters service call."""
+        return get_remote_parameters(self.node, target, names, timeout_s)
+
+    def call(self, srv_type, name: str, request=None, timeout_s: float = 5.0):
+        """Call a service and return its response (AssertionError on timeout)."""
+        client = self.node.create_client(srv_type, name)
+        try:
+            assert client.wait_for_service(timeout_sec=timeout_s), f'no service {name}'
+            future = client.call_async(request or srv_type.Request())
+            self.spin_until(future.done, timeout_s, f'response of {name}')
+            return future.result()
+        finally:
+            self.node.destroy_client(client)

@@ -1,0 +1,290 @@
+"""Read quadftc (and any rosbag2 MCAP) bags, also truncated ones, and recover them.
+
+`BagReader` streams the file record by record instead of trusting the summary at the end,
+so the same code reads a cleanly closed bag and one whose recorder was killed (SIGKILL,
+power loss): it yields every message of every complete chunk and stops at the first
+incomplete record. `recover` rewrites such a file into a complete, indexed bag.
+"""
+
+from __future__ import annotations
+
+import os
+import zlib
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass, field
+from io import BytesIO
+from pathlib import Path
+
+import lz4.frame
+import yaml
+from mcap.data_stream import ReadDataStream
+from mcap.exceptions import McapError
+from mcap.opcode import Opcode
+from mcap.records import Channel, Chunk, Footer, Message, Metadata, Schema, Statistics
+from mcap.stream_reader import StreamReader
+
+try:  # Python >= 3.14 ships zstd; the venv has the backport
+    from compression import zstd as _zstd  # type: ignore[import-not-found]
+except ImportError:  # pragma: no cover - depends on the interpreter
+    from backports import zstd as _zstd  # type: ignore[import-not-found,no-redef]
+
+from quadftc_ros.bag.writer import BagSummary, BagWriter, bag_file_path
+
+__all__ = ['BagMessage', 'BagReader', 'BagReadError', 'TopicInfo', 'recover']
+
+
+class BagReadError(RuntimeError):
+    """The path is not a readable MCAP bag (missing, not MCAP, corrupt before any data)."""
+
+
+@dataclass(frozen=True)
+class TopicInfo:
+    """One recorded topic.
+
+    Attributes:
+        topic: name; type_name: ``pkg/msg/Type``; definition: full ``ros2msg`` text;
+        offered_qos_profiles: the YAML string from the channel metadata;
+        type_hash: RIHS01 hash or ''; count: messages read so far (after a full pass:
+        all readable messages).
+
+    """
+
+    topic: str
+    type_name: str
+    definition: str
+    offered_qos_profiles: str
+    type_hash: str
+    count: int = 0
+
+    def qos_profiles(self) -> list[dict[str, object]]:
+        """The offered QoS profiles parsed from YAML (empty when absent)."""
+        data = yaml.safe_load(self.offered_qos_profiles or '[]')
+        return list(data or [])
+
+
+@dataclass(frozen=True)
+class BagMessage:
+    """One message: topic, type, log/publish time [ns] and its CDR bytes."""
+
+    topic: str
+    type_name: str
+    log_time_ns: int
+    publish_time_ns: int
+    data: bytes
+
+
+@dataclass
+class _ScanState:
+    schemas: dict[int, Schema] = field(default_factory=dict)
+    channels: dict[int, Channel] = field(default_factory=dict)
+    counts: dict[int, int] = field(default_factory=dict)
+    metadata: dict[str, dict[str, str]] = field(default_factory=dict)
+    statistics: Statistics | None = None
+    complete: bool = False
+    error: str = ''
+    chunks: int = 0
+
+
+def _decompress(chunk: Chunk) -> bytes:
+    if chunk.compression == '':
+        data = chunk.data
+    elif chunk.compression == 'lz4':
+        data = lz4.frame.decompress(chunk.data)
+    elif chunk.compression == 'zstd':
+        data = _zstd.decompress(chunk.data)
+    else:
+        raise BagReadError(f'unsupported chunk compression {chunk.compression!r}')
+    if len(data) != chunk.uncompressed_size:
+        raise BagReadError(f'chunk decompressed to {len(data)} B, expected '
+                           f'{chunk.uncompressed_size} B')
+    if chunk.uncompressed_crc and zlib.crc32(data) != chunk.uncompressed_crc:
+        raise BagReadError('chunk CRC mismatch')
+    return data
+
+
+def _chunk_records(chunk: Chunk) -> list[Schema | Channel | Message]:
+    """Schema, channel and message records inside one chunk.
+
+    The chunk is decoded all at once, so a corrupt chunk yields nothing rather than half of
+    its messages.
+    """
+    data = _decompress(chunk)
+    stream = ReadDataStream(BytesIO(data))
+    records: list[Schema | Channel | Message] = []
+    while stream.count < len(data):
+        opcode = stream.read1()
+        length = stream.read8()
+        start = stream.count
+        if opcode == Opcode.SCHEMA:
+            records.append(Schema.read(stream))
+        elif opcode == Opcode.CHANNEL:
+            records.append(Channel.read(stream))
+        elif opcode == Opcode.MESSAGE:
+            records.append(Message.read(stream, length))
+        padding = length - (stream.count - start)
+        if padding > 0:
+            stream.read(padding)
+    return records
+
+
+class BagReader:
+    """Sequential reader of one MCAP bag (a ``.mcap`` file or a rosbag2 directory).
+
+    Args:
+        path: the ``.mcap`` file, or a directory holding one (``metadata.yaml`` optional).
+
+    Raises:
+        BagReadError: when no MCAP file is found.
+
+    After a full pass over `messages` (or `scan`), `topics`, `complete`, `error` and
+    `metadata` describe the file: ``complete`` is False for a truncated file, and
+    ``error`` says where reading stopped.
+
+    """
+
+    def __init__(self, path: str | os.PathLike) -> None:
+        path = Path(path)
+        if path.is_dir():
+            candidates = [bag_file_path(path)] + sorted(path.glob('*.mcap'))
+            found = [p for p in candidates if p.is_file()]
+            if not found:
+                raise BagReadError(f'no .mcap file in {path}')
+            path = found[0]
+        if not path.is_file():
+            raise BagReadError(f'{path} does not exist')
+        self.file_path = path
+        self._state = _ScanState()
+
+    @property
+    def complete(self) -> bool:
+        """True when the file ended with its footer (closed cleanly)."""
+        return self._state.complete
+
+    @property
+    def error(self) -> str:
+        """Why reading stopped early ('' when the file was read to its footer)."""
+        return self._state.error
+
+    @property
+    def metadata(self) -> dict[str, dict[str, str]]:
+        """MCAP metadata records by name (``rosbag2``: serialized_metadata, ros_distro)."""
+        return dict(self._state.metadata)
+
+    @property
+    def chunk_count(self) -> int:
+        """Complete chunks read."""
+        return self._state.chunks
+
+    @property
+    def topics(self) -> dict[str, TopicInfo]:
+        """Topics seen so far, with the number of messages read on each."""
+        out: dict[str, TopicInfo] = {}
+        for cid, channel in self._state.channels.items():
+            schema = self._state.schemas.get(channel.schema_id)
+            out[channel.topic] = TopicInfo(
+                topic=channel.topic,
+                type_name=schema.name if schema else '',
+                definition=schema.data.decode('utf-8') if schema else '',
+                offered_qos_profiles=channel.metadata.get('offered_qos_profiles', ''),
+                type_hash=channel.metadata.get('topic_type_hash', ''),
+                count=self._state.counts.get(cid, 0))
+        return out
+
+    def scan(self) -> BagReader:
+        """Read the whole file once (discarding messages) to fill `topics` and friends."""
+        for _ in self.messages():
+            pass
+        return self
+
+    def messages(self, topics: Iterable[str] | None = None) -> Iterator[BagMessage]:
+        """Yield messages in file order (log-time order for bags written by `BagWriter`).
+
+        Args:
+            topics: only these topics (all when None).
+
+        Stops quietly at the first incomplete or corrupt record; see `complete`/`error`.
+
+        """
+        wanted = set(topics) if topics is not None else None
+        self._state = state = _ScanState()
+        with open(self.file_path, 'rb') as handle:
+            reader = StreamReader(handle, emit_chunks=True)
+            records = reader.records
+            while True:
+                try:
+                    record = next(records)
+                except StopIteration:
+                    break
+                except (McapError, EOFError, ValueError, OSError, KeyError) as err:
+                    state.error = f'stopped at byte {handle.tell()}: {type(err).__name__} {err}'
+                    break
+                if isinstance(record, Chunk):
+                    try:
+                        inner = _chunk_records(record)
+                    except (McapError, BagReadError, RuntimeError, ValueError) as err:
+                        state.error = f'corrupt chunk: {err}'
+                        break
+                    state.chunks += 1
+                    for item in inner:
+                        message = self._absorb(item, state)
+                        if message is not None and (wanted is None or message.topic in wanted):
+                            yield message
+                    continue
+                if isinstance(record, Metadata):
+                    state.metadata[record.name] = dict(record.metadata)
+                elif isinstance(record, Statistics):
+                    state.statistics = record
+                elif isinstance(record, Footer):
+                    state.complete = True
+                message = self._absorb(record, state)
+                if message is not None and (wanted is None or message.topic in wanted):
+                    yield message
+
+    @staticmethod
+    def _absorb(record: object, state: _ScanState) -> BagMessage | None:
+        if isinstance(record, Schema):
+            state.schemas.setdefault(record.id, record)
+        elif isinstance(record, Channel):
+            state.channels.setdefault(record.id, record)
+        elif isinstance(record, Message):
+            channel = state.channels.get(record.channel_id)
+            if channel is None:
+                return None  # a message before its channel: not from a valid writer
+            state.counts[record.channel_id] = state.counts.get(record.channel_id, 0) + 1
+            schema = state.schemas.get(channel.schema_id)
+            return BagMessage(channel.topic, schema.name if schema else '', record.log_time,
+                              record.publish_time, record.data)
+        return None
+
+
+def recover(src: str | os.PathLike, dst: str | os.PathLike, *,
+            overwrite: bool = False) -> tuple[BagSummary, str]:
+    """Rewrite a (possibly truncated) bag into a complete, indexed one.
+
+    Every message of every complete chunk of ``src`` is copied with its topic, type, QoS
+    metadata and times; the messages of the chunk that was being written when the recorder
+    died are lost (at most ``chunk_size`` bytes of data).
+
+    Args:
+        src: the damaged bag (file or directory).
+        dst: the new bag path (file or directory).
+        overwrite: replace ``dst`` if it exists.
+
+    Returns:
+        The new bag's summary, and why reading ``src`` stopped ('' if it was complete).
+
+    """
+    reader = BagReader(src)
+    writer = BagWriter(dst, overwrite=overwrite)
+    channels: dict[str, int] = {}
+    try:
+        for message in reader.messages():
+            if message.topic not in channels:
+                info = reader.topics[message.topic]
+                channels[message.topic] = writer.add_topic(
+                    message.topic, info.type_name, info.qos_profiles())
+            writer.write(channels[message.topic], message.log_time_ns, message.data,
+                         message.publish_time_ns)
+    finally:
+        summary = writer.close()
+    return summary, reader.error

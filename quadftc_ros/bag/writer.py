@@ -1,0 +1,379 @@
+"""MCAP bag writer in the rosbag2 layout (profile ``ros2``, ``ros2msg`` schemas, ``cdr``).
+
+What a reader of a quadftc bag can rely on (the same conventions ``ros2 bag record`` uses
+with its MCAP storage plugin in Jazzy):
+
+- MCAP header profile ``ros2``; one schema per message type, named ``pkg/msg/Type``,
+  encoding ``ros2msg``, data = the full concatenated definition (`msgdefs.full_definition`);
+- one channel per topic, message encoding ``cdr``, channel metadata
+  ``offered_qos_profiles`` (YAML list of the publishers' QoS, rosbag2 metadata version 9
+  spelling) and ``topic_type_hash`` (REP-2011 RIHS01 hash);
+- messages in chunks of at most ``chunk_size`` uncompressed bytes, lz4 (or zstd) compressed,
+  with message and chunk indexes and a statistics record in the summary;
+- a ``rosbag2`` metadata record holding ``serialized_metadata`` (the YAML of a rosbag2
+  ``metadata.yaml``) and ``ros_distro``.
+
+Two layouts: a path ending in ``.mcap`` is written as that single file; any other path is a
+rosbag2 directory ``PATH/`` holding ``PATH_0.mcap`` and ``metadata.yaml`` (what the
+``rosbags`` library and ``ros2 bag`` expect of a directory).
+
+Every complete chunk is flushed to the operating system as soon as it is written, so a
+writer killed with SIGKILL leaves a file whose chunks up to the last complete one are
+readable (`reader.BagReader`, `reader.recover`).
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import yaml
+from mcap.writer import CompressionType, Writer
+
+from quadftc_ros.bag.msgdefs import full_definition, normalize_type_name, type_hash
+
+__all__ = ['BagSummary', 'BagWriter', 'BagWriterError', 'QosProfileDict', 'bag_file_path',
+           'metadata_yaml', 'qos_profile', 'qos_profiles_yaml']
+
+#: rosbag2 metadata format version written (Jazzy writes 9).
+ROSBAG2_METADATA_VERSION = 9
+
+QosProfileDict = dict[str, object]
+
+_COMPRESSION = {'lz4': CompressionType.LZ4, 'zstd': CompressionType.ZSTD,
+                'none': CompressionType.NONE}
+
+
+class BagWriterError(RuntimeError):
+    """The bag cannot be written as asked (bad path, unknown topic, closed writer)."""
+
+
+def _duration(ns: int) -> dict[str, int]:
+    return {'sec': int(ns // 1_000_000_000), 'nsec': int(ns % 1_000_000_000)}
+
+
+def qos_profile(*, history: str = 'keep_last', depth: int = 10, reliability: str = 'reliable',
+                durability: str = 'volatile', liveliness: str = 'automatic',
+                deadline_ns: int = 0, lifespan_ns: int = 0, liveliness_lease_ns: int = 0,
+                avoid_ros_namespace_conventions: bool = False) -> QosProfileDict:
+    """One QoS profile in rosbag2's version-9 metadata spelling (lower-case policy names).
+
+    Durations are in nanoseconds; 0 means the RMW default (infinite for deadline, lifespan
+    and lease duration).
+    """
+    for name, value, allowed in (
+            ('history', history, ('keep_last', 'keep_all', 'system_default', 'unknown')),
+            ('reliability', reliability,
+             ('reliable', 'best_effort', 'system_default', 'best_available', 'unknown')),
+            ('durability', durability,
+             ('volatile', 'transient_local', 'system_default', 'best_available', 'unknown')),
+            ('liveliness', liveliness,
+             ('automatic', 'manual_by_topic', 'system_default', 'best_available', 'unknown'))):
+        if value not in allowed:
+            raise ValueError(f'QoS {name} {value!r} not one of {allowed}')
+    if depth < 0:
+        raise ValueError(f'QoS depth must be >= 0, got {depth}')
+    return {
+        'history': history, 'depth': int(depth), 'reliability': reliability,
+        'durability': durability, 'deadline': _duration(deadline_ns),
+        'lifespan': _duration(lifespan_ns), 'liveliness': liveliness,
+        'liveliness_lease_duration': _duration(liveliness_lease_ns),
+        'avoid_ros_namespace_conventions': bool(avoid_ros_namespace_conventions),
+    }
+
+
+def qos_profiles_yaml(profiles: list[QosProfileDict]) -> str:
+    """The ``offered_qos_profiles`` channel-metadata string (a YAML list, as rosbag2 writes)."""
+    return yaml.safe_dump(list(profiles), default_flow_style=False, sort_keys=False).strip()
+
+
+def bag_file_path(path: str | os.PathLike) -> Path:
+    """The .mcap file that a bag path names (itself, or ``DIR/DIR_0.mcap`` for a directory)."""
+    path = Path(path)
+    if path.suffix == '.mcap':
+        return path
+    return path / f'{path.name}_0.mcap'
+
+
+@dataclass
+class _Topic:
+    topic: str
+    type_name: str
+    channel_id: int
+    qos: list[QosProfileDict]
+    type_hash: str
+    count: int = 0
+
+
+@dataclass
+class BagSummary:
+    """What a closed bag holds.
+
+    Attributes:
+        path: the bag path given to the writer; file: the .mcap file written.
+        message_count: messages written; counts: per topic.
+        start_ns, end_ns: first and last log time [ns, sim time].
+        chunk_count: chunks written (approximate until closed).
+        bytes_written: size of the .mcap file [bytes].
+
+    """
+
+    path: Path
+    file: Path
+    message_count: int
+    counts: dict[str, int]
+    start_ns: int
+    end_ns: int
+    bytes_written: int
+    closed: bool
+    topics: dict[str, str] = field(default_factory=dict)
+
+    def as_dict(self) -> dict[str, object]:
+        """JSON-friendly form."""
+        return {'path': str(self.path), 'file': str(self.file),
+                'message_count': self.message_count, 'counts': dict(self.counts),
+                'start_ns': self.start_ns, 'end_ns': self.end_ns,
+                'bytes_written': self.bytes_written, 'closed': self.closed,
+                'topics': dict(self.topics)}
+
+
+def metadata_yaml(topics: list[dict[str, object]], *, file_name: str, start_ns: int,
+                  duration_ns: int, message_count: int, ros_distro: str,
+                  document: bool) -> str:
+    """rosbag2 bag metadata (version 9) as YAML.
+
+    Args:
+        topics: ``{'name', 'type', 'qos', 'type_hash', 'count'}`` per topic.
+        file_name: the .mcap file's name (relative to the bag directory).
+        start_ns: first log time [ns].
+        duration_ns: last minus first log time [ns].
+        message_count: messages in the bag.
+        ros_distro: e.g. ``jazzy``.
+        document: True for a ``metadata.yaml`` file (top-level key
+            ``rosbag2_bagfile_information``), False for the MCAP metadata record.
+
+    """
+    info = {
+        'version': ROSBAG2_METADATA_VERSION,
+        'storage_identifier': 'mcap',
+        'duration': {'nanoseconds': int(duration_ns)},
+        'starting_time': {'nanoseconds_since_epoch': int(start_ns)},
+        'message_count': int(message_count),
+        'topics_with_message_count': [
+            {'topic_metadata': {'name': t['name'], 'type': t['type'],
+                                'serialization_format': 'cdr',
+                                'offered_qos_profiles': t['qos'],
+                                'type_description_hash': t['type_hash']},
+             'message_count': int(t['count'])} for t in topics],
+        # Chunk compression is MCAP-internal: rosbag2's own file/message compression is off.
+        'compression_format': '',
+        'compression_mode': '',
+        'relative_file_paths': [file_name],
+        'files': [{'path': file_name,
+                   'starting_time': {'nanoseconds_since_epoch': int(start_ns)},
+                   'duration': {'nanoseconds': int(duration_ns)},
+                   'message_count': int(message_count)}],
+        'custom_data': {'writer': 'quadftc_ros'},
+        'ros_distro': ros_distro,
+    }
+    data = {'rosbag2_bagfile_information': info} if document else info
+    return yaml.safe_dump(data, default_flow_style=False, sort_keys=False)
+
+
+class BagWriter:
+    """Writes serialized CDR messages to an MCAP bag in the rosbag2 layout.
+
+    Not thread-safe: call it from one thread (the recorder's executor thread).
+
+    Args:
+        path: ``*.mcap`` for a single file, anything else for a rosbag2 directory.
+        compression: ``lz4`` (default: fast, installed), ``zstd`` or ``none``.
+        chunk_size: uncompressed bytes after which a chunk is closed and flushed [bytes];
+            it bounds what a SIGKILL can lose.
+        overwrite: replace an existing bag instead of refusing.
+        ros_distro: written to the ``rosbag2`` metadata record.
+
+    Raises:
+        BagWriterError: when the path exists (and not ``overwrite``) or is not writable.
+
+    """
+
+    def __init__(self, path: str | os.PathLike, *, compression: str = 'lz4',
+                 chunk_size: int = 256 * 1024, overwrite: bool = False,
+                 ros_distro: str = 'jazzy') -> None:
+        if compression not in _COMPRESSION:
+            raise BagWriterError(f'compression {compression!r} not one of {list(_COMPRESSION)}')
+        if chunk_size < 1024:
+            raise BagWriterError(f'chunk_size {chunk_size} B is below 1024 B')
+        self.path = Path(path)
+        self.file_path = bag_file_path(self.path)
+        self._directory = self.path.suffix != '.mcap'
+        if self.path.exists() and not overwrite:
+            raise BagWriterError(f'{self.path} exists (pass overwrite=True to replace it)')
+        try:
+            self.file_path.parent.mkdir(parents=True, exist_ok=True)
+            if self._directory:
+                (self.path / 'metadata.yaml').unlink(missing_ok=True)
+            self._file = open(self.file_path, 'wb')  # noqa: SIM115 (closed in close())
+        except OSError as err:
+            raise BagWriterError(f'cannot write {self.file_path}: {err}') from err
+        self._ros_distro = ros_distro
+        try:
+            self._writer = Writer(self._file, chunk_size=chunk_size,
+                                  compression=_COMPRESSION[compression])
+        except Exception as err:  # mcap raises when the compression library is missing
+            self._file.close()
+            raise BagWriterError(f'cannot compress with {compression}: {err}') from err
+        self._writer.start(profile='ros2', library='quadftc_ros bag writer (mcap-python)')
+        self._schemas: dict[str, int] = {}
+        self._topics: dict[str, _Topic] = {}
+        self._by_channel: dict[int, _Topic] = {}
+        self._count = 0
+        self._start_ns: int | None = None
+        self._end_ns = 0
+        self._flushed_pos = self._file.tell()
+        self._closed = False
+
+    @property
+    def closed(self) -> bool:
+        """True once `close` has run."""
+        return self._closed
+
+    @property
+    def message_count(self) -> int:
+        """Messages written so far."""
+        return self._count
+
+    def add_topic(self, topic: str, type_name: str,
+                  offered_qos: list[QosProfileDict] | None = None) -> int:
+        """Register a topic (once) and return its channel id.
+
+        Args:
+            topic: fully qualified topic name (``/sim/imu``).
+            type_name: ``pkg/msg/Type``.
+            offered_qos: the publishers' QoS profiles (see `qos_profile`).
+
+        Raises:
+            BagWriterError: closed writer, a topic re-registered with another type, or a
+                type whose definition is not installed.
+
+        """
+        self._check_open()
+        if not topic.startswith('/'):
+            raise BagWriterError(f'topic {topic!r} is not fully qualified')
+        try:
+            type_name = normalize_type_name(type_name)
+            definition = full_definition(type_name)
+        except LookupError as err:
+            raise BagWriterError(str(err)) from err
+        if topic in self._topics:
+            known = self._topics[topic]
+            if known.type_name != type_name:
+                raise BagWriterError(f'{topic} already recorded as {known.type_name}, '
+                                     f'not {type_name}')
+            return known.channel_id
+        if type_name not in self._schemas:
+            self._schemas[type_name] = self._writer.register_schema(
+                name=type_name, encoding='ros2msg', data=definition.encode('utf-8'))
+        qos = list(offered_qos or [])
+        digest = type_hash(type_name)
+        channel_id = self._writer.register_channel(
+            topic=topic, message_encoding='cdr', schema_id=self._schemas[type_name],
+            metadata={'offered_qos_profiles': qos_profiles_yaml(qos),
+                      'topic_type_hash': digest})
+        entry = _Topic(topic, type_name, channel_id, qos, digest)
+        self._topics[topic] = entry
+        self._by_channel[channel_id] = entry
+        return channel_id
+
+    def write(self, channel_id: int, log_time_ns: int, data: bytes,
+              publish_time_ns: int | None = None) -> None:
+        """Append one serialized (CDR) message.
+
+        Args:
+            channel_id: from `add_topic`.
+            log_time_ns: receive time [ns, sim time when the recorder uses sim time].
+            data: the CDR bytes exactly as received.
+            publish_time_ns: send time [ns]; defaults to ``log_time_ns``.
+
+        Raises:
+            BagWriterError: closed writer, unknown channel, negative time or non-bytes data.
+
+        """
+        self._check_open()
+        entry = self._by_channel.get(channel_id)
+        if entry is None:
+            raise BagWriterError(f'unknown channel id {channel_id}')
+        if log_time_ns < 0:
+            raise BagWriterError(f'negative log time {log_time_ns} ns')
+        if not isinstance(data, (bytes, bytearray, memoryview)):
+            raise BagWriterError(f'data must be bytes, got {type(data).__name__}')
+        self._writer.add_message(
+            channel_id=channel_id, log_time=int(log_time_ns), data=bytes(data),
+            publish_time=int(log_time_ns if publish_time_ns is None else publish_time_ns),
+            sequence=entry.count)
+        entry.count += 1
+        self._count += 1
+        if self._start_ns is None or log_time_ns < self._start_ns:
+            self._start_ns = int(log_time_ns)
+        self._end_ns = max(self._end_ns, int(log_time_ns))
+        # mcap's Writer writes a chunk to the file object when it fills; push it to the OS
+        # at once so that a SIGKILL cannot leave a complete chunk in our user-space buffer.
+        position = self._file.tell()
+        if position != self._flushed_pos:
+            self._file.flush()
+            self._flushed_pos = position
+
+    def summary(self) -> BagSummary:
+        """Counts so far (or final, once closed)."""
+        size = self.file_path.stat().st_size if self.file_path.exists() else 0
+        return BagSummary(
+            path=self.path, file=self.file_path, message_count=self._count,
+            counts={t.topic: t.count for t in self._topics.values()},
+            start_ns=self._start_ns or 0, end_ns=self._end_ns, bytes_written=size,
+            closed=self._closed, topics={t.topic: t.type_name for t in self._topics.values()})
+
+    def _topic_table(self) -> list[dict[str, object]]:
+        return [{'name': t.topic, 'type': t.type_name, 'qos': t.qos, 'type_hash': t.type_hash,
+                 'count': t.count} for t in self._topics.values()]
+
+    def close(self) -> BagSummary:
+        """Write the ``rosbag2`` metadata record, the summary and index, and close the file.
+
+        Idempotent: later calls return the same summary.
+        """
+        if self._closed:
+            return self.summary()
+        start = self._start_ns or 0
+        duration = max(0, self._end_ns - start)
+        common = dict(file_name=self.file_path.name, start_ns=start, duration_ns=duration,
+                      message_count=self._count, ros_distro=self._ros_distro)
+        self._writer.add_metadata('rosbag2', {
+            'serialized_metadata': metadata_yaml(self._topic_table(), document=False,
+                                                 **common),
+            'ros_distro': self._ros_distro})
+        self._writer.finish()
+        self._file.flush()
+        os.fsync(self._file.fileno())
+        self._file.close()
+        self._closed = True
+        if self._directory:
+            tmp = self.path / 'metadata.yaml.tmp'
+            tmp.write_text(metadata_yaml(self._topic_table(), document=True, **common),
+                           encoding='utf-8')
+            tmp.replace(self.path / 'metadata.yaml')
+        return self.summary()
+
+    def _check_open(self) -> None:
+        if self._closed:
+            raise BagWriterError(f'{self.path} is closed')
+
+    def __enter__(self) -> BagWriter:
+        """Context manager: closes on exit."""
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        """Close the bag (also on errors, so what was written stays readable)."""
+        self.close()
+

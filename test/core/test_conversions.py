@@ -1,0 +1,112 @@
+"""Message conversions: exact stamps, frames, round trips (message types only, no DDS)."""
+
+import math
+
+import numpy as np
+import pytest
+from builtin_interfaces.msg import Time
+
+from quadftc_ros.core.frames import quat_from_euler
+from quadftc_ros.core.types import (AttitudeSetpoint, EstimatedState, FaultEstimate,
+                                    RateSetpoint, Setpoint, Wrench)
+from quadftc_ros.nodes import conversions as conv
+
+
+@pytest.mark.parametrize('step', [0, 1, 7, 999, 123_456_789])
+def test_stamp_round_trip_keeps_the_step_index_exact(step):
+    t = step * 0.01
+    stamp = conv.stamp_from_time(t)
+    assert conv.step_from_stamp(stamp, 0.01) == step
+    assert conv.stamp_nanoseconds(stamp) == step * 10_000_000
+
+
+def test_step_from_stamp_rounds_to_nearest_step():
+    assert conv.step_from_stamp(Time(sec=0, nanosec=14_999_999), 0.01) == 1
+    assert conv.step_from_stamp(Time(sec=0, nanosec=15_000_001), 0.01) == 2
+
+
+def test_odometry_twist_is_in_the_body_frame():
+    yaw = math.pi / 2
+    q = quat_from_euler(0.0, 0.0, yaw)
+    msg = conv.odometry_from_state(1.0, [1, 2, 3], [1.0, 0.0, 0.0], q, [0.1, 0.2, 0.3])
+    # Flying east while heading north (yaw 90 deg): body velocity is along -y (right).
+    np.testing.assert_allclose([msg.twist.twist.linear.x, msg.twist.twist.linear.y],
+                               [0.0, -1.0], atol=1e-12)
+    t, position, velocity, quaternion, rates = conv.state_from_odometry(msg)
+    np.testing.assert_allclose(velocity, [1.0, 0.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(rates, [0.1, 0.2, 0.3])
+    assert t == 1.0
+
+
+def test_estimated_state_round_trip():
+    est = EstimatedState(t=2.5, position=np.array([1.0, -2.0, 3.0]),
+                         velocity=np.array([0.5, 0.1, -0.2]),
+                         euler=np.array([0.1, -0.05, 1.0]),
+                         euler_rates=np.zeros(3), body_rates=np.array([0.01, 0.02, 0.03]))
+    back = conv.odometry_to_estimated_state(conv.estimated_state_to_odometry(est))
+    np.testing.assert_allclose(back.euler, est.euler, atol=1e-12)
+    np.testing.assert_allclose(back.velocity, est.velocity, atol=1e-12)
+    np.testing.assert_allclose(back.body_rates, est.body_rates)
+    assert back.valid
+
+
+def test_motor_speeds_need_all_four_names():
+    msg = conv.joint_state_from_speeds(0.5, [300.0, 310.0, 320.0, 330.0])
+    t, speeds = conv.speeds_from_joint_state(msg)
+    np.testing.assert_allclose(speeds, [300, 310, 320, 330])
+    msg.name = ['motor_1', 'motor_2', 'motor_3', 'motor_x']
+    with pytest.raises(conv.MessageError, match='motor_4'):
+        conv.speeds_from_joint_state(msg)
+
+
+def test_nan_motor_speed_is_rejected():
+    msg = conv.joint_state_from_speeds(0.5, [300.0, float('nan'), 320.0, 330.0])
+    with pytest.raises(conv.MessageError, match='non-finite'):
+        conv.speeds_from_joint_state(msg)
+
+
+def test_setpoint_round_trip_with_flags():
+    sp = Setpoint(t=3.0, position=np.array([1.0, 2.0, 3.0]), velocity=np.array([0.1, 0, 0]),
+                  acceleration=np.array([0, 0.2, 0]), yaw=0.7, yaw_rate=0.05,
+                  motors_armed=False, yaw_enabled=False)
+    back = conv.trajectory_to_setpoint(conv.setpoint_to_trajectory(sp))
+    np.testing.assert_allclose(back.position, sp.position)
+    np.testing.assert_allclose(back.acceleration, sp.acceleration)
+    assert math.isclose(back.yaw, 0.7, abs_tol=1e-12)
+    assert back.yaw_rate == 0.05 and not back.motors_armed and not back.yaw_enabled
+
+
+def test_rate_and_attitude_setpoints_round_trip():
+    rate = RateSetpoint(t=1.0, body_rates=np.array([0.1, -0.2, 0.3]), thrust=15.7,
+                        yaw_enabled=False)
+    back, armed = conv.rate_setpoint_from_msg(conv.rate_setpoint_to_msg(rate))
+    np.testing.assert_allclose(back.body_rates, rate.body_rates)
+    assert back.thrust == 15.7 and armed and not back.yaw_enabled
+    att = AttitudeSetpoint(t=1.0, euler=np.array([0.1, 0.2, 0.3]), thrust=15.0,
+                           euler_rates_ff=np.array([0, 0, 0.05]))
+    back_att, armed = conv.attitude_setpoint_from_msg(conv.attitude_setpoint_to_msg(att, False))
+    np.testing.assert_allclose(back_att.euler_rates_ff, [0, 0, 0.05])
+    assert not armed
+
+
+def test_fault_status_carries_the_fixed_keys():
+    fault = FaultEstimate(t=10.01)
+    fault.effectiveness[1] = 0.6
+    fault.detected[1] = True
+    fault.detected_at[1] = 10.01
+    msg = conv.fault_estimate_to_diagnostics(fault)
+    assert [s.name for s in msg.status] == ['motor_1', 'motor_2', 'motor_3', 'motor_4']
+    keys = {kv.key: kv.value for kv in msg.status[1].values}
+    assert float(keys['effectiveness']) == pytest.approx(0.6)
+    assert float(keys['detected_at']) == pytest.approx(10.01)
+    assert 'detected_at' not in {kv.key for kv in msg.status[0].values}
+    back = conv.diagnostics_to_fault_estimate(msg)
+    np.testing.assert_allclose(back.effectiveness, [1.0, 0.6, 1.0, 1.0])
+    assert list(back.detected) == [False, True, False, False]
+
+
+def test_wrench_round_trip():
+    wrench = Wrench(t=0.2, thrust=15.7, torque=np.array([0.01, -0.02, 0.003]))
+    back = conv.wrench_from_msg(conv.wrench_to_msg(wrench))
+    assert back.thrust == 15.7
+    np.testing.assert_allclose(back.torque, wrench.torque)

@@ -1,0 +1,365 @@
+"""The airframe simulator: dynamics + motors + faults + ground contact + sensors, no ROS.
+
+One call of :meth:`Simulator.step` advances one output period Ts = 1/output_rate_hz with the
+motor command held (zero-order hold), as N = physics_rate_hz / output_rate_hz RK4 substeps
+(core/dynamics.py). The motor lag is evaluated exactly at every RK4 stage time
+(core/motors.py). Faults take effect at exact sim times: a scheduled event that falls inside
+a substep splits it. Ground contact is a unilateral constraint: the vehicle never goes below
+``ground_height``; at the first contact after flight it records a TouchdownReport (vertical
+speed and tilt interpolated to the crossing), then rests level (yaw kept) at the contact
+point until its thrust lifts it off again.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from quadftc_ros.core.airframe import Airframe
+from quadftc_ros.core.dynamics import params_from_airframe, rk4_step, rotor_inputs
+from quadftc_ros.core.motors import motor_targets, stage_decay_factors
+from quadftc_ros.core.sensors import SensorModel, SensorNoiseConfig
+from quadftc_ros.core.types import SensorSample, TouchdownReport, VehicleState
+
+__all__ = ['FaultEvent', 'SimConfig', 'Simulator', 'validate_motor_loss']
+
+# Times within this of each other [s] are the same instant (steps are 1e-3 s apart).
+_TIME_EPS = 1e-9
+
+
+@dataclass(frozen=True)
+class FaultEvent:
+    """A scheduled rotor fault: from sim time t [s], motor motor_index (0..3) loses loss."""
+
+    t: float
+    motor_index: int
+    loss: float
+
+
+@dataclass
+class SimConfig:
+    """Simulator configuration (rates, initial condition, seed, noise, faults, ground).
+
+    Attributes:
+        physics_rate_hz: RK4 substep rate [Hz], >= 500, an integer multiple of the output rate.
+        output_rate_hz: sample rate of outputs and commands [Hz] (Ts = 1/rate).
+        initial_position: [m, map]; at or below ground_height the vehicle starts resting on
+            the ground with the rotors stopped, above it level, at rest, rotors at hover.
+        initial_yaw: [rad].
+        seed: seeds the sensor noise generator when no rng is given.
+        noise: sensor noise configuration.
+        fault_schedule: FaultEvents applied at their exact times.
+        ground_height: z of the ground plane [m, map].
+
+    """
+
+    physics_rate_hz: float = 1000.0
+    output_rate_hz: float = 100.0
+    initial_position: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    initial_yaw: float = 0.0
+    seed: int = 0
+    noise: SensorNoiseConfig = field(default_factory=SensorNoiseConfig)
+    fault_schedule: list[FaultEvent] = field(default_factory=list)
+    ground_height: float = 0.0
+
+    @property
+    def substeps(self) -> int:
+        """Physics substeps per output period."""
+        return round(self.physics_rate_hz / self.output_rate_hz)
+
+    def validate(self) -> None:
+        """Raise ValueError (with the reason) on an inconsistent configuration."""
+        if not (math.isfinite(self.output_rate_hz) and self.output_rate_hz > 0.0):
+            raise ValueError(f'output_rate_hz must be > 0, got {self.output_rate_hz}')
+        if not (math.isfinite(self.physics_rate_hz) and self.physics_rate_hz >= 500.0):
+            raise ValueError(f'physics_rate_hz must be >= 500, got {self.physics_rate_hz}')
+        ratio = self.physics_rate_hz / self.output_rate_hz
+        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+            raise ValueError(f'physics_rate_hz ({self.physics_rate_hz}) must be an integer '
+                             f'multiple of output_rate_hz ({self.output_rate_hz})')
+        position = tuple(self.initial_position)
+        if len(position) != 3 or not all(math.isfinite(v) for v in position):
+            raise ValueError(f'initial_position must be 3 finite numbers, got {position}')
+        if position[2] < self.ground_height - 1e-9:
+            raise ValueError(f'initial_position z={position[2]} is below the ground '
+                             f'({self.ground_height})')
+        if not math.isfinite(self.initial_yaw) or not math.isfinite(self.ground_height):
+            raise ValueError('initial_yaw and ground_height must be finite')
+        for event in self.fault_schedule:
+            if not (math.isfinite(event.t) and event.t >= 0.0):
+                raise ValueError(f'fault time must be finite and >= 0, got {event.t}')
+            if event.motor_index not in (0, 1, 2, 3):
+                raise ValueError(f'fault motor_index must be 0..3, got {event.motor_index}')
+            if not (math.isfinite(event.loss) and 0.0 <= event.loss <= 1.0):
+                raise ValueError(f'fault loss must be in [0, 1], got {event.loss}')
+        self.noise.validate()
+
+
+def validate_motor_loss(loss: Sequence[float]) -> list[float]:
+    """Check a motor-loss vector: 4 finite numbers in [0, 1]. Returns it as floats.
+
+    Raises:
+        ValueError: with the reason (wrong length, wrong type, NaN, out of range).
+
+    """
+    if isinstance(loss, (str, bytes)) or not hasattr(loss, '__len__'):
+        raise ValueError(f'motor_loss must be a sequence of 4 numbers, got {loss!r}')
+    if len(loss) != 4:
+        raise ValueError(f'motor_loss must have 4 entries, got {len(loss)}')
+    values = []
+    for i, value in enumerate(loss):
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.floating,
+                                                             np.integer)):
+            raise ValueError(f'motor_loss[{i}] must be a number, got {value!r}')
+        value = float(value)
+        if not math.isfinite(value):
+            raise ValueError(f'motor_loss[{i}] is not finite ({value})')
+        if not 0.0 <= value <= 1.0:
+            raise ValueError(f'motor_loss[{i}] = {value} is outside [0, 1]')
+        values.append(value)
+    return values
+
+
+class Simulator:
+    """Headless 6-DOF quadcopter simulator (paper Eqs 1-10) with sensors.
+
+    Attributes:
+        config: the SimConfig (re-read by :meth:`reset`).
+        airframe: the truth parameters flown.
+        step_index: k, number of output periods since reset; t = k Ts.
+        output_period: Ts [s].
+        on_ground: True while resting on the ground.
+        touchdown: report of the latest first contact after flight, or None.
+
+    """
+
+    def __init__(self, config: SimConfig, airframe: Airframe,
+                 rng: np.random.Generator | None = None) -> None:
+        """Validate the configuration and start in the initial state (see :meth:`reset`)."""
+        config.validate()
+        self.config = config
+        self.airframe = airframe
+        self._rng = rng if rng is not None else np.random.default_rng(config.seed)
+        # Restored on reset so that every episode sees the same noise sequence.
+        self._rng_state = self._rng.bit_generator.state
+        self._params = params_from_airframe(airframe)
+        self.reset()
+
+    # --- episode ---------------------------------------------------------------------------
+    def reset(self) -> None:
+        """Back to the initial state: time 0, no fault, schedule re-armed, noise re-seeded.
+
+        Above the ground the vehicle is level, at rest, rotors at hover speed (trim); on the
+        ground it rests with the rotors stopped.
+        """
+        cfg = self.config
+        cfg.validate()
+        self._substeps = cfg.substeps
+        self.output_period = 1.0 / cfg.output_rate_hz
+        self._h = self.output_period / self._substeps
+        self._decay = stage_decay_factors(self.airframe.motor_bandwidth, self._h,
+                                          self._substeps)
+        self._decay_period = math.exp(-self.airframe.motor_bandwidth * self.output_period)
+        self._rng.bit_generator.state = self._rng_state
+        self._sensors = SensorModel(cfg.noise, self._rng)
+        self._events = sorted(cfg.fault_schedule, key=lambda e: e.t)
+        self._next_event = 0
+        self._loss = [0.0] * 4
+        self._eff = [1.0] * 4
+        self.step_index = 0
+        self.touchdown: TouchdownReport | None = None
+        x0, y0, z0 = (float(v) for v in cfg.initial_position)
+        half_yaw = 0.5 * cfg.initial_yaw
+        quat = (math.cos(half_yaw), 0.0, 0.0, math.sin(half_yaw))
+        self.on_ground = z0 <= cfg.ground_height + _TIME_EPS
+        if self.on_ground:
+            z0 = cfg.ground_height
+            self._speeds = [0.0] * 4
+        else:
+            self._speeds = [self.airframe.hover_speed] * 4
+        self._x = (x0, y0, z0, 0.0, 0.0, 0.0, *quat, 0.0, 0.0, 0.0)
+        self._rest = self._x
+        self._command = [s / self.airframe.motor_gain for s in self._speeds]
+        self._apply_due_events(0.0)
+
+    @property
+    def t(self) -> float:
+        """Sim time of the current sample [s] (k Ts, computed from k, no drift)."""
+        return self.step_index / self.config.output_rate_hz
+
+    @property
+    def state(self) -> VehicleState:
+        """A copy of the true state (arrays; see core/types.py)."""
+        x = self._x
+        return VehicleState(position=np.array(x[0:3]), velocity=np.array(x[3:6]),
+                            quaternion=np.array(x[6:10]), angular_velocity=np.array(x[10:13]),
+                            rotor_speeds=np.array(self._speeds))
+
+    @property
+    def motor_loss(self) -> np.ndarray:
+        """Applied loss f_i per motor [-], 0 = healthy, 1 = rotor lost."""
+        return np.array(self._loss)
+
+    @property
+    def motor_command(self) -> np.ndarray:
+        """The last command applied [rad/s]."""
+        return np.array(self._command)
+
+    def set_motor_loss(self, loss: Sequence[float]) -> None:
+        """Set f_1..4 (4 numbers in [0, 1]); takes effect from the next physics substep.
+
+        Raises:
+            ValueError: with the reason; the applied loss is then unchanged.
+
+        """
+        values = validate_motor_loss(loss)
+        self._loss = values
+        self._eff = [1.0 - v for v in values]
+
+    def _apply_due_events(self, t: float) -> bool:
+        """Apply every scheduled event with time <= t; True if any was applied."""
+        applied = False
+        events = self._events
+        while self._next_event < len(events) and events[self._next_event].t <= t + _TIME_EPS:
+            event = events[self._next_event]
+            self._loss[event.motor_index] = event.loss
+            self._eff[event.motor_index] = 1.0 - event.loss
+            self._next_event += 1
+            applied = True
+        return applied
+
+    # --- integration -----------------------------------------------------------------------
+    def step(self, motor_command_radps: Sequence[float]) -> None:
+        """Advance one output period Ts with the command held.
+
+        Args:
+            motor_command_radps: u_1c..u_4c [rad/s] (saturated to the motor limits).
+
+        Raises:
+            ValueError: on a command that is not 4 finite numbers (state unchanged).
+
+        """
+        if len(motor_command_radps) != 4:
+            raise ValueError(f'motor command needs 4 values, got {len(motor_command_radps)}')
+        command = [float(u) for u in motor_command_radps]
+        if not all(math.isfinite(u) for u in command):
+            raise ValueError(f'motor command is not finite: {command}')
+        af = self.airframe
+        targets = motor_targets(command, af.motor_gain, af.motor_speed_min, af.motor_speed_max)
+        gaps = [s - c for s, c in zip(self._speeds, targets, strict=True)]
+        c1, c2, c3, c4 = targets
+        g1, g2, g3, g4 = gaps
+        params, decay, h, n = self._params, self._decay, self._h, self._substeps
+        t_period = self.t
+        first = self.step_index * n
+        rate = self.config.physics_rate_hz
+        x = self._x
+        w_end = None
+        for j in range(n):
+            t_a = (first + j) / rate
+            if self._apply_due_events(t_a):
+                w_end = None  # effectiveness changed: the cached stage inputs are stale
+            t_b = (first + j + 1) / rate
+            x_prev = x
+            if self._next_event < len(self._events) and \
+                    self._events[self._next_event].t < t_b - _TIME_EPS:
+                # A fault inside this substep: integrate to its exact time, apply, go on.
+                t_f = self._events[self._next_event].t
+                x = self._rk4_piece(x, targets, gaps, t_a - t_period, t_f - t_period)
+                self._apply_due_events(t_f)
+                x = self._rk4_piece(x, targets, gaps, t_f - t_period, t_b - t_period)
+                w_end = None
+            else:
+                # Exact lag speeds c + (Omega0 - c) exp(-w0 tau) at the stage times.
+                eff = self._eff
+                if w_end is None:
+                    f = decay[2 * j]
+                    w_end = rotor_inputs(params, (c1 + g1 * f, c2 + g2 * f, c3 + g3 * f,
+                                                  c4 + g4 * f), eff)
+                f = decay[2 * j + 1]
+                w_mid = rotor_inputs(params, (c1 + g1 * f, c2 + g2 * f, c3 + g3 * f,
+                                              c4 + g4 * f), eff)
+                f = decay[2 * j + 2]
+                w_next = rotor_inputs(params, (c1 + g1 * f, c2 + g2 * f, c3 + g3 * f,
+                                               c4 + g4 * f), eff)
+                x = rk4_step(params, x, h, w_end, w_mid, w_next)
+                w_end = w_next
+            if x[2] <= self.config.ground_height or self.on_ground:
+                x = self._ground_contact(x_prev, x, t_a, t_b)
+        self._x = x
+        self._speeds = [c + g * self._decay_period for c, g in zip(targets, gaps, strict=True)]
+        self._command = command
+        self.step_index += 1
+
+    def _rk4_piece(self, x, targets, gaps, tau_a: float, tau_b: float):
+        """RK4 from tau_a to tau_b [s after the period start] with exact lag inputs."""
+        w0 = self.airframe.motor_bandwidth
+
+        def inputs(tau: float):
+            f = math.exp(-w0 * tau)
+            speeds = [c + g * f for c, g in zip(targets, gaps, strict=True)]
+            return rotor_inputs(self._params, speeds, self._eff)
+
+        h = tau_b - tau_a
+        if h <= 0.0:
+            return x
+        return rk4_step(self._params, x, h, inputs(tau_a), inputs(tau_a + 0.5 * h),
+                        inputs(tau_b))
+
+    def _ground_contact(self, x_prev, x, t_a: float, t_b: float):
+        """Unilateral ground constraint; records the touchdown at the first contact."""
+        ground = self.config.ground_height
+        if x[2] > ground:
+            self.on_ground = False
+            return x
+        if not self.on_ground:
+            z_a, z_b = x_prev[2], x[2]
+            frac = (z_a - ground) / (z_a - z_b) if z_a > z_b else 1.0
+            crossing = [a + frac * (b - a) for a, b in zip(x_prev, x, strict=True)]
+            qw, qx, qy, qz = x[6:10]
+            cos_tilt = max(-1.0, min(1.0, 1.0 - 2.0 * (qx * qx + qy * qy)))
+            self.touchdown = TouchdownReport(
+                t=t_a + frac * (t_b - t_a),
+                position=np.array([crossing[0], crossing[1], ground]),
+                vertical_speed=min(0.0, crossing[5]), tilt=math.acos(cos_tilt))
+            yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+            # The legs settle it level where it touched down (no tip-over model).
+            self._rest = (crossing[0], crossing[1], ground, 0.0, 0.0, 0.0,
+                          math.cos(0.5 * yaw), 0.0, 0.0, math.sin(0.5 * yaw), 0.0, 0.0, 0.0)
+            self.on_ground = True
+        return self._rest
+
+    # --- outputs ---------------------------------------------------------------------------
+    def _specific_force(self) -> tuple[float, float, float]:
+        """Non-gravitational acceleration (u_z e3 - R^T k v)/m [m/s^2, FLU], as floats."""
+        x = self._x
+        qw, qx, qy, qz = x[6:10]
+        # Rows of R^T are the body axes expressed in the map.
+        bx = (1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy + qw * qz), 2 * (qx * qz - qw * qy))
+        by = (2 * (qx * qy - qw * qz), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz + qw * qx))
+        bz = (2 * (qx * qz + qw * qy), 2 * (qy * qz - qw * qx), 1 - 2 * (qx * qx + qy * qy))
+        if self.on_ground:
+            # The ground's reaction: g straight up (map +z), seen in the body frame.
+            g = self.airframe.gravity
+            return (g * bx[2], g * by[2], g * bz[2])
+        kx, ky, kz = self.airframe.translational_drag
+        fx, fy, fz = kx * x[3], ky * x[4], kz * x[5]
+        inv_m = 1.0 / self.airframe.mass
+        u_z = rotor_inputs(self._params, self._speeds, self._eff)[0]
+        return (-(bx[0] * fx + bx[1] * fy + bx[2] * fz) * inv_m,
+                -(by[0] * fx + by[1] * fy + by[2] * fz) * inv_m,
+                (u_z - (bz[0] * fx + bz[1] * fy + bz[2] * fz)) * inv_m)
+
+    @property
+    def specific_force(self) -> np.ndarray:
+        """Non-gravitational acceleration of the body [m/s^2, FLU] (what an IMU reads)."""
+        return np.array(self._specific_force())
+
+    def sensors(self) -> SensorSample:
+        """Noisy measurement of the current state (draws from the seeded generator)."""
+        x = self._x
+        return self._sensors.measure(self.t, x[0:3], x[3:6], x[6:10], x[10:13],
+                                     self._specific_force(), self._speeds)

@@ -8,6 +8,7 @@ recorder last so that the bag holds the whole run).
 
 from __future__ import annotations
 
+import os
 import signal
 import sys
 import tempfile
@@ -112,8 +113,10 @@ def run_scenario(scenario: Scenario, *, bag: Path | None, domain: int | None = N
     try:
         with isolated_domain(domain) as domain_id:
             env = graph_environment(domain_id)
+            if not quiet:
+                print(f'   ROS_DOMAIN_ID={domain_id} (inject faults with: ROS_DOMAIN_ID={domain_id}'
+                      ' quadftc fault --motor N --loss F)', flush=True)
             # The runner's own node joins the same private domain.
-            import os
             os.environ.update({k: env[k] for k in ('ROS_DOMAIN_ID',
                                                    'ROS_AUTOMATIC_DISCOVERY_RANGE',
                                                    'RMW_IMPLEMENTATION',

@@ -1,0 +1,27 @@
+# Inner (body-rate) loop + mixer: adaptive NDI (paper Eqs 16-17, 25-36) or the PID baseline
+# (Fig. 11). Gains are per axis [roll, pitch, yaw]. Derivation and choices: docs/control.md.
+/rate_controller:
+  ros__parameters:
+    use_sim_time: true
+    airframe_file: ''                  # '' = the package's config/airframe.yaml (nominal)
+    rate_controller: adaptive_ndi      # adaptive_ndi | pid
+    ts: 0.01                           # [s] loop period = sim output step
+    lockstep: true                     # compute when odom(k)+rate_sp(k)+fdi(k-1) are in
+    input_timeout: 0.5                 # [s wall] then compute stale with the newest inputs
+    # Adaptive NDI: reference model tau_m [s], C2 poles [-] (1/C2 SPR, Eq 39), k_m [-].
+    ndi_reference_time_constant: [0.06, 0.06, 0.12]
+    ndi_c2_poles: [0.9, 0.3]
+    ndi_k_m: 0.0
+    ndi_delta_filter: 1.0              # 1 = the paper's last-sample Delta estimate
+    ndi_delta_limit: 2.0               # [rad/s per step] bound on |Delta_hat|
+    # PID baseline (accelerations: torque = I * (...)).
+    pid_kp: [12.0, 12.0, 6.0]          # [1/s]
+    pid_ki: [20.0, 20.0, 5.0]          # [1/s^2]
+    pid_kd: [0.1, 0.1, 0.0]            # [-]
+    pid_integrator_limit: [0.5, 0.5, 0.5]   # [rad]
+    pid_derivative_cutoff_hz: 20.0
+    torque_limit: [2.0, 2.0, 0.4]      # [N m]
+    yaw_damping_time_constant: 1.0     # [s] spin damping when yaw is given up
+    # Mixer (Eq 8/47): lost below this effectiveness; yaw given up below the other.
+    complete_loss_effectiveness: 0.05
+    yaw_giveup_effectiveness: 0.5

@@ -1,0 +1,215 @@
+"""Fault-aware motor mixer: Eq 8 with rotor limits, prioritised desaturation and Eq 47.
+
+The mixer works in *effective* thrusts E_i = e_i * b * Omega_i^2 [N], where e_i = 1 - f_i is
+motor i's effectiveness (from the FDI). Eq 7 maps effective thrusts to the wrench the vehicle
+actually feels, so allocating E with the plain Eq 8 inverse and then commanding
+Omega_i = sqrt(E_i / (e_i b)) is exactly the paper's Eq 47 (row i of Eq 8 divided by 1 - f_i).
+The rotor limits become per-motor limits e_i * [T_min, T_max] on E_i.
+
+Saturation priority (documented in docs/control.md): roll/pitch torque first, then collective
+thrust, then yaw. Writing E = u/4 * 1 + rp + w * sigma, with rp the roll/pitch part of Eq 8
+and sigma = (+1, -1, +1, -1) the yaw direction of each rotor, the clockwise pair (1, 3) only
+sees u + w and the counter-clockwise pair (2, 4) only u - w, so every feasibility question
+reduces to two independent intervals and is solved exactly (no iteration):
+
+1. the largest roll/pitch scale s in [0, 1] for which *some* thrust and yaw fit;
+2. the thrust closest to the demand given s (yaw still free);
+3. the yaw closest to the demand given s and thrust.
+
+A motor whose effectiveness is below ``complete_loss_effectiveness`` is treated as lost
+(E_i fixed at 0, commanded speed 0): nothing is ever divided by a near-zero effectiveness.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from quadftc_ros.core.airframe import Airframe
+from quadftc_ros.core.rotors import allocation_matrix
+from quadftc_ros.core.types import Wrench
+
+__all__ = ['MixerConfig', 'MixResult', 'Mixer']
+
+#: Yaw direction of each rotor's reaction torque in Eq 7 (motors 1, 3 CW: +z).
+_SIGMA = np.array([1.0, -1.0, 1.0, -1.0])
+
+
+@dataclass(frozen=True)
+class MixerConfig:
+    """Mixer settings.
+
+    Attributes:
+        complete_loss_effectiveness: below this effectiveness [-] a motor is treated as lost.
+        yaw_giveup_effectiveness: if any motor's effectiveness is below this [-] (loss above
+            ~50 %), yaw control is given up and the yaw torque demand is only served with
+            what is left after roll, pitch and thrust (MODEL.md, Section 5.2 of the paper).
+        thrust_margin: fraction [-] of each rotor's range kept free at both ends for
+            roll/pitch when thrust is allocated (0 = use the full range for thrust).
+
+    """
+
+    complete_loss_effectiveness: float = 0.05
+    yaw_giveup_effectiveness: float = 0.5
+    thrust_margin: float = 0.0
+
+    def validate(self) -> None:
+        """Raise ValueError on a value outside its range."""
+        if not 0.0 < self.complete_loss_effectiveness < 1.0:
+            raise ValueError('complete_loss_effectiveness must be in (0, 1)')
+        if not 0.0 <= self.yaw_giveup_effectiveness <= 1.0:
+            raise ValueError('yaw_giveup_effectiveness must be in [0, 1]')
+        if not 0.0 <= self.thrust_margin < 0.5:
+            raise ValueError('thrust_margin must be in [0, 0.5)')
+
+
+@dataclass
+class MixResult:
+    """What one mix produced.
+
+    Attributes:
+        speeds: commanded rotor speeds Omega_1..4 [rad/s].
+        effective_thrusts: E_i [N], what the rotors deliver if the effectiveness is right.
+        achieved: the wrench [u_z N, u_phi, u_theta, u_psi N m] those thrusts produce (Eq 7).
+        roll_pitch_scale: s in [0, 1], 1 = roll/pitch torque served in full.
+        yaw_enabled: whether yaw was controlled in this mix.
+        saturated: True if any demand component was not served in full.
+
+    """
+
+    speeds: np.ndarray
+    effective_thrusts: np.ndarray
+    achieved: np.ndarray
+    roll_pitch_scale: float
+    yaw_enabled: bool
+    saturated: bool
+
+
+def _clip(value: float, low: float, high: float) -> float:
+    return min(max(value, low), high)
+
+
+class Mixer:
+    """Eq 8 / Eq 47 allocation with rotor limits and roll/pitch > thrust > yaw priority."""
+
+    def __init__(self, airframe_nominal: Airframe, config: MixerConfig | None = None) -> None:
+        """Build from the nominal airframe (b, d, l, Omega limits) and a MixerConfig."""
+        self.config = config or MixerConfig()
+        self.config.validate()
+        self._af = airframe_nominal
+        self._alloc = allocation_matrix(airframe_nominal)
+        self._t_min = airframe_nominal.thrust_coefficient * airframe_nominal.motor_speed_min**2
+        self._t_max = airframe_nominal.max_thrust_per_motor
+        self.last: MixResult | None = None
+
+    @property
+    def thrust_limits(self) -> tuple[float, float]:
+        """(T_min, T_max) per healthy rotor [N]."""
+        return self._t_min, self._t_max
+
+    def yaw_allowed(self, effectiveness: np.ndarray) -> bool:
+        """False when some motor has lost more than the yaw give-up threshold."""
+        return bool(np.min(effectiveness) >= self.config.yaw_giveup_effectiveness)
+
+    def mix(self, wrench: Wrench, effectiveness=None, yaw_enabled: bool = True) -> np.ndarray:
+        """Wrench demand -> commanded rotor speeds [rad/s] (Eqs 8, 47).
+
+        Args:
+            wrench: demanded u_z [N] and torques [N m, FLU]. u_z <= 0 means motors off.
+            effectiveness: per motor 1 - f_i in [0, 1] (None = all healthy).
+            yaw_enabled: False gives yaw up regardless of the effectiveness.
+
+        Returns:
+            Omega_1..4 [rad/s], within [Omega_min, Omega_max] (0 for a lost motor).
+            The details are kept in ``self.last`` (a MixResult).
+
+        Raises:
+            ValueError: on a non-finite demand or an effectiveness outside [0, 1].
+
+        """
+        demand = np.array([wrench.thrust, *np.asarray(wrench.torque, dtype=float)], dtype=float)
+        if demand.shape != (4,) or not np.all(np.isfinite(demand)):
+            raise ValueError(f'mixer demand must be 4 finite numbers, got {demand}')
+        eff = np.ones(4) if effectiveness is None else np.asarray(effectiveness, dtype=float)
+        if eff.shape != (4,) or not np.all(np.isfinite(eff)) or np.any(eff < 0) \
+                or np.any(eff > 1.0 + 1e-9):
+            raise ValueError(f'effectiveness must be 4 values in [0, 1], got {eff}')
+        eff = np.clip(eff, 0.0, 1.0)
+        yaw_on = bool(yaw_enabled) and self.yaw_allowed(eff)
+        if demand[0] <= 0.0:
+            # Disarmed / motors-off demand: stop the rotors (after touchdown).
+            result = MixResult(np.zeros(4), np.zeros(4), np.zeros(4), 0.0, yaw_on, False)
+            self.last = result
+            return result.speeds.copy()
+
+        lost = eff < self.config.complete_loss_effectiveness
+        lo = np.where(lost, 0.0, eff * self._t_min)
+        hi = np.where(lost, 0.0, eff * self._t_max)
+        u_z, u_phi, u_theta, u_psi = demand
+        length = self._af.arm_length
+        k = self._af.torque_to_thrust_ratio
+        # Roll/pitch part of Eq 8 (per motor, [N]).
+        rp = np.array([-u_theta, u_phi, u_theta, -u_phi]) / (2.0 * length)
+
+        # 1) roll/pitch scale: pair (i, j) sharing the same u +- w needs, for some common
+        #    value c, lo_i - s rp_i <= c <= hi_i - s rp_i for both members.
+        scale = 1.0
+        for i, j in ((0, 2), (1, 3)):
+            for a, b in ((i, j), (j, i)):
+                # need lo_a - s rp_a <= hi_b - s rp_b  <=>  s (rp_b - rp_a) <= hi_b - lo_a
+                slope = rp[b] - rp[a]
+                room = hi[b] - lo[a]
+                if slope > 1e-12:
+                    scale = min(scale, max(room / slope, 0.0))
+                elif room < 0.0:
+                    scale = 0.0
+        scale = _clip(scale, 0.0, 1.0)
+        low = lo - scale * rp
+        high = hi - scale * rp
+        cw_lo, cw_hi = max(low[0], low[2]), min(high[0], high[2])    # range of u/4 + w'
+        ccw_lo, ccw_hi = max(low[1], low[3]), min(high[1], high[3])  # range of u/4 - w'
+        # Rounding can leave an empty interval by ~1e-15: collapse it.
+        cw_hi, ccw_hi = max(cw_hi, cw_lo), max(ccw_hi, ccw_lo)
+
+        # 2) thrust: u/4 = ((u/4 + w') + (u/4 - w'))/2, w' = u_psi / (4 k).
+        margin = self.config.thrust_margin
+        t_lo, t_hi = 0.5 * (cw_lo + ccw_lo), 0.5 * (cw_hi + ccw_hi)
+        span = t_hi - t_lo
+        quarter = _clip(u_z / 4.0, t_lo + margin * span, t_hi - margin * span)
+
+        # 3) yaw: w' within both pair intervals given the thrust.
+        w_lo = max(cw_lo - quarter, quarter - ccw_hi)
+        w_hi = min(cw_hi - quarter, quarter - ccw_lo)
+        w_hi = max(w_hi, w_lo)
+        # Yaw is served last. When yaw is given up the rate loop sends only a spin-damping
+        # demand, and it gets the same lowest-priority treatment.
+        w_demand = u_psi / (4.0 * k)
+        w_cmd = _clip(w_demand, w_lo, w_hi)
+
+        effective = np.clip(quarter + scale * rp + w_cmd * _SIGMA, lo, hi)
+        speeds = np.zeros(4)
+        ok = ~lost
+        # Eq 47: divide by the effectiveness only where it is well away from zero.
+        speeds[ok] = np.sqrt(np.maximum(effective[ok], 0.0)
+                             / (eff[ok] * self._af.thrust_coefficient))
+        speeds = np.clip(speeds, np.where(ok, self._af.motor_speed_min, 0.0),
+                         self._af.motor_speed_max)
+        achieved = self._alloc @ effective
+        saturated = bool(scale < 1.0 - 1e-9 or abs(quarter - u_z / 4.0) > 1e-9
+                         or (yaw_on and abs(w_cmd - w_demand) > 1e-9))
+        self.last = MixResult(speeds, effective, achieved, scale, yaw_on, saturated)
+        return speeds.copy()
+
+    def achieved_wrench(self, t: float) -> Wrench:
+        """The wrench the last mix delivers (Eq 7 of its effective thrusts)."""
+        if self.last is None:
+            raise RuntimeError('mix() has not been called')
+        a = self.last.achieved
+        return Wrench(t=t, thrust=float(a[0]), torque=a[1:].copy())
+
+
+def hover_speed(airframe: Airframe) -> float:
+    """Omega_hover [rad/s] (convenience for trim outputs)."""
+    return math.sqrt(airframe.hover_thrust_per_motor / airframe.thrust_coefficient)

@@ -1,0 +1,134 @@
+"""Conventional PID body-rate loop: the paper's Fig. 11 baseline (PX4-style, no inversion).
+
+U_j = I_j [Kp e_j + Ki sum(e_j) Ts + Kd (d e_j / dt)], e = r - x, per axis, with the
+derivative on the measurement (no kick on setpoint steps), a first-order derivative filter
+and a clamped integrator (anti-windup: integration stops while the output saturates in the
+direction of the error). Scaling by the nominal inertia makes the gains accelerations
+[1/s], comparable with the NDI loop.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from quadftc_ros.core.airframe import Airframe
+from quadftc_ros.core.types import RateSetpoint, Wrench
+
+__all__ = ['PidRateConfig', 'PidRateController']
+
+
+def _vec3(values) -> np.ndarray:
+    arr = np.asarray(values, dtype=float).reshape(-1)
+    if arr.size == 1:
+        arr = np.full(3, float(arr[0]))
+    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
+        raise ValueError(f'expected 3 finite values (roll, pitch, yaw), got {values}')
+    return arr
+
+
+@dataclass
+class PidRateConfig:
+    """PID rate-loop gains per axis (roll, pitch, yaw).
+
+    Attributes:
+        ts: sample time [s].
+        kp: proportional gain [1/s]; ki: integral gain [1/s^2]; kd: derivative gain [-].
+        integrator_limit: |integral of error| bound [rad].
+        derivative_cutoff_hz: derivative low-pass cutoff [Hz].
+        torque_limit: |U| bound [N m].
+        yaw_damping_time_constant: spin damping when yaw is given up [s].
+
+    """
+
+    ts: float = 0.01
+    kp: np.ndarray = field(default_factory=lambda: np.array([12.0, 12.0, 6.0]))
+    ki: np.ndarray = field(default_factory=lambda: np.array([20.0, 20.0, 5.0]))
+    kd: np.ndarray = field(default_factory=lambda: np.array([0.1, 0.1, 0.0]))
+    integrator_limit: np.ndarray = field(default_factory=lambda: np.array([0.5, 0.5, 0.5]))
+    derivative_cutoff_hz: float = 20.0
+    torque_limit: np.ndarray = field(default_factory=lambda: np.array([2.0, 2.0, 0.4]))
+    yaw_damping_time_constant: float = 1.0
+
+    @classmethod
+    def from_dict(cls, raw: dict) -> PidRateConfig:
+        """Build from a flat dict of YAML parameter names (config/rate_controller.yaml)."""
+        cfg = cls(
+            ts=float(raw.get('ts', 0.01)),
+            kp=_vec3(raw.get('pid_kp', [12.0, 12.0, 6.0])),
+            ki=_vec3(raw.get('pid_ki', [20.0, 20.0, 5.0])),
+            kd=_vec3(raw.get('pid_kd', [0.1, 0.1, 0.0])),
+            integrator_limit=_vec3(raw.get('pid_integrator_limit', [0.5, 0.5, 0.5])),
+            derivative_cutoff_hz=float(raw.get('pid_derivative_cutoff_hz', 20.0)),
+            torque_limit=_vec3(raw.get('torque_limit', [2.0, 2.0, 0.4])),
+            yaw_damping_time_constant=float(raw.get('yaw_damping_time_constant', 1.0)),
+        )
+        cfg.validate()
+        return cfg
+
+    def validate(self) -> None:
+        """Raise ValueError on a negative gain or a non-positive limit."""
+        if not (math.isfinite(self.ts) and self.ts > 0.0):
+            raise ValueError('ts must be > 0')
+        for name in ('kp', 'ki', 'kd'):
+            if np.any(_vec3(getattr(self, name)) < 0.0):
+                raise ValueError(f'{name} must be >= 0')
+        if np.any(_vec3(self.integrator_limit) <= 0.0) or np.any(_vec3(self.torque_limit) <= 0):
+            raise ValueError('limits must be > 0')
+        if self.derivative_cutoff_hz <= 0.0 or self.yaw_damping_time_constant <= 0.0:
+            raise ValueError('derivative_cutoff_hz and yaw_damping_time_constant must be > 0')
+
+
+class PidRateController:
+    """PID rate loop with the same interface as AdaptiveNdiRateController."""
+
+    def __init__(self, config: PidRateConfig | None, airframe_nominal: Airframe) -> None:
+        """Build from gains and the nominal airframe (inertia scales the output)."""
+        self.config = config or PidRateConfig()
+        self.config.validate()
+        self._inertia = np.asarray(airframe_nominal.inertia, dtype=float)
+        tau_d = 1.0 / (2.0 * math.pi * self.config.derivative_cutoff_hz)
+        self._alpha_d = self.config.ts / (tau_d + self.config.ts)
+        self.reset()
+
+    def reset(self) -> None:
+        """Zero the integrator and derivative filter."""
+        self._integral = np.zeros(3)
+        self._x_prev: np.ndarray | None = None
+        self._d_filt = np.zeros(3)
+
+    @property
+    def integral(self) -> np.ndarray:
+        """Integrated rate error [rad] per axis."""
+        return self._integral.copy()
+
+    def notify_applied(self, torque) -> None:
+        """Accepted for interface compatibility (the clamp handles saturation)."""
+
+    def update(self, t: float, body_rates, sp: RateSetpoint) -> Wrench:
+        """One sample: rates [rad/s, FLU] and setpoint -> torque [N m] and thrust [N]."""
+        x = np.asarray(body_rates, dtype=float)
+        r = np.asarray(sp.body_rates, dtype=float)
+        if x.shape != (3,) or r.shape != (3,) or not np.all(np.isfinite(x)) \
+                or not np.all(np.isfinite(r)) or not math.isfinite(sp.thrust):
+            raise ValueError(f'rate loop needs finite rates and setpoint, got {x}, {r}')
+        cfg = self.config
+        err = r - x
+        rate_d = np.zeros(3) if self._x_prev is None else (x - self._x_prev) / cfg.ts
+        d_filt = self._d_filt + self._alpha_d * (rate_d - self._d_filt)
+        accel = cfg.kp * err + cfg.ki * self._integral - cfg.kd * d_filt
+        torque = self._inertia * accel
+        limited = np.clip(torque, -cfg.torque_limit, cfg.torque_limit)
+        # Conditional integration: do not integrate further into a saturated output.
+        pushing = (np.abs(limited - torque) > 1e-12) & (np.sign(err) == np.sign(torque))
+        integral = np.where(pushing, self._integral, self._integral + err * cfg.ts)
+        integral = np.clip(integral, -cfg.integrator_limit, cfg.integrator_limit)
+        if not sp.yaw_enabled:
+            limited[2] = -self._inertia[2] * x[2] / cfg.yaw_damping_time_constant
+            integral[2] = 0.0
+        self._integral = integral
+        self._d_filt = d_filt
+        self._x_prev = x.copy()
+        return Wrench(t=t, thrust=float(sp.thrust), torque=limited)

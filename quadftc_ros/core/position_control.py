@@ -1,0 +1,223 @@
+"""Position loop: velocity-form PID (Eq 40) with anti-windup, and thrust/attitude (Eq 41).
+
+Per world axis (x, y, z [m, map ENU]) the demanded acceleration is accumulated in velocity
+(incremental) form, Eq 40:
+    a(t) = a(t-1) + Kp (Pe(t) - Pe(t-1)) + Ki Ts Pe(t) + Kd (Ve(t) - Ve(t-1)),
+with Pe = P_d - P. The paper's derivative term -Kd (P(t) - 2P(t-1) + P(t-2)) / Ts is the
+first difference of the velocity; the EKF velocity is used instead of differencing the
+noisy position twice, and the setpoint's velocity enters (Ve = V_d - V) so the derivative
+acts on the velocity error. The setpoint's acceleration is added as feed-forward outside
+the accumulator. Anti-windup (Ermeydan & Kiyak 2017 style back-calculation): whenever the
+tilt or thrust limit clips the demand, the accumulator is reset to the value actually
+delivered, so it can never integrate beyond what the vehicle can do.
+
+Eq 41 generalised to any heading: the demanded specific force F = a + g e_z is rotated into
+the heading frame (by -psi_d) and its direction gives
+    theta_c = atan2(F_x', F_z),  phi_c = -asin(F_y' / |F|),  u_z = m |F|,
+which reduces to the paper's arcsin form for psi_d = 0. The loop runs two steps ahead of
+the rate loop, so the state is predicted over that delay first.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from quadftc_ros.core.airframe import Airframe
+from quadftc_ros.core.frames import wrap_angle
+from quadftc_ros.core.types import AttitudeSetpoint, EstimatedState, Setpoint
+
+__all__ = ['PositionControlConfig', 'PositionController']
+
+
+def _vec3(values, what='(x, y, z)') -> np.ndarray:
+    arr = np.asarray(values, dtype=float).reshape(-1)
+    if arr.size == 1:
+        arr = np.full(3, float(arr[0]))
+    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
+        raise ValueError(f'expected 3 finite values {what}, got {values}')
+    return arr
+
+
+@dataclass
+class PositionControlConfig:
+    """Gains and limits of the position loop.
+
+    Attributes:
+        ts: sample time [s].
+        kp: [1/s^2]; ki: [1/s^3]; kd: [1/s] per world axis (x, y, z).
+        accel_limit: |accumulated PID acceleration| per axis [m/s^2] (integrator bound).
+        tilt_max: maximum tilt of the thrust axis from vertical [rad].
+        thrust_min_ratio: lower bound of u_z as a fraction of the weight [-] (keeps the
+            thrust direction defined).
+        thrust_max_ratio: upper bound of u_z as a fraction of the weight [-].
+        delay_steps: transport delay compensated by prediction [steps] (2 in the graph).
+        yaw_rate_limit: |heading-rate feed-forward| bound [rad/s].
+
+    """
+
+    ts: float = 0.01
+    kp: np.ndarray = field(default_factory=lambda: np.array([2.2, 2.2, 4.0]))
+    ki: np.ndarray = field(default_factory=lambda: np.array([0.6, 0.6, 1.5]))
+    kd: np.ndarray = field(default_factory=lambda: np.array([2.6, 2.6, 3.5]))
+    accel_limit: np.ndarray = field(default_factory=lambda: np.array([4.0, 4.0, 4.0]))
+    tilt_max: float = math.radians(30.0)
+    thrust_min_ratio: float = 0.3
+    thrust_max_ratio: float = 1.9
+    delay_steps: int = 2
+    yaw_rate_limit: float = 1.5
+
+    @classmethod
+    def from_dict(cls, raw: dict) -> PositionControlConfig:
+        """Build from a flat dict of YAML parameter names (config/position_controller.yaml)."""
+        cfg = cls(ts=float(raw.get('ts', 0.01)),
+                  kp=_vec3(raw.get('kp', [2.2, 2.2, 4.0])),
+                  ki=_vec3(raw.get('ki', [0.6, 0.6, 1.5])),
+                  kd=_vec3(raw.get('kd', [2.6, 2.6, 3.5])),
+                  accel_limit=_vec3(raw.get('accel_limit', [4.0, 4.0, 4.0])),
+                  tilt_max=math.radians(float(raw.get('tilt_max_deg', 30.0))),
+                  thrust_min_ratio=float(raw.get('thrust_min_ratio', 0.3)),
+                  thrust_max_ratio=float(raw.get('thrust_max_ratio', 1.9)),
+                  delay_steps=int(raw.get('delay_steps', 2)),
+                  yaw_rate_limit=float(raw.get('yaw_rate_limit', 1.5)))
+        cfg.validate()
+        return cfg
+
+    def validate(self) -> None:
+        """Raise ValueError on a negative gain, an empty range or a bad limit."""
+        if not (math.isfinite(self.ts) and self.ts > 0.0):
+            raise ValueError('ts must be > 0')
+        for name in ('kp', 'ki', 'kd'):
+            if np.any(_vec3(getattr(self, name)) < 0.0):
+                raise ValueError(f'{name} must be >= 0')
+        if np.any(_vec3(self.accel_limit) <= 0.0):
+            raise ValueError('accel_limit must be > 0')
+        if not 0.0 < self.tilt_max < math.radians(80.0):
+            raise ValueError('tilt_max must be in (0, 80) deg')
+        if not 0.0 < self.thrust_min_ratio < 1.0 < self.thrust_max_ratio:
+            raise ValueError('need 0 < thrust_min_ratio < 1 < thrust_max_ratio')
+        if not 0 <= self.delay_steps <= 10 or self.yaw_rate_limit <= 0.0:
+            raise ValueError('delay_steps in [0, 10] and yaw_rate_limit > 0 required')
+
+
+class PositionController:
+    """Trajectory setpoint -> attitude + thrust setpoint (Eqs 40, 41)."""
+
+    def __init__(self, config: PositionControlConfig | None, airframe_nominal: Airframe) -> None:
+        """Build from gains and the nominal airframe (mass, gravity)."""
+        self.config = config or PositionControlConfig()
+        self.config.validate()
+        self._af = airframe_nominal
+        self.reset()
+
+    def reset(self) -> None:
+        """Zero the accumulator and the error history."""
+        self._accum = np.zeros(3)
+        self._pe_prev: np.ndarray | None = None
+        self._ve_prev: np.ndarray | None = None
+        self.last_accel = np.zeros(3)
+        self.saturated = False
+
+    @property
+    def accumulator(self) -> np.ndarray:
+        """The velocity-form PID output a(t) [m/s^2, map] (holds the integral action)."""
+        return self._accum.copy()
+
+    def attitude_from_acceleration(self, accel, yaw: float) -> tuple[np.ndarray, float, bool]:
+        """Eq 41 for any heading: acceleration [m/s^2, map] -> (euler [rad], u_z [N], clipped).
+
+        Applies the thrust and tilt limits; ``clipped`` says whether they were active.
+        """
+        cfg = self.config
+        g = self._af.gravity
+        mass = self._af.mass
+        force = np.asarray(accel, dtype=float) + np.array([0.0, 0.0, g])
+        clipped = False
+        fz_min = cfg.thrust_min_ratio * g
+        if force[2] < fz_min:
+            force[2] = fz_min
+            clipped = True
+        horizontal = float(np.hypot(force[0], force[1]))
+        h_max = force[2] * math.tan(cfg.tilt_max)
+        if horizontal > h_max:
+            force[:2] *= h_max / horizontal
+            clipped = True
+        norm = float(np.linalg.norm(force))
+        f_max = cfg.thrust_max_ratio * g
+        if norm > f_max:
+            force *= f_max / norm
+            norm = f_max
+            clipped = True
+        c, s = math.cos(yaw), math.sin(yaw)
+        fx = c * force[0] + s * force[1]       # rotate by -psi_d into the heading frame
+        fy = -s * force[0] + c * force[1]
+        pitch = math.atan2(fx, force[2])
+        roll = -math.asin(max(-1.0, min(1.0, fy / norm)))
+        return np.array([roll, pitch, yaw]), mass * norm, clipped
+
+    def update(self, t: float, est: EstimatedState, sp: Setpoint) -> AttitudeSetpoint:
+        """Estimate and trajectory point -> attitude setpoint (roll, pitch, yaw, thrust).
+
+        Raises:
+            ValueError: on non-finite inputs (no state change).
+
+        """
+        pos = np.asarray(est.position, dtype=float)
+        vel = np.asarray(est.velocity, dtype=float)
+        for name, arr in (('position', pos), ('velocity', vel), ('sp.position', sp.position),
+                          ('sp.velocity', sp.velocity), ('sp.acceleration', sp.acceleration)):
+            arr = np.asarray(arr, dtype=float)
+            if arr.shape != (3,) or not np.all(np.isfinite(arr)):
+                raise ValueError(f'position loop: non-finite or malformed {name}: {arr}')
+        if not (math.isfinite(sp.yaw) and math.isfinite(sp.yaw_rate)):
+            raise ValueError('position loop: non-finite yaw setpoint')
+        cfg = self.config
+        if not sp.motors_armed:
+            self.reset()
+            return AttitudeSetpoint(t=t, euler=np.array([0.0, 0.0, float(est.euler[2])]),
+                                    thrust=0.0, yaw_enabled=sp.yaw_enabled)
+        delay = cfg.delay_steps * cfg.ts
+        pos_pred = pos + delay * vel
+        pe = np.asarray(sp.position, dtype=float) - pos_pred
+        ve = np.asarray(sp.velocity, dtype=float) - vel
+        if self._pe_prev is None:
+            self._pe_prev, self._ve_prev = pe.copy(), ve.copy()
+            # Start from the proportional/derivative part so the first output has no jump.
+            self._accum = np.clip(cfg.kp * pe + cfg.kd * ve, -cfg.accel_limit, cfg.accel_limit)
+        else:
+            self._accum = self._accum + cfg.kp * (pe - self._pe_prev) + cfg.ki * cfg.ts * pe \
+                + cfg.kd * (ve - self._ve_prev)                              # Eq 40
+        self._accum = np.clip(self._accum, -cfg.accel_limit, cfg.accel_limit)
+        ff = np.asarray(sp.acceleration, dtype=float)
+        demand = self._accum + ff
+        if sp.yaw_enabled:
+            yaw = float(sp.yaw)
+            yaw_rate_ff = float(np.clip(sp.yaw_rate, -cfg.yaw_rate_limit, cfg.yaw_rate_limit))
+        else:
+            # Yaw given up: tilt directions are built on the heading the vehicle will have
+            # when this setpoint is applied (it keeps spinning).
+            yaw = wrap_angle(float(est.euler[2]) + delay * float(est.euler_rates[2]))
+            yaw_rate_ff = 0.0
+        euler, thrust, clipped = self.attitude_from_acceleration(demand, yaw)
+        if clipped:
+            # Back-calculation: hold the accumulator at what was delivered.
+            delivered = thrust / self._af.mass * self._thrust_axis(euler) \
+                - np.array([0.0, 0.0, self._af.gravity])
+            self._accum = np.clip(delivered - ff, -cfg.accel_limit, cfg.accel_limit)
+        self.saturated = clipped
+        self.last_accel = demand
+        self._pe_prev, self._ve_prev = pe, ve
+        return AttitudeSetpoint(t=t + delay, euler=euler, thrust=thrust,
+                                euler_rates_ff=np.array([0.0, 0.0, yaw_rate_ff]),
+                                yaw_enabled=sp.yaw_enabled)
+
+    @staticmethod
+    def _thrust_axis(euler: np.ndarray) -> np.ndarray:
+        """Body z axis in map for ZYX Euler angles [rad] (column 3 of R)."""
+        roll, pitch, yaw = euler
+        cr, sr = math.cos(roll), math.sin(roll)
+        cp, sp_ = math.cos(pitch), math.sin(pitch)
+        cy, sy = math.cos(yaw), math.sin(yaw)
+        return np.array([cy * sp_ * cr + sy * sr, sy * sp_ * cr - cy * sr, cp * cr])

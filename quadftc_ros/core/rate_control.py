@@ -1,0 +1,255 @@
+"""Inner (body-rate) loop: discrete NDI (Eqs 16-17) plus the discrete adaptive law of Sec. 4.2.
+
+Per axis j (x_j = p, q or r [rad/s]) the nominal discretised model (Eq 16) is
+    x(k+1) = x(k) + Ts f(x(k)) + Ts g U(k) + dF,
+with f = [(Iyy-Izz)/Ixx qr, (Izz-Ixx)/Iyy pr, (Ixx-Iyy)/Izz pq], g = diag(1/I). NDI (Eq 17)
+    U(k) = (Ts g)^-1 [v(k) - x(k) - Ts f(x(k))]
+leaves x(k+1) = v(k) + Delta(k), Delta the inversion error (drag, gyroscopic torque, faults,
+motor lag, inertia error). The adaptive layer (Eqs 24-36, Landau & Lozano 1981) uses
+    v(k) = -k_m x(k) + u_ad(k)                                            (Eq 25)
+and chooses u_ad so that the tracking error e = x - x_m of the reference model
+    C1(z^-1) x_m = z^-1 Gamma r,  C1 = 1 - a_m z^-1,  Gamma = 1 - a_m       (Eq 29)
+obeys C2(z^-1) e(k+1) = Lambda(k+1) (Eqs 32, 38) with the design polynomial
+C2 = 1 + c1 z^-1 + c2 z^-2 (Eq 33) and Lambda = Delta(k) - Delta_hat(k):
+    u_ad(k) = x_m(k+1) - c1 e(k) - c2 e(k-1) + k_m x(k) - Delta_hat(k)      (Eq 35)
+    Delta_hat(k) = x(k) - v_applied(k-1)
+i.e. the inversion error is estimated from the last sample (what x(k) turned out to be
+against what v(k-1) asked for) and cancelled. v_applied is the v that the torque actually
+delivered by the mixer corresponds to, so rotor saturation does not wind the estimate up.
+Stability (Eq 39): G(z^-1) = 1 / C2(z^-1) must be strictly positive real; see
+``spr_margin``. Full derivation and the gain choice: docs/control.md.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from quadftc_ros.core.airframe import Airframe
+from quadftc_ros.core.types import RateSetpoint, Wrench
+
+__all__ = ['AdaptiveNdiConfig', 'AdaptiveNdiRateController', 'nominal_rate_drift',
+           'spr_margin', 'RATE_CONTROLLERS', 'make_rate_controller']
+
+
+def nominal_rate_drift(airframe: Airframe, rates: np.ndarray) -> np.ndarray:
+    """f(x) of Eq 13 [rad/s^2]: Euler's rigid-body coupling only (no drag, no gyro term)."""
+    ixx, iyy, izz = airframe.inertia
+    p, q, r = rates
+    return np.array([(iyy - izz) / ixx * q * r, (izz - ixx) / iyy * p * r,
+                     (ixx - iyy) / izz * p * q])
+
+
+def spr_margin(c2: np.ndarray, samples: int = 2049) -> float:
+    """Min over the unit circle of Re C2(e^{jw}) [-] (> 0  <=>  1/C2 is SPR, Eq 39).
+
+    For a stable C2, Re(1/C2) = Re(C2)/|C2|^2, so 1/C2 is strictly positive real exactly when
+    Re C2(e^{jw}) > 0 for all w in [0, pi].
+    """
+    w = np.linspace(0.0, math.pi, samples)
+    coeffs = np.concatenate(([1.0], np.asarray(c2, dtype=float)))
+    z_inv = np.exp(-1j * np.outer(w, np.arange(coeffs.size)))
+    return float(np.min(np.real(z_inv @ coeffs)))
+
+
+def _vec3(values) -> np.ndarray:
+    arr = np.asarray(values, dtype=float).reshape(-1)
+    if arr.size == 1:
+        arr = np.full(3, float(arr[0]))
+    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
+        raise ValueError(f'expected 3 finite values (roll, pitch, yaw), got {values}')
+    return arr
+
+
+@dataclass
+class AdaptiveNdiConfig:
+    """Gains of the adaptive NDI rate loop (per axis roll, pitch, yaw).
+
+    Attributes:
+        ts: controller sample time Ts [s].
+        reference_time_constant: tau_m of the first-order reference model [s] per axis:
+            a_m = exp(-Ts / tau_m), C1 = 1 - a_m z^-1, Gamma = 1 - a_m.
+        c2_poles: the two (real) roots of C2(z^-1) [-]; C2 = (1 - p1 z^-1)(1 - p2 z^-1).
+        k_m: feedback gain of Eq 25 [-] (|k_m| < 1); it cancels in the nominal law.
+        delta_filter: weight [-] of the newest sample in Delta_hat (1 = the paper's
+            last-sample estimate; < 1 low-passes it).
+        delta_limit: bound on |Delta_hat| per step [rad/s] (projection: the paper's
+            bounded-Delta assumption).
+        torque_limit: |U| bound per axis [N m].
+        yaw_damping_time_constant: when yaw is given up, the yaw torque demand only damps
+            the spin, U_psi = -Izz r / tau [s].
+
+    """
+
+    ts: float = 0.01
+    reference_time_constant: np.ndarray = field(
+        default_factory=lambda: np.array([0.06, 0.06, 0.12]))
+    c2_poles: tuple[float, float] = (0.9, 0.3)
+    k_m: float = 0.0
+    delta_filter: float = 1.0
+    delta_limit: float = 2.0
+    torque_limit: np.ndarray = field(default_factory=lambda: np.array([2.0, 2.0, 0.4]))
+    yaw_damping_time_constant: float = 1.0
+
+    @property
+    def c2(self) -> np.ndarray:
+        """[c1, c2] of C2(z^-1) = 1 + c1 z^-1 + c2 z^-2."""
+        p1, p2 = self.c2_poles
+        return np.array([-(p1 + p2), p1 * p2])
+
+    @classmethod
+    def from_dict(cls, raw: dict) -> AdaptiveNdiConfig:
+        """Build from a flat dict of the YAML parameter names (see config/rate_controller.yaml)."""
+        cfg = cls(
+            ts=float(raw.get('ts', 0.01)),
+            reference_time_constant=_vec3(raw.get('ndi_reference_time_constant',
+                                                  [0.06, 0.06, 0.12])),
+            c2_poles=tuple(float(v) for v in raw.get('ndi_c2_poles', [0.9, 0.3])),
+            k_m=float(raw.get('ndi_k_m', 0.0)),
+            delta_filter=float(raw.get('ndi_delta_filter', 1.0)),
+            delta_limit=float(raw.get('ndi_delta_limit', 2.0)),
+            torque_limit=_vec3(raw.get('torque_limit', [2.0, 2.0, 0.4])),
+            yaw_damping_time_constant=float(raw.get('yaw_damping_time_constant', 1.0)),
+        )
+        cfg.validate()
+        return cfg
+
+    def validate(self) -> None:
+        """Raise ValueError when a gain would make the loop meaningless or unstable."""
+        if not (math.isfinite(self.ts) and self.ts > 0.0):
+            raise ValueError('ts must be > 0')
+        tau = _vec3(self.reference_time_constant)
+        if np.any(tau <= 0.0):
+            raise ValueError('reference_time_constant must be > 0')
+        if len(self.c2_poles) != 2 or any(not -1.0 < p < 1.0 for p in self.c2_poles):
+            raise ValueError('c2_poles must be two roots inside the unit circle')
+        if spr_margin(self.c2) <= 0.0:
+            raise ValueError(f'1/C2 with poles {self.c2_poles} is not strictly positive real')
+        if not -1.0 < self.k_m < 1.0:
+            raise ValueError('k_m must be in (-1, 1)')
+        if not 0.0 < self.delta_filter <= 1.0:
+            raise ValueError('delta_filter must be in (0, 1]')
+        if self.delta_limit <= 0.0 or np.any(_vec3(self.torque_limit) <= 0.0):
+            raise ValueError('delta_limit and torque_limit must be > 0')
+        if self.yaw_damping_time_constant <= 0.0:
+            raise ValueError('yaw_damping_time_constant must be > 0')
+
+
+class AdaptiveNdiRateController:
+    """Body-rate loop: NDI on the nominal rigid body plus the discrete adaptive law.
+
+    Call ``update`` once per sample with the measured body rates; call ``notify_applied``
+    with the torque the mixer could actually deliver (optional, for saturation).
+    """
+
+    def __init__(self, config: AdaptiveNdiConfig | None, airframe_nominal: Airframe) -> None:
+        """Build from gains and the nominal airframe (inertia only: no drag or gyro terms)."""
+        self.config = config or AdaptiveNdiConfig()
+        self.config.validate()
+        self._af = airframe_nominal
+        self._inertia = np.asarray(airframe_nominal.inertia, dtype=float)
+        tau = _vec3(self.config.reference_time_constant)
+        self._a_m = np.exp(-self.config.ts / tau)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget all internal state (reference model, error history, Delta estimate)."""
+        self._x_m: np.ndarray | None = None
+        self._e_prev = np.zeros(3)
+        self._x_prev: np.ndarray | None = None
+        self._v_prev: np.ndarray | None = None
+        self._delta_hat = np.zeros(3)
+        self._last_torque = np.zeros(3)
+        self._t_prev: float | None = None
+
+    @property
+    def delta_hat(self) -> np.ndarray:
+        """Current estimate of the inversion error Delta [rad/s per step]."""
+        return self._delta_hat.copy()
+
+    @property
+    def reference(self) -> np.ndarray:
+        """Reference-model state x_m(k) [rad/s]."""
+        return np.zeros(3) if self._x_m is None else self._x_m.copy()
+
+    def _v_from_torque(self, x: np.ndarray, torque: np.ndarray) -> np.ndarray:
+        """Invert Eq 17: the v(k) that torque U(k) corresponds to [rad/s]."""
+        ts = self.config.ts
+        return x + ts * nominal_rate_drift(self._af, x) + ts * torque / self._inertia
+
+    def notify_applied(self, torque) -> None:
+        """Tell the loop the torque [N m] the mixer delivered for the last update."""
+        torque = np.asarray(torque, dtype=float)
+        if torque.shape != (3,) or not np.all(np.isfinite(torque)):
+            raise ValueError(f'applied torque must be 3 finite values, got {torque}')
+        if self._x_prev is not None:
+            self._v_prev = self._v_from_torque(self._x_prev, torque)
+            self._last_torque = torque.copy()
+
+    def update(self, t: float, body_rates, sp: RateSetpoint) -> Wrench:
+        """One sample: measured rates x(k) [rad/s, FLU] and r(k) -> U(k) (Eqs 17, 25, 35).
+
+        Raises:
+            ValueError: on non-finite rates or setpoint (no state is changed).
+
+        """
+        x = np.asarray(body_rates, dtype=float)
+        r = np.asarray(sp.body_rates, dtype=float)
+        if x.shape != (3,) or r.shape != (3,) or not np.all(np.isfinite(x)) \
+                or not np.all(np.isfinite(r)) or not math.isfinite(sp.thrust):
+            raise ValueError(f'rate loop needs finite rates and setpoint, got {x}, {r}')
+        cfg = self.config
+        c1, c2 = cfg.c2
+        if self._x_m is None:
+            # First sample: start the reference model at the measured state (no jump).
+            self._x_m = x.copy()
+            self._e_prev = np.zeros(3)
+        if self._v_prev is not None:
+            # Eq 35's Delta: what x(k) turned out to be against what v(k-1) asked for.
+            raw = np.clip(x - self._v_prev, -cfg.delta_limit, cfg.delta_limit)
+            self._delta_hat = (1.0 - cfg.delta_filter) * self._delta_hat \
+                + cfg.delta_filter * raw
+        e = x - self._x_m
+        x_m_next = self._a_m * self._x_m + (1.0 - self._a_m) * r           # Eq 29
+        u_ad = x_m_next - c1 * e - c2 * self._e_prev + cfg.k_m * x - self._delta_hat
+        v = -cfg.k_m * x + u_ad                                            # Eq 25
+        torque = self._inertia * (v - x - cfg.ts * nominal_rate_drift(self._af, x)) / cfg.ts
+        if not sp.yaw_enabled:
+            # Yaw given up: only damp the spin; the mixer serves this last.
+            torque[2] = -self._inertia[2] * x[2] / cfg.yaw_damping_time_constant
+            self._x_m[2] = x[2]
+            x_m_next[2] = x[2]
+            e[2] = 0.0
+        torque = np.clip(torque, -cfg.torque_limit, cfg.torque_limit)
+        self._x_prev = x.copy()
+        self._v_prev = self._v_from_torque(x, torque)
+        self._e_prev = e
+        self._x_m = x_m_next
+        self._last_torque = torque.copy()
+        self._t_prev = t
+        return Wrench(t=t, thrust=float(sp.thrust), torque=torque)
+
+
+def make_rate_controller(name: str, raw_config: dict, airframe_nominal: Airframe):
+    """Rate controller by name: 'adaptive_ndi' or 'pid' (Fig. 11 baseline)."""
+    if name not in RATE_CONTROLLERS:
+        raise ValueError(f'rate_controller must be one of {sorted(RATE_CONTROLLERS)}, '
+                         f'got {name!r}')
+    cls, cfg_cls = RATE_CONTROLLERS[name]()
+    return cls(cfg_cls.from_dict(raw_config), airframe_nominal)
+
+
+def _adaptive():
+    return AdaptiveNdiRateController, AdaptiveNdiConfig
+
+
+def _pid():
+    from quadftc_ros.core.pid_rate_control import PidRateConfig, PidRateController
+
+    return PidRateController, PidRateConfig
+
+
+#: name -> factory returning (controller class, config class).
+RATE_CONTROLLERS = {'adaptive_ndi': _adaptive, 'pid': _pid}

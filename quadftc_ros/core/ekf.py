@@ -1,0 +1,537 @@
+"""State estimator: the paper's 8-state attitude/altitude EKF (Sec 4.4, Eqs 43-46) plus a
+horizontal Kalman filter, driven by the measured rotor thrusts.
+
+Design (docs/estimation.md has the derivation and the choice of Q and R):
+
+* Attitude/altitude filter (filterpy ``ExtendedKalmanFilter``), 12 states::
+
+      x_a = [phi, phi_dot, theta, theta_dot, psi, psi_dot, z, z_dot,  d_p, d_q, d_r, d_z]
+             ^ the paper's 8 states (Eq 44 order)                       ^ disturbances
+
+  d_p, d_q, d_r [rad/s^2, body FLU] are unmodelled angular accelerations and d_z [m/s^2]
+  an unmodelled vertical acceleration (random walks). They absorb model error and, after
+  a propeller fault, the torque the lost thrust no longer produces.
+  Prediction (Eq 43 with the nonlinear model): body rates from the Euler rates, the
+  rotational model of Eq 2 with the nominal airframe (omega x I omega + torques of Eq 7
+  from b Omega^2 of the measured rotor speeds, trapezoidal over the step), the Euler
+  kinematics for the angles, and Eq 1's vertical row for z. The covariance uses the
+  paper's F (blocks [[1, Ts], [0, 1]]) extended by the disturbance columns.
+  Measurements: AHRS attitude (phi, theta, psi), gyro (p, q, r, through the nonlinear
+  h = W^-1(phi, theta) * euler_rates and its Jacobian), altimeter z, GNSS vertical
+  velocity. NaN components are dropped from the update (flagged), not fused.
+
+* Fault-onset gate: a propeller fault is a torque step, which the random-walk model of d
+  would follow only slowly. When a gyro innovation exceeds ``onset_gate_sigma`` standard
+  deviations, the filter adds an angular-acceleration onset variance to that axis'
+  disturbance before updating (as if process noise of that size had entered during the
+  last step), so the rate estimate takes the measured jump within the same sample and d
+  takes the new acceleration. Outside such events the gyro is weighted by the model and
+  the estimate is far smoother than the raw gyro.
+
+* Horizontal filter (filterpy ``KalmanFilter``), 6 states ``[x, vx, bx, y, vy, by]`` [m,
+  m/s, m/s^2, map]: driven by the thrust direction (Eq 1, nominal, from the attitude
+  filter), b the acceleration bias, corrected by GNSS position and velocity.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from pathlib import Path
+
+import numpy as np
+import yaml
+from filterpy.kalman import ExtendedKalmanFilter, KalmanFilter
+
+from quadftc_ros.core.airframe import Airframe
+from quadftc_ros.core.frames import (body_rates_from_euler_rates, euler_from_quat,
+                                     euler_rates_from_body_rates, quat_normalize,
+                                     rotation_matrix_from_euler, wrap_angle)
+from quadftc_ros.core.rotors import allocation_matrix
+from quadftc_ros.core.types import EstimatedState, SensorSample
+
+__all__ = ['EkfConfig', 'Estimator', 'load_ekf_config', 'ATTITUDE_STATE_NAMES',
+           'HORIZONTAL_STATE_NAMES']
+
+#: Order of the attitude/altitude filter state (the first eight are the paper's Eq 44).
+ATTITUDE_STATE_NAMES = ('phi', 'phi_dot', 'theta', 'theta_dot', 'psi', 'psi_dot', 'z',
+                        'z_dot', 'd_p', 'd_q', 'd_r', 'd_z')
+#: Order of the horizontal filter state.
+HORIZONTAL_STATE_NAMES = ('x', 'vx', 'bx', 'y', 'vy', 'by')
+
+_ANGLE = (0, 2, 4)      # phi, theta, psi
+_RATE = (1, 3, 5)       # their time derivatives
+_DIST = (8, 9, 10)      # d_p, d_q, d_r
+_Z, _VZ, _DZ = 6, 7, 11
+_NA = 12
+
+
+@dataclass(frozen=True)
+class EkfConfig:
+    """Noise model and limits of the estimator (config/ekf.yaml, docs/estimation.md).
+
+    Attributes:
+        period: nominal output step Ts [s] (the filter uses the stamp differences).
+        max_dt: a gap longer than this [s] is predicted across but flagged stale.
+        gyro_std: gyro noise sigma [rad/s] (R).
+        attitude_std: AHRS roll/pitch noise sigma [rad] (R).
+        yaw_std: AHRS yaw noise sigma [rad] (R).
+        altimeter_std: altimeter noise sigma [m] (R).
+        position_std: GNSS horizontal position noise sigma [m] (R).
+        velocity_std: GNSS horizontal velocity noise sigma [m/s] (R).
+        vertical_velocity_std: GNSS vertical velocity noise sigma [m/s] (R).
+        angular_accel_std: white angular-acceleration noise on the rate rows [rad/s^2] (Q).
+        disturbance_walk_std: random walk of d_p, d_q, d_r [rad/s^2 per sqrt(s)] (Q).
+        vertical_accel_std: white vertical acceleration noise [m/s^2] (Q).
+        vertical_disturbance_walk_std: random walk of d_z [m/s^2 per sqrt(s)] (Q).
+        horizontal_accel_std: white horizontal acceleration noise [m/s^2] (Q).
+        horizontal_bias_walk_std: random walk of bx, by [m/s^2 per sqrt(s)] (Q).
+        onset_gate_sigma: gyro innovation [sigmas] above which a torque onset is assumed.
+        onset_accel_std: angular-acceleration onset sigma added then [rad/s^2].
+        initial_angle_std, initial_rate_std, initial_position_std, initial_velocity_std,
+        initial_disturbance_std: initial covariance [rad, rad/s, m, m/s, rad/s^2].
+        max_blind_steps: steps without any gyro sample after which the output is invalid.
+    """
+
+    period: float = 0.01
+    max_dt: float = 0.1
+    gyro_std: float = 0.005
+    attitude_std: float = 0.01
+    yaw_std: float = 0.02
+    altimeter_std: float = 0.05
+    position_std: float = 0.3
+    velocity_std: float = 0.05
+    vertical_velocity_std: float = 0.05
+    angular_accel_std: float = 0.005
+    disturbance_walk_std: float = 0.02
+    vertical_accel_std: float = 0.05
+    vertical_disturbance_walk_std: float = 0.2
+    horizontal_accel_std: float = 0.1
+    horizontal_bias_walk_std: float = 0.1
+    onset_gate_sigma: float = 4.5
+    onset_accel_std: float = 100.0
+    initial_angle_std: float = 0.05
+    initial_rate_std: float = 0.05
+    initial_position_std: float = 0.5
+    initial_velocity_std: float = 0.2
+    initial_disturbance_std: float = 0.5
+    max_blind_steps: int = 10
+
+    def __post_init__(self) -> None:
+        for item in fields(self):
+            value = getattr(self, item.name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ValueError(f'EkfConfig.{item.name} must be finite and > 0, got {value!r}')
+
+    @classmethod
+    def from_dict(cls, raw: dict) -> EkfConfig:
+        """Build from a mapping of field names (unknown keys raise ValueError)."""
+        names = {item.name for item in fields(cls)}
+        unknown = set(raw) - names
+        if unknown:
+            raise ValueError(f'unknown EkfConfig keys: {sorted(unknown)}')
+        return cls(**{key: (int(v) if key == 'max_blind_steps' else float(v))
+                      for key, v in raw.items()})
+
+
+def load_ekf_config(path: str | Path) -> EkfConfig:
+    """Read the ``/ekf: ros__parameters:`` section of config/ekf.yaml (or a flat mapping)."""
+    with open(path, encoding='utf-8') as stream:
+        raw = yaml.safe_load(stream)
+    section = raw.get('/ekf', raw.get('ekf', raw))
+    params = section.get('ros__parameters', section)
+    names = {item.name for item in fields(EkfConfig)}
+    return EkfConfig.from_dict({k: v for k, v in params.items() if k in names})
+
+
+def _wrap_residual(a: np.ndarray, b: np.ndarray, yaw_index: int | None) -> np.ndarray:
+    """Measurement residual a - b with the yaw component wrapped to [-pi, pi)."""
+    y = np.asarray(a, dtype=float) - np.asarray(b, dtype=float)
+    if yaw_index is not None:
+        flat = y.reshape(-1)
+        flat[yaw_index] = wrap_angle(float(flat[yaw_index]))
+    return y
+
+
+class Estimator:
+    """The project's estimator (paper Sec 4.4), one ``update`` per sensor step.
+
+    Args:
+        config: noise model and limits.
+        airframe: the NOMINAL airframe (what the estimator believes).
+    """
+
+    def __init__(self, config: EkfConfig, airframe: Airframe) -> None:
+        self._config = config
+        self._airframe = airframe
+        self._inertia = np.array(airframe.inertia, dtype=float)
+        self._allocation = allocation_matrix(airframe)
+        self._att = ExtendedKalmanFilter(dim_x=_NA, dim_z=8)
+        self._hor = KalmanFilter(dim_x=6, dim_z=4)
+        self._t: float | None = None
+        self._thrusts: np.ndarray | None = None
+        self._blind_steps = 0
+        self.onset_events = 0          #: number of fault-onset gate activations so far
+        self.rejected_components = 0   #: NaN measurement components dropped so far
+        self.stale_steps = 0           #: updates whose dt exceeded max_dt
+        self._pending: EstimatedState | None = None
+        self.reset()
+
+    @property
+    def config(self) -> EkfConfig:
+        """The noise model in use."""
+        return self._config
+
+    @property
+    def disturbance(self) -> np.ndarray:
+        """Estimated unmodelled angular acceleration [d_p, d_q, d_r] [rad/s^2, body FLU]."""
+        return self._att.x[list(_DIST), 0].copy()
+
+    @property
+    def attitude_state(self) -> np.ndarray:
+        """The 12-vector x_a (order ATTITUDE_STATE_NAMES)."""
+        return self._att.x[:, 0].copy()
+
+    @property
+    def attitude_covariance(self) -> np.ndarray:
+        """12x12 covariance of x_a."""
+        return self._att.P.copy()
+
+    @property
+    def horizontal_state(self) -> np.ndarray:
+        """The 6-vector x_h (order HORIZONTAL_STATE_NAMES)."""
+        return self._hor.x[:, 0].copy()
+
+    @property
+    def horizontal_covariance(self) -> np.ndarray:
+        """6x6 covariance of x_h."""
+        return self._hor.P.copy()
+
+    def reset(self, initial: EstimatedState | None = None) -> None:
+        """Forget everything. With ``initial`` the filter starts there (its covariance from
+        the config's initial sigmas); without, it starts from the first sample's
+        measurements."""
+        cfg = self._config
+        self._t = None
+        self._thrusts = None
+        self._blind_steps = 0
+        self._pending = initial
+        angle_var, rate_var = cfg.initial_angle_std**2, cfg.initial_rate_std**2
+        diag = np.zeros(_NA)
+        diag[list(_ANGLE)] = angle_var
+        diag[list(_RATE)] = rate_var
+        diag[_Z], diag[_VZ] = cfg.initial_position_std**2, cfg.initial_velocity_std**2
+        diag[list(_DIST)] = cfg.initial_disturbance_std**2
+        diag[_DZ] = cfg.initial_disturbance_std**2
+        self._att.x = np.zeros((_NA, 1))
+        self._att.P = np.diag(diag)
+        self._hor.x = np.zeros((6, 1))
+        self._hor.P = np.diag([cfg.initial_position_std**2, cfg.initial_velocity_std**2,
+                               cfg.initial_disturbance_std**2] * 2)
+        self._hor.H = np.zeros((4, 6))
+        self._hor.H[0, 0] = self._hor.H[1, 3] = self._hor.H[2, 1] = self._hor.H[3, 4] = 1.0
+        self._hor.R = np.diag([cfg.position_std**2] * 2 + [cfg.velocity_std**2] * 2)
+
+    # --- initialisation ---------------------------------------------------------------------
+
+    def _initialise(self, sample: SensorSample) -> None:
+        """Set the state from ``reset(initial)`` or else from the first sample."""
+        x = np.zeros(_NA)
+        xh = np.zeros(6)
+        initial = self._pending
+        if initial is not None:
+            euler, rates = np.asarray(initial.euler, float), np.asarray(initial.euler_rates,
+                                                                          float)
+            position, velocity = np.asarray(initial.position, float), np.asarray(
+                initial.velocity, float)
+        else:
+            euler = np.array(euler_from_quat(quat_normalize(sample.attitude)))
+            gyro = np.nan_to_num(np.asarray(sample.gyro, float))
+            rates = euler_rates_from_body_rates(euler[0], euler[1], gyro)
+            position = np.nan_to_num(np.asarray(sample.position, float))
+            velocity = np.nan_to_num(np.asarray(sample.velocity, float))
+        x[list(_ANGLE)] = euler
+        x[list(_RATE)] = rates
+        x[_Z], x[_VZ] = position[2], velocity[2]
+        xh[0], xh[1], xh[3], xh[4] = position[0], velocity[0], position[1], velocity[1]
+        self._att.x = x.reshape(-1, 1)
+        self._hor.x = xh.reshape(-1, 1)
+        self._pending = None
+
+    # --- model ------------------------------------------------------------------------------
+
+    def _thrusts_from_speeds(self, motor_speeds: np.ndarray) -> np.ndarray:
+        """b Omega^2 [N] with the nominal b; non-finite speeds keep the previous thrust."""
+        speeds = np.asarray(motor_speeds, dtype=float)
+        if speeds.shape != (4,):
+            raise ValueError(f'motor_speeds must have 4 entries, got shape {speeds.shape}')
+        thrusts = self._airframe.thrust_coefficient * speeds**2
+        if not np.all(np.isfinite(thrusts)):
+            previous = self._thrusts if self._thrusts is not None else np.full(
+                4, self._airframe.hover_thrust_per_motor)
+            thrusts = np.where(np.isfinite(thrusts), thrusts, previous)
+        return thrusts
+
+    def _mean_thrusts(self, dt: float, thrusts: np.ndarray) -> np.ndarray:
+        """Mean rotor thrusts [N] over the last step, from the speeds measured at its ends.
+
+        Between two samples a motor follows the first-order lag of Eq 5 towards a constant
+        target: Omega(s) = c + g exp(-w0 s), with g and c fixed by the two measured speeds.
+        The exact mean of b Omega^2 over the step is then b (c^2 + 2 c g m1 + g^2 m2) with
+        m1, m2 the means of exp(-w0 s) and exp(-2 w0 s). This removes most of the model
+        error a zero-order hold of the speeds would leave while the motors accelerate.
+        """
+        b = self._airframe.thrust_coefficient
+        speed_a = np.sqrt(np.maximum(self._thrusts, 0.0) / b)
+        speed_b = np.sqrt(np.maximum(thrusts, 0.0) / b)
+        a = self._airframe.motor_bandwidth * dt
+        alpha = math.exp(-a)
+        gap = (speed_a - speed_b) / (1.0 - alpha)
+        target = speed_a - gap
+        m1 = (1.0 - alpha) / a
+        m2 = (1.0 - alpha * alpha) / (2.0 * a)
+        return b * (target * target + 2.0 * target * gap * m1 + gap * gap * m2)
+
+    def _predict_attitude(self, dt: float, wrench: np.ndarray) -> None:
+        """Eq 43 with the nonlinear model (Eq 1 z-row, Eq 2 nominal, Euler kinematics)."""
+        x = self._att.x[:, 0]
+        euler = x[list(_ANGLE)]
+        omega = body_rates_from_euler_rates(euler[0], euler[1], x[list(_RATE)])
+        d = x[list(_DIST)]
+        inertia = self._inertia
+        # Eq 2 without drag and gyroscopic terms (nominal): I w_dot = tau - w x I w, plus d.
+        omega_dot = (wrench[1:] - np.cross(omega, inertia * omega)) / inertia + d
+        omega_next = omega + dt * omega_dot
+        euler_next = euler + 0.5 * dt * (
+            euler_rates_from_body_rates(euler[0], euler[1], omega)
+            + euler_rates_from_body_rates(euler[0], euler[1], omega_next))
+        euler_next[2] = wrap_angle(float(euler_next[2]))
+        euler_rates_next = euler_rates_from_body_rates(euler_next[0], euler_next[1],
+                                                       omega_next)
+        # Eq 1, vertical row: z_ddot = -g + (u_z/m) cos(theta) cos(phi) (+ d_z).
+        m, g = self._airframe.mass, self._airframe.gravity
+        az = -g + wrench[0] / m * math.cos(euler[0]) * math.cos(euler[1]) + x[_DZ]
+        x_next = x.copy()
+        x_next[list(_ANGLE)] = euler_next
+        x_next[list(_RATE)] = euler_rates_next
+        x_next[_Z] = x[_Z] + dt * x[_VZ] + 0.5 * dt * dt * az
+        x_next[_VZ] = x[_VZ] + dt * az
+        # Covariance: the paper's F (Eq 44) plus the disturbance columns.
+        F = np.eye(_NA)
+        for angle, rate, dist in zip(_ANGLE, _RATE, _DIST):
+            F[angle, rate] = dt
+            F[rate, dist] = dt
+            F[angle, dist] = 0.5 * dt * dt
+        F[_Z, _VZ] = dt
+        F[_VZ, _DZ] = dt
+        F[_Z, _DZ] = 0.5 * dt * dt
+        cfg = self._config
+        Q = np.zeros((_NA, _NA))
+        for angle, rate, dist in zip(_ANGLE, _RATE, _DIST):
+            _add_white_accel(Q, angle, rate, cfg.angular_accel_std**2, dt)
+            Q[dist, dist] = cfg.disturbance_walk_std**2 * dt
+        _add_white_accel(Q, _Z, _VZ, cfg.vertical_accel_std**2, dt)
+        Q[_DZ, _DZ] = cfg.vertical_disturbance_walk_std**2 * dt
+        self._att.F = F
+        self._att.Q = Q
+        self._att.x = x_next.reshape(-1, 1)
+        self._att.P = F @ self._att.P @ F.T + Q
+        self._F = F
+
+    def _predict_horizontal(self, dt: float, wrench: np.ndarray, euler: np.ndarray) -> None:
+        """Eq 1, horizontal rows (nominal drag), with the acceleration biases."""
+        rotation = rotation_matrix_from_euler(*euler)
+        drag = np.asarray(self._airframe.translational_drag[:2], dtype=float)
+        m = self._airframe.mass
+        x = self._hor.x[:, 0].copy()
+        F = np.eye(6)
+        cfg = self._config
+        Q = np.zeros((6, 6))
+        for axis, offset in enumerate((0, 3)):
+            pos, vel, bias = offset, offset + 1, offset + 2
+            accel = wrench[0] / m * rotation[axis, 2] - drag[axis] / m * x[vel] + x[bias]
+            x[pos] += dt * x[vel] + 0.5 * dt * dt * accel
+            x[vel] += dt * accel
+            F[pos, vel] = dt
+            F[vel, vel] = 1.0 - dt * drag[axis] / m
+            F[vel, bias] = dt
+            F[pos, bias] = 0.5 * dt * dt
+            _add_white_accel(Q, pos, vel, cfg.horizontal_accel_std**2, dt)
+            Q[bias, bias] = cfg.horizontal_bias_walk_std**2 * dt
+        self._hor.x = x.reshape(-1, 1)
+        self._hor.F = F
+        self._hor.Q = Q
+        self._hor.P = F @ self._hor.P @ F.T + Q
+
+    # --- measurement model ------------------------------------------------------------------
+
+    def _h(self, x: np.ndarray) -> np.ndarray:
+        """h(x): [phi, theta, psi, p, q, r, z, z_dot] (Eq 45 with body-rate gyro rows)."""
+        rates = body_rates_from_euler_rates(x[0], x[2], x[list(_RATE)])
+        return np.array([x[0], x[2], x[4], rates[0], rates[1], rates[2], x[_Z], x[_VZ]])
+
+    def _h_jacobian(self, x: np.ndarray) -> np.ndarray:
+        """dh/dx (8 x 12): identity rows except the gyro rows (W^-1 and its angle terms)."""
+        phi, theta = x[0], x[2]
+        dtheta, dpsi = x[3], x[5]
+        sphi, cphi = math.sin(phi), math.cos(phi)
+        sth, cth = math.sin(theta), math.cos(theta)
+        H = np.zeros((8, _NA))
+        H[0, 0] = H[1, 2] = H[2, 4] = H[6, _Z] = H[7, _VZ] = 1.0
+        # p = phi_dot - sin(theta) psi_dot
+        H[3, 1], H[3, 5], H[3, 2] = 1.0, -sth, -cth * dpsi
+        # q = cos(phi) theta_dot + sin(phi) cos(theta) psi_dot
+        H[4, 3], H[4, 5] = cphi, sphi * cth
+        H[4, 0], H[4, 2] = -sphi * dtheta + cphi * cth * dpsi, -sphi * sth * dpsi
+        # r = -sin(phi) theta_dot + cos(phi) cos(theta) psi_dot
+        H[5, 3], H[5, 5] = -sphi, cphi * cth
+        H[5, 0], H[5, 2] = -cphi * dtheta - sphi * cth * dpsi, -cphi * sth * dpsi
+        return H
+
+    def _attitude_measurement(self, sample: SensorSample) -> np.ndarray:
+        """The 8-vector z_a; NaN where a sensor component is missing or invalid."""
+        z = np.full(8, np.nan)
+        q = np.asarray(sample.attitude, dtype=float)
+        if q.shape == (4,) and np.all(np.isfinite(q)) and np.linalg.norm(q) > 1e-6:
+            z[0:3] = euler_from_quat(quat_normalize(q))
+        z[3:6] = np.asarray(sample.gyro, dtype=float)
+        z[6] = float(np.asarray(sample.position, dtype=float)[2])
+        z[7] = float(np.asarray(sample.velocity, dtype=float)[2])
+        return z
+
+    def _onset_inflation(self, z: np.ndarray, rows: np.ndarray, H: np.ndarray,
+                         R: np.ndarray) -> None:
+        """Torque-onset gate: inflate d on axes whose gyro innovation is too large."""
+        cfg = self._config
+        P = self._att.P
+        y = z[3:6] - self._h(self._att.x[:, 0])[3:6]
+        for axis in range(3):
+            row = 3 + axis
+            if not rows[row]:
+                continue
+            h = H[row]
+            s = float(h @ P @ h) + cfg.gyro_std**2
+            if y[axis] * y[axis] > cfg.onset_gate_sigma**2 * s:
+                # Process noise that would have entered d during the last step, propagated
+                # through F: its column maps d into angle, rate and d itself.
+                gamma = self._F[:, _DIST[axis]]
+                P += cfg.onset_accel_std**2 * np.outer(gamma, gamma)
+                self.onset_events += 1
+        self._att.P = P
+
+    # --- public step ------------------------------------------------------------------------
+
+    def update(self, sample: SensorSample, motor_speeds: np.ndarray) -> EstimatedState:
+        """One filter step at t = sample.t [s]: predict from the previous sample with the
+        thrusts b Omega^2 of ``motor_speeds`` [rad/s] (measured), then correct.
+
+        Raises:
+            ValueError: non-finite or non-increasing sample time, or wrong input shapes
+                (the filter state is unchanged).
+        """
+        t = float(sample.t)
+        if not math.isfinite(t):
+            raise ValueError(f'sample time must be finite, got {t}')
+        if self._t is not None and t <= self._t:
+            raise ValueError(f'stale sample: t = {t} s is not after the last update '
+                             f'({self._t} s)')
+        thrusts = self._thrusts_from_speeds(motor_speeds)
+        if self._t is None:
+            if self._pending is None:
+                q = np.asarray(sample.attitude, dtype=float)
+                if not (np.all(np.isfinite(q)) and np.linalg.norm(q) > 1e-6):
+                    raise ValueError('cannot initialise from a sample without a valid '
+                                     'attitude')
+            self._initialise(sample)
+            self._t = t
+            self._thrusts = thrusts
+            self._correct(sample)
+            return self._output(t)
+        dt = t - self._t
+        if dt > self._config.max_dt:
+            self.stale_steps += 1
+        wrench = self._allocation @ self._mean_thrusts(dt, thrusts)
+        euler_before = self._att.x[list(_ANGLE), 0].copy()
+        self._predict_attitude(dt, wrench)
+        euler_mid = 0.5 * (euler_before + self._att.x[list(_ANGLE), 0])
+        self._predict_horizontal(dt, wrench, euler_mid)
+        self._t = t
+        self._thrusts = thrusts
+        self._correct(sample)
+        return self._output(t)
+
+    def _correct(self, sample: SensorSample) -> None:
+        """Eqs 45-46 for both filters, with NaN components dropped."""
+        cfg = self._config
+        z = self._attitude_measurement(sample)
+        rows = np.isfinite(z)
+        self.rejected_components += int(np.count_nonzero(~rows))
+        if np.any(rows[3:6]):
+            self._blind_steps = 0
+        else:
+            self._blind_steps += 1
+        if np.any(rows):
+            H_full = self._h_jacobian(self._att.x[:, 0])
+            r_diag = np.array([cfg.attitude_std, cfg.attitude_std, cfg.yaw_std,
+                               cfg.gyro_std, cfg.gyro_std, cfg.gyro_std,
+                               cfg.altimeter_std, cfg.vertical_velocity_std])**2
+            self._onset_inflation(z, rows, H_full, np.diag(r_diag))
+            index = np.flatnonzero(rows)
+            yaw_pos = int(np.searchsorted(index, 2)) if rows[2] else None
+            self._att.update(
+                z[index].reshape(-1, 1),
+                HJacobian=lambda x: self._h_jacobian(x[:, 0])[index],
+                Hx=lambda x: self._h(x[:, 0])[index].reshape(-1, 1),
+                R=np.diag(r_diag[index]),
+                residual=lambda a, b: _wrap_residual(a, b, yaw_pos))
+            self._att.x[4, 0] = wrap_angle(float(self._att.x[4, 0]))
+        zh = np.array([sample.position[0], sample.position[1], sample.velocity[0],
+                       sample.velocity[1]], dtype=float)
+        rows_h = np.isfinite(zh)
+        self.rejected_components += int(np.count_nonzero(~rows_h))
+        if np.all(rows_h):
+            self._hor.update(zh.reshape(-1, 1))
+        elif np.any(rows_h):
+            index = np.flatnonzero(rows_h)
+            self._hor.update(zh[index].reshape(-1, 1), R=self._hor.R[np.ix_(index, index)],
+                             H=self._hor.H[index])
+
+    def _output(self, t: float) -> EstimatedState:
+        """EstimatedState with nav_msgs-style 6x6 covariances (pose in map, twist in body)."""
+        x = self._att.x[:, 0]
+        P = self._att.P
+        xh = self._hor.x[:, 0]
+        Ph = self._hor.P
+        euler = x[list(_ANGLE)].copy()
+        euler_rates = x[list(_RATE)].copy()
+        body_rates = body_rates_from_euler_rates(euler[0], euler[1], euler_rates)
+        position = np.array([xh[0], xh[3], x[_Z]])
+        velocity = np.array([xh[1], xh[4], x[_VZ]])
+        pose_cov = np.zeros((6, 6))
+        pos_idx_h = [0, 3]
+        pose_cov[np.ix_([0, 1], [0, 1])] = Ph[np.ix_(pos_idx_h, pos_idx_h)]
+        att_idx = [_Z, *_ANGLE]
+        pose_cov[np.ix_([2, 3, 4, 5], [2, 3, 4, 5])] = P[np.ix_(att_idx, att_idx)]
+        vel_cov_map = np.zeros((3, 3))
+        vel_cov_map[np.ix_([0, 1], [0, 1])] = Ph[np.ix_([1, 4], [1, 4])]
+        vel_cov_map[2, 2] = P[_VZ, _VZ]
+        rotation = rotation_matrix_from_euler(*euler)
+        jac = self._h_jacobian(x)[3:6][:, list(_RATE)]
+        twist_cov = np.zeros((6, 6))
+        twist_cov[:3, :3] = rotation.T @ vel_cov_map @ rotation
+        twist_cov[3:, 3:] = jac @ P[np.ix_(_RATE, _RATE)] @ jac.T
+        finite = bool(np.all(np.isfinite(x)) and np.all(np.isfinite(xh)))
+        valid = finite and self._blind_steps <= self._config.max_blind_steps
+        return EstimatedState(t=t, position=position, velocity=velocity, euler=euler,
+                              euler_rates=euler_rates, body_rates=body_rates,
+                              pose_covariance=pose_cov, twist_covariance=twist_cov,
+                              valid=valid)
+
+
+def _add_white_accel(Q: np.ndarray, pos: int, vel: int, variance: float, dt: float) -> None:
+    """Discrete white-noise acceleration block for a (position, rate) pair (variance per
+    [unit/s^2]^2 held over dt)."""
+    Q[pos, pos] += 0.25 * dt**4 * variance
+    Q[pos, vel] += 0.5 * dt**3 * variance
+    Q[vel, pos] += 0.5 * dt**3 * variance
+    Q[vel, vel] += dt * dt * variance

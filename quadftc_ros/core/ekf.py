@@ -1,5 +1,6 @@
-"""State estimator: the paper's 8-state attitude/altitude EKF (Sec 4.4, Eqs 43-46) plus a
-horizontal Kalman filter, driven by the measured rotor thrusts.
+"""State estimator: the paper's 8-state EKF (Sec 4.4, Eqs 43-46) plus a horizontal filter.
+
+Both are driven by the thrusts of the measured rotor speeds.
 
 Design (docs/estimation.md has the derivation and the choice of Q and R):
 
@@ -13,7 +14,8 @@ Design (docs/estimation.md has the derivation and the choice of Q and R):
   a propeller fault, the torque the lost thrust no longer produces.
   Prediction (Eq 43 with the nonlinear model): body rates from the Euler rates, the
   rotational model of Eq 2 with the nominal airframe (omega x I omega + torques of Eq 7
-  from b Omega^2 of the measured rotor speeds, trapezoidal over the step), the Euler
+  from b Omega^2 of the measured rotor speeds, averaged over the step under the motor lag),
+  the Euler
   kinematics for the angles, and Eq 1's vertical row for z. The covariance uses the
   paper's F (blocks [[1, Ts], [0, 1]]) extended by the disturbance columns.
   Measurements: AHRS attitude (phi, theta, psi), gyro (p, q, r, through the nonlinear
@@ -44,9 +46,14 @@ import yaml
 from filterpy.kalman import ExtendedKalmanFilter, KalmanFilter
 
 from quadftc_ros.core.airframe import Airframe
-from quadftc_ros.core.frames import (body_rates_from_euler_rates, euler_from_quat,
-                                     euler_rates_from_body_rates, quat_normalize,
-                                     rotation_matrix_from_euler, wrap_angle)
+from quadftc_ros.core.frames import (
+    body_rates_from_euler_rates,
+    euler_from_quat,
+    euler_rates_from_body_rates,
+    quat_normalize,
+    rotation_matrix_from_euler,
+    wrap_angle,
+)
 from quadftc_ros.core.rotors import allocation_matrix
 from quadftc_ros.core.types import EstimatedState, SensorSample
 
@@ -91,6 +98,7 @@ class EkfConfig:
         initial_angle_std, initial_rate_std, initial_position_std, initial_velocity_std,
         initial_disturbance_std: initial covariance [rad, rad/s, m, m/s, rad/s^2].
         max_blind_steps: steps without any gyro sample after which the output is invalid.
+
     """
 
     period: float = 0.01
@@ -159,6 +167,7 @@ class Estimator:
     Args:
         config: noise model and limits.
         airframe: the NOMINAL airframe (what the estimator believes).
+
     """
 
     def __init__(self, config: EkfConfig, airframe: Airframe) -> None:
@@ -208,9 +217,11 @@ class Estimator:
         return self._hor.P.copy()
 
     def reset(self, initial: EstimatedState | None = None) -> None:
-        """Forget everything. With ``initial`` the filter starts there (its covariance from
-        the config's initial sigmas); without, it starts from the first sample's
-        measurements."""
+        """Forget everything and start again.
+
+        With ``initial`` the filter starts there (covariance from the config's initial
+        sigmas); without, it starts from the first sample's measurements.
+        """
         cfg = self._config
         self._t = None
         self._thrusts = None
@@ -261,7 +272,7 @@ class Estimator:
     # --- model ------------------------------------------------------------------------------
 
     def _thrusts_from_speeds(self, motor_speeds: np.ndarray) -> np.ndarray:
-        """b Omega^2 [N] with the nominal b; non-finite speeds keep the previous thrust."""
+        """B Omega^2 [N] with the nominal b; non-finite speeds keep the previous thrust."""
         speeds = np.asarray(motor_speeds, dtype=float)
         if speeds.shape != (4,):
             raise ValueError(f'motor_speeds must have 4 entries, got shape {speeds.shape}')
@@ -318,7 +329,7 @@ class Estimator:
         x_next[_VZ] = x[_VZ] + dt * az
         # Covariance: the paper's F (Eq 44) plus the disturbance columns.
         F = np.eye(_NA)
-        for angle, rate, dist in zip(_ANGLE, _RATE, _DIST):
+        for angle, rate, dist in zip(_ANGLE, _RATE, _DIST, strict=False):
             F[angle, rate] = dt
             F[rate, dist] = dt
             F[angle, dist] = 0.5 * dt * dt
@@ -327,7 +338,7 @@ class Estimator:
         F[_Z, _DZ] = 0.5 * dt * dt
         cfg = self._config
         Q = np.zeros((_NA, _NA))
-        for angle, rate, dist in zip(_ANGLE, _RATE, _DIST):
+        for angle, rate, dist in zip(_ANGLE, _RATE, _DIST, strict=False):
             _add_white_accel(Q, angle, rate, cfg.angular_accel_std**2, dt)
             Q[dist, dist] = cfg.disturbance_walk_std**2 * dt
         _add_white_accel(Q, _Z, _VZ, cfg.vertical_accel_std**2, dt)
@@ -422,12 +433,15 @@ class Estimator:
     # --- public step ------------------------------------------------------------------------
 
     def update(self, sample: SensorSample, motor_speeds: np.ndarray) -> EstimatedState:
-        """One filter step at t = sample.t [s]: predict from the previous sample with the
-        thrusts b Omega^2 of ``motor_speeds`` [rad/s] (measured), then correct.
+        """One filter step at t = sample.t [s]: predict, then correct (Eqs 43-46).
+
+        The prediction from the previous sample uses the thrusts b Omega^2 of
+        ``motor_speeds`` [rad/s] (measured rotor speeds).
 
         Raises:
             ValueError: non-finite or non-increasing sample time, or wrong input shapes
                 (the filter state is unchanged).
+
         """
         t = float(sample.t)
         if not math.isfinite(t):
@@ -529,8 +543,10 @@ class Estimator:
 
 
 def _add_white_accel(Q: np.ndarray, pos: int, vel: int, variance: float, dt: float) -> None:
-    """Discrete white-noise acceleration block for a (position, rate) pair (variance per
-    [unit/s^2]^2 held over dt)."""
+    """Add a discrete white-noise acceleration block for a (position, rate) pair.
+
+    ``variance`` is that of the acceleration [unit/s^2]^2, held over dt [s].
+    """
     Q[pos, pos] += 0.25 * dt**4 * variance
     Q[pos, vel] += 0.5 * dt**3 * variance
     Q[vel, pos] += 0.5 * dt**3 * variance

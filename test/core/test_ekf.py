@@ -69,6 +69,7 @@ def fly(duration: float, manoeuvre: bool, seed: int, *, estimator: Estimator | N
     Returns:
         dict of arrays: t, truth euler/rates/position/velocity, estimates, NEES of the
         attitude/altitude filter on (phi, theta, psi, p, q, r, z, z_dot), gyro samples.
+
     """
     sim = Simulator(SimConfig(initial_position=(0.0, 0.0, 2.0), seed=seed), TRUTH)
     ekf = estimator or Estimator(CONFIG, NOMINAL)
@@ -179,8 +180,10 @@ def test_converges_from_a_wrong_initial_state():
 
 
 def test_rate_step_appears_within_one_sample():
-    """A step in the measured rate (the onset of a torque the model does not know) is in
-    the estimate at the sample that carries it."""
+    """A step in the measured rate is in the estimate at the sample that carries it.
+
+    (The onset of a torque the model does not know.)
+    """
     ekf = Estimator(CONFIG, NOMINAL)
     hover = np.full(4, NOMINAL.hover_speed)
     level = np.array([1.0, 0.0, 0.0, 0.0])
@@ -196,8 +199,10 @@ def test_rate_step_appears_within_one_sample():
 
 
 def test_fault_jump_passes_in_one_sample_and_5_percent_below_threshold():
-    """A 40 % loss on motor 2 at hover: the estimated roll-rate jump at the first sample is
-    the true one (project sign: dp < 0) within 5 %."""
+    """A 40 % loss on motor 2 at hover: the first-sample estimated roll-rate jump is true.
+
+    Project sign: dp < 0; within 5 % of the true one-sample jump.
+    """
     run = fly(10.2, False, seed=11, fault=(10.0, 1, 0.4))
     k = int(np.argmin(np.abs(run['t'] - 10.01)))
     true_jump = run['rates'][k, 0] - run['rates'][k - 1, 0]

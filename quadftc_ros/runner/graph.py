@@ -83,6 +83,12 @@ class _Interrupted(Exception):
     pass
 
 
+def _write_json(path: Path, data: dict) -> None:
+    import json
+
+    path.write_text(json.dumps(data, indent=1, sort_keys=True))
+
+
 def run_scenario(scenario: Scenario, *, bag: Path | None, domain: int | None = None,
                  log_dir: Path | None = None, quiet: bool = False,
                  discovery_timeout_s: float = 30.0, nodes: tuple[str, ...] = GRAPH_NODES
@@ -148,6 +154,9 @@ def run_scenario(scenario: Scenario, *, bag: Path | None, domain: int | None = N
                 result.exit_code = 0 if reason in ('completed', 'landed') else 1
                 result.sim_time_s = monitor.sim_time
                 result.modes = list(monitor.modes)
+                # Let the last status arrive, then keep what the run measured.
+                _write_json(log_dir / 'sim_status.json', monitor.sim_status)
+                _write_json(log_dir / 'cpu_seconds.json', group.cpu_seconds())
                 # Simulator first (no more data), recorder last (it closes the bag).
                 order = ['sim'] + [n for n in nodes if n not in ('sim', 'recorder')]
                 group.stop_all(order=order)

@@ -10,6 +10,7 @@ import rclpy
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import GetParameters, SetParameters
 from rclpy.node import Node
+from diagnostic_msgs.msg import DiagnosticArray
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
 
@@ -81,6 +82,7 @@ class GraphMonitor:
     def __init__(self) -> None:
         self.sim_time = 0.0
         self.modes: list[str] = []
+        self.sim_status: dict[str, float | str] = {}
         self._landed_at: float | None = None
 
     def __enter__(self) -> GraphMonitor:
@@ -88,7 +90,17 @@ class GraphMonitor:
         self.node = Node('quadftc_runner')
         self.node.create_subscription(Clock, '/clock', self._on_clock, RELIABLE_QOS)
         self.node.create_subscription(String, '/aela/mode', self._on_mode, LATCHED_QOS)
+        self.node.create_subscription(DiagnosticArray, '/sim/status', self._on_sim_status,
+                                      RELIABLE_QOS)
         return self
+
+    def _on_sim_status(self, msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            for kv in status.values:
+                try:
+                    self.sim_status[kv.key] = float(kv.value)
+                except ValueError:
+                    self.sim_status[kv.key] = kv.value
 
     def __exit__(self, *exc_info) -> None:
         self.node.destroy_node()

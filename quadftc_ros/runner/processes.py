@@ -86,6 +86,19 @@ class ProcessGroup:
         """PIDs of the processes still alive."""
         return [p.popen.pid for p in self.processes.values() if p.popen.poll() is None]
 
+    def cpu_seconds(self) -> dict[str, float]:
+        """User + system CPU seconds used so far by each live node process (Linux /proc)."""
+        ticks = os.sysconf('SC_CLK_TCK')
+        usage = {}
+        for name, process in self.processes.items():
+            try:
+                fields = Path(f'/proc/{process.popen.pid}/stat').read_text().rsplit(')', 1)[1]
+                values = fields.split()
+                usage[name] = (int(values[11]) + int(values[12])) / ticks
+            except (OSError, IndexError, ValueError):
+                continue
+        return usage
+
     def stop(self, name: str, timeout_s: float = 5.0) -> int | None:
         """Stop one node (SIGINT, then SIGTERM, then SIGKILL); returns its exit code."""
         process = self.processes[name]

@@ -149,12 +149,19 @@ class Simulator:
         self.reset()
 
     # --- episode ---------------------------------------------------------------------------
-    def reset(self) -> None:
-        """Back to the initial state: time 0, no fault, schedule re-armed, noise re-seeded.
+    def reset(self, start_step: int = 0) -> None:
+        """Back to the initial state: no fault, schedule re-armed, noise re-seeded.
 
         Above the ground the vehicle is level, at rest, rotors at hover speed (trim); on the
         ground it rests with the rotors stopped.
+
+        Args:
+            start_step: step index the new episode starts at (the node keeps sim time
+                running across resets so that ROS time never jumps back); fault times are
+                relative to the episode start.
         """
+        if start_step < 0:
+            raise ValueError(f'start_step must be >= 0, got {start_step}')
         cfg = self.config
         cfg.validate()
         self._substeps = cfg.substeps
@@ -169,7 +176,8 @@ class Simulator:
         self._next_event = 0
         self._loss = [0.0] * 4
         self._eff = [1.0] * 4
-        self.step_index = 0
+        self.step_index = int(start_step)
+        self._episode_start = int(start_step)
         self.touchdown: TouchdownReport | None = None
         x0, y0, z0 = (float(v) for v in cfg.initial_position)
         half_yaw = 0.5 * cfg.initial_yaw
@@ -189,6 +197,11 @@ class Simulator:
     def t(self) -> float:
         """Sim time of the current sample [s] (k Ts, computed from k, no drift)."""
         return self.step_index / self.config.output_rate_hz
+
+    @property
+    def episode_time(self) -> float:
+        """Sim time since the last reset [s] (the time base of the fault schedule)."""
+        return (self.step_index - self._episode_start) / self.config.output_rate_hz
 
     @property
     def state(self) -> VehicleState:
@@ -253,8 +266,9 @@ class Simulator:
         c1, c2, c3, c4 = targets
         g1, g2, g3, g4 = gaps
         params, decay, h, n = self._params, self._decay, self._h, self._substeps
-        t_period = self.t
-        first = self.step_index * n
+        t_period = self.episode_time
+        t_offset = self.t - t_period
+        first = (self.step_index - self._episode_start) * n
         rate = self.config.physics_rate_hz
         x = self._x
         w_end = None
@@ -288,7 +302,7 @@ class Simulator:
                 x = rk4_step(params, x, h, w_end, w_mid, w_next)
                 w_end = w_next
             if x[2] <= self.config.ground_height or self.on_ground:
-                x = self._ground_contact(x_prev, x, t_a, t_b)
+                x = self._ground_contact(x_prev, x, t_offset + t_a, t_offset + t_b)
         self._x = x
         self._speeds = [c + g * self._decay_period for c, g in zip(targets, gaps, strict=True)]
         self._command = command

@@ -449,3 +449,113 @@ def diagnostics_to_fault_estimate(msg: DiagnosticArray) -> FaultEstimate:
 
 # Euler-rate helpers re-exported for nodes that need them with the conversions.
 __all__ += ['body_rates_from_euler_rates', 'euler_rates_from_body_rates']
+
+
+# --- recording (owner: recording) -----------------------------------------------------------
+
+def qos_to_profile_dict(qos) -> dict:
+    """A QoSProfile (rclpy) -> rosbag2 (metadata v9) QoS dict, as stored in bag channels."""
+    from quadftc_ros.bag.writer import qos_profile
+
+    def _name(policy) -> str:
+        return policy.name.lower()
+
+    return qos_profile(
+        history=_name(qos.history), depth=int(qos.depth), reliability=_name(qos.reliability),
+        durability=_name(qos.durability), liveliness=_name(qos.liveliness),
+        deadline_ns=qos.deadline.nanoseconds, lifespan_ns=qos.lifespan.nanoseconds,
+        liveliness_lease_ns=qos.liveliness_lease_duration.nanoseconds,
+        avoid_ros_namespace_conventions=bool(qos.avoid_ros_namespace_conventions))
+
+
+def qos_from_profile_dict(profile: dict, default_depth: int = 10):
+    """rosbag2 QoS dict -> rclpy QoSProfile for re-publishing a recorded topic.
+
+    History is always keep-last: DDS does not propagate a writer's history, so bags hold
+    ``unknown``/depth 0 for it; ``default_depth`` [messages] replaces a zero depth.
+    """
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    reliable = str(profile.get('reliability', 'reliable')).lower() != 'best_effort'
+    latched = str(profile.get('durability', 'volatile')).lower() == 'transient_local'
+    depth = int(profile.get('depth', 0) or 0) or default_depth
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST, depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+
+
+__all__ += ['qos_to_profile_dict', 'qos_from_profile_dict']
+
+
+# --- sim ------------------------------------------------------------------------------------
+
+def key_values_to_diagnostics(t: float, name: str, level: int, message: str,
+                              values: dict, hardware_id: str = '') -> DiagnosticArray:
+    """One DiagnosticStatus holding ``values`` as KeyValues (floats written with repr)."""
+    status = DiagnosticStatus(level=bytes([int(level)]), name=name, message=message,
+                              hardware_id=hardware_id or name)
+    status.values = [KeyValue(key=str(key), value=repr(value) if isinstance(value, float)
+                              else str(value)) for key, value in values.items()]
+    msg = DiagnosticArray()
+    msg.header.stamp = stamp_from_time(t)
+    msg.status = [status]
+    return msg
+
+
+def diagnostics_to_key_values(msg: DiagnosticArray, name: str) -> dict[str, str]:
+    """The KeyValues of the status called ``name`` (empty dict when absent)."""
+    for status in msg.status:
+        if status.name == name:
+            return {kv.key: kv.value for kv in status.values}
+    return {}
+
+
+def image_from_array(t: float, pixels, frame_id: str = 'camera'):
+    """2-D uint8 array (row 0 = image top) -> sensor_msgs/Image, encoding mono8."""
+    from sensor_msgs.msg import Image
+
+    pixels = np.ascontiguousarray(pixels, dtype=np.uint8)
+    if pixels.ndim != 2:
+        raise MessageError(f'mono8 image needs a 2-D array, got shape {pixels.shape}')
+    msg = Image()
+    msg.header.stamp = stamp_from_time(t)
+    msg.header.frame_id = frame_id
+    msg.height, msg.width = (int(v) for v in pixels.shape)
+    msg.encoding = 'mono8'
+    msg.is_bigendian = 0
+    msg.step = msg.width
+    msg.data = pixels.tobytes()
+    return msg
+
+
+def array_from_image(msg) -> np.ndarray:
+    """sensor_msgs/Image (mono8) -> 2-D uint8 array (height x width)."""
+    if msg.encoding != 'mono8':
+        raise MessageError(f'expected mono8, got {msg.encoding!r}')
+    data = np.frombuffer(bytes(msg.data), dtype=np.uint8)
+    if data.size != msg.step * msg.height:
+        raise MessageError(f'image data has {data.size} bytes for {msg.height} x {msg.step}')
+    return data.reshape(msg.height, msg.step)[:, :msg.width].copy()
+
+
+def camera_info_from_intrinsics(t: float, width: int, height: int, fx: float, fy: float,
+                                cx: float, cy: float, frame_id: str = 'camera'):
+    """Pinhole intrinsics [pixels] -> sensor_msgs/CameraInfo (plumb_bob, no distortion)."""
+    from sensor_msgs.msg import CameraInfo
+
+    msg = CameraInfo()
+    msg.header.stamp = stamp_from_time(t)
+    msg.header.frame_id = frame_id
+    msg.width, msg.height = int(width), int(height)
+    msg.distortion_model = 'plumb_bob'
+    msg.d = [0.0] * 5
+    msg.k = [float(fx), 0.0, float(cx), 0.0, float(fy), float(cy), 0.0, 0.0, 1.0]
+    msg.r = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
+    msg.p = [float(fx), 0.0, float(cx), 0.0, 0.0, float(fy), float(cy), 0.0, 0.0, 0.0, 1.0,
+             0.0]
+    return msg
+
+
+__all__ += ['key_values_to_diagnostics', 'diagnostics_to_key_values', 'image_from_array',
+            'array_from_image', 'camera_info_from_intrinsics']

@@ -1,0 +1,156 @@
+"""Stepping policy of the sim node (lockstep or realtime), kept out of the ROS shell.
+
+Lockstep (docs/architecture.md): step k's outputs are published, then the session waits for
+the motor command stamped k; that command steps the simulator at once (the node publishes
+step k+1 from the same callback: the shortest critical path). A wait longer than
+``step_timeout`` wall seconds steps with the last command and is counted. Commands for
+other steps are ignored and counted (stale duplicates are normal after a republish).
+
+Realtime: steps are paced by a wall clock (the node polls with a steady-clock timer) using
+the latest command whatever its stamp; a step that starts more than one period late is an
+overrun: it is counted and the schedule re-anchored (no burst of catch-up steps).
+
+Wall times are passed in [s] from a monotonic clock; the session never reads a clock.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+from quadftc_ros.core.simulator import Simulator
+
+__all__ = ['SimSession', 'MODES']
+
+MODES = ('lockstep', 'realtime')
+
+
+class SimSession:
+    """Decides when the simulator steps and with which command; counts anomalies.
+
+    Attributes:
+        simulator: the core simulator.
+        mode: 'lockstep' or 'realtime'.
+        step_timeout: lockstep wait limit [wall s].
+        paused: while True nothing steps (the runner holds step 0 while the graph connects).
+        timeouts: lockstep steps taken on timeout.
+        overruns: realtime steps that started more than one period late.
+        ignored_commands: commands for another step, or malformed ones.
+        last_error: reason the latest command was ignored ('' if none).
+    """
+
+    def __init__(self, simulator: Simulator, mode: str = 'lockstep',
+                 step_timeout: float = 1.0, paused: bool = False) -> None:
+        """Args: the simulator, the mode, the lockstep timeout [wall s], the pause flag."""
+        self.simulator = simulator
+        self.set_mode(mode)
+        self.set_step_timeout(step_timeout)
+        self.paused = paused
+        self._command = list(simulator.motor_command)
+        self._wait_start: float | None = None
+        self._next_due: float | None = None
+        self._early: tuple[int, list[float]] | None = None
+        self.reset_counters()
+
+    def reset_counters(self) -> None:
+        """Zero the anomaly counters (on /sim/reset)."""
+        self.timeouts = 0
+        self.overruns = 0
+        self.ignored_commands = 0
+        self.last_error = ''
+
+    def set_mode(self, mode: str) -> None:
+        """Switch mode (takes effect at once)."""
+        if mode not in MODES:
+            raise ValueError(f'mode must be one of {MODES}, got {mode!r}')
+        self.mode = mode
+        self._next_due = None
+
+    def set_step_timeout(self, step_timeout: float) -> None:
+        """Lockstep wait limit [wall s], > 0."""
+        if not (math.isfinite(step_timeout) and step_timeout > 0.0):
+            raise ValueError(f'step_timeout must be > 0, got {step_timeout}')
+        self.step_timeout = step_timeout
+
+    @property
+    def step_index(self) -> int:
+        """k of the outputs currently published."""
+        return self.simulator.step_index
+
+    @property
+    def command(self) -> list[float]:
+        """The command the next step will use if none arrives [rad/s]."""
+        return list(self._command)
+
+    def outputs_published(self, wall_now: float) -> None:
+        """The node published step k's outputs at wall_now: the lockstep wait starts."""
+        self._wait_start = wall_now
+
+    def restart(self) -> None:
+        """After a simulator reset: forget waits, schedules and early commands."""
+        self._command = list(self.simulator.motor_command)
+        self._wait_start = None
+        self._next_due = None
+        self._early = None
+        self.reset_counters()
+
+    def on_command(self, step: int, speeds: Sequence[float]) -> bool:
+        """A motor command stamped with step ``step`` [rad/s]. True when the sim stepped."""
+        values = [float(v) for v in speeds]
+        if len(values) != 4 or not all(math.isfinite(v) for v in values):
+            self.ignored_commands += 1
+            self.last_error = f'malformed motor command {values}'
+            return False
+        if self.mode == 'realtime':
+            self._command = values
+            return False
+        current = self.simulator.step_index
+        if step != current:
+            self.ignored_commands += 1
+            self.last_error = f'command for step {step} while at step {current}'
+            return False
+        self._command = values
+        if self.paused:
+            # Held: remember it, step as soon as the pause is released.
+            self._early = (step, values)
+            return False
+        self._advance()
+        return True
+
+    def release(self) -> bool:
+        """Un-pause; steps at once if the command for the current step already came."""
+        self.paused = False
+        early, self._early = self._early, None
+        if self.mode == 'lockstep' and early is not None and \
+                early[0] == self.simulator.step_index:
+            self._advance()
+            return True
+        return False
+
+    def poll(self, wall_now: float) -> bool:
+        """Called by the node's steady timer. True when the sim stepped (publish outputs)."""
+        if self.paused:
+            return False
+        if self.mode == 'lockstep':
+            if self._wait_start is not None and wall_now - self._wait_start > self.step_timeout:
+                self.timeouts += 1
+                self._advance()
+                return True
+            return False
+        period = self.simulator.output_period
+        if self._next_due is None:
+            self._next_due = wall_now + period
+            return False
+        if wall_now < self._next_due:
+            return False
+        if wall_now > self._next_due + period:
+            self.overruns += 1
+            self._next_due = wall_now + period
+        else:
+            self._next_due += period
+        self._advance()
+        return True
+
+    def _advance(self) -> None:
+        self._wait_start = None
+        self.simulator.step(self._command)

@@ -85,8 +85,8 @@ class AdaptiveNdiConfig:
 
     ts: float = 0.01
     reference_time_constant: np.ndarray = field(
-        default_factory=lambda: np.array([0.06, 0.06, 0.12]))
-    c2_poles: tuple[float, float] = (0.9, 0.3)
+        default_factory=lambda: np.array([0.1, 0.1, 0.15]))
+    c2_poles: tuple[float, float] = (0.88, 0.3)
     k_m: float = 0.0
     delta_filter: float = 1.0
     delta_limit: float = 2.0
@@ -105,8 +105,8 @@ class AdaptiveNdiConfig:
         cfg = cls(
             ts=float(raw.get('ts', 0.01)),
             reference_time_constant=_vec3(raw.get('ndi_reference_time_constant',
-                                                  [0.06, 0.06, 0.12])),
-            c2_poles=tuple(float(v) for v in raw.get('ndi_c2_poles', [0.9, 0.3])),
+                                                  [0.1, 0.1, 0.15])),
+            c2_poles=tuple(float(v) for v in raw.get('ndi_c2_poles', [0.88, 0.3])),
             k_m=float(raw.get('ndi_k_m', 0.0)),
             delta_filter=float(raw.get('ndi_delta_filter', 1.0)),
             delta_limit=float(raw.get('ndi_delta_limit', 2.0)),

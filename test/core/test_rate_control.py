@@ -1,0 +1,122 @@
+"""Adaptive NDI rate loop (Eqs 16-17, 25-36) and the PID baseline."""
+
+import numpy as np
+import pytest
+
+from quadftc_ros.core.airframe import load_airframe
+from quadftc_ros.core.closed_loop import load_node_parameters
+from quadftc_ros.core.pid_rate_control import PidRateConfig, PidRateController
+from quadftc_ros.core.rate_control import (
+    AdaptiveNdiConfig,
+    AdaptiveNdiRateController,
+    make_rate_controller,
+    nominal_rate_drift,
+    spr_margin,
+)
+from quadftc_ros.core.types import RateSetpoint
+
+NOMINAL = load_airframe(section='nominal')
+INERTIA = np.array(NOMINAL.inertia)
+TS = 0.01
+
+
+def _nominal_plant(x, torque, disturbance=0.0):
+    """Eq 16 on the nominal model (explicit Euler), plus an additive per-step disturbance."""
+    return x + TS * nominal_rate_drift(NOMINAL, x) + TS * torque / INERTIA + disturbance
+
+
+def _unlimited():
+    return AdaptiveNdiConfig(torque_limit=np.array([1e6, 1e6, 1e6]), delta_limit=1e6)
+
+
+def test_ndi_cancels_the_nominal_dynamics_exactly():
+    ctl = AdaptiveNdiRateController(_unlimited(), NOMINAL)
+    x = np.array([2.0, -1.5, 3.0])          # large rates: strong gyroscopic coupling in f(x)
+    rng = np.random.default_rng(1)
+    for k in range(200):
+        sp = RateSetpoint(t=k * TS, body_rates=rng.uniform(-2, 2, 3), thrust=15.0)
+        wrench = ctl.update(k * TS, x, sp)
+        x = _nominal_plant(x, wrench.torque)
+        # x(k+1) = v(k) + Delta with Delta = 0: the estimated inversion error stays zero.
+        np.testing.assert_allclose(ctl.delta_hat, 0.0, atol=1e-12)
+
+
+def test_tracks_the_reference_model_exactly_on_the_nominal_model():
+    cfg = _unlimited()
+    ctl = AdaptiveNdiRateController(cfg, NOMINAL)
+    x = np.zeros(3)
+    sp = RateSetpoint(t=0.0, body_rates=np.array([1.0, -0.5, 0.3]), thrust=15.0)
+    for k in range(100):
+        ctl.update(k * TS, x, sp)
+        x_m_next = ctl.reference
+        x = _nominal_plant(x, ctl._last_torque)
+        np.testing.assert_allclose(x, x_m_next, atol=1e-12)
+
+
+def test_adaptive_law_drives_a_constant_disturbance_to_zero_within_settling_time():
+    cfg = _unlimited()
+    ctl = AdaptiveNdiRateController(cfg, NOMINAL)
+    disturbance = np.array([0.05, -0.08, 0.02])   # [rad/s per step] = 5, 8, 2 rad/s^2
+    x = np.zeros(3)
+    sp = RateSetpoint(t=0.0, body_rates=np.zeros(3), thrust=15.0)
+    errors = []
+    for k in range(120):
+        ctl.update(k * TS, x, sp)
+        x = _nominal_plant(x, ctl._last_torque, disturbance)
+        errors.append(x - ctl.reference)
+    errors = np.abs(np.array(errors))
+    # Reference-model 2 % settling time 4 tau_m (40 steps for tau_m = 0.1 s, 60 for yaw).
+    settle = np.ceil(4.0 * np.asarray(cfg.reference_time_constant) / TS).astype(int)
+    for axis in range(3):
+        assert errors[settle[axis], axis] < 0.02 * abs(disturbance[axis])
+    np.testing.assert_allclose(errors[-1], 0.0, atol=1e-4 * np.abs(disturbance).max())
+    np.testing.assert_allclose(ctl.delta_hat, disturbance, rtol=1e-9)
+
+
+def test_configured_error_transfer_function_is_strictly_positive_real():
+    raw = load_node_parameters('rate_controller')
+    cfg = AdaptiveNdiConfig.from_dict(raw)
+    c1, c2 = cfg.c2
+    w = np.linspace(0.0, np.pi, 4001)
+    z_inv = np.exp(-1j * w)
+    g = 1.0 / (1.0 + c1 * z_inv + c2 * z_inv**2)            # Eq 39
+    assert np.all(np.abs(np.roots([1.0, c1, c2])) < 1.0)     # C2 stable
+    assert np.min(g.real) > 0.0                              # strictly positive real
+    assert spr_margin(cfg.c2) > 0.05
+
+
+def test_non_spr_design_polynomial_is_rejected():
+    with pytest.raises(ValueError, match='positive real'):
+        AdaptiveNdiConfig(c2_poles=(0.85, 0.85)).validate()
+
+
+def test_bad_input_raises_and_leaves_state_unchanged():
+    ctl = AdaptiveNdiRateController(None, NOMINAL)
+    sp = RateSetpoint(t=0.0, body_rates=np.zeros(3), thrust=15.0)
+    ctl.update(0.0, np.array([0.1, 0.0, 0.0]), sp)
+    before = (ctl.reference, ctl.delta_hat)
+    with pytest.raises(ValueError):
+        ctl.update(0.01, np.array([np.nan, 0.0, 0.0]), sp)
+    np.testing.assert_array_equal(ctl.reference, before[0])
+    np.testing.assert_array_equal(ctl.delta_hat, before[1])
+
+
+def test_pid_integrator_is_bounded_under_saturation():
+    cfg = PidRateConfig(torque_limit=np.array([0.01, 0.01, 0.01]))
+    ctl = PidRateController(cfg, NOMINAL)
+    sp = RateSetpoint(t=0.0, body_rates=np.array([3.0, -3.0, 1.0]), thrust=15.0)
+    for k in range(1000):                   # 10 s of a demand the output cannot meet
+        wrench = ctl.update(k * TS, np.zeros(3), sp)
+    assert np.all(np.abs(wrench.torque) <= 0.01 + 1e-12)
+    assert np.all(np.abs(ctl.integral) <= cfg.integrator_limit + 1e-12)
+    # The integrator stopped at the moment of saturation instead of winding up to the bound.
+    assert np.all(np.abs(ctl.integral) < 0.05)
+
+
+def test_rate_controllers_are_selectable_by_name():
+    raw = load_node_parameters('rate_controller')
+    assert isinstance(make_rate_controller('pid', raw, NOMINAL), PidRateController)
+    assert isinstance(make_rate_controller('adaptive_ndi', raw, NOMINAL),
+                      AdaptiveNdiRateController)
+    with pytest.raises(ValueError):
+        make_rate_controller('lqr', raw, NOMINAL)

@@ -28,9 +28,10 @@ try:  # Python >= 3.14 ships zstd; the venv has the backport
 except ImportError:  # pragma: no cover - depends on the interpreter
     from backports import zstd as _zstd  # type: ignore[import-not-found,no-redef]
 
-from quadftc_ros.bag.writer import BagSummary, BagWriter, bag_file_path
+from quadftc_ros.bag.writer import BagSummary, BagWriter, bag_file_path, metadata_yaml
 
-__all__ = ['BagMessage', 'BagReader', 'BagReadError', 'TopicInfo', 'recover']
+__all__ = ['BagMessage', 'BagReader', 'BagReadError', 'TopicInfo', 'recover',
+           'rosbag2_directory']
 
 
 class BagReadError(RuntimeError):
@@ -288,3 +289,40 @@ def recover(src: str | os.PathLike, dst: str | os.PathLike, *,
     finally:
         summary = writer.close()
     return summary, reader.error
+
+
+def rosbag2_directory(mcap_file: str | os.PathLike, directory: str | os.PathLike) -> Path:
+    """Make a rosbag2 directory view of a single-file bag (for readers that need one).
+
+    The ``rosbags`` library and ``ros2 bag`` on a directory expect ``metadata.yaml`` next
+    to the .mcap file. This writes ``DIR/metadata.yaml`` (counts from a full scan, so it
+    is also right for a truncated file) and a symbolic link ``DIR/<name>.mcap`` to the file.
+
+    Args:
+        mcap_file: the single-file bag.
+        directory: the directory to create (or refresh).
+
+    Returns:
+        The directory path.
+
+    """
+    source = Path(mcap_file).resolve()
+    reader = BagReader(source)
+    start, end, count = None, 0, 0
+    for message in reader.messages():
+        start = message.log_time_ns if start is None else min(start, message.log_time_ns)
+        end = max(end, message.log_time_ns)
+        count += 1
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    link = directory / source.name
+    if link.is_symlink() or link.exists():
+        link.unlink()
+    link.symlink_to(source)
+    topics = [{'name': t.topic, 'type': t.type_name, 'qos': t.qos_profiles(),
+               'type_hash': t.type_hash, 'count': t.count} for t in reader.topics.values()]
+    ros_distro = reader.metadata.get('rosbag2', {}).get('ros_distro', 'jazzy')
+    (directory / 'metadata.yaml').write_text(metadata_yaml(
+        topics, file_name=source.name, start_ns=start or 0, duration_ns=end - (start or 0),
+        message_count=count, ros_distro=ros_distro, document=True), encoding='utf-8')
+    return directory

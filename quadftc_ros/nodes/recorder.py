@@ -1,0 +1,142 @@
+"""Node `recorder`: every (or a configured list of) topic(s) to one MCAP bag, in sim time.
+
+Raw (serialized) subscriptions: the CDR bytes go to the bag untouched. Topics are
+discovered by polling the graph on a wall-clock timer (sim time may not run yet); each is
+subscribed with a QoS compatible with all its publishers (`bag.recording.subscription_qos`).
+Log times come from the node clock, i.e. /clock with use_sim_time. SIGINT or SIGTERM close
+the bag with its summary and index and print the received/written counts.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+from importlib import import_module
+
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from quadftc_ros.bag import BagWriter, BagWriterError
+from quadftc_ros.bag.recording import ALWAYS_RECORDED, Recording, TopicSelector, subscription_qos
+from quadftc_ros.nodes.common import ParamSpec, declare_parameters, run_node
+from quadftc_ros.nodes.conversions import qos_to_profile_dict
+
+PARAMS = (
+    ParamSpec('output', '', 'bag path: *.mcap = one file, else a rosbag2 directory [path]',
+              read_only=True),
+    ParamSpec('topics', [''], 'topics to record; [""] or [] = every discovered topic',
+              read_only=True),
+    ParamSpec('exclude_topics', [''], 'topics never recorded', read_only=True),
+    ParamSpec('compression', 'lz4', 'MCAP chunk compression', choices=('lz4', 'zstd', 'none'),
+              read_only=True),
+    ParamSpec('chunk_size', 262144, 'uncompressed chunk size; bounds a SIGKILL loss [bytes]',
+              minimum=1024, maximum=64 * 2**20, read_only=True),
+    ParamSpec('queue_depth', 1000, 'subscription history depth [messages]', minimum=1,
+              maximum=100000, read_only=True),
+    ParamSpec('discovery_period', 0.1, 'graph polling period for new topics [s, wall]',
+              minimum=0.01, maximum=10.0),
+    ParamSpec('overwrite', False, 'replace an existing bag', read_only=True),
+    ParamSpec('summary_file', '', 'JSON summary written on close; "" = none [path]',
+              read_only=True),
+)
+
+
+def _message_class(type_name: str):
+    pkg, kind, name = type_name.split('/')
+    return getattr(import_module(f'{pkg}.{kind}'), name)
+
+
+class Recorder(Node):
+    """Subscribes topics as they appear and writes every message to the bag."""
+
+    def __init__(self) -> None:
+        super().__init__('recorder')
+        self._p = declare_parameters(self, PARAMS, self._on_change)
+        output = self._p['output'] or time.strftime('quadftc_%Y%m%d_%H%M%S.mcap')
+        self._selector = TopicSelector(tuple(t for t in self._p['topics'] if t),
+                                       tuple(t for t in self._p['exclude_topics'] if t))
+        try:
+            writer = BagWriter(output, compression=self._p['compression'],
+                               chunk_size=self._p['chunk_size'],
+                               overwrite=self._p['overwrite'])
+        except BagWriterError as err:
+            raise ValueError(str(err)) from err
+        self.recording = Recording(writer, self._p['summary_file'] or None)
+        self._subs: dict[str, object] = {}
+        self._publisher_counts: dict[str, int] = {}
+        self._wall = Clock(clock_type=ClockType.STEADY_TIME)
+        self._timer = self.create_timer(self._p['discovery_period'], self._discover,
+                                        clock=self._wall)
+        self._discover()
+        self.get_logger().info(f'recording to {writer.path}')
+
+    def _on_change(self, changes: dict) -> str | None:
+        if 'discovery_period' in changes:
+            self._timer.timer_period_ns = int(changes['discovery_period'] * 1e9)
+        return None
+
+    def _discover(self) -> None:
+        for topic, types in self.get_topic_names_and_types():
+            if topic in self._subs:
+                self._publisher_counts[topic] = self.count_publishers(topic)
+                continue
+            wanted = self._selector.wants(topic) or (
+                not self._selector.include and topic in ALWAYS_RECORDED
+                and topic not in self._selector.exclude)
+            if not wanted or len(types) != 1:
+                continue
+            infos = self.get_publishers_info_by_topic(topic)
+            if not infos:
+                continue  # subscribers only: nothing to record yet, and no QoS to match
+            offered = [qos_to_profile_dict(i.qos_profile) for i in infos]
+            try:
+                self.recording.add_topic(topic, types[0], offered)
+                msg_class = _message_class(types[0])
+            except (BagWriterError, ImportError, AttributeError, ValueError) as err:
+                self.get_logger().warning(f'not recording {topic} [{types[0]}]: {err}')
+                self._subs[topic] = None
+                continue
+            qos = subscription_qos(offered, depth=self._p['queue_depth'])
+            profile = QoSProfile(
+                history=HistoryPolicy.KEEP_LAST, depth=qos['depth'],
+                reliability=ReliabilityPolicy.RELIABLE if qos['reliability'] == 'reliable'
+                else ReliabilityPolicy.BEST_EFFORT,
+                durability=DurabilityPolicy.TRANSIENT_LOCAL
+                if qos['durability'] == 'transient_local' else DurabilityPolicy.VOLATILE)
+            self._publisher_counts[topic] = len(infos)
+            self._subs[topic] = self.create_subscription(
+                msg_class, topic, self._make_callback(topic), profile, raw=True)
+            self.get_logger().debug(f'recording {topic} [{types[0]}]')
+
+    def _make_callback(self, topic: str):
+        def _on_message(data: bytes, info: dict) -> None:
+            self.recording.on_message(
+                topic, self.get_clock().now().nanoseconds, data,
+                info.get('publication_sequence_number'), self._publisher_counts.get(topic) == 1)
+        return _on_message
+
+    def close(self) -> dict:
+        """Close the bag and log/print the summary; idempotent."""
+        report = self.recording.close()
+        line = {k: report[k] for k in ('path', 'message_count', 'received', 'written',
+                                       'dropped', 'bytes_written')}
+        print(f'[recorder] closed {json.dumps(line)}', file=sys.stderr, flush=True)
+        return report
+
+    def destroy_node(self) -> None:
+        """Close the bag before the node goes (also on SIGINT/SIGTERM via run_node)."""
+        self.close()
+        super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> int:
+    """``ros2 run quadftc_ros recorder``."""
+    os.environ.setdefault('RCUTILS_COLORIZED_OUTPUT', '0')
+    return run_node(Recorder, args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -15,9 +15,8 @@ Design (docs/estimation.md has the derivation and the choice of Q and R):
   Prediction (Eq 43 with the nonlinear model): body rates from the Euler rates, the
   rotational model of Eq 2 with the nominal airframe (omega x I omega + torques of Eq 7
   from b Omega^2 of the measured rotor speeds, averaged over the step under the motor lag),
-  the Euler
-  kinematics for the angles, and Eq 1's vertical row for z. The covariance uses the
-  paper's F (blocks [[1, Ts], [0, 1]]) extended by the disturbance columns.
+  the Euler kinematics for the angles, and Eq 1's vertical row for z. The covariance uses
+  the paper's F (blocks [[1, Ts], [0, 1]]) extended by the disturbance columns.
   Measurements: AHRS attitude (phi, theta, psi), gyro (p, q, r, through the nonlinear
   h = W^-1(phi, theta) * euler_rates and its Jacobian), altimeter z, GNSS vertical
   velocity. NaN components are dropped from the update (flagged), not fused.
@@ -71,6 +70,11 @@ _RATE = (1, 3, 5)       # their time derivatives
 _DIST = (8, 9, 10)      # d_p, d_q, d_r
 _Z, _VZ, _DZ = 6, 7, 11
 _NA = 12
+#: Pitch is kept inside +-85 deg: the Euler kinematics are singular at +-90 deg, and a
+#: vehicle beyond that is tumbling (the output is then flagged by the divergence guard).
+_PITCH_LIMIT = math.radians(85.0)
+#: A state variance beyond this means the filter has diverged: it restarts from the sample.
+_MAX_VARIANCE = 1.0e6
 
 
 @dataclass(frozen=True)
@@ -152,12 +156,12 @@ def load_ekf_config(path: str | Path) -> EkfConfig:
     return EkfConfig.from_dict({k: v for k, v in params.items() if k in names})
 
 
-def _wrap_residual(a: np.ndarray, b: np.ndarray, yaw_index: int | None) -> np.ndarray:
-    """Measurement residual a - b with the yaw component wrapped to [-pi, pi)."""
+def _wrap_residual(a: np.ndarray, b: np.ndarray, angle_rows: list[int]) -> np.ndarray:
+    """Measurement residual a - b with the roll and yaw components wrapped to [-pi, pi)."""
     y = np.asarray(a, dtype=float) - np.asarray(b, dtype=float)
-    if yaw_index is not None:
-        flat = y.reshape(-1)
-        flat[yaw_index] = wrap_angle(float(flat[yaw_index]))
+    flat = y.reshape(-1)
+    for row in angle_rows:
+        flat[row] = wrap_angle(float(flat[row]))
     return y
 
 
@@ -183,6 +187,7 @@ class Estimator:
         self.onset_events = 0          #: number of fault-onset gate activations so far
         self.rejected_components = 0   #: NaN measurement components dropped so far
         self.stale_steps = 0           #: updates whose dt exceeded max_dt
+        self.divergence_resets = 0     #: restarts after the filter diverged
         self._pending: EstimatedState | None = None
         self.reset()
 
@@ -316,6 +321,8 @@ class Estimator:
         euler_next = euler + 0.5 * dt * (
             euler_rates_from_body_rates(euler[0], euler[1], omega)
             + euler_rates_from_body_rates(euler[0], euler[1], omega_next))
+        euler_next[0] = wrap_angle(float(euler_next[0]))
+        euler_next[1] = float(np.clip(euler_next[1], -_PITCH_LIMIT, _PITCH_LIMIT))
         euler_next[2] = wrap_angle(float(euler_next[2]))
         euler_rates_next = euler_rates_from_body_rates(euler_next[0], euler_next[1],
                                                        omega_next)
@@ -471,8 +478,30 @@ class Estimator:
         self._predict_horizontal(dt, wrench, euler_mid)
         self._t = t
         self._thrusts = thrusts
-        self._correct(sample)
+        try:
+            self._correct(sample)
+            healthy = self._healthy()
+        except (ValueError, np.linalg.LinAlgError):
+            healthy = False  # a non-finite innovation covariance inside filterpy
+        if not healthy:
+            # Diverged (e.g. a tumble through the Euler singularity): restart from this
+            # sample's measurements rather than publish garbage.
+            self.divergence_resets += 1
+            self.reset()
+            self._initialise(sample)
+            self._t = t
+            self._thrusts = thrusts
+            self._correct(sample)
         return self._output(t)
+
+    def _healthy(self) -> bool:
+        """Finite state and bounded variances in both filters."""
+        for kf in (self._att, self._hor):
+            if not (np.all(np.isfinite(kf.x)) and np.all(np.isfinite(kf.P))):
+                return False
+            if float(np.max(np.diag(kf.P))) > _MAX_VARIANCE:
+                return False
+        return True
 
     def _correct(self, sample: SensorSample) -> None:
         """Eqs 45-46 for both filters, with NaN components dropped."""
@@ -491,14 +520,18 @@ class Estimator:
                                cfg.altimeter_std, cfg.vertical_velocity_std])**2
             self._onset_inflation(z, rows, H_full, np.diag(r_diag))
             index = np.flatnonzero(rows)
-            yaw_pos = int(np.searchsorted(index, 2)) if rows[2] else None
+            angle_rows = [int(np.searchsorted(index, i)) for i in (0, 2) if rows[i]]
             self._att.update(
                 z[index].reshape(-1, 1),
                 HJacobian=lambda x: self._h_jacobian(x[:, 0])[index],
                 Hx=lambda x: self._h(x[:, 0])[index].reshape(-1, 1),
                 R=np.diag(r_diag[index]),
-                residual=lambda a, b: _wrap_residual(a, b, yaw_pos))
-            self._att.x[4, 0] = wrap_angle(float(self._att.x[4, 0]))
+                residual=lambda a, b: _wrap_residual(a, b, angle_rows))
+            x = self._att.x
+            x[0, 0] = wrap_angle(float(x[0, 0]))
+            x[2, 0] = float(np.clip(x[2, 0], -_PITCH_LIMIT, _PITCH_LIMIT))
+            x[4, 0] = wrap_angle(float(x[4, 0]))
+            self._att.P = 0.5 * (self._att.P + self._att.P.T)
         zh = np.array([sample.position[0], sample.position[1], sample.velocity[0],
                        sample.velocity[1]], dtype=float)
         rows_h = np.isfinite(zh)

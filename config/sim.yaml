@@ -1,0 +1,39 @@
+# Parameters of the `sim` node (quadftc_ros/nodes/sim_params.py describes each one; units in
+# the key names' descriptions: `ros2 param describe /sim NAME`). Live: mode, paused,
+# motor_loss, step_timeout, republish_period, status_period; the rest apply at /sim/reset.
+/sim:
+  ros__parameters:
+    use_sim_time: false          # the sim IS the clock source
+    mode: lockstep               # lockstep | realtime
+    paused: false
+    initial_position: [0.0, 0.0, 0.0]   # [m, map]; on the ground by default
+    initial_yaw: 0.0             # [rad]
+    motor_loss: [0.0, 0.0, 0.0, 0.0]
+    # Scenario fault schedule, parallel arrays; a time < 0 is an unused placeholder.
+    fault_times: [-1.0]          # [s since reset]
+    fault_motors: [0]            # 1..4
+    fault_losses: [0.0]          # [0, 1]
+    seed: 1
+    physics_rate_hz: 1000.0      # RK4 substeps [Hz]
+    output_rate_hz: 100.0        # Ts = 0.01 s
+    step_timeout: 0.5            # [wall s] lockstep wait before stepping with the last command
+    republish_period: 0.1        # [wall s] lockstep republish of the current step
+    status_period: 0.1           # [sim s] /sim/status
+    ground_height: 0.0           # [m]
+    airframe_file: ''            # '' = config/airframe.yaml (truth section)
+    world: open_field            # config/worlds/NAME.yaml or a path
+    noise_enabled: true
+    gyro_noise_std: 0.003        # [rad/s]
+    gyro_bias: [0.0, 0.0, 0.0]   # [rad/s]
+    accel_noise_std: 0.05        # [m/s^2]
+    accel_bias: [0.0, 0.0, 0.0]  # [m/s^2]
+    attitude_noise_std: 0.005    # [rad]
+    position_noise_std: 0.02     # [m]
+    position_bias: [0.0, 0.0, 0.0]  # [m]
+    altitude_noise_std: 0.01     # [m]
+    velocity_noise_std: 0.02     # [m/s]
+    camera_period: 0.2           # [sim s], 5 Hz; 0 = off
+    camera_width: 160            # [px]
+    camera_height: 120           # [px]
+    camera_fov_deg: 90.0         # [deg] horizontal
+    camera_noise_std: 4.0        # [grey levels]

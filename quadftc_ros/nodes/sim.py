@@ -1,0 +1,218 @@
+"""The `sim` node: the airframe simulator on DDS, and the graph's clock (docs/simulator.md)."""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import PointStamped, Vector3Stamped
+from nav_msgs.msg import Odometry
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import Imu, JointState
+from std_msgs.msg import UInt32
+from std_srvs.srv import Trigger
+
+from quadftc_ros.core.airframe import load_airframe
+from quadftc_ros.core.sim_session import SimSession
+from quadftc_ros.core.simulator import Simulator, validate_motor_loss
+from quadftc_ros.nodes import conversions as conv
+from quadftc_ros.nodes.common import LATCHED_QOS, RELIABLE_QOS, declare_parameters, run_node
+from quadftc_ros.nodes.sim_params import (
+    LIVE_PARAMETERS,
+    SIM_PARAMETERS,
+    sim_config_from_parameters,
+)
+
+__all__ = ['SimNode', 'main']
+
+
+class SimNode(Node):
+    """Publishes the simulated vehicle's outputs each step; steps on motor commands."""
+
+    def __init__(self) -> None:
+        super().__init__('sim')
+        self._values = declare_parameters(self, SIM_PARAMETERS, self._on_parameters)
+        self._airframe = load_airframe(self._values['airframe_file'] or None, 'truth')
+        simulator = Simulator(sim_config_from_parameters(self._values), self._airframe)
+        self._initial_loss = list(self._values['motor_loss'])
+        simulator.set_motor_loss(self._initial_loss)
+        self._session = SimSession(simulator, self._values['mode'],
+                                   self._values['step_timeout'], self._values['paused'])
+        pub = self.create_publisher
+        self._pub_imu = pub(Imu, '/sim/imu', RELIABLE_QOS)
+        self._pub_position = pub(PointStamped, '/sim/position', RELIABLE_QOS)
+        self._pub_velocity = pub(Vector3Stamped, '/sim/velocity', RELIABLE_QOS)
+        self._pub_speeds = pub(JointState, '/sim/motor_speeds', RELIABLE_QOS)
+        self._pub_clock = pub(ClockMsg, '/clock', RELIABLE_QOS)
+        self._pub_truth = pub(Odometry, '/sim/ground_truth', RELIABLE_QOS)
+        self._pub_status = pub(DiagnosticArray, '/sim/status', RELIABLE_QOS)
+        self._pub_episode = pub(UInt32, '/sim/episode', LATCHED_QOS)
+        self.create_subscription(JointState, '/control/motor_command', self._on_command,
+                                 RELIABLE_QOS)
+        self.create_service(Trigger, '/sim/reset', self._on_reset)
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._episode = 0
+        self._last_status_step = None
+        self._last_touchdown = None
+        self._status_msg = None
+        self._outputs: list[tuple[Any, Any]] = []
+        self._last_publish = 0.0
+        self._timer = None
+        self._pace_timer = None
+        self._make_timers()
+        self._pub_episode.publish(UInt32(data=self._episode))
+        self._publish_step()
+
+    # --- stepping -----------------------------------------------------------------------------
+    def _on_command(self, msg: JointState) -> None:
+        try:
+            _, speeds = conv.speeds_from_joint_state(msg)
+        except conv.MessageError as error:
+            self._session.on_command(-1, [float('nan')] * 4)
+            self.get_logger().warning(f'ignored motor command: {error}',
+                                      throttle_duration_sec=1.0)
+            return
+        step = conv.step_from_stamp(msg.header.stamp, self._session.simulator.output_period)
+        if self._session.on_command(step, speeds):
+            self._publish_step()
+
+    def _on_timer(self) -> None:
+        now = time.monotonic()
+        if self._session.poll(now):
+            self._publish_step()
+        elif now - self._last_publish >= self._values['republish_period']:
+            # Still waiting: step k's outputs again (same stamp) for late joiners.
+            for publisher, msg in self._outputs:
+                publisher.publish(msg)
+            if self._status_msg is not None:
+                self._pub_status.publish(self._status_msg)
+            self._last_publish = now
+
+    def _publish_step(self) -> None:
+        sim = self._session.simulator
+        t, state, sample = sim.t, sim.state, sim.sensors()
+        noise = sim.config.noise
+        stamp = conv.stamp_from_time(t)
+        imu = conv.imu_from_sample(sample, noise.gyro_std**2, noise.accel_std**2,
+                                   noise.attitude_std**2)
+        outputs = [
+            (self._pub_imu, imu),
+            (self._pub_position, conv.point_stamped(t, sample.position)),
+            (self._pub_velocity, conv.vector3_stamped(t, sample.velocity)),
+            (self._pub_speeds, conv.joint_state_from_speeds(t, state.rotor_speeds)),
+            (self._pub_clock, ClockMsg(clock=stamp)),
+            (self._pub_truth, conv.odometry_from_state(t, state.position, state.velocity,
+                                                       state.quaternion,
+                                                       state.angular_velocity)),
+        ]
+        # Sensors first: the next step's critical path (sim -> ekf -> ...) starts with them.
+        for publisher, msg in outputs:
+            publisher.publish(msg)
+        self._outputs = outputs
+        period_steps = max(1, round(self._values['status_period'] / sim.output_period))
+        if self._last_status_step is None or sim.step_index - self._last_status_step >= \
+                period_steps or sim.touchdown is not self._last_touchdown:
+            self._publish_status()
+        self._last_publish = time.monotonic()
+        self._session.outputs_published(self._last_publish)
+
+    def _publish_status(self) -> None:
+        session, sim = self._session, self._session.simulator
+        down = sim.touchdown
+        values = {
+            'step': sim.step_index, 't': sim.t, 'episode': self._episode,
+            'episode_time': sim.episode_time, 'mode': session.mode, 'paused': session.paused,
+            'timeouts': session.timeouts, 'overruns': session.overruns,
+            'ignored_commands': session.ignored_commands,
+            'motor_loss': ','.join(f'{v:g}' for v in sim.motor_loss),
+            'on_ground': sim.on_ground, 'touchdown': down is not None,
+            'touchdown_t': down.t if down else float('nan'),
+            'touchdown_speed': down.vertical_speed if down else float('nan'),
+            'touchdown_tilt': down.tilt if down else float('nan'),
+        }
+        level = DiagnosticStatus.WARN if session.timeouts or session.overruns else \
+            DiagnosticStatus.OK
+        self._status_msg = conv.key_values_to_diagnostics(
+            sim.t, 'sim', ord(level), session.last_error or 'running', values)
+        self._pub_status.publish(self._status_msg)
+        self._last_status_step = sim.step_index
+        self._last_touchdown = down
+
+    # --- services and parameters ----------------------------------------------------------------
+    def _on_reset(self, request: Trigger.Request, response: Trigger.Response):
+        """Back to the scenario's initial state; sim time keeps running (never jumps back)."""
+        del request
+        old = self._session.simulator
+        try:
+            simulator = Simulator(sim_config_from_parameters(self._values), self._airframe)
+        except ValueError as error:
+            response.success, response.message = False, str(error)
+            return response
+        simulator.reset(start_step=old.step_index)
+        self._session.simulator = simulator
+        # The injected loss goes back to its start-up value (and the parameter with it).
+        self.set_parameters([Parameter('motor_loss', value=self._initial_loss)])
+        self._session.restart()
+        self._episode += 1
+        self._pub_episode.publish(UInt32(data=self._episode))
+        self._last_status_step = None
+        self._publish_step()
+        response.success, response.message = True, f'episode {self._episode} at t={old.t:g} s'
+        return response
+
+    def _on_parameters(self, changes: dict[str, Any]) -> str | None:
+        """Validate a parameter change as a whole; apply live ones, keep the rest for reset."""
+        candidate = {**self._values, **changes}
+        try:
+            sim_config_from_parameters(candidate)
+            if 'motor_loss' in changes:
+                validate_motor_loss(list(changes['motor_loss']))
+            if 'airframe_file' in changes:
+                airframe = load_airframe(changes['airframe_file'] or None, 'truth')
+        except (ValueError, OSError, KeyError) as error:
+            return str(error)
+        session = self._session
+        if 'airframe_file' in changes:
+            self._airframe = airframe
+        if 'motor_loss' in changes:
+            session.simulator.set_motor_loss(list(changes['motor_loss']))
+        if 'mode' in changes:
+            session.set_mode(changes['mode'])
+        if 'step_timeout' in changes:
+            session.set_step_timeout(changes['step_timeout'])
+        self._values = candidate
+        if {'mode', 'republish_period', 'step_timeout'} & changes.keys():
+            self._make_timers()
+        if 'paused' in changes:
+            if changes['paused']:
+                session.paused = True
+            elif session.release():
+                self._publish_step()
+        if {'motor_loss', 'mode', 'paused'} & changes.keys():
+            self._publish_status()  # an event: tell the supervisor and runner at once
+        deferred = sorted(set(changes) - set(LIVE_PARAMETERS))
+        if deferred:
+            self.get_logger().info(f'{deferred} take effect at the next /sim/reset')
+        return None
+
+    def _make_timers(self) -> None:
+        """A steady-clock poll timer (republish, timeouts) and, in realtime, the pacer."""
+        for timer in (self._timer, self._pace_timer):
+            if timer is not None:
+                self.destroy_timer(timer)
+        values = self._values
+        poll = min(values['republish_period'], values['step_timeout'] / 4.0)
+        self._timer = self.create_timer(poll, self._on_timer, clock=self._steady)
+        self._pace_timer = None
+        if values['mode'] == 'realtime':
+            period = self._session.simulator.output_period / 4.0
+            self._pace_timer = self.create_timer(period, self._on_timer, clock=self._steady)
+
+
+def main(args=None) -> int:
+    """Entry point of `ros2 run quadftc_ros sim`."""
+    return run_node(SimNode, args)

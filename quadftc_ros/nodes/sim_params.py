@@ -1,0 +1,94 @@
+"""The sim node's parameter table and its mapping onto the core configuration (no rclpy)."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from quadftc_ros.core.sensors import SensorNoiseConfig
+from quadftc_ros.core.simulator import FaultEvent, SimConfig
+from quadftc_ros.nodes.common import ParamSpec
+
+__all__ = ['SIM_PARAMETERS', 'LIVE_PARAMETERS', 'sim_config_from_parameters']
+
+S = ParamSpec
+#: Every parameter of `sim` (config/sim.yaml mirrors these defaults).
+SIM_PARAMETERS = (
+    S('mode', 'lockstep', 'lockstep: one step per motor command stamped with the current '
+      'step; realtime: steps paced by the wall clock', choices=('lockstep', 'realtime')),
+    S('paused', False, 'hold the current step (no stepping) until set false'),
+    S('initial_position', [0.0, 0.0, 0.0], 'initial position [m, map]; above ground_height '
+      'the vehicle starts level, at rest, rotors at hover speed', length=3),
+    S('initial_yaw', 0.0, 'initial heading [rad]', -math.pi, math.pi),
+    S('motor_loss', [0.0, 0.0, 0.0, 0.0], 'applied thrust loss f_i per motor [-], 1 = rotor '
+      'lost; applied at the next physics step', 0.0, 1.0, length=4),
+    S('fault_times', [-1.0], 'scheduled fault times [s since reset]; entries < 0 are unused '
+      'placeholders'),
+    S('fault_motors', [0], 'scheduled fault motors (1..4), parallel to fault_times'),
+    S('fault_losses', [0.0], 'scheduled fault losses [-] in [0, 1], parallel to fault_times',
+      0.0, 1.0),
+    S('seed', 1, 'seed of the sensor-noise generator', 0, 2**31 - 1),
+    S('physics_rate_hz', 1000.0, 'RK4 substep rate [Hz], an integer multiple of the output '
+      'rate', 500.0, 20000.0),
+    S('output_rate_hz', 100.0, 'output and command rate [Hz] (Ts = 1/rate)', 1.0, 1000.0),
+    S('step_timeout', 0.5, 'lockstep: wall time to wait for a command before stepping with '
+      'the last one [s]', 0.001, 3600.0),
+    S('republish_period', 0.1, 'lockstep: while waiting, republish the current step every '
+      'this [wall s]', 0.001, 60.0),
+    S('status_period', 0.1, 'period of /sim/status [sim s] (also sent on events)', 0.01, 60.0),
+    S('ground_height', 0.0, 'z of the ground plane [m, map]', -1000.0, 10000.0),
+    S('airframe_file', '', 'airframe YAML (truth section used); empty = the package default'),
+    S('world', 'open_field', 'world name (config/worlds/NAME.yaml) or path'),
+    S('noise_enabled', True, 'sensor noise on/off (biases always apply)'),
+    S('gyro_noise_std', 0.003, 'gyro white noise [rad/s]', 0.0, 10.0),
+    S('gyro_bias', [0.0, 0.0, 0.0], 'gyro bias [rad/s, FLU]', length=3),
+    S('accel_noise_std', 0.05, 'accelerometer white noise [m/s^2]', 0.0, 100.0),
+    S('accel_bias', [0.0, 0.0, 0.0], 'accelerometer bias [m/s^2, FLU]', length=3),
+    S('attitude_noise_std', 0.005, 'attitude (AHRS) noise per axis [rad]', 0.0, 1.0),
+    S('position_noise_std', 0.02, 'GNSS horizontal position noise [m]', 0.0, 100.0),
+    S('position_bias', [0.0, 0.0, 0.0], 'position bias [m, map]', length=3),
+    S('altitude_noise_std', 0.01, 'altimeter noise [m]', 0.0, 100.0),
+    S('velocity_noise_std', 0.02, 'GNSS velocity noise [m/s]', 0.0, 100.0),
+    S('camera_period', 0.2, 'camera image period [sim s]; 0 disables the camera', 0.0, 60.0),
+    S('camera_width', 160, 'image width [pixels]', 8, 4096),
+    S('camera_height', 120, 'image height [pixels]', 8, 4096),
+    S('camera_fov_deg', 90.0, 'horizontal field of view [deg]', 10.0, 170.0),
+    S('camera_noise_std', 4.0, 'image noise [grey levels]', 0.0, 100.0),
+)
+
+#: Parameters applied at once; every other one takes effect at the next /sim/reset.
+LIVE_PARAMETERS = ('mode', 'paused', 'motor_loss', 'step_timeout', 'republish_period',
+                   'status_period')
+
+
+def sim_config_from_parameters(values: dict[str, Any]) -> SimConfig:
+    """Parameter values -> validated SimConfig (ValueError with the reason otherwise)."""
+    times, motors, losses = (list(values[k]) for k in ('fault_times', 'fault_motors',
+                                                       'fault_losses'))
+    if not len(times) == len(motors) == len(losses):
+        raise ValueError('fault_times, fault_motors and fault_losses must have equal lengths, '
+                         f'got {len(times)}, {len(motors)}, {len(losses)}')
+    schedule = []
+    for t, motor, loss in zip(times, motors, losses, strict=True):
+        if t < 0.0:
+            continue  # placeholder (ROS parameters cannot be empty typed arrays)
+        if int(motor) not in (1, 2, 3, 4):
+            raise ValueError(f'fault_motors entries must be 1..4, got {motor}')
+        schedule.append(FaultEvent(t=float(t), motor_index=int(motor) - 1, loss=float(loss)))
+    noise = SensorNoiseConfig(
+        enabled=bool(values['noise_enabled']),
+        gyro_std=float(values['gyro_noise_std']), gyro_bias=tuple(values['gyro_bias']),
+        accel_std=float(values['accel_noise_std']), accel_bias=tuple(values['accel_bias']),
+        attitude_std=float(values['attitude_noise_std']),
+        position_std=float(values['position_noise_std']),
+        position_bias=tuple(values['position_bias']),
+        altitude_std=float(values['altitude_noise_std']),
+        velocity_std=float(values['velocity_noise_std']))
+    config = SimConfig(
+        physics_rate_hz=float(values['physics_rate_hz']),
+        output_rate_hz=float(values['output_rate_hz']),
+        initial_position=tuple(float(v) for v in values['initial_position']),
+        initial_yaw=float(values['initial_yaw']), seed=int(values['seed']), noise=noise,
+        fault_schedule=schedule, ground_height=float(values['ground_height']))
+    config.validate()
+    return config

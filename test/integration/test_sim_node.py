@@ -1,0 +1,205 @@
+"""The `sim` executable as a real process over DDS: contract topics, lockstep, faults, reset."""
+
+import math
+import os
+from pathlib import Path
+
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PointStamped, Vector3Stamped
+from nav_msgs.msg import Odometry
+from rcl_interfaces.srv import GetParameters, SetParameters
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import Imu, JointState
+from std_msgs.msg import UInt32
+from std_srvs.srv import Trigger
+
+from quadftc_ros.core.airframe import load_airframe
+from quadftc_ros.nodes.common import LATCHED_QOS
+from quadftc_ros.nodes.conversions import (
+    diagnostics_to_key_values,
+    joint_state_from_speeds,
+    stamp_nanoseconds,
+)
+
+AIRFRAME = load_airframe()
+HOVER = [AIRFRAME.hover_speed] * 4
+TS_NS = 10_000_000
+# Long timeout: in these tests the sim must never step on its own.
+HOVER_PARAMS = {'initial_position': [0.0, 0.0, 5.0], 'step_timeout': 3600.0,
+                'noise_enabled': False, 'republish_period': 0.05, 'camera_period': 0.0}
+
+
+def _set_parameters(ros_graph, values: dict) -> list[tuple[bool, str]]:
+    """`ros2 param set` through the standard service, spun on the fixture's executor."""
+    request = SetParameters.Request(parameters=[
+        Parameter(name, value=value).to_parameter_msg() if not isinstance(value, str)
+        else Parameter(name, Parameter.Type.STRING, value).to_parameter_msg()
+        for name, value in values.items()])
+    response = ros_graph.call(SetParameters, '/sim/set_parameters', request)
+    return [(r.successful, r.reason) for r in response.results]
+
+
+def _get_parameter(ros_graph, name: str):
+    response = ros_graph.call(GetParameters, '/sim/get_parameters',
+                              GetParameters.Request(names=[name]))
+    return response.values[0]
+
+
+def _start_sim(ros_graph, **params):
+    process = ros_graph.start('sim', {**HOVER_PARAMS, **params})
+    ros_graph.wait_for_nodes(['sim'])
+    return process
+
+
+def _step_ns(msg) -> int:
+    return stamp_nanoseconds(msg.header.stamp)
+
+
+def _command(ros_graph, publisher, stamp_ns: int, truth: list) -> None:
+    """Answer the step stamped stamp_ns and wait for the next step's ground truth."""
+    publisher.publish(joint_state_from_speeds(stamp_ns * 1e-9, HOVER))
+    ros_graph.spin_until(lambda: truth and _step_ns(truth[-1]) > stamp_ns, 10.0,
+                         f'ground truth after {stamp_ns} ns')
+
+
+def test_the_sim_executable_is_installed_where_ros2_run_looks():
+    prefix = Path(os.environ.get('AMENT_PREFIX_PATH', '.venv').split(os.pathsep)[0])
+    path = Path(__file__).resolve().parents[2] / '.venv' / 'lib' / 'quadftc_ros' / 'sim'
+    assert path.is_file() and os.access(path, os.X_OK), path
+    marker = prefix / 'share' / 'ament_index' / 'resource_index' / 'packages' / 'quadftc_ros'
+    assert marker.exists() or (path.parents[2] / marker.relative_to(prefix)).exists()
+
+
+def test_every_contract_topic_is_published_with_the_contract_type(ros_graph):
+    expected = {
+        '/clock': (Clock, 'rosgraph_msgs/msg/Clock'),
+        '/sim/ground_truth': (Odometry, 'nav_msgs/msg/Odometry'),
+        '/sim/imu': (Imu, 'sensor_msgs/msg/Imu'),
+        '/sim/motor_speeds': (JointState, 'sensor_msgs/msg/JointState'),
+        '/sim/position': (PointStamped, 'geometry_msgs/msg/PointStamped'),
+        '/sim/velocity': (Vector3Stamped, 'geometry_msgs/msg/Vector3Stamped'),
+        '/sim/status': (DiagnosticArray, 'diagnostic_msgs/msg/DiagnosticArray'),
+    }
+    received = {topic: ros_graph.collect(topic, msg_type)
+                for topic, (msg_type, _) in expected.items()}
+    episode = ros_graph.collect('/sim/episode', UInt32, LATCHED_QOS)
+    _start_sim(ros_graph)
+    ros_graph.spin_until(lambda: all(received.values()) and episode, 15.0,
+                         'every topic, missing: ' + ', '.join(
+                             t for t, v in received.items() if not v))
+    types = dict(ros_graph.node.get_topic_names_and_types())
+    for topic, (_, type_name) in expected.items():
+        assert types[topic] == [type_name], topic
+    assert types['/sim/episode'] == ['std_msgs/msg/UInt32']
+    subscribers = ros_graph.node.get_subscriptions_info_by_topic('/control/motor_command')
+    assert any(info.node_name == 'sim' and info.topic_type == 'sensor_msgs/msg/JointState'
+               for info in subscribers)
+    services = dict(ros_graph.node.get_service_names_and_types())
+    assert services['/sim/reset'] == ['std_srvs/srv/Trigger']
+    truth = received['/sim/ground_truth'][-1]
+    assert (truth.header.frame_id, truth.child_frame_id) == ('map', 'base_link')
+    assert truth.pose.pose.position.z == pytest.approx(5.0)
+    speeds = received['/sim/motor_speeds'][-1]
+    assert list(speeds.name) == ['motor_1', 'motor_2', 'motor_3', 'motor_4']
+    assert list(speeds.velocity) == pytest.approx(HOVER)
+    imu = received['/sim/imu'][-1]
+    assert imu.header.frame_id == 'base_link'
+    assert imu.linear_acceleration.z == pytest.approx(AIRFRAME.gravity, rel=1e-9)
+    assert episode[-1].data == 0
+
+
+def test_lockstep_time_waits_for_commands_and_advances_one_step_per_command(ros_graph):
+    clock = ros_graph.collect('/clock', Clock)
+    truth = ros_graph.collect('/sim/ground_truth', Odometry)
+    publisher = ros_graph.publisher('/control/motor_command', JointState)
+    _start_sim(ros_graph)
+    # A late joiner still sees step 0 (republished while the sim waits) ...
+    ros_graph.spin_until(lambda: truth, 15.0, 'step 0 republished')
+    ros_graph.spin_for(1.0)
+    # ... and without commands time does not move.
+    assert {stamp_nanoseconds(c.clock) for c in clock} == {0}
+    assert len(clock) >= 5  # republished every 0.05 s
+    ros_graph.spin_until(
+        lambda: publisher.get_subscription_count() > 0, 10.0, 'sim subscribed')
+    for k in range(20):
+        _command(ros_graph, publisher, k * TS_NS, truth)
+    stamps = sorted({_step_ns(m) for m in truth})
+    assert stamps == [k * TS_NS for k in range(21)]
+    # A command for another step (stale or future) does not step.
+    count = len(truth)
+    publisher.publish(joint_state_from_speeds(5 * TS_NS * 1e-9, HOVER))
+    publisher.publish(joint_state_from_speeds(99 * TS_NS * 1e-9, HOVER))
+    ros_graph.spin_for(0.5)
+    assert max(_step_ns(m) for m in truth[count:] or truth[-1:]) == 20 * TS_NS
+
+
+def test_valid_motor_loss_takes_effect_at_the_next_step_and_invalid_ones_are_rejected(
+        ros_graph):
+    truth = ros_graph.collect('/sim/ground_truth', Odometry)
+    status = ros_graph.collect('/sim/status', DiagnosticArray)
+    publisher = ros_graph.publisher('/control/motor_command', JointState)
+    _start_sim(ros_graph)
+    ros_graph.spin_until(lambda: truth and publisher.get_subscription_count() > 0, 15.0,
+                         'sim ready')
+    _command(ros_graph, publisher, 0, truth)
+    for bad, why in (([0.1, 0.2], 'elements'), ([0.0, math.nan, 0.0, 0.0], 'finite'),
+                     ([0.0, 1.5, 0.0, 0.0], '<= 1.0'), ([-0.2, 0.0, 0.0, 0.0], '>= 0.0')):
+        ((ok, reason),) = _set_parameters(ros_graph, {'motor_loss': bad})
+        assert not ok and why in reason, (bad, reason)
+    ((ok, reason),) = _set_parameters(ros_graph, {'motor_loss': 'forty percent'})
+    assert not ok and reason
+    value = _get_parameter(ros_graph, 'motor_loss')
+    assert list(value.double_array_value) == [0.0, 0.0, 0.0, 0.0]
+    # Still healthy: the next step keeps hovering (roll rate zero).
+    _command(ros_graph, publisher, TS_NS, truth)
+    assert truth[-1].twist.twist.angular.x == pytest.approx(0.0, abs=1e-9)
+    ((ok, reason),) = _set_parameters(ros_graph, {'motor_loss': [0.0, 0.4, 0.0, 0.0]})
+    assert ok, reason
+    _command(ros_graph, publisher, 2 * TS_NS, truth)
+    jump = -AIRFRAME.arm_length / AIRFRAME.inertia[0] * 0.4 * AIRFRAME.weight / 4 * 0.01
+    assert truth[-1].twist.twist.angular.x == pytest.approx(jump, rel=2e-3)
+    ros_graph.spin_until(lambda: status and diagnostics_to_key_values(
+        status[-1], 'sim').get('motor_loss') == '0,0.4,0,0', 5.0, 'status with the loss')
+
+
+def test_reset_restores_the_initial_state_and_increments_the_episode(ros_graph):
+    truth = ros_graph.collect('/sim/ground_truth', Odometry)
+    episode = ros_graph.collect('/sim/episode', UInt32, LATCHED_QOS)
+    publisher = ros_graph.publisher('/control/motor_command', JointState)
+    _start_sim(ros_graph, fault_times=[0.05], fault_motors=[3], fault_losses=[0.5])
+    ros_graph.spin_until(lambda: truth and publisher.get_subscription_count() > 0, 15.0,
+                         'sim ready')
+    ((ok, _),) = _set_parameters(ros_graph, {'motor_loss': [0.2, 0.0, 0.0, 0.0]})
+    assert ok
+    for k in range(30):
+        _command(ros_graph, publisher, k * TS_NS, truth)
+    moved = truth[-1].pose.pose
+    assert abs(moved.orientation.y) > 1e-3  # pitching from the faults
+    response = ros_graph.call(Trigger, '/sim/reset')
+    assert response.success, response.message
+    ros_graph.spin_until(lambda: episode and episode[-1].data == 1, 5.0, 'episode 1')
+    ros_graph.spin_until(lambda: _step_ns(truth[-1]) == 30 * TS_NS and
+                         truth[-1].pose.pose.orientation.w == 1.0, 5.0, 'reset state')
+    pose, twist = truth[-1].pose.pose, truth[-1].twist.twist
+    assert (pose.position.x, pose.position.y, pose.position.z) == (0.0, 0.0, 5.0)
+    assert (twist.linear.x, twist.linear.y, twist.linear.z) == (0.0, 0.0, 0.0)
+    assert (twist.angular.x, twist.angular.y, twist.angular.z) == (0.0, 0.0, 0.0)
+    value = _get_parameter(ros_graph, 'motor_loss')
+    assert list(value.double_array_value) == [0.0, 0.0, 0.0, 0.0]
+    # Time keeps running (no jump back), and the scheduled fault is re-armed: healthy hover
+    # until 0.05 s after the reset.
+    for k in range(30, 34):
+        _command(ros_graph, publisher, k * TS_NS, truth)
+    assert truth[-1].twist.twist.angular.y == pytest.approx(0.0, abs=1e-12)
+
+
+def test_realtime_mode_paces_steps_by_the_wall_clock(ros_graph):
+    clock = ros_graph.collect('/clock', Clock)
+    _start_sim(ros_graph, mode='realtime')
+    ros_graph.spin_until(lambda: clock, 15.0, 'first clock')
+    first = stamp_nanoseconds(clock[-1].clock)
+    ros_graph.spin_for(1.0)
+    advanced = (stamp_nanoseconds(clock[-1].clock) - first) * 1e-9
+    assert 0.6 < advanced < 1.3, advanced

@@ -29,7 +29,7 @@ from quadftc_ros.core.airframe import Airframe
 from quadftc_ros.core.frames import wrap_angle
 from quadftc_ros.core.types import AttitudeSetpoint, EstimatedState, Setpoint
 
-__all__ = ['PositionControlConfig', 'PositionController']
+__all__ = ['PositionControlConfig', 'PositionController', 'WaypointReference']
 
 
 def _vec3(values, what='(x, y, z)') -> np.ndarray:
@@ -221,3 +221,43 @@ class PositionController:
         cp, sp_ = math.cos(pitch), math.sin(pitch)
         cy, sy = math.cos(yaw), math.sin(yaw)
         return np.array([cy * sp_ * cr + sy * sr, sy * sp_ * cr - cy * sr, cp * cr])
+
+
+class WaypointReference:
+    """The paper's kind of reference: position waypoints with a constant heading rate.
+
+    Between consecutive waypoints [m, map] the position follows a minimum-jerk (quintic)
+    profile of ``segment_s`` [s], so velocity and acceleration feed-forward are continuous;
+    the last waypoint is held. The heading is psi(t) = yaw0 + yaw_rate (t - t0).
+    """
+
+    def __init__(self, waypoints, *, segment_s: float, yaw_rate: float = 0.0,
+                 t0: float = 0.0, yaw0: float = 0.0) -> None:
+        """Validate and store; raises ValueError on a malformed list or duration."""
+        points = np.asarray(waypoints, dtype=float).reshape(-1, 3)
+        if points.shape[0] < 1 or not np.all(np.isfinite(points)):
+            raise ValueError('waypoints must be finite (x, y, z) triples')
+        if not (math.isfinite(segment_s) and segment_s > 0.0) or not math.isfinite(yaw_rate):
+            raise ValueError('segment_s must be > 0 and yaw_rate finite')
+        self.points = points
+        self.segment_s = float(segment_s)
+        self.yaw_rate = float(yaw_rate)
+        self.t0 = float(t0)
+        self.yaw0 = float(yaw0)
+
+    def __call__(self, t: float) -> Setpoint:
+        """The setpoint at sim time t [s]."""
+        tau = max(0.0, t - self.t0)
+        yaw = wrap_angle(self.yaw0 + self.yaw_rate * tau)
+        index = int(tau // self.segment_s)
+        if index >= self.points.shape[0] - 1:
+            return Setpoint(t=t, position=self.points[-1].copy(), yaw=yaw,
+                            yaw_rate=self.yaw_rate)
+        s = (tau - index * self.segment_s) / self.segment_s
+        start, end = self.points[index], self.points[index + 1]
+        delta = end - start
+        shape = 10 * s**3 - 15 * s**4 + 6 * s**5
+        d_shape = (30 * s**2 - 60 * s**3 + 30 * s**4) / self.segment_s
+        dd_shape = (60 * s - 180 * s**2 + 120 * s**3) / self.segment_s**2
+        return Setpoint(t=t, position=start + shape * delta, velocity=d_shape * delta,
+                        acceleration=dd_shape * delta, yaw=yaw, yaw_rate=self.yaw_rate)

@@ -1,0 +1,112 @@
+"""position_controller node: velocity-form PID (Eq 40) + Eq 41 attitude/thrust.
+
+odom(k) + aela_setpoint(k) -> attitude_setpoint(k+1); on its first step it also publishes a
+trim attitude setpoint for k (level, hover thrust). With ``setpoint_source: waypoints`` the
+setpoint comes from the waypoint parameters instead of /aela/setpoint (until the supervisor
+runs): minimum-jerk segments and a constant heading rate, starting at the first step.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+from quadftc_ros.core.position_control import (
+    PositionControlConfig,
+    PositionController,
+    WaypointReference,
+)
+from quadftc_ros.core.types import AttitudeSetpoint, EstimatedState, Setpoint
+from quadftc_ros.nodes import conversions as conv
+from quadftc_ros.nodes.common import RELIABLE_QOS, ParamSpec, run_node
+from quadftc_ros.nodes.control_common import LockstepControllerNode
+
+P = ParamSpec
+PARAMETERS = (
+    P('kp', [3.0, 3.0, 6.75], 'proportional gain per axis [1/s^2]', 0.0, 1e3, 3),
+    P('ki', [1.0, 1.0, 3.4], 'integral gain per axis [1/s^3]', 0.0, 1e3, 3),
+    P('kd', [3.0, 3.0, 4.5], 'derivative gain per axis [1/s]', 0.0, 1e3, 3),
+    P('accel_limit', [4.0, 4.0, 4.0], 'bound of the PID acceleration [m/s^2]', 1e-3, 50.0, 3),
+    P('tilt_max_deg', 30.0, 'tilt limit [deg]', 1.0, 79.0),
+    P('thrust_min_ratio', 0.3, 'minimum thrust / weight [-]', 0.01, 0.99),
+    P('thrust_max_ratio', 1.9, 'maximum thrust / weight [-]', 1.01, 4.0),
+    P('delay_steps', 2, 'transport delay compensated by prediction [steps]', 0, 10),
+    P('yaw_rate_limit', 1.5, 'heading-rate feed-forward bound [rad/s]', 1e-3, 10.0),
+    P('setpoint_source', 'topic', 'where setpoints come from', choices=('topic', 'waypoints')),
+    P('waypoints', [0.0, 0.0, 2.0], 'flat x, y, z list [m, map] (waypoints mode)'),
+    P('waypoint_segment_s', 5.0, 'duration of each waypoint segment [s]', 0.1, 1e4),
+    P('yaw_rate', 0.0, 'constant heading rate of the waypoint run [rad/s]', -3.0, 3.0),
+)
+
+
+class PositionControllerNode(LockstepControllerNode):
+    """Thin shell around core/position_control.PositionController."""
+
+    PARAMETERS = PARAMETERS
+    OPTIONAL = ('setpoint',)
+
+    def __init__(self) -> None:
+        self._reference: WaypointReference | None = None
+        super().__init__('position_controller')
+        self._pub = self.create_publisher(JointState, '/control/attitude_setpoint',
+                                          RELIABLE_QOS)
+        self.create_subscription(MultiDOFJointTrajectory, '/aela/setpoint', self._on_sp,
+                                 RELIABLE_QOS)
+
+    @property
+    def SECONDARY(self) -> dict[str, int]:  # noqa: N802 - the base class's hook name
+        """/aela/setpoint(k) only when setpoints come from the topic."""
+        return {'setpoint': 0} if self.params['setpoint_source'] == 'topic' else {}
+
+    def make_cores(self) -> None:
+        """Build the loop from the parameters and check the waypoint list."""
+        if len(self.params['waypoints']) % 3 != 0 or not self.params['waypoints']:
+            raise ValueError('waypoints must be a non-empty flat list of x, y, z triples')
+        self.loop = PositionController(PositionControlConfig.from_dict(self.params),
+                                       self.nominal)
+        self._reference = None
+
+    def reset_cores(self) -> None:
+        """Episode change: zero the PID and restart the waypoint run."""
+        self.loop.reset()
+        self._reference = None
+
+    def _on_sp(self, msg: MultiDOFJointTrajectory) -> None:
+        if self.params['setpoint_source'] != 'topic':
+            return
+        try:
+            value = conv.trajectory_to_setpoint(msg)
+        except conv.MessageError as error:
+            self.get_logger().warning(f'dropping setpoint: {error}')
+            return
+        self.push_secondary('setpoint', msg.header.stamp, value)
+
+    def compute(self, step: int, est: EstimatedState, secondary: dict[str, Any],
+                first: bool) -> None:
+        """odom(k) + setpoint(k) -> attitude_setpoint(k+1) (and trim for k at start)."""
+        t = self.time_of(step)
+        if first:
+            trim = AttitudeSetpoint(t=t, euler=np.array([0.0, 0.0, est.euler[2]]),
+                                    thrust=self.nominal.weight)
+            self._pub.publish(conv.attitude_setpoint_to_msg(trim))
+        if self.params['setpoint_source'] == 'waypoints':
+            if self._reference is None:
+                self._reference = WaypointReference(self.params['waypoints'], t0=t,
+                                                    segment_s=self.params['waypoint_segment_s'],
+                                                    yaw_rate=self.params['yaw_rate'],
+                                                    yaw0=float(est.euler[2]))
+            sp = self._reference(t)
+        else:
+            hold = Setpoint(t=t, position=est.position.copy(), yaw=float(est.euler[2]))
+            sp = secondary.get('setpoint') or hold
+        out = self.loop.update(t, est, sp)
+        out.t = self.time_of(step + 1)
+        self._pub.publish(conv.attitude_setpoint_to_msg(out, armed=sp.motors_armed))
+
+
+def main(args=None) -> int:
+    """Entry point of ``ros2 run quadftc_ros position_controller``."""
+    return run_node(PositionControllerNode, args)

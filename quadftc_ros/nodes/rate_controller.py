@@ -1,0 +1,107 @@
+"""rate_controller node: adaptive NDI (or PID) body-rate loop + fault-aware mixer.
+
+Computes motor_command(k) and wrench(k) from odom(k), rate_setpoint(k) and fdi_status(k-1)
+(docs/architecture.md pipelining). Motors stop when the rate setpoint says disarmed.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import WrenchStamped
+from sensor_msgs.msg import JointState
+
+from quadftc_ros.core.mixer import Mixer, MixerConfig
+from quadftc_ros.core.rate_control import RATE_CONTROLLERS, make_rate_controller
+from quadftc_ros.core.types import EstimatedState, FaultEstimate, RateSetpoint, Wrench
+from quadftc_ros.nodes import conversions as conv
+from quadftc_ros.nodes.common import RELIABLE_QOS, ParamSpec, run_node
+from quadftc_ros.nodes.control_common import LockstepControllerNode
+
+P = ParamSpec
+PARAMETERS = (
+    P('rate_controller', 'adaptive_ndi', 'rate-loop law', choices=tuple(RATE_CONTROLLERS)),
+    P('ndi_reference_time_constant', [0.1, 0.1, 0.15], 'reference model tau_m [s]', 1e-3,
+      10.0, 3),
+    P('ndi_c2_poles', [0.88, 0.3], 'roots of C2(z^-1) [-] (1/C2 must be SPR)', -0.999,
+      0.999, 2),
+    P('ndi_k_m', 0.0, 'feedback gain k_m of Eq 25 [-]', -0.999, 0.999),
+    P('ndi_delta_filter', 1.0, 'weight of the newest Delta sample [-]', 1e-3, 1.0),
+    P('ndi_delta_limit', 2.0, 'bound on |Delta_hat| [rad/s per step]', 1e-3, 100.0),
+    P('pid_kp', [12.0, 12.0, 6.0], 'PID proportional gain [1/s]', 0.0, 1e3, 3),
+    P('pid_ki', [20.0, 20.0, 5.0], 'PID integral gain [1/s^2]', 0.0, 1e4, 3),
+    P('pid_kd', [0.1, 0.1, 0.0], 'PID derivative gain [-]', 0.0, 10.0, 3),
+    P('pid_integrator_limit', [0.5, 0.5, 0.5], 'PID integrator bound [rad]', 1e-6, 10.0, 3),
+    P('pid_derivative_cutoff_hz', 20.0, 'PID derivative filter cutoff [Hz]', 0.1, 1e3),
+    P('torque_limit', [2.0, 2.0, 0.4], 'torque demand bound [N m]', 1e-6, 100.0, 3),
+    P('yaw_damping_time_constant', 1.0, 'spin damping when yaw is given up [s]', 0.01, 100.0),
+    P('complete_loss_effectiveness', 0.05, 'below: motor treated as lost [-]', 1e-3, 0.99),
+    P('yaw_giveup_effectiveness', 0.5, 'below: yaw control given up [-]', 0.0, 1.0),
+)
+
+
+class RateControllerNode(LockstepControllerNode):
+    """Thin shell around AdaptiveNdiRateController/PidRateController and Mixer."""
+
+    PARAMETERS = PARAMETERS
+    SECONDARY = {'rate_setpoint': 0, 'fdi': -1}
+    OPTIONAL = ('fdi',)
+
+    def __init__(self) -> None:
+        super().__init__('rate_controller')
+        self._pub_cmd = self.create_publisher(JointState, '/control/motor_command', RELIABLE_QOS)
+        self._pub_wrench = self.create_publisher(WrenchStamped, '/control/wrench', RELIABLE_QOS)
+        self.create_subscription(JointState, '/control/rate_setpoint', self._on_rate_sp,
+                                 RELIABLE_QOS)
+        self.create_subscription(DiagnosticArray, '/fdi/status', self._on_fdi, RELIABLE_QOS)
+
+    def make_cores(self) -> None:
+        """Build the rate law and mixer from the parameters (validated by the cores)."""
+        self.law = make_rate_controller(self.params['rate_controller'], self.params,
+                                        self.nominal)
+        self.mixer = Mixer(self.nominal, MixerConfig(
+            complete_loss_effectiveness=float(self.params['complete_loss_effectiveness']),
+            yaw_giveup_effectiveness=float(self.params['yaw_giveup_effectiveness'])))
+
+    def reset_cores(self) -> None:
+        """Episode change: forget the adaptive state."""
+        self.law.reset()
+
+    def _on_rate_sp(self, msg: JointState) -> None:
+        try:
+            value = conv.rate_setpoint_from_msg(msg)
+        except conv.MessageError as error:
+            self.get_logger().warning(f'dropping rate setpoint: {error}')
+            return
+        self.push_secondary('rate_setpoint', msg.header.stamp, value)
+
+    def _on_fdi(self, msg: DiagnosticArray) -> None:
+        try:
+            value = conv.diagnostics_to_fault_estimate(msg)
+        except conv.MessageError as error:
+            self.get_logger().warning(f'dropping fdi status: {error}')
+            return
+        self.push_secondary('fdi', msg.header.stamp, value, before_first=FaultEstimate(t=0.0))
+
+    def compute(self, step: int, est: EstimatedState, secondary: dict[str, Any],
+                first: bool) -> None:
+        """odom(k) + rate_setpoint(k) + fdi(k-1) -> motor_command(k), wrench(k)."""
+        t = self.time_of(step)
+        hover = RateSetpoint(t=t, body_rates=np.zeros(3), thrust=self.nominal.weight)
+        sp, armed = secondary.get('rate_setpoint') or (hover, True)
+        fault = secondary.get('fdi') or FaultEstimate(t=t)
+        wrench = self.law.update(t, est.body_rates, sp)
+        if not armed:
+            wrench = Wrench(t=t, thrust=0.0, torque=np.zeros(3))
+        speeds = self.mixer.mix(wrench, fault.effectiveness, yaw_enabled=sp.yaw_enabled)
+        achieved = self.mixer.achieved_wrench(t)
+        self.law.notify_applied(achieved.torque)
+        self._pub_cmd.publish(conv.joint_state_from_speeds(t, speeds))
+        self._pub_wrench.publish(conv.wrench_to_msg(achieved))
+
+
+def main(args=None) -> int:
+    """Entry point of ``ros2 run quadftc_ros rate_controller``."""
+    return run_node(RateControllerNode, args)

@@ -1,0 +1,86 @@
+"""The three controller executables with the sim as real processes over DDS, in lockstep.
+
+The graph: sim -> (odometry) -> position_controller (waypoints) -> attitude_controller ->
+rate_controller -> sim. The EKF is used when its executable is importable, else the sim's
+ground truth stands in (odom_topic parameter).
+"""
+
+import importlib.util
+import math
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
+from nav_msgs.msg import Odometry
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+
+from quadftc_ros.nodes.conversions import (
+    diagnostics_to_key_values,
+    stamp_nanoseconds,
+    state_from_odometry,
+)
+
+# Deep probe history so that a busy test process loses no step.
+DEEP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2000,
+                      reliability=ReliabilityPolicy.RELIABLE)
+
+TS_NS = 10_000_000
+HOVER_Z = 2.0
+
+
+def _odom_topic() -> str:
+    return '/ekf/odom' if importlib.util.find_spec('quadftc_ros.nodes.ekf') else \
+        '/sim/ground_truth'
+
+
+def _start_graph(ros_graph, sim_params: dict, position_params: dict):
+    odom = _odom_topic()
+    ros_graph.start('sim', {'initial_position': [0.0, 0.0, HOVER_Z], 'camera_period': 0.0,
+                            'step_timeout': 3600.0, **sim_params})
+    names = ['sim', 'rate_controller', 'attitude_controller', 'position_controller']
+    if odom == '/ekf/odom':
+        ros_graph.start('ekf')
+        names.append('ekf')
+    ros_graph.start('rate_controller', {'odom_topic': odom})
+    ros_graph.start('attitude_controller', {'odom_topic': odom})
+    ros_graph.start('position_controller', {'odom_topic': odom, **position_params})
+    ros_graph.wait_for_nodes(names, timeout_s=30.0)
+
+
+def _run_until(ros_graph, truth: list, t_end: float, timeout_s: float) -> None:
+    end_ns = round(t_end * 1e9)
+    ros_graph.spin_until(lambda: truth and stamp_nanoseconds(truth[-1].header.stamp) >= end_ns,
+                         timeout_s, f'sim time {t_end} s')
+
+
+def test_graph_holds_hover_in_lockstep_and_answers_every_step(ros_graph):
+    truth = ros_graph.collect('/sim/ground_truth', Odometry, DEEP_QOS)
+    commands = ros_graph.collect('/control/motor_command', JointState, DEEP_QOS)
+    status = ros_graph.collect('/sim/status', DiagnosticArray)
+    _start_graph(ros_graph, {}, {'setpoint_source': 'waypoints',
+                                 'waypoints': [0.0, 0.0, HOVER_Z]})
+    _run_until(ros_graph, truth, 3.0, timeout_s=120.0)
+    positions = np.array([state_from_odometry(m)[1] for m in truth])
+    assert np.all(np.abs(positions[:, 2] - HOVER_Z) < 0.05)
+    assert np.all(np.linalg.norm(positions[:, :2], axis=1) < 0.05)
+    # Lockstep: one command per step, stamped with that step, no gaps.
+    steps = sorted({stamp_nanoseconds(m.header.stamp) // TS_NS for m in commands})
+    assert steps == list(range(steps[0], steps[-1] + 1))
+    # ... and the sim never had to step on its own (no lockstep timeout).
+    assert diagnostics_to_key_values(status[-1], 'sim')['timeouts'] == '0'
+
+
+def test_graph_recovers_a_30pct_fault_without_fdi(ros_graph):
+    truth = ros_graph.collect('/sim/ground_truth', Odometry, DEEP_QOS)
+    _start_graph(ros_graph, {'fault_times': [1.0], 'fault_motors': [2], 'fault_losses': [0.3]},
+                 {'setpoint_source': 'waypoints', 'waypoints': [0.0, 0.0, HOVER_Z]})
+    _run_until(ros_graph, truth, 4.0, timeout_s=160.0)
+    states = [state_from_odometry(m) for m in truth]
+    t = np.array([s[0] for s in states])
+    positions = np.array([s[1] for s in states])
+    tilt = np.array([math.degrees(math.acos(min(1.0, 1 - 2 * (q[1]**2 + q[2]**2))))
+                     for q in (s[3] for s in states)])
+    after = t >= 1.0
+    assert tilt[after].max() < 15.0
+    assert HOVER_Z - positions[after, 2].min() < 0.3
+    assert np.linalg.norm(positions[-1] - [0.0, 0.0, HOVER_Z]) < 0.1

@@ -25,7 +25,7 @@ import numpy as np
 from quadftc_ros.core.airframe import Airframe
 
 __all__ = ['FlightLimits', 'LimitsConfig', 'flight_limits', 'available_thrust',
-           'QuinticSegment', 'plan_segment', 'Trajectory', 'LandingPlanConfig',
+           'QuinticSegment', 'plan_segment', 'plan_path', 'Trajectory', 'LandingPlanConfig',
            'plan_landing', 'plan_hold', 'TouchdownConfig', 'TouchdownDetector']
 
 
@@ -240,6 +240,63 @@ def plan_segment(t0: float, start: tuple, end: tuple, limits: FlightLimits,
     raise ValueError(f'no segment within limits up to {t_max} s ({phase})')
 
 
+def _cruise_limits(direction: np.ndarray, limits: FlightLimits) -> tuple[float, float]:
+    """Largest speed and acceleration along a unit direction within the per-axis limits."""
+    h = float(np.hypot(direction[0], direction[1]))
+    vz, speed, accel = float(direction[2]), math.inf, math.inf
+    if h > 1e-9:
+        speed, accel = limits.speed_xy / h, limits.accel_xy / h
+    if vz > 1e-9:
+        speed = min(speed, limits.climb_rate / vz)
+        accel = min(accel, limits.accel_up / vz, limits.accel_down / vz)
+    elif vz < -1e-9:
+        speed = min(speed, limits.descent_rate / -vz)
+        accel = min(accel, limits.accel_up / -vz, limits.accel_down / -vz)
+    return speed, accel
+
+
+def plan_path(t0: float, start: tuple, end: tuple, limits: FlightLimits,
+              phase: str = '') -> list[QuinticSegment]:
+    """Minimum-jerk path along a straight line, with a constant-speed middle when long.
+
+    A single quintic reaches its peak speed only at mid-time (mean speed 0.53 x peak),
+    which makes long transits and descents needlessly slow. When the start is (nearly)
+    at rest and the end velocity is along the line, the path is split into a minimum-jerk
+    speed-up to the cruise speed, a constant-speed piece and a minimum-jerk slow-down,
+    each a quintic (so position, velocity and acceleration stay continuous). Otherwise,
+    or when the line is too short for a cruise, one ``plan_segment``.
+    """
+    p0, v0, a0 = (np.asarray(x, dtype=float) for x in start)
+    p1, v1, a1 = (np.asarray(x, dtype=float) for x in end)
+    delta = p1 - p0
+    length = float(np.linalg.norm(delta))
+    direction = delta / length if length > 1e-9 else np.zeros(3)
+    v_end = float(v1 @ direction)
+    along = (length > 1e-6 and np.linalg.norm(v0) < 0.05 and np.linalg.norm(a0) < 0.05
+             and np.linalg.norm(v1 - v_end * direction) < 1e-6 and v_end >= 0.0
+             and np.linalg.norm(a1) < 1e-9)
+    if along:
+        v_c, a_c = _cruise_limits(direction, limits)
+        v_c, a_c = 0.9 * v_c, 0.9 * a_c  # margin so the duration search does not stretch
+        # A min-jerk change of speed dv over T peaks at 1.875 dv / T and covers mean(v) T.
+        t_up = 1.875 * v_c / a_c
+        d_up = 0.5 * v_c * t_up
+        t_down = 1.875 * max(v_c - v_end, 0.0) / a_c
+        d_down = 0.5 * (v_c + v_end) * t_down
+        if v_end < v_c and d_up + d_down < length:
+            zero = np.zeros(3)
+            q1 = p0 + direction * d_up
+            q2 = p1 - direction * d_down
+            vc = direction * v_c
+            first = QuinticSegment.between(t0, t_up, p0, v0, a0, q1, vc, zero, phase)
+            mid_t = (length - d_up - d_down) / v_c
+            middle = QuinticSegment.between(first.t_end, max(mid_t, 1e-3), q1, vc, zero, q2,
+                                            vc, zero, phase)
+            last = plan_segment(middle.t_end, (q2, vc, zero), (p1, v1, a1), limits, phase)
+            return [first, middle, last]
+    return [plan_segment(t0, (p0, v0, a0), (p1, v1, a1), limits, phase)]
+
+
 @dataclass
 class Trajectory:
     """Segments back to back, then a tail: hold the last point, or keep a constant velocity.
@@ -323,7 +380,7 @@ def plan_landing(t0: float, start: tuple, site, limits: FlightLimits,
     Args:
         t0: start time [s].
         start: current (p, v, a) [m, m/s, m/s^2, map].
-        site: landing point (x, y[, z]) [m, map].
+        site: landing point (x, y[, z]) [m, map]; None = where the vehicle stops.
         limits: from ``flight_limits``.
         config: manoeuvre shape.
         ground_z: ground height at the site [m].
@@ -334,22 +391,35 @@ def plan_landing(t0: float, start: tuple, site, limits: FlightLimits,
 
     """
     p0, v0, a0 = (np.asarray(x, dtype=float) for x in start)
-    site = np.asarray(site, dtype=float)
     touch_z = ground_z + rest_height
     z_transit = max(p0[2], touch_z + config.approach_altitude_min)
     zero = np.zeros(3)
     segments: list[QuinticSegment] = []
     t = t0
     state = (p0, v0, a0)
-    if np.hypot(*(site[:2] - p0[:2])) > config.direct_radius or abs(z_transit - p0[2]) > 0.05:
+    if np.linalg.norm(v0) > 0.05 or np.linalg.norm(a0) > 0.05:
+        # Moving: first stop (at the damaged vehicle's acceleration) on a straight line,
+        # then fly the rest from rest, which the cruise profile of plan_path makes fast.
+        v_xy = float(np.hypot(v0[0], v0[1]))
+        stop = p0.copy()
+        stop[:2] += v0[:2] * v_xy / (2.0 * limits.accel_xy)
+        stop[2] = max(p0[2] + v0[2] * abs(v0[2]) / (2.0 * limits.accel_up), touch_z
+                      + config.flare_height) if v0[2] < 0.0 else p0[2]
+        segments.append(plan_segment(t, state, (stop, zero, zero), limits, 'brake'))
+        t = segments[-1].t_end
+        state = (stop, zero, zero)
+        z_transit = max(stop[2], touch_z + config.approach_altitude_min)
+    site = state[0][:2] if site is None else np.asarray(site, dtype=float)
+    if np.hypot(*(site[:2] - state[0][:2])) > config.direct_radius or (
+            abs(z_transit - state[0][2]) > 0.05):
         above = np.array([site[0], site[1], z_transit])
-        segments.append(plan_segment(t, state, (above, zero, zero), limits, 'transit'))
+        segments += plan_path(t, state, (above, zero, zero), limits, 'transit')
         t = segments[-1].t_end
         state = (above, zero, zero)
     flare = np.array([site[0], site[1], touch_z + config.flare_height])
     v_final = np.array([0.0, 0.0, -config.final_descent_rate])
     if state[0][2] > flare[2] + 1e-3:
-        segments.append(plan_segment(t, state, (flare, v_final, zero), limits, 'descent'))
+        segments += plan_path(t, state, (flare, v_final, zero), limits, 'descent')
     else:
         # Already at or below the flare height: go straight into the final descent.
         segments.append(plan_segment(t, state, (state[0] - [0.0, 0.0, 0.02], v_final, zero),
@@ -361,8 +431,8 @@ def plan_hold(t0: float, start: tuple, target, limits: FlightLimits,
               phase: str = 'hold') -> Trajectory:
     """Fly to ``target`` (x, y, z) [m, map] and hold it (mission legs, braking)."""
     zero = np.zeros(3)
-    seg = plan_segment(t0, start, (np.asarray(target, dtype=float), zero, zero), limits, phase)
-    return Trajectory([seg])
+    return Trajectory(plan_path(t0, start, (np.asarray(target, dtype=float), zero, zero),
+                                limits, phase))
 
 
 @dataclass(frozen=True)

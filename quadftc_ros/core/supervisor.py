@@ -1,0 +1,662 @@
+"""AELA supervisor: mode machine, fault decision table, mission, health watchdog (paper §2).
+
+The paper's Fig. 1 supervisor "monitors vehicle health and mission and, on a fault that ends
+the mission, picks a landing site, plans a trajectory the damaged vehicle can fly, and lands
+it"; its decisions depend on flight phase, speed, altitude, fault size, number of faulty
+motors and obstacles. This module is that supervisor as plain Python: ``update`` is called
+once per estimator step with the estimate and the FDI output (and, when a frame arrived,
+the camera image) and returns the position-loop setpoint for the *next* step
+(docs/architecture.md pipelining: odom(k) + fdi_status(k) -> setpoint(k + 1)).
+
+Modes: NOMINAL -> FAULT_DETECTED -> RECONFIGURED -> EMERGENCY_LANDING -> LANDED, and
+FAILSAFE from anywhere (watchdog). The decision table is ``decide``; docs/aela.md has it
+in full with the reasons that are published on /aela/mode.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from quadftc_ros.core.airframe import Airframe
+from quadftc_ros.core.landing_site import (
+    CameraModel,
+    LandingSiteConfig,
+    LandingSiteDetector,
+    SiteTracker,
+)
+from quadftc_ros.core.trajectory import (
+    FlightLimits,
+    LandingPlanConfig,
+    LimitsConfig,
+    TouchdownConfig,
+    TouchdownDetector,
+    Trajectory,
+    flight_limits,
+    plan_hold,
+    plan_landing,
+)
+from quadftc_ros.core.types import EstimatedState, FaultEstimate, Setpoint
+
+__all__ = ['NOMINAL', 'FAULT_DETECTED', 'RECONFIGURED', 'EMERGENCY_LANDING', 'LANDED',
+           'FAILSAFE', 'MODES', 'SupervisorConfig', 'HealthReport', 'Decision', 'decide',
+           'Supervisor']
+
+NOMINAL = 'NOMINAL'
+FAULT_DETECTED = 'FAULT_DETECTED'
+RECONFIGURED = 'RECONFIGURED'
+EMERGENCY_LANDING = 'EMERGENCY_LANDING'
+LANDED = 'LANDED'
+FAILSAFE = 'FAILSAFE'
+MODES = (NOMINAL, FAULT_DETECTED, RECONFIGURED, EMERGENCY_LANDING, LANDED, FAILSAFE)
+
+#: Inputs the watchdog knows: the estimator and the three controller outputs.
+WATCHED = ('odom', 'attitude_setpoint', 'rate_setpoint', 'motor_command')
+
+
+@dataclass(frozen=True)
+class SupervisorConfig:
+    """Supervisor parameters (config/supervisor.yaml maps onto these one to one).
+
+    Attributes:
+        ts: estimator / setpoint step [s].
+        minor_loss: below this loss a fault is minor: continue the mission [-].
+        major_loss: above this (or a lost rotor) land at once with yaw given up [-].
+        continue_on_moderate_fault: for minor_loss <= loss <= major_loss, continue the
+            mission (reduced limits) instead of landing at the best site.
+        max_faulty_motors: more faulty motors than this -> land at once, yaw given up.
+        settle_rate: body rates below this count as recovered [rad/s].
+        settle_speed: and horizontal speed below this [m/s] (braked to the new limits).
+        settle_time_min, settle_time_max: FAULT_DETECTED lasts at least / at most [s].
+        low_altitude: below this height a faulty vehicle lands where it is [m].
+        immediate_radius: a "land at once" uses a known site only within this [m].
+        site_wait: hover this long for a site before landing in place [s].
+        health_timeout: an input missing this long (sim time) -> FAILSAFE [s].
+        failsafe_descent_rate: vertical speed of the failsafe descent [m/s].
+        waypoints: mission, N x 3 [m, map]; flown in order at the nominal limits.
+        mission_yaw: heading flown during the mission [rad].
+        mission_end: 'hold' (hover at the last waypoint) or 'land' (land there).
+        takeoff_height: a vehicle lower than this above its resting height is on the ground [m].
+        ground_z: ground height [m, map]; rest_height: base_link height when landed [m].
+        limits, landing, touchdown, landing_site: the sub-cores' configurations.
+
+    """
+
+    ts: float = 0.01
+    minor_loss: float = 0.10
+    major_loss: float = 0.50
+    continue_on_moderate_fault: bool = False
+    max_faulty_motors: int = 1
+    settle_rate: float = 0.35
+    settle_speed: float = 0.5
+    settle_time_min: float = 0.5
+    settle_time_max: float = 4.0
+    low_altitude: float = 1.5
+    immediate_radius: float = 4.0
+    site_wait: float = 4.0
+    health_timeout: float = 0.2
+    failsafe_descent_rate: float = 0.5
+    waypoints: tuple[tuple[float, float, float], ...] = ((0.0, 0.0, 8.0),)
+    mission_yaw: float = 0.0
+    mission_end: str = 'hold'
+    takeoff_height: float = 0.2
+    ground_z: float = 0.0
+    rest_height: float = 0.0
+    limits: LimitsConfig = LimitsConfig()
+    landing: LandingPlanConfig = LandingPlanConfig()
+    touchdown: TouchdownConfig = TouchdownConfig()
+    landing_site: LandingSiteConfig = LandingSiteConfig()
+
+    def validate(self) -> None:
+        """Raise ValueError on an inconsistent configuration."""
+        if not self.ts > 0.0:
+            raise ValueError('ts must be > 0')
+        if not 0.0 <= self.minor_loss <= self.major_loss <= 1.0:
+            raise ValueError('need 0 <= minor_loss <= major_loss <= 1')
+        if self.max_faulty_motors < 1:
+            raise ValueError('max_faulty_motors must be >= 1')
+        if self.mission_end not in ('hold', 'land'):
+            raise ValueError("mission_end must be 'hold' or 'land'")
+        wp = np.asarray(self.waypoints, dtype=float)
+        if wp.ndim != 2 or wp.shape[1] != 3 or len(wp) == 0 or not np.all(np.isfinite(wp)):
+            raise ValueError('waypoints must be a non-empty N x 3 array of finite numbers')
+        if np.any(wp[:, 2] < self.ground_z + self.rest_height + self.low_altitude):
+            raise ValueError('every waypoint must be above low_altitude')
+        for name in ('health_timeout', 'failsafe_descent_rate', 'site_wait', 'settle_rate'):
+            if not getattr(self, name) > 0.0:
+                raise ValueError(f'{name} must be > 0')
+        if self.settle_time_max < self.settle_time_min:
+            raise ValueError('settle_time_max must be >= settle_time_min')
+        self.landing_site.validate()
+
+
+@dataclass
+class HealthReport:
+    """What the node saw of the graph, in sim time.
+
+    Attributes:
+        last_seen: input name (``WATCHED``) -> stamp time of its latest message [s]; an
+            input never seen yet is not watched (the graph may still be starting).
+        non_finite: names of inputs whose latest message held NaN/inf.
+
+    """
+
+    last_seen: dict[str, float] = field(default_factory=dict)
+    non_finite: set[str] = field(default_factory=set)
+
+    def problem(self, t: float, timeout: float) -> str | None:
+        """The first health problem at sim time t [s], as a reason string, or None."""
+        for name in WATCHED:
+            if name in self.non_finite:
+                return f'{name} published NaN'
+        for name in WATCHED:
+            seen = self.last_seen.get(name)
+            if seen is not None and t - seen >= timeout - 1e-9:
+                return f'no {name} for {t - seen:.2f} s'
+        return None
+
+
+@dataclass(frozen=True)
+class Decision:
+    """Outcome of the decision table.
+
+    Attributes:
+        action: 'none', 'continue', 'reconfigure_continue', 'reconfigure_land',
+            'land_now' (nearby site or in place, no waiting), 'land_in_place', 'stay_down'.
+        yaw_enabled: False when yaw control is given up.
+        reason: human-readable rule that fired.
+
+    """
+
+    action: str
+    yaw_enabled: bool
+    reason: str
+
+
+def decide(config: SupervisorConfig, fault: FaultEstimate, *, height: float, speed: float,
+           phase: str) -> Decision:
+    """The AELA decision table (docs/aela.md): fault, altitude, speed, phase -> action.
+
+    Fault size and number of faulty motors first, then altitude and flight phase; speed
+    is reported (every action brakes within the new limits); obstacles enter later through
+    site availability.
+
+    Args:
+        config: thresholds.
+        fault: the FDI estimate (detected motors, effectiveness).
+        height: height above the ground [m].
+        speed: horizontal speed [m/s] (only reported: braking is part of every action).
+        phase: 'ground', 'takeoff', 'cruise', 'hold' or 'landing'.
+
+    """
+    detected = np.asarray(fault.detected, dtype=bool)
+    if not detected.any():
+        return Decision('none', True, 'no fault')
+    losses = 1.0 - np.clip(np.asarray(fault.effectiveness, dtype=float), 0.0, 1.0)
+    loss = float(np.max(np.where(detected, losses, 0.0)))
+    motors = ', '.join(str(i + 1) for i in np.flatnonzero(detected))
+    n_faulty = int(detected.sum())
+    what = f'motor {motors} loss {100.0 * loss:.0f} %'
+    if phase == 'ground':
+        return Decision('stay_down', True, f'{what} on the ground: take-off inhibited')
+    if n_faulty > config.max_faulty_motors:
+        return Decision('land_now', False,
+                        f'{n_faulty} faulty motors ({what}): land at once, yaw given up')
+    if loss > config.major_loss:
+        return Decision('land_now', False, f'{what} > {100 * config.major_loss:.0f} %: '
+                        'land at once, yaw given up')
+    if loss < config.minor_loss:
+        return Decision('continue', True, f'{what} < {100 * config.minor_loss:.0f} %: '
+                        'continue mission')
+    if phase == 'takeoff':
+        return Decision('land_in_place', True, f'{what} during take-off: land back in place')
+    if height < config.low_altitude:
+        return Decision('land_in_place', True,
+                        f'{what} at {height:.1f} m (< {config.low_altitude} m): land in place')
+    if phase == 'landing':
+        return Decision('reconfigure_land', True, f'{what} while landing: land, reduced limits')
+    if config.continue_on_moderate_fault:
+        return Decision('reconfigure_continue', True,
+                        f'{what}: reconfigured, continue mission (configured), '
+                        f'{speed:.1f} m/s')
+    return Decision('reconfigure_land', True,
+                    f'{what}: reconfigured, land at the best site ({speed:.1f} m/s)')
+
+
+_SEVERITY = {'none': 0, 'continue': 1, 'reconfigure_continue': 2, 'reconfigure_land': 3,
+             'land_in_place': 4, 'land_now': 5, 'stay_down': 6}
+
+
+class Supervisor:
+    """The AELA supervisor core (no ROS).
+
+    Args:
+        config: SupervisorConfig.
+        airframe: the nominal airframe (thrust margin for the reduced limits).
+        world: optional; only ``world.ground_z`` is used if present. Obstacles are known
+            to the supervisor only through the camera, never from the world model.
+
+    Attributes:
+        mode, mode_reason: current mode and why; transitions: [(t, mode, reason)].
+        events: [(t, text)] other decisions (site changes, replans) for the log.
+        chosen_site: the committed landing point [m, map] or None.
+        trajectory: the active plan; limits: the limits it was planned with.
+
+    """
+
+    def __init__(self, config: SupervisorConfig, airframe: Airframe, world=None):
+        config.validate()
+        ground_z = getattr(world, 'ground_z', None)
+        if ground_z is not None:
+            config = replace(config, ground_z=float(ground_z))
+        self.config = config
+        self.airframe = airframe
+        self.detector = LandingSiteDetector(config.landing_site)
+        self.tracker = SiteTracker(config.landing_site)
+        self.reset()
+
+    # ----------------------------------------------------------------- state
+    def reset(self) -> None:
+        """Back to NOMINAL, mission from its start, every site forgotten."""
+        cfg = self.config
+        self.mode = NOMINAL
+        self.mode_reason = 'start'
+        self.transitions: list[tuple[float, str, str]] = []
+        self.events: list[tuple[float, str]] = []
+        self.tracker.reset()
+        self.touchdown = TouchdownDetector(cfg.touchdown, ground_z=cfg.ground_z,
+                                           rest_height=cfg.rest_height)
+        self.limits: FlightLimits = flight_limits(self.airframe, np.ones(4), cfg.limits)
+        self.trajectory: Trajectory | None = None
+        self.chosen_site: np.ndarray | None = None
+        self.phase = 'ground'
+        self.yaw_enabled = True
+        self.yaw = cfg.mission_yaw
+        self.decision = Decision('none', True, 'no fault')
+        self.last_frame = None
+        self._started = False
+        self._waypoint = 0
+        self._fault_time: float | None = None
+        self._await_site_since: float | None = None
+        self._land_requested: str | None = None
+        self._last_cmd: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._last_good: EstimatedState | None = None
+        self._last_t: float | None = None
+        self._touch_position: np.ndarray | None = None
+        self._watch_site_enabled = False
+
+    def _set_mode(self, t: float, mode: str, reason: str) -> None:
+        if mode == self.mode and reason == self.mode_reason:
+            return
+        self.mode, self.mode_reason = mode, reason
+        self.transitions.append((t, mode, reason))
+
+    @property
+    def mode_text(self) -> str:
+        """'MODE: reason', as published on /aela/mode."""
+        return f'{self.mode}: {self.mode_reason}'
+
+    def request_landing(self, reason: str = 'landing ordered by operator') -> tuple[bool, str]:
+        """Order an emergency landing (the /aela/land service). Returns (accepted, message)."""
+        if self.mode in (LANDED, FAILSAFE, EMERGENCY_LANDING):
+            return False, f'already {self.mode}'
+        self._land_requested = reason
+        return True, 'emergency landing: selecting a site'
+
+    # ----------------------------------------------------------------- helpers
+    def _height(self, z: float) -> float:
+        return z - (self.config.ground_z + self.config.rest_height)
+
+    def _start_state(self, est: EstimatedState) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Plan from the last command when near the estimate (smooth), else from the estimate."""
+        if self._last_cmd is not None and np.linalg.norm(
+                self._last_cmd[0] - est.position) < 1.0:
+            return tuple(x.copy() for x in self._last_cmd)
+        return est.position.copy(), est.velocity.copy(), np.zeros(3)
+
+    def _plan_mission_leg(self, t: float, est: EstimatedState) -> None:
+        wp = np.asarray(self.config.waypoints, dtype=float)
+        target = wp[self._waypoint]
+        self.trajectory = plan_hold(t, self._start_state(est), target, self.limits,
+                                    phase='cruise')
+
+    def _plan_landing(self, t: float, est: EstimatedState, site, *, approach_min=None,
+                      descent_rate=None, watch: bool = False) -> None:
+        landing = self.config.landing
+        if approach_min is not None:
+            landing = replace(landing, approach_altitude_min=approach_min)
+        limits = self.limits
+        if descent_rate is not None:
+            limits = replace(limits, descent_rate=min(limits.descent_rate, descent_rate))
+        self.trajectory = plan_landing(t, self._start_state(est), site, limits, landing,
+                                       ground_z=self.config.ground_z,
+                                       rest_height=self.config.rest_height)
+        end = self.trajectory.segments[-1].sample(self.trajectory.t_end, order=0)[0]
+        self.chosen_site = np.array([end[0], end[1], self.config.ground_z])
+        # Only a site chosen from the camera is re-checked in later frames: a landing in
+        # place (no site, too low, failsafe) has no alternative to move to.
+        self._watch_site_enabled = watch
+        self.touchdown.reset()
+
+    def _brake(self, t: float, est: EstimatedState) -> None:
+        """Stop where the damaged vehicle can: the point it reaches braking at a_xy."""
+        speed = float(np.hypot(*est.velocity[:2]))
+        stop = est.position.copy()
+        if speed > 1e-3:
+            stop[:2] += est.velocity[:2] * speed / (2.0 * self.limits.accel_xy)
+        stop[2] = max(stop[2], est.position[2])
+        self.trajectory = plan_hold(t, self._start_state(est), stop, self.limits, 'brake')
+
+    def _best_site(self, est: EstimatedState, radius: float | None = None):
+        chosen = self.tracker.chosen
+        if chosen is None:
+            return None
+        if radius is not None and np.hypot(*(chosen.position[:2] - est.position[:2])) > radius:
+            return None
+        return chosen.position
+
+    def _below_is_unsafe(self, est: EstimatedState) -> bool:
+        return self.last_frame is not None and self.last_frame.is_safe(
+            est.position[:2]) is False
+
+    # ----------------------------------------------------------------- perception
+    def _process_image(self, t: float, est: EstimatedState, image, camera) -> None:
+        if isinstance(camera, dict):
+            camera = CameraModel.from_k(**camera)
+        try:
+            frame = self.detector.analyse(image, camera, est.position, est.euler, t)
+        except ValueError as err:
+            self.events.append((t, f'image rejected: {err}'))
+            return
+        self.last_frame = frame
+        self.tracker.update(frame, est.position[:2])
+
+    # ----------------------------------------------------------------- main entry
+    def update(self, est: EstimatedState, fault: FaultEstimate, *, image=None, camera=None,
+               health: HealthReport | None = None) -> Setpoint:
+        """One estimator step k -> the setpoint for step k + 1.
+
+        Args:
+            est: the EKF estimate of step k.
+            fault: the FDI estimate of step k.
+            image: optional mono8 frame (H x W uint8) taken at about est.t.
+            camera: its CameraModel (or a dict for ``CameraModel.from_k``).
+            health: what the node saw of the graph (watchdog).
+
+        Returns:
+            Setpoint stamped est.t + ts.
+
+        """
+        cfg = self.config
+        t = float(est.t)
+        finite = all(np.all(np.isfinite(np.asarray(x, dtype=float))) for x in (
+            est.position, est.velocity, est.euler, est.body_rates)) and math.isfinite(t)
+        if not finite or not est.valid:
+            return self._failsafe(t if math.isfinite(t) else (self._last_t or 0.0),
+                                  'ekf published NaN' if not finite else 'estimate invalid')
+        self._last_t = t
+        if health is not None and self.mode not in (LANDED, FAILSAFE):
+            problem = health.problem(t, cfg.health_timeout)
+            if problem is not None:
+                return self._failsafe(t, problem)
+        self._last_good = est
+        if image is not None and camera is not None:
+            self._process_image(t, est, image, camera)
+        if not self._started:
+            self._start(t, est)
+        if self.mode == FAILSAFE:
+            self._check_touchdown(t, est, 'touchdown after failsafe descent')
+        elif self.mode != LANDED:
+            self._step_modes(t, est, fault)
+        return self._setpoint(t + cfg.ts, est)
+
+    def tick(self, t: float, health: HealthReport) -> Setpoint | None:
+        """Watchdog check without a new estimate (the node calls this on /clock).
+
+        Returns the failsafe setpoint for t + ts once in FAILSAFE, else None (setpoints are
+        then produced by ``update``).
+        """
+        if self.mode == LANDED or not math.isfinite(t):
+            return None
+        if self.mode != FAILSAFE:
+            problem = health.problem(t, self.config.health_timeout)
+            if problem is None:
+                return None
+            return self._failsafe(t, problem)
+        return self._setpoint(t + self.config.ts, self._last_good)
+
+    # ----------------------------------------------------------------- mode logic
+    def _start(self, t: float, est: EstimatedState) -> None:
+        self._started = True
+        self.yaw = self.config.mission_yaw
+        wp = np.asarray(self.config.waypoints, dtype=float)
+        if self._height(est.position[2]) < self.config.takeoff_height:
+            self.phase = 'takeoff'
+            above = np.array([est.position[0], est.position[1], wp[0][2]])
+            self.trajectory = plan_hold(t, (est.position.copy(), np.zeros(3), np.zeros(3)),
+                                        above, self.limits, 'takeoff')
+            self._waypoint = 0
+        else:
+            self.phase = 'cruise'
+            self._plan_mission_leg(t, est)
+        self._set_mode(t, NOMINAL, f'mission: {len(wp)} waypoints, {self.phase}')
+
+    def _advance_mission(self, t: float, est: EstimatedState) -> None:
+        traj = self.trajectory
+        if traj is None or t < traj.t_end:
+            return
+        wp = np.asarray(self.config.waypoints, dtype=float)
+        if self.phase == 'takeoff':
+            self.phase = 'cruise'
+            self._plan_mission_leg(t, est)
+        elif self.phase == 'cruise':
+            if self._waypoint + 1 < len(wp):
+                self._waypoint += 1
+                self._plan_mission_leg(t, est)
+            elif self.config.mission_end == 'land':
+                self.phase = 'landing'
+                self._plan_landing(t, est, wp[-1][:2], approach_min=0.0)
+                self.events.append((t, 'mission complete: landing'))
+            else:
+                self.phase = 'hold'
+                self.events.append((t, 'mission complete: holding'))
+
+    def _step_modes(self, t: float, est: EstimatedState, fault: FaultEstimate) -> None:
+        cfg = self.config
+        height = self._height(est.position[2])
+        speed = float(np.hypot(*est.velocity[:2]))
+        if self.mode in (NOMINAL, RECONFIGURED):
+            self._advance_mission(t, est)
+        decision = decide(cfg, fault, height=height, speed=speed, phase=self.phase)
+        escalated = _SEVERITY[decision.action] > _SEVERITY[self.decision.action]
+        if escalated:
+            self._on_new_decision(t, est, fault, decision)
+        if self._land_requested and self.mode in (NOMINAL, RECONFIGURED) and (
+                self._await_site_since is None):
+            # Operator order: stop, then land at the best site (same path as a fault).
+            self._await_site_since = t
+            self.yaw = float(est.euler[2])
+            self._brake(t, est)
+            self.phase = 'hold'
+            self.events.append((t, self._land_requested))
+        if self.mode == FAULT_DETECTED:
+            self._settle(t, est, fault)
+        if self.mode in (NOMINAL, RECONFIGURED) and self._await_site_since is not None and (
+                self.phase != 'landing'):
+            self._select_site(t, est)
+        if self.mode == EMERGENCY_LANDING or (self.phase == 'landing'
+                                              and self.mode in (NOMINAL, RECONFIGURED)):
+            self._watch_site(t, est)
+            self._check_touchdown(t, est, 'touchdown at the chosen site'
+                                  if self.mode == EMERGENCY_LANDING else 'mission landed')
+
+    def _on_new_decision(self, t, est, fault, decision: Decision) -> None:
+        """A fault got worse (or appeared): apply the table's new action."""
+        self.decision = decision
+        self.yaw_enabled = decision.yaw_enabled
+        if self._fault_time is None:
+            self._fault_time = t
+        if decision.action == 'stay_down':
+            self._set_mode(t, LANDED, decision.reason)
+            self.phase = 'ground'
+            return
+        # Limits of what is left (from the FDI's effectiveness, yaw as decided).
+        self.limits = flight_limits(self.airframe, fault.effectiveness, self.config.limits,
+                                    yaw_enabled=decision.yaw_enabled)
+        if self.mode in (EMERGENCY_LANDING,):
+            # Already landing: keep the site, re-plan within the new limits.
+            self.events.append((t, f'fault worse while landing: {decision.reason}'))
+            site = self.chosen_site if self.chosen_site is not None else est.position
+            self._plan_landing(t, est, site[:2])
+            return
+        if self.mode in (NOMINAL, RECONFIGURED):
+            self._set_mode(t, FAULT_DETECTED, decision.reason)
+            self._fault_time = t
+        else:
+            self.events.append((t, f'decision changed: {decision.reason}'))
+        if decision.action in ('land_now', 'land_in_place'):
+            if decision.yaw_enabled:
+                self.yaw = float(est.euler[2])
+            site = None
+            if decision.action == 'land_now':
+                site = self._best_site(est, self.config.immediate_radius)
+            if site is None:
+                if self._below_is_unsafe(est):
+                    self._await_site_since = t
+                    self._brake(t, est)
+                    self._set_mode(t, RECONFIGURED, decision.reason + '; ground below '
+                                   'not clear: waiting for a site')
+                    return
+                site = est.position[:2]
+                where = 'in place'
+            else:
+                where = f'at site ({site[0]:.1f}, {site[1]:.1f})'
+            self._plan_landing(t, est, site[:2], watch=where != 'in place')
+            self.phase = 'landing'
+            self._set_mode(t, EMERGENCY_LANDING, f'{decision.reason}: landing {where}')
+            return
+        # continue / reconfigure_*: brake within the new limits, then settle.
+        self.yaw = float(est.euler[2]) if decision.action == 'reconfigure_land' else self.yaw
+        if decision.action in ('reconfigure_land',):
+            self._brake(t, est)
+
+    def _settle(self, t: float, est: EstimatedState, fault: FaultEstimate) -> None:
+        """FAULT_DETECTED -> RECONFIGURED once the reconfigured loop has recovered."""
+        cfg = self.config
+        elapsed = t - self._fault_time
+        rates_ok = float(np.max(np.abs(est.body_rates[:2]))) < cfg.settle_rate
+        speed = float(np.hypot(*est.velocity[:2]))
+        braking = self.decision.action == 'reconfigure_land'
+        speed_ok = speed < cfg.settle_speed or not braking
+        if elapsed < cfg.settle_time_min or not (
+                (rates_ok and speed_ok) or elapsed >= cfg.settle_time_max):
+            return
+        # The FDI's magnitude estimate has had time to converge: limits from its latest.
+        self.limits = lim = flight_limits(self.airframe, fault.effectiveness, cfg.limits,
+                                          yaw_enabled=self.decision.yaw_enabled)
+        detail = (f'limits: {lim.speed_xy:.1f} m/s, tilt {math.degrees(lim.tilt):.0f} deg, '
+                  f'thrust ratio {lim.thrust_ratio:.2f}')
+        if self.decision.action == 'reconfigure_land':
+            self._set_mode(t, RECONFIGURED, f'recovered after {elapsed:.2f} s, {detail}; '
+                           'selecting a landing site')
+            self._await_site_since = t
+        else:
+            self._set_mode(t, RECONFIGURED, f'recovered after {elapsed:.2f} s, {detail}; '
+                           'continue mission')
+            if self.phase == 'cruise':
+                self._plan_mission_leg(t, est)
+
+    def _select_site(self, t: float, est: EstimatedState) -> None:
+        """RECONFIGURED (landing decided) -> EMERGENCY_LANDING once a site is chosen."""
+        site = self._best_site(est)
+        if site is not None and self.last_frame is not None and self.last_frame.is_safe(
+                site[:2]) is False:
+            site = None  # the tracker has not caught up with what this frame shows
+        waited = t - (self._await_site_since if self._await_site_since is not None else t)
+        watch = site is not None
+        if site is not None:
+            dist = float(np.hypot(*(site[:2] - est.position[:2])))
+            clearance = self.tracker.chosen.clearance
+            reason = (f'site ({site[0]:.2f}, {site[1]:.2f}) clearance {clearance:.1f} m, '
+                      f'{dist:.1f} m away')
+        elif waited >= self.config.site_wait:
+            site = est.position[:2]
+            reason = (f'no free site found in {waited:.1f} s '
+                      f'({self.tracker.last_status}): landing in place')
+        else:
+            return
+        if self._land_requested:
+            reason = f'{self._land_requested}; {reason}'
+        self._plan_landing(t, est, site[:2], watch=watch)
+        self.phase = 'landing'
+        self._set_mode(t, EMERGENCY_LANDING, reason)
+
+    def _watch_site(self, t: float, est: EstimatedState) -> None:
+        """During the landing: lock the site low down; move or hold if it is seen blocked."""
+        if self.chosen_site is None or self.trajectory is None or not self._watch_site_enabled:
+            return
+        low = self._height(est.position[2]) < self.config.landing.approach_altitude_min * 0.5
+        self.tracker.lock(low)
+        frame = self.last_frame
+        if self.mode != EMERGENCY_LANDING or frame is None or frame.t != t:
+            return
+        if frame.is_safe(self.chosen_site[:2]) is not False:
+            return
+        blocked = self.chosen_site
+        alternative = self.tracker.chosen
+        if alternative is not None and np.hypot(*(alternative.position[:2] - blocked[:2])) > (
+                self.config.landing_site.associate_radius) and frame.is_safe(
+                    alternative.position[:2]) is not False:
+            site = alternative.position
+            self.events.append((t, f'site ({blocked[0]:.2f}, {blocked[1]:.2f}) blocked: '
+                                f'moving to ({site[0]:.2f}, {site[1]:.2f})'))
+            self._plan_landing(t, est, site[:2], watch=True)
+            return
+        # Blocked and no alternative yet: stop the descent and hold for a new site.
+        self.events.append((t, 'chosen site blocked: holding for a new site'))
+        self._brake(t, est)
+        self.chosen_site = None
+        self.phase = 'hold'
+        self._await_site_since = t
+        self._set_mode(t, RECONFIGURED, 'chosen site blocked: selecting a new site')
+
+    def _check_touchdown(self, t: float, est: EstimatedState, reason: str) -> None:
+        if self.trajectory is None:
+            return
+        z_sp = self.trajectory.sample(t)[0][2]
+        if self.touchdown.update(t, est.position[2], est.velocity[2], z_sp):
+            self._touch_position = est.position.copy()
+            self.phase = 'ground'
+            self._set_mode(t, LANDED, f'{reason}, motors stopped')
+
+    def _failsafe(self, t: float, problem: str) -> Setpoint:
+        """Enter FAILSAFE (once) and descend vertically from the last good estimate."""
+        if self.mode != FAILSAFE and self.mode != LANDED:
+            last = self._last_good
+            self._set_mode(t, FAILSAFE, f'{problem}: descending in place')
+            self.yaw_enabled = self.yaw_enabled and self.decision.yaw_enabled
+            if last is not None:
+                self._last_cmd = None  # plan from the last estimate
+                self._plan_landing(t, last, None, approach_min=0.0,
+                                   descent_rate=self.config.failsafe_descent_rate)
+                self.phase = 'landing'
+        elif self.mode == FAILSAFE and problem not in self.mode_reason:
+            self.events.append((t, f'failsafe: also {problem}'))
+        return self._setpoint(t + self.config.ts, self._last_good)
+
+    # ----------------------------------------------------------------- output
+    def _setpoint(self, t_next: float, est: EstimatedState | None) -> Setpoint:
+        if self.mode == LANDED:
+            where = self._touch_position if self._touch_position is not None else (
+                est.position.copy() if est is not None else np.zeros(3))
+            return Setpoint(t_next, where.copy(), yaw=self.yaw, motors_armed=False,
+                            yaw_enabled=self.yaw_enabled)
+        if self.trajectory is None:
+            pos = est.position.copy() if est is not None else np.zeros(3)
+            return Setpoint(t_next, pos, yaw=self.yaw, yaw_enabled=self.yaw_enabled)
+        p, v, a = self.trajectory.sample(t_next)
+        self._last_cmd = (p, v, a)
+        return Setpoint(t_next, p, v, a, yaw=self.yaw, yaw_rate=0.0, motors_armed=True,
+                        yaw_enabled=self.yaw_enabled)

@@ -1,0 +1,329 @@
+"""Supervisor mode machine: every row of the decision table, watchdog, landing sequence.
+
+The vehicle here tracks the setpoint perfectly (estimate = last setpoint, the ground stops
+it at z = 0) so that the tests isolate the supervisor's logic; the camera is a flat-world
+renderer with known obstacles.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from quadftc_ros.core.airframe import load_airframe
+from quadftc_ros.core.frames import rotation_matrix_from_euler
+from quadftc_ros.core.landing_site import CameraModel
+from quadftc_ros.core.supervisor import (
+    EMERGENCY_LANDING,
+    FAILSAFE,
+    FAULT_DETECTED,
+    LANDED,
+    NOMINAL,
+    RECONFIGURED,
+    HealthReport,
+    Supervisor,
+    SupervisorConfig,
+    decide,
+)
+from quadftc_ros.core.types import EstimatedState, FaultEstimate
+
+AIRFRAME = load_airframe(section='nominal')
+CAMERA = CameraModel(width=160, height=120, fx=100.0, fy=100.0, cx=80.0, cy=60.0)
+GROUND, OBSTACLE, PERSON = 200, 40, 120
+TS = 0.01
+CONFIG = SupervisorConfig(waypoints=((0.0, 0.0, 8.0), (20.0, 0.0, 8.0)))
+
+
+def render(shapes, position, euler, background=GROUND):
+    """Flat-world camera: discs (x, y, r, value) painted on the ground plane z = 0."""
+    r_map_cam = rotation_matrix_from_euler(*euler) @ CAMERA.body_from_camera
+    v, u = np.mgrid[0:CAMERA.height, 0:CAMERA.width] + 0.5
+    rays = np.stack([(u - CAMERA.cx) / CAMERA.fx, (v - CAMERA.cy) / CAMERA.fy,
+                     np.ones_like(u)], axis=-1) @ r_map_cam.T
+    s = -position[2] / rays[..., 2]
+    gx, gy = position[0] + s * rays[..., 0], position[1] + s * rays[..., 1]
+    image = np.full(u.shape, background, dtype=np.uint8)
+    for cx, cy, r, value in shapes:
+        image[np.hypot(gx - cx, gy - cy) <= r] = value
+    return image
+
+
+def fault_at(t_fault, motor_losses):
+    """FDI output that detects the given losses (motor index -> loss) from t_fault on."""
+    def fdi(t):
+        fault = FaultEstimate(t)
+        if t >= t_fault:
+            for motor, loss in motor_losses.items():
+                fault.effectiveness[motor - 1] = 1.0 - loss
+                fault.detected[motor - 1] = True
+                fault.detected_at[motor - 1] = t_fault
+        return fault
+    return fdi
+
+
+def healthy(t):
+    return FaultEstimate(t)
+
+
+def fly(sup, t_end, fdi=healthy, shapes=(), start=(0.0, 0.0, 8.0), background=GROUND,
+        health=None, hook=None, image_every=20):
+    """Closed loop with perfect tracking; returns the setpoints."""
+    pos = np.array(start, dtype=float)
+    vel = np.zeros(3)
+    out = []
+    for k in range(int(round(t_end / TS))):
+        t = k * TS
+        est = EstimatedState(t, pos.copy(), vel.copy(), np.zeros(3), np.zeros(3), np.zeros(3))
+        image = render(shapes, pos, (0, 0, 0), background) if (
+            k % image_every == 0 and pos[2] > 1.0) else None
+        if hook is not None:
+            hook(sup, t)
+        sp = sup.update(est, fdi(t), image=image, camera=CAMERA if image is not None else None,
+                        health=health(t) if health else None)
+        out.append(sp)
+        new = sp.position.copy()
+        if new[2] <= 0.0:
+            new[2] = 0.0
+        vel = (new - pos) / TS
+        pos = new
+    return out
+
+
+def modes(sup):
+    seq = []
+    for _, mode, _ in sup.transitions:
+        if not seq or seq[-1] != mode:
+            seq.append(mode)
+    return seq
+
+
+def test_no_fault_flies_the_mission_in_nominal():
+    sup = Supervisor(CONFIG, AIRFRAME)
+    sps = fly(sup, 20.0)
+    assert modes(sup) == [NOMINAL]
+    np.testing.assert_allclose(sps[-1].position, [20.0, 0.0, 8.0], atol=1e-6)
+    assert all(sp.motors_armed for sp in sps)
+
+
+def test_moderate_fault_reconfigures_then_lands_at_the_site_and_stops_motors():
+    sup = Supervisor(CONFIG, AIRFRAME)
+    sps = fly(sup, 60.0, fdi=fault_at(5.0, {2: 0.4}))
+    assert modes(sup) == [NOMINAL, FAULT_DETECTED, RECONFIGURED, EMERGENCY_LANDING, LANDED]
+    t_detect = next(t for t, m, _ in sup.transitions if m == FAULT_DETECTED)
+    assert t_detect == pytest.approx(5.0)
+    reasons = ' | '.join(r for _, _, r in sup.transitions)
+    assert 'motor 2 loss 40 %' in reasons and 'site' in reasons
+    assert not sps[-1].motors_armed
+    # Free ground: the site is where the vehicle stopped, and it landed on it.
+    np.testing.assert_allclose(sps[-1].position[:2], sup.chosen_site[:2], atol=0.05)
+    assert sps[-1].position[2] <= 0.0
+
+
+def test_site_is_chosen_away_from_an_obstacle_under_the_vehicle():
+    sup = Supervisor(CONFIG, AIRFRAME)
+    # The vehicle brakes near x ~ 4 m: a 2 m obstacle is right there.
+    shapes = [(4.5, 0.0, 2.0, OBSTACLE)]
+    fly(sup, 60.0, fdi=fault_at(4.0, {2: 0.4}), shapes=shapes)
+    assert sup.mode == LANDED
+    site = sup.chosen_site
+    clearance = np.hypot(site[0] - 4.5, site[1]) - 2.0
+    assert clearance >= CONFIG.landing_site.required_clearance - 0.1
+
+
+def test_minor_fault_continues_the_mission():
+    sup = Supervisor(CONFIG, AIRFRAME)
+    sps = fly(sup, 25.0, fdi=fault_at(3.0, {1: 0.05}))
+    assert modes(sup) == [NOMINAL, FAULT_DETECTED, RECONFIGURED]
+    assert 'continue' in sup.mode_reason
+    np.testing.assert_allclose(sps[-1].position, [20.0, 0.0, 8.0], atol=1e-6)
+
+
+def test_moderate_fault_continues_when_configured():
+    sup = Supervisor(replace(CONFIG, continue_on_moderate_fault=True), AIRFRAME)
+    sps = fly(sup, 30.0, fdi=fault_at(3.0, {3: 0.3}))
+    assert modes(sup) == [NOMINAL, FAULT_DETECTED, RECONFIGURED]
+    np.testing.assert_allclose(sps[-1].position, [20.0, 0.0, 8.0], atol=1e-6)
+    assert sup.limits.speed_xy <= CONFIG.limits.nominal.speed_xy
+
+
+def test_major_fault_lands_at_once_with_yaw_given_up():
+    sup = Supervisor(CONFIG, AIRFRAME)
+    sps = fly(sup, 60.0, fdi=fault_at(5.0, {4: 0.6}))
+    assert modes(sup) == [NOMINAL, FAULT_DETECTED, EMERGENCY_LANDING, LANDED]
+    t_fd = [t for t, m, _ in sup.transitions if m in (FAULT_DETECTED, EMERGENCY_LANDING)]
+    assert t_fd[0] == t_fd[1] == pytest.approx(5.0)  # no waiting
+    after = [sp for sp in sps if sp.t > 5.02]
+    assert not any(sp.yaw_enabled for sp in after)
+
+
+def test_complete_rotor_loss_lands_at_once():
+    decision = decide(CONFIG, fault_at(0.0, {1: 1.0})(0.0), height=8.0, speed=2.0,
+                      phase='cruise')
+    assert decision.action == 'land_now' and not decision.yaw_enabled
+
+
+def test_two_faulty_motors_land_at_once():
+    sup = Supervisor(CONFIG, AIRFRAME)
+    fly(sup, 60.0, fdi=fault_at(5.0, {1: 0.2, 2: 0.2}))
+    assert modes(sup) == [NOMINAL, FAULT_DETECTED, EMERGENCY_LANDING, LANDED]
+    assert '2 faulty motors' in sup.transitions[1][2]
+
+
+def test_fault_at_low_altitude_lands_in_place():
+    cfg = replace(CONFIG, waypoints=((0.0, 0.0, 8.0),))
+    sup = Supervisor(cfg, AIRFRAME)
+    sps = fly(sup, 30.0, fdi=fault_at(0.5, {2: 0.4}), start=(3.0, 1.0, 1.2))
+    assert modes(sup) == [NOMINAL, FAULT_DETECTED, EMERGENCY_LANDING, LANDED]
+    assert 'land in place' in sup.transitions[1][2]
+    np.testing.assert_allclose(sps[-1].position[:2], [3.0, 1.0], atol=0.05)
+
+
+def test_fault_during_takeoff_lands_back_in_place():
+    sup = Supervisor(CONFIG, AIRFRAME)
+    sps = fly(sup, 40.0, fdi=fault_at(3.0, {2: 0.3}), start=(1.0, 2.0, 0.0))
+    assert modes(sup) == [NOMINAL, FAULT_DETECTED, EMERGENCY_LANDING, LANDED]
+    assert 'take-off' in sup.transitions[1][2]
+    np.testing.assert_allclose(sps[-1].position[:2], [1.0, 2.0], atol=0.05)
+
+
+def test_fault_on_the_ground_inhibits_take_off():
+    sup = Supervisor(CONFIG, AIRFRAME)
+    cfg_sup = Supervisor(CONFIG, AIRFRAME)
+    del cfg_sup
+    # Fault present from the first step while resting on the ground: decide() says stay.
+    decision = decide(CONFIG, fault_at(0.0, {3: 0.2})(0.0), height=0.0, speed=0.0,
+                      phase='ground')
+    assert decision.action == 'stay_down'
+    sps = fly(sup, 1.0, fdi=fault_at(0.0, {3: 0.2}), start=(0.0, 0.0, 0.0))
+    # The first step starts the take-off; the fault then stops it at once.
+    assert sup.mode in (LANDED, EMERGENCY_LANDING)
+    assert sps[-1].position[2] < 0.5
+
+
+def test_nothing_free_waits_then_lands_in_place_and_says_so():
+    sup = Supervisor(CONFIG, AIRFRAME)
+    fly(sup, 60.0, fdi=fault_at(5.0, {2: 0.4}), background=OBSTACLE)
+    assert modes(sup) == [NOMINAL, FAULT_DETECTED, RECONFIGURED, EMERGENCY_LANDING, LANDED]
+    landing_reason = next(r for _, m, r in sup.transitions if m == EMERGENCY_LANDING)
+    assert 'no free site' in landing_reason
+
+
+def test_operator_landing_order():
+    sup = Supervisor(CONFIG, AIRFRAME)
+
+    def hook(s, t):
+        if abs(t - 4.0) < 1e-9:
+            assert s.request_landing()[0]
+
+    sps = fly(sup, 60.0, hook=hook)
+    assert modes(sup) == [NOMINAL, EMERGENCY_LANDING, LANDED]
+    assert 'operator' in next(r for _, m, r in sup.transitions if m == EMERGENCY_LANDING)
+    assert not sps[-1].motors_armed
+    assert not sup.request_landing()[0]
+
+
+def test_stale_odom_goes_to_failsafe_within_the_timeout():
+    sup = Supervisor(CONFIG, AIRFRAME)
+    fly(sup, 3.0)
+    last_odom = 2.99
+    health = HealthReport(last_seen={'odom': last_odom, 'rate_setpoint': last_odom})
+    t = last_odom
+    while sup.mode != FAILSAFE:
+        t = round(t + TS, 9)
+        health.last_seen['rate_setpoint'] = t
+        sp = sup.tick(t, health)
+    assert t - last_odom <= 0.2 + 1e-9
+    assert 'no odom' in sup.mode_reason
+    # Then it descends from where it was, vertically, at the failsafe rate.
+    sps = [sup.tick(round(t + k * TS, 9), health) for k in range(1, 1500)]
+    z = np.array([s.position[2] for s in sps])
+    assert np.all(np.diff(z) <= 1e-9) and z[-1] < sp.position[2] - 4.0
+    assert np.max(-np.array([s.velocity[2] for s in sps])) <= 0.5 + 1e-6
+
+
+def test_controller_nan_or_silence_goes_to_failsafe():
+    sup = Supervisor(CONFIG, AIRFRAME)
+    seen = {}
+
+    def health(t):
+        report = HealthReport(last_seen={'odom': t, 'motor_command': min(t, 2.0)})
+        seen['t'] = t
+        return report
+
+    fly(sup, 3.0, health=health)
+    assert sup.mode == FAILSAFE and 'motor_command' in sup.mode_reason
+    t_fs = next(t for t, m, _ in sup.transitions if m == FAILSAFE)
+    assert t_fs == pytest.approx(2.2)
+
+    sup = Supervisor(CONFIG, AIRFRAME)
+    fly(sup, 1.0, health=lambda t: HealthReport(non_finite={'attitude_setpoint'} if t > 0.5
+                                                else set()))
+    assert sup.mode == FAILSAFE and 'NaN' in sup.mode_reason
+
+
+def test_nan_estimate_goes_to_failsafe_and_keeps_a_finite_setpoint():
+    sup = Supervisor(CONFIG, AIRFRAME)
+    fly(sup, 1.0)
+    bad = EstimatedState(1.0, np.array([0, np.nan, 8.0]), np.zeros(3), np.zeros(3),
+                         np.zeros(3), np.zeros(3))
+    sp = sup.update(bad, healthy(1.0))
+    assert sup.mode == FAILSAFE and 'NaN' in sup.mode_reason
+    assert np.all(np.isfinite(sp.position))
+
+
+def test_failsafe_with_a_live_estimate_lands():
+    sup = Supervisor(CONFIG, AIRFRAME)
+
+    def health(t):
+        return HealthReport(last_seen={'odom': t, 'rate_setpoint': min(t, 1.0)})
+
+    sps = fly(sup, 40.0, health=health)
+    assert modes(sup) == [NOMINAL, FAILSAFE, LANDED]
+    assert not sps[-1].motors_armed
+
+
+def test_person_on_the_site_during_descent_moves_the_landing():
+    sup = Supervisor(CONFIG, AIRFRAME)
+    state = {}
+
+    def hook(s, t):
+        if s.mode == EMERGENCY_LANDING and 'site' not in state:
+            state['site'] = s.chosen_site.copy()
+
+    def shapes_at(t):
+        site = state.get('site')
+        return [] if site is None else [(site[0], site[1], 0.3, PERSON)]
+
+    pos_holder = {}
+    sps = []
+    pos = np.array([0.0, 0.0, 8.0])
+    vel = np.zeros(3)
+    fdi = fault_at(3.0, {2: 0.4})
+    for k in range(6000):
+        t = k * TS
+        hook(sup, t)
+        est = EstimatedState(t, pos.copy(), vel.copy(), np.zeros(3), np.zeros(3), np.zeros(3))
+        image = render(shapes_at(t), pos, (0, 0, 0)) if k % 20 == 0 and pos[2] > 1.0 else None
+        sp = sup.update(est, fdi(t), image=image, camera=CAMERA if image is not None else None)
+        sps.append(sp)
+        new = sp.position.copy()
+        new[2] = max(new[2], 0.0)
+        vel, pos = (new - pos) / TS, new
+    del pos_holder
+    assert sup.mode == LANDED
+    person = state['site']
+    landed = sps[-1].position
+    assert np.hypot(*(landed[:2] - person[:2])) >= 0.3 + (
+        CONFIG.landing_site.required_person_clearance) - 0.15
+    assert any('blocked' in e for _, e in sup.events)
+
+
+def test_bad_config_is_rejected():
+    with pytest.raises(ValueError):
+        SupervisorConfig(minor_loss=0.6, major_loss=0.5).validate()
+    with pytest.raises(ValueError):
+        SupervisorConfig(waypoints=((0.0, 0.0, 0.5),)).validate()
+    with pytest.raises(ValueError):
+        SupervisorConfig(mission_end='crash').validate()

@@ -159,6 +159,7 @@ class Simulator:
             start_step: step index the new episode starts at (the node keeps sim time
                 running across resets so that ROS time never jumps back); fault times are
                 relative to the episode start.
+
         """
         if start_step < 0:
             raise ValueError(f'start_step must be >= 0, got {start_step}')
@@ -232,6 +233,12 @@ class Simulator:
         self._loss = values
         self._eff = [1.0 - v for v in values]
 
+    def _next_event_time(self) -> float:
+        """Time of the next scheduled event [s since reset], inf when none is left."""
+        if self._next_event < len(self._events):
+            return self._events[self._next_event].t
+        return math.inf
+
     def _apply_due_events(self, t: float) -> bool:
         """Apply every scheduled event with time <= t; True if any was applied."""
         applied = False
@@ -271,21 +278,25 @@ class Simulator:
         first = (self.step_index - self._episode_start) * n
         rate = self.config.physics_rate_hz
         x = self._x
+        ground = self.config.ground_height
         w_end = None
+        t_event = self._next_event_time()
         for j in range(n):
             t_a = (first + j) / rate
-            if self._apply_due_events(t_a):
-                w_end = None  # effectiveness changed: the cached stage inputs are stale
             t_b = (first + j + 1) / rate
             x_prev = x
-            if self._next_event < len(self._events) and \
-                    self._events[self._next_event].t < t_b - _TIME_EPS:
+            if t_event < t_b - _TIME_EPS:
+                if t_event <= t_a + _TIME_EPS:
+                    self._apply_due_events(t_a)
+                    w_end = None  # effectiveness changed: the cached stage inputs are stale
+                    t_event = self._next_event_time()
+            if t_event < t_b - _TIME_EPS:
                 # A fault inside this substep: integrate to its exact time, apply, go on.
-                t_f = self._events[self._next_event].t
-                x = self._rk4_piece(x, targets, gaps, t_a - t_period, t_f - t_period)
-                self._apply_due_events(t_f)
-                x = self._rk4_piece(x, targets, gaps, t_f - t_period, t_b - t_period)
+                x = self._rk4_piece(x, targets, gaps, t_a - t_period, t_event - t_period)
+                self._apply_due_events(t_event)
+                x = self._rk4_piece(x, targets, gaps, t_event - t_period, t_b - t_period)
                 w_end = None
+                t_event = self._next_event_time()
             else:
                 # Exact lag speeds c + (Omega0 - c) exp(-w0 tau) at the stage times.
                 eff = self._eff
@@ -301,7 +312,7 @@ class Simulator:
                                                c4 + g4 * f), eff)
                 x = rk4_step(params, x, h, w_end, w_mid, w_next)
                 w_end = w_next
-            if x[2] <= self.config.ground_height or self.on_ground:
+            if x[2] <= ground or self.on_ground:
                 x = self._ground_contact(x_prev, x, t_offset + t_a, t_offset + t_b)
         self._x = x
         self._speeds = [c + g * self._decay_period for c, g in zip(targets, gaps, strict=True)]

@@ -1,0 +1,96 @@
+"""Unit tests of core/sim_session.py: lockstep and realtime stepping policy, pause, counters."""
+
+import pytest
+
+from quadftc_ros.core.airframe import load_airframe
+from quadftc_ros.core.sensors import SensorNoiseConfig
+from quadftc_ros.core.sim_session import SimSession
+from quadftc_ros.core.simulator import FaultEvent, SimConfig, Simulator
+
+AIRFRAME = load_airframe()
+HOVER = [AIRFRAME.hover_speed] * 4
+
+
+def _session(**kwargs) -> SimSession:
+    sim = Simulator(SimConfig(initial_position=(0.0, 0.0, 5.0),
+                              noise=SensorNoiseConfig(enabled=False)), AIRFRAME)
+    return SimSession(sim, **kwargs)
+
+
+def test_lockstep_steps_exactly_once_per_command_for_the_current_step():
+    session = _session()
+    assert session.on_command(0, HOVER)
+    assert session.step_index == 1
+    assert not session.on_command(0, HOVER)   # stale duplicate
+    assert not session.on_command(5, HOVER)   # future
+    assert session.step_index == 1
+    assert session.ignored_commands == 2
+    assert session.on_command(1, HOVER)
+    assert session.step_index == 2
+
+
+def test_lockstep_does_not_advance_without_commands_until_the_timeout():
+    session = _session(step_timeout=0.5)
+    session.outputs_published(100.0)
+    assert not session.poll(100.3)
+    assert session.step_index == 0
+    assert session.poll(100.6)
+    assert (session.step_index, session.timeouts) == (1, 1)
+    # The wait restarts only when the node publishes the new outputs.
+    assert not session.poll(100.7)
+
+
+def test_malformed_commands_are_ignored_and_counted():
+    session = _session()
+    assert not session.on_command(0, [1.0, 2.0])
+    assert not session.on_command(0, [float('nan')] * 4)
+    assert session.ignored_commands == 2 and 'malformed' in session.last_error
+    assert session.step_index == 0
+
+
+def test_pause_holds_the_step_and_release_steps_with_the_held_command():
+    session = _session(paused=True)
+    session.outputs_published(0.0)
+    assert not session.on_command(0, HOVER)
+    assert not session.poll(1e6)
+    assert session.step_index == 0
+    assert session.release()
+    assert session.step_index == 1
+
+
+def test_realtime_paces_by_the_wall_clock_and_counts_overruns():
+    session = _session(mode='realtime')
+    session.on_command(123, [300.0] * 4)      # any stamp: the latest command is used
+    assert session.command == [300.0] * 4
+    assert not session.poll(10.0)              # anchors the schedule
+    assert not session.poll(10.005)
+    assert session.poll(10.0101)
+    assert session.poll(10.0201)
+    assert session.step_index == 2 and session.overruns == 0
+    assert session.poll(10.2)                  # far behind: one step, one overrun
+    assert session.step_index == 3 and session.overruns == 1
+    assert not session.poll(10.205)
+
+
+def test_invalid_mode_and_timeout_are_rejected():
+    with pytest.raises(ValueError):
+        _session(mode='fast')
+    with pytest.raises(ValueError):
+        _session(step_timeout=0.0)
+
+
+def test_reset_with_a_start_step_keeps_time_running_and_rearms_the_schedule():
+    sim = Simulator(SimConfig(initial_position=(0.0, 0.0, 5.0),
+                              fault_schedule=[FaultEvent(0.02, 0, 0.3)],
+                              noise=SensorNoiseConfig(enabled=False)), AIRFRAME)
+    for _ in range(5):
+        sim.step(HOVER)
+    assert sim.motor_loss[0] == 0.3
+    sim.reset(start_step=5)
+    assert sim.step_index == 5 and sim.t == pytest.approx(0.05)
+    assert sim.episode_time == 0.0 and sim.motor_loss[0] == 0.0
+    sim.step(HOVER)
+    sim.step(HOVER)
+    assert sim.motor_loss[0] == 0.0
+    sim.step(HOVER)   # episode time 0.02 reached at the start of this step
+    assert sim.motor_loss[0] == 0.3

@@ -24,4 +24,4 @@
     yaw_damping_time_constant: 1.0     # [s] spin damping when yaw is given up
     # Mixer (Eq 8/47): lost below this effectiveness; yaw given up below the other.
     complete_loss_effectiveness: 0.05
-    yaw_giveup_effectiveness: 0.5
+    yaw_giveup_effectiveness: 0.45     # "above ~50 %": margin for the FDI estimate error

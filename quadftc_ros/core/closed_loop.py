@@ -27,7 +27,7 @@ import yaml
 from quadftc_ros.core.airframe import Airframe, default_config_dir
 from quadftc_ros.core.attitude_control import AttitudeControlConfig, AttitudeController
 from quadftc_ros.core.frames import euler_from_quat, euler_rates_from_body_rates
-from quadftc_ros.core.mixer import Mixer, MixerConfig
+from quadftc_ros.core.mixer import Mixer, MixerConfig, with_yaw_policy
 from quadftc_ros.core.position_control import PositionControlConfig, PositionController
 from quadftc_ros.core.rate_control import make_rate_controller
 from quadftc_ros.core.simulator import SimConfig, Simulator
@@ -188,7 +188,7 @@ class ClosedLoop:
         self.mixer = Mixer(airframe_nominal, mixer_config or MixerConfig(
             complete_loss_effectiveness=float(rate_raw.get('complete_loss_effectiveness',
                                                            0.05)),
-            yaw_giveup_effectiveness=float(rate_raw.get('yaw_giveup_effectiveness', 0.5))))
+            yaw_giveup_effectiveness=float(rate_raw.get('yaw_giveup_effectiveness', 0.45))))
         self.estimator = estimator
         if fault_detector == 'oracle':
             fault_detector = OracleFaultDetector(self.sim)
@@ -253,11 +253,11 @@ class ClosedLoop:
         # Rate loop with fdi(k-1), then the mixer.
         fdi_used = self._fdi_prev
         armed = self._setpoint.motors_armed and self._rate_sp.thrust > 0.0
-        wrench = self.rate.update(t, est.body_rates, self._rate_sp)
+        rate_sp = with_yaw_policy(self._rate_sp, self.mixer, fdi_used.effectiveness)
+        wrench = self.rate.update(t, est.body_rates, rate_sp)
         if not armed:
             wrench = Wrench(t=t, thrust=0.0, torque=np.zeros(3))
-        speeds = self.mixer.mix(wrench, fdi_used.effectiveness,
-                                yaw_enabled=self._rate_sp.yaw_enabled)
+        speeds = self.mixer.mix(wrench, fdi_used.effectiveness, yaw_enabled=rate_sp.yaw_enabled)
         achieved = self.mixer.last.achieved
         self.rate.notify_applied(achieved[1:])
         # Outer loops compute the next step's setpoints.
@@ -278,7 +278,9 @@ class ClosedLoop:
         self.sim.step(speeds)
         self._rate_sp, self._att_sp, self._setpoint = rate_sp_next, att_sp_next, sp_next
         self._fdi_prev = fdi_now
-        self._wrench_prev = wrench
+        # The FDI compares rate jumps with the generalised inputs actually sent (after the
+        # mixer's limits), which is what /control/wrench carries in the graph.
+        self._wrench_prev = Wrench(t=t, thrust=float(achieved[0]), torque=achieved[1:].copy())
 
     def _log(self, t, est, wrench, achieved, speeds, fdi_used) -> None:
         state = self.sim.state

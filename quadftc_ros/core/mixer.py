@@ -29,9 +29,9 @@ import numpy as np
 
 from quadftc_ros.core.airframe import Airframe
 from quadftc_ros.core.rotors import allocation_matrix
-from quadftc_ros.core.types import Wrench
+from quadftc_ros.core.types import RateSetpoint, Wrench
 
-__all__ = ['MixerConfig', 'MixResult', 'Mixer']
+__all__ = ['MixerConfig', 'MixResult', 'Mixer', 'with_yaw_policy']
 
 #: Yaw direction of each rotor's reaction torque in Eq 7 (motors 1, 3 CW: +z).
 _SIGMA = np.array([1.0, -1.0, 1.0, -1.0])
@@ -208,6 +208,20 @@ class Mixer:
             raise RuntimeError('mix() has not been called')
         a = self.last.achieved
         return Wrench(t=t, thrust=float(a[0]), torque=a[1:].copy())
+
+
+def with_yaw_policy(sp: RateSetpoint, mixer: Mixer, effectiveness) -> RateSetpoint:
+    """The rate setpoint with yaw given up when the setpoint or the fault size says so.
+
+    Above ~50 % loss on any motor (``MixerConfig.yaw_giveup_effectiveness``) the rate loop
+    stops tracking yaw and only damps the spin, so that roll and pitch keep the authority.
+    """
+    eff = np.ones(4) if effectiveness is None else np.asarray(effectiveness, dtype=float)
+    enabled = bool(sp.yaw_enabled) and mixer.yaw_allowed(eff)
+    if enabled == sp.yaw_enabled:
+        return sp
+    return RateSetpoint(t=sp.t, body_rates=np.asarray(sp.body_rates, dtype=float).copy(),
+                        thrust=sp.thrust, yaw_enabled=enabled)
 
 
 def hover_speed(airframe: Airframe) -> float:

@@ -117,6 +117,8 @@ class PositionController:
         self._accum = np.zeros(3)
         self._pe_prev: np.ndarray | None = None
         self._ve_prev: np.ndarray | None = None
+        self._acc_prev: np.ndarray | None = None
+        self._tilt_ff_prev: np.ndarray | None = None
         self.last_accel = np.zeros(3)
         self.saturated = False
 
@@ -179,9 +181,15 @@ class PositionController:
             return AttitudeSetpoint(t=t, euler=np.array([0.0, 0.0, float(est.euler[2])]),
                                     thrust=0.0, yaw_enabled=sp.yaw_enabled)
         delay = cfg.delay_steps * cfg.ts
-        pos_pred = pos + delay * vel
-        pe = np.asarray(sp.position, dtype=float) - pos_pred
-        ve = np.asarray(sp.velocity, dtype=float) - vel
+        sp_pos = np.asarray(sp.position, dtype=float)
+        sp_vel = np.asarray(sp.velocity, dtype=float)
+        sp_acc = np.asarray(sp.acceleration, dtype=float)
+        # This output acts `delay` later: compare the setpoint and the state both predicted
+        # to that instant (a reference left at step k would lag by delay * velocity).
+        pe = (sp_pos + delay * sp_vel) - (pos + delay * vel)
+        ve = sp_vel - vel
+        jerk = np.zeros(3) if self._acc_prev is None else (sp_acc - self._acc_prev) / cfg.ts
+        self._acc_prev = sp_acc.copy()
         if self._pe_prev is None:
             self._pe_prev, self._ve_prev = pe.copy(), ve.copy()
             # Start from the proportional/derivative part so the first output has no jump.
@@ -190,27 +198,36 @@ class PositionController:
             self._accum = self._accum + cfg.kp * (pe - self._pe_prev) + cfg.ki * cfg.ts * pe \
                 + cfg.kd * (ve - self._ve_prev)                              # Eq 40
         self._accum = np.clip(self._accum, -cfg.accel_limit, cfg.accel_limit)
-        ff = np.asarray(sp.acceleration, dtype=float)
+        ff = sp_acc + delay * jerk
         demand = self._accum + ff
+        # The thrust direction is decomposed on the heading the vehicle will have when this
+        # setpoint acts (the prediction over the pipeline delay), not on psi_d: the same as
+        # psi_d in normal flight, and still right while the heading error is large or the
+        # vehicle spins with yaw given up.
+        yaw_tilt = wrap_angle(float(est.euler[2]) + delay * float(est.euler_rates[2]))
         if sp.yaw_enabled:
-            yaw = float(sp.yaw)
+            yaw_cmd = float(sp.yaw)
             yaw_rate_ff = float(np.clip(sp.yaw_rate, -cfg.yaw_rate_limit, cfg.yaw_rate_limit))
         else:
-            # Yaw given up: tilt directions are built on the heading the vehicle will have
-            # when this setpoint is applied (it keeps spinning).
-            yaw = wrap_angle(float(est.euler[2]) + delay * float(est.euler_rates[2]))
-            yaw_rate_ff = 0.0
-        euler, thrust, clipped = self.attitude_from_acceleration(demand, yaw)
+            yaw_cmd, yaw_rate_ff = yaw_tilt, 0.0
+        euler, thrust, clipped = self.attitude_from_acceleration(demand, yaw_tilt)
         if clipped:
             # Back-calculation: hold the accumulator at what was delivered.
             delivered = thrust / self._af.mass * self._thrust_axis(euler) \
                 - np.array([0.0, 0.0, self._af.gravity])
             self._accum = np.clip(delivered - ff, -cfg.accel_limit, cfg.accel_limit)
+        euler[2] = yaw_cmd
+        # Roll/pitch-rate feed-forward: the rate of the attitude that the feed-forward
+        # acceleration alone needs (the jerk of the setpoint, through Eq 41).
+        tilt_ff = self.attitude_from_acceleration(ff, yaw_tilt)[0][:2]
+        tilt_rate_ff = np.zeros(2) if self._tilt_ff_prev is None \
+            else (tilt_ff - self._tilt_ff_prev) / cfg.ts
+        self._tilt_ff_prev = tilt_ff
         self.saturated = clipped
         self.last_accel = demand
         self._pe_prev, self._ve_prev = pe, ve
         return AttitudeSetpoint(t=t + delay, euler=euler, thrust=thrust,
-                                euler_rates_ff=np.array([0.0, 0.0, yaw_rate_ff]),
+                                euler_rates_ff=np.array([*tilt_rate_ff, yaw_rate_ff]),
                                 yaw_enabled=sp.yaw_enabled)
 
     @staticmethod

@@ -13,7 +13,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from sensor_msgs.msg import JointState
 
-from quadftc_ros.core.mixer import Mixer, MixerConfig
+from quadftc_ros.core.mixer import Mixer, MixerConfig, with_yaw_policy
 from quadftc_ros.core.rate_control import RATE_CONTROLLERS, make_rate_controller
 from quadftc_ros.core.types import EstimatedState, FaultEstimate, RateSetpoint, Wrench
 from quadftc_ros.nodes import conversions as conv
@@ -38,7 +38,7 @@ PARAMETERS = (
     P('torque_limit', [2.0, 2.0, 0.4], 'torque demand bound [N m]', 1e-6, 100.0, 3),
     P('yaw_damping_time_constant', 1.0, 'spin damping when yaw is given up [s]', 0.01, 100.0),
     P('complete_loss_effectiveness', 0.05, 'below: motor treated as lost [-]', 1e-3, 0.99),
-    P('yaw_giveup_effectiveness', 0.5, 'below: yaw control given up [-]', 0.0, 1.0),
+    P('yaw_giveup_effectiveness', 0.45, 'below: yaw control given up [-]', 0.0, 1.0),
 )
 
 
@@ -92,6 +92,7 @@ class RateControllerNode(LockstepControllerNode):
         hover = RateSetpoint(t=t, body_rates=np.zeros(3), thrust=self.nominal.weight)
         sp, armed = secondary.get('rate_setpoint') or (hover, True)
         fault = secondary.get('fdi') or FaultEstimate(t=t)
+        sp = with_yaw_policy(sp, self.mixer, fault.effectiveness)
         wrench = self.law.update(t, est.body_rates, sp)
         if not armed:
             wrench = Wrench(t=t, thrust=0.0, torque=np.zeros(3))

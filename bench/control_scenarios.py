@@ -1,0 +1,177 @@
+"""Control acceptance scenarios (issue 4) on the headless closed loop with the EKF and FDI.
+
+Every run: the simulator with sensor noise on, the project's EKF (config/ekf.yaml), the
+graph's step pipelining (core/closed_loop.py), the paper's kind of reference (position
+waypoints in x, y, h with a constant heading rate, minimum-jerk segments) and a fault at
+t = 10 s. Prints one line per scenario and, last, one JSON object with the issue's fields.
+
+    .venv/bin/python bench/control_scenarios.py [--quick]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from quadftc_ros.core.airframe import default_config_dir, load_airframe  # noqa: E402
+from quadftc_ros.core.closed_loop import ClosedLoop, ClosedLoopLog, rms  # noqa: E402
+from quadftc_ros.core.ekf import Estimator, load_ekf_config  # noqa: E402
+from quadftc_ros.core.fdi import FaultDetector, load_fdi_config  # noqa: E402
+from quadftc_ros.core.frames import wrap_angle  # noqa: E402
+from quadftc_ros.core.position_control import WaypointReference  # noqa: E402
+from quadftc_ros.core.simulator import FaultEvent, SimConfig  # noqa: E402
+
+TRUTH = load_airframe(section='truth')
+NOMINAL = load_airframe(section='nominal')
+T_FAULT = 10.0
+START = (0.0, 0.0, 2.0)
+#: x, y, h waypoints [m, map], 4 s minimum-jerk segments, heading rate 0.1 rad/s.
+WAYPOINTS = [START, (2.0, 0.0, 3.0), (2.0, 2.0, 3.0), (0.0, 2.0, 2.5), (0.0, 0.0, 2.0),
+             (1.0, 1.0, 2.5)]
+SEGMENT_S = 4.0
+YAW_RATE = 0.1
+RECOVERY_M = 0.10
+
+
+def reference() -> WaypointReference:
+    """The tracked trajectory (same for every scenario)."""
+    return WaypointReference(WAYPOINTS, segment_s=SEGMENT_S, yaw_rate=YAW_RATE)
+
+
+def run(*, motor: int | None = None, loss: float = 0.0, fdi: bool = True,
+        rate_controller: str = 'adaptive_ndi', duration: float = 20.0,
+        seed: int = 1) -> ClosedLoopLog:
+    """One closed-loop run; ``motor`` is 1..4 (None = no fault)."""
+    faults = [] if motor is None else [FaultEvent(T_FAULT, motor - 1, loss)]
+    cfg = SimConfig(initial_position=START, seed=seed, fault_schedule=faults)
+    config_dir = default_config_dir()
+    estimator = Estimator(load_ekf_config(config_dir / 'ekf.yaml'), NOMINAL)
+    detector = FaultDetector(load_fdi_config(config_dir / 'fdi.yaml'), NOMINAL) if fdi \
+        else None
+    loop = ClosedLoop(cfg, airframe_truth=TRUTH, airframe_nominal=NOMINAL,
+                      rate_controller=rate_controller, estimator=estimator,
+                      fault_detector=detector, setpoint_fn=reference(),
+                      rng=np.random.default_rng(seed))
+    return loop.run(duration)
+
+
+def metrics(log: ClosedLoopLog) -> dict:
+    """Post-fault figures: tilt, altitude drop, recovery time, position RMSE, yaw error."""
+    after = log.window(T_FAULT)
+    error = log.position_error()
+    tilt = np.degrees(np.abs(log.euler[:, :2]).max(axis=1))
+    alt_drop = float(np.max(log.sp_position[after, 2] - log.position[after, 2]))
+    outside = np.where(after & (error > RECOVERY_M))[0]
+    recovery = float(log.t[outside[-1]] + 0.01 - T_FAULT) if outside.size else 0.0
+    yaw_err = np.degrees(np.abs([wrap_angle(a - b) for a, b in
+                                 zip(log.euler[:, 2], log.sp_yaw, strict=True)]))
+    detected = np.where(after & np.any(log.effectiveness < 1.0, axis=1))[0]
+    return {
+        'max_tilt_deg': float(tilt[after].max()),
+        'max_alt_drop_m': max(alt_drop, 0.0),
+        'recovery_s': recovery,
+        'post_fault_pos_rmse_m': rms(error[after]),
+        'pre_fault_pos_rmse_m': rms(error[log.window(3.0, T_FAULT)]),
+        'max_yaw_err_deg': float(yaw_err[after].max()),
+        'final_yaw_err_deg': float(yaw_err[-100:].max()),
+        'fdi_used_at_s': float(log.t[detected[0]]) if detected.size else math.nan,
+        'estimated_effectiveness': [round(float(v), 3) for v in log.effectiveness[-1]],
+    }
+
+
+def survival(log: ClosedLoopLog, limit_deg: float = 30.0) -> dict:
+    """For a complete/large loss: how long roll and pitch stay below ``limit_deg``."""
+    after = log.window(T_FAULT)
+    tilt = np.degrees(np.abs(log.euler[:, :2]).max(axis=1))
+    bad = np.where(after & (tilt > limit_deg))[0]
+    end = log.t[bad[0]] if bad.size else log.t[-1] + 0.01
+    ok = after & (log.t < end)
+    spin = np.abs(log.body_rates[ok & log.window(T_FAULT + 2.0), 2])
+    return {
+        'bounded_for_s': float(end - T_FAULT),
+        'bounded_whole_run': bool(not bad.size),
+        'max_tilt_deg': float(tilt[ok].max()) if ok.any() else math.nan,
+        'spin_rate_radps': float(np.mean(spin)) if spin.size else math.nan,
+        'max_alt_drop_m': float(np.max(log.sp_position[ok, 2] - log.position[ok, 2])),
+        'pos_err_at_end_m': float(log.position_error()[ok][-1]),
+    }
+
+
+def _fmt(d: dict) -> str:
+    return ' '.join(f'{k}={v:.3f}' if isinstance(v, float) else f'{k}={v}'
+                    for k, v in d.items())
+
+
+def main(argv=None) -> int:
+    """Run every scenario and print the summary JSON last."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--quick', action='store_true', help='motors 1 and 2 only, 15 s runs')
+    args = parser.parse_args(argv)
+    duration = 15.0 if args.quick else 20.0
+    motors = (1, 2) if args.quick else (1, 2, 3, 4)
+    wall = time.monotonic()
+    scenarios: dict[str, dict] = {}
+
+    nominal = metrics(run(duration=duration))
+    scenarios['nominal'] = {'pos_rmse_m': nominal['pre_fault_pos_rmse_m'],
+                            'pos_rmse_after_10s_m': nominal['post_fault_pos_rmse_m'],
+                            'max_yaw_err_deg': nominal['max_yaw_err_deg']}
+    print('nominal', _fmt(scenarios['nominal']), flush=True)
+
+    for loss in (0.05, 0.10):
+        m = metrics(run(motor=2, loss=loss, fdi=False, duration=duration))
+        scenarios[f'no_fdi_m2_{int(loss * 100)}pct'] = m
+        print(f'no FDI, motor 2, {loss:.0%}:', _fmt(m), flush=True)
+
+    fault_runs = []
+    for motor in motors:
+        for loss in (0.1, 0.2, 0.3, 0.4, 0.5):
+            m = metrics(run(motor=motor, loss=loss, duration=duration))
+            scenarios[f'fdi_m{motor}_{int(loss * 100)}pct'] = m
+            fault_runs.append(m)
+            print(f'FDI, motor {motor}, {loss:.0%}:', _fmt(m), flush=True)
+
+    fig11 = {}
+    for loss in (0.3, 0.4, 0.5):
+        ada = metrics(run(motor=1, loss=loss, duration=duration))
+        pid = metrics(run(motor=1, loss=loss, rate_controller='pid', duration=duration))
+        fig11[f'{int(loss * 100)}pct'] = {
+            'adaptive_rmse_m': ada['post_fault_pos_rmse_m'],
+            'pid_rmse_m': pid['post_fault_pos_rmse_m'],
+            'ratio': pid['post_fault_pos_rmse_m'] / ada['post_fault_pos_rmse_m'],
+            'adaptive_max_tilt_deg': ada['max_tilt_deg'], 'pid_max_tilt_deg': pid['max_tilt_deg'],
+            'pid_recovery_s': pid['recovery_s'], 'adaptive_recovery_s': ada['recovery_s']}
+        print(f'Fig 11, motor 1, {loss:.0%}:', _fmt(fig11[f'{int(loss * 100)}pct']), flush=True)
+    scenarios['fig11'] = fig11
+
+    large = {}
+    for loss in (0.6, 0.8, 1.0):
+        s = survival(run(motor=2, loss=loss, duration=duration))
+        large[f'm2_{int(loss * 100)}pct'] = s
+        print(f'large loss, motor 2, {loss:.0%}:', _fmt(s), flush=True)
+    scenarios['large_loss'] = large
+
+    summary = {
+        'nominal_pos_rmse_m': nominal['pre_fault_pos_rmse_m'],
+        'nominal_max_yaw_err_deg': nominal['max_yaw_err_deg'],
+        'max_tilt_deg_10_50pct': max(m['max_tilt_deg'] for m in fault_runs),
+        'max_alt_drop_m_10_50pct': max(m['max_alt_drop_m'] for m in fault_runs),
+        'recovery_s_max': max(m['recovery_s'] for m in fault_runs),
+        'adaptive_vs_pid_rmse_ratio_30pct': fig11['30pct']['ratio'],
+        'wall_s': time.monotonic() - wall,
+        'scenarios': scenarios,
+    }
+    print(json.dumps(summary))
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

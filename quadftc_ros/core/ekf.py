@@ -107,13 +107,13 @@ class EkfConfig:
 
     period: float = 0.01
     max_dt: float = 0.1
-    gyro_std: float = 0.005
-    attitude_std: float = 0.01
-    yaw_std: float = 0.02
-    altimeter_std: float = 0.05
-    position_std: float = 0.3
-    velocity_std: float = 0.05
-    vertical_velocity_std: float = 0.05
+    gyro_std: float = 0.003
+    attitude_std: float = 0.005
+    yaw_std: float = 0.005
+    altimeter_std: float = 0.01
+    position_std: float = 0.02
+    velocity_std: float = 0.02
+    vertical_velocity_std: float = 0.02
     angular_accel_std: float = 0.005
     disturbance_walk_std: float = 0.02
     vertical_accel_std: float = 0.05

@@ -12,12 +12,12 @@ This module keeps that structure and makes it hold beyond hover:
 
       r(k) = [omega(k) - omega(k-1)] - Ts I^-1 [tau_act(k-1..k) - omega x I omega]
 
-  where tau_act is the commanded torque (``previous_wrench``, wrench(k-1), Eq 7) seen
-  through the first-order motor lag of Eq 5 (nominal w0), applied in thrust space per
-  motor. Manoeuvres, setpoint steps and yaw-rate tracking change omega as commanded and
-  leave r near zero; a propeller fault leaves r = -Ts l dT_i / I on the faulty motor's
-  axis. A command-change term widens the threshold in proportion to how much the lag
-  model is being relied on (``command_change_gain``).
+  where tau_act is the torque (Eq 7) of the commanded wrench (``previous_wrench``,
+  wrench(k-1)) mixed by Eq 8 into rotor speeds and seen through the first-order motor lag
+  of Eq 5 (nominal w0), averaged exactly over the step. Manoeuvres, setpoint steps and
+  yaw-rate tracking change omega as commanded and leave r near zero; a propeller fault
+  leaves r = -Ts l dT_i / I on the faulty motor's axis. A command-change term widens the
+  threshold in proportion to how much the lag model is relied on (``command_change_gain``).
 * Isolation (project FLU convention, core/rotors.py): r_q > +q_thr -> motor 1 (front),
   r_p < -p_thr -> motor 2 (left), r_q < -q_thr -> motor 3 (rear), r_p > +p_thr -> motor 4
   (right). The paper's Table 2 signs are the opposite (its body axes differ).
@@ -60,8 +60,6 @@ class FdiConfig:
             proportional instead of a hard gate).
         magnitude_samples: residual samples averaged for the magnitude (>= 1).
         min_thrust: smallest motor thrust used in Eqs 48-49 [N] (avoids dividing by ~0).
-        warn_loss: estimated loss [-] above which a detected fault is ERROR not WARN is
-            decided by the node; kept here so the YAML holds every FDI number.
 
     """
 
@@ -71,7 +69,6 @@ class FdiConfig:
     command_change_gain: float = 0.1
     magnitude_samples: int = 2
     min_thrust: float = 0.5
-    warn_loss: float = 0.5
 
     def __post_init__(self) -> None:
         for item in fields(self):
@@ -84,8 +81,6 @@ class FdiConfig:
             raise ValueError('FdiConfig command_change_gain must be >= 0, min_thrust > 0')
         if int(self.magnitude_samples) != self.magnitude_samples or self.magnitude_samples < 1:
             raise ValueError('FdiConfig magnitude_samples must be an integer >= 1')
-        if not 0.0 < self.warn_loss <= 1.0:
-            raise ValueError('FdiConfig warn_loss must be in (0, 1]')
 
     @classmethod
     def from_dict(cls, raw: dict) -> FdiConfig:
@@ -151,7 +146,7 @@ class FaultDetector:
         self._prev_t: float | None = None
         self._prev_rates: np.ndarray | None = None
         self._prev_cmd_torque: np.ndarray | None = None
-        self._thrust_act: np.ndarray | None = None
+        self._speed_act: np.ndarray | None = None
         self._residual = np.full(3, np.nan)
         self._threshold = np.array([self._config.p_threshold, self._config.q_threshold])
         self.clear()
@@ -168,21 +163,31 @@ class FaultDetector:
                              detected=self._detected.copy(),
                              detected_at=self._detected_at.copy())
 
-    def _lagged_thrusts(self, wrench: Wrench, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        """Motor thrusts over the last step from wrench(k-1) through the lag (Eqs 5, 8).
+    def _command_speeds(self, wrench: Wrench) -> np.ndarray:
+        """Eq 8 of the commanded wrench as rotor speeds [rad/s], inside the motor limits."""
+        af = self._airframe
+        thrusts = thrusts_from_wrench(af, [wrench.thrust, *wrench.torque])
+        speeds = np.sqrt(np.maximum(thrusts, 0.0) / af.thrust_coefficient)
+        return np.clip(speeds, af.motor_speed_min, af.motor_speed_max)
 
-        Returns (mean thrusts over [k-1, k], thrusts at k) [N], first-order lag in thrust
-        space with the nominal bandwidth (exact for a step of the command).
+    def _lagged_thrusts(self, wrench: Wrench, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """Motor thrusts over the last step from wrench(k-1) through the lag (Eqs 5-6, 8).
+
+        Each rotor speed follows Omega(s) = c + (Omega_0 - c) exp(-w0 s) towards the speed c
+        that Eq 8 asks for; the exact mean of b Omega^2 over the step is returned with the
+        speeds at its end: (mean thrusts [N], speeds at k [rad/s]).
         """
-        command = thrusts_from_wrench(self._airframe, [wrench.thrust, *wrench.torque])
-        if self._thrust_act is None:
-            self._thrust_act = command.copy()
+        target = self._command_speeds(wrench)
+        if self._speed_act is None:
+            self._speed_act = target.copy()
         a = self._airframe.motor_bandwidth * dt
         alpha = math.exp(-a)
-        start = self._thrust_act
-        mean = command + (start - command) * (1.0 - alpha) / a
-        end = command + (start - command) * alpha
-        return mean, end
+        gap = self._speed_act - target
+        m1 = (1.0 - alpha) / a
+        m2 = (1.0 - alpha * alpha) / (2.0 * a)
+        mean = self._airframe.thrust_coefficient * (
+            target * target + 2.0 * target * gap * m1 + gap * gap * m2)
+        return mean, target + gap * alpha
 
     def update(self, est: EstimatedState, previous_wrench: Wrench | None) -> FaultEstimate:
         """One detection step at est.t [s].
@@ -212,22 +217,26 @@ class FaultDetector:
         self._residual = np.full(3, np.nan)
         if usable and wrench_ok and in_step and self._prev_rates is not None:
             self._detect(t, dt, rates, previous_wrench)
-        elif wrench_ok and math.isfinite(dt):
+        elif wrench_ok:
             self._advance_lag(previous_wrench, dt)
         self._prev_t = t
         self._prev_rates = rates.copy() if usable else None
         return self._estimate(t)
 
     def _advance_lag(self, wrench: Wrench, dt: float) -> None:
-        _, end = self._lagged_thrusts(wrench, dt)
-        self._thrust_act = end
+        """Keep the motor-lag state current on a sample that cannot be tested."""
+        if math.isfinite(dt) and dt > 0.0:
+            _, end = self._lagged_thrusts(wrench, dt)
+        else:  # first wrench ever: take the motors as settled on it
+            end = self._command_speeds(wrench)
+        self._speed_act = end
         self._prev_cmd_torque = np.asarray(wrench.torque, dtype=float).copy()
 
     def _detect(self, t: float, dt: float, rates: np.ndarray, wrench: Wrench) -> None:
         """Residual, isolation and magnitude for one sample."""
         cfg = self._config
         inertia = self._inertia
-        mean_thrusts, end_thrusts = self._lagged_thrusts(wrench, dt)
+        mean_thrusts, end_speeds = self._lagged_thrusts(wrench, dt)
         torque = wrench_from_thrusts(self._airframe, mean_thrusts)[1:]
         omega = self._prev_rates
         predicted = dt * (torque - np.cross(omega, inertia * omega)) / inertia
@@ -239,7 +248,7 @@ class FaultDetector:
         threshold = np.array([cfg.p_threshold, cfg.q_threshold]) + \
             cfg.command_change_gain * change[:2]
         self._threshold = threshold
-        self._thrust_act = end_thrusts
+        self._speed_act = end_speeds
         self._prev_cmd_torque = cmd_torque.copy()
         # Refine magnitudes of fresh detections (the first magnitude_samples samples).
         for motor in range(4):

@@ -1,0 +1,17 @@
+# FDI node (paper Sec 4.5, Eqs 48-49; design and calibration: docs/fdi.md).
+# The measured one-sample jumps are in config/fdi_table.yaml (quadftc calibrate-fdi).
+/fdi:
+  ros__parameters:
+    use_sim_time: true
+    airframe_file: ''                 # '' = the package's config/airframe.yaml (nominal)
+    lockstep: true                    # compute when odom(k) + wrench(k-1) are in
+    input_timeout: 0.5                # [s wall] then compute stale with the newest inputs
+    period: 0.01                      # [s] nominal step Ts
+    # Thresholds on the model-based residual (the paper's 2 deg/s: above the noise, below
+    # the 10 % jump of 2.55 deg/s; a 5 % loss, 1.3 deg/s, stays undetected).
+    p_threshold_dps: 2.0              # [deg/s per sample]
+    q_threshold_dps: 2.0              # [deg/s per sample]
+    command_change_gain: 0.1          # [-] threshold widening per commanded rate change
+    magnitude_samples: 2              # samples averaged for Eqs 48-49 (before reconfig)
+    min_thrust: 0.5                   # [N] floor of T_i in Eqs 48-49
+    diagnostics_period: 1.0           # [s sim] /diagnostics republish period

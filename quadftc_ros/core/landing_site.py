@@ -97,9 +97,10 @@ class LandingSiteConfig:
         vehicle_radius: footprint radius [m] (airframe body_radius).
         margin: extra clearance to obstacles and the image edge [m].
         person_margin: extra clearance to people [m] (replaces ``margin`` for people).
-        free_min_intensity: pixels >= this are ground [0-255].
-        person_band: (lo, hi) intensities classified as a person (lo <= v < hi); the rest
-            below ``free_min_intensity`` is an obstacle.
+        free_band: (lo, hi) grey levels of free ground, lo <= v < hi [0-255].
+        person_band: (lo, hi) grey levels of people; every other level is an obstacle
+            (including the black beyond the world's ground extent). Defaults follow
+            docs/simulator.md: ground 150 +- 10 texture, obstacles 60, people 230, noise 4.
         median_size: median filter size [px] against pixel noise (1 = off).
         cell_size_min: finest ground-grid resolution [m].
         grid_cells_max: ground grid size cap per axis [cells].
@@ -118,8 +119,8 @@ class LandingSiteConfig:
     vehicle_radius: float = 0.35
     margin: float = 0.5
     person_margin: float = 2.0
-    free_min_intensity: int = 150
-    person_band: tuple[int, int] = (90, 150)
+    free_band: tuple[int, int] = (110, 195)
+    person_band: tuple[int, int] = (195, 256)
     median_size: int = 3
     cell_size_min: float = 0.05
     grid_cells_max: int = 240
@@ -147,9 +148,12 @@ class LandingSiteConfig:
         """Raise ValueError on an inconsistent configuration."""
         if not (self.vehicle_radius > 0.0 and self.margin >= 0.0 and self.person_margin >= 0.0):
             raise ValueError('vehicle_radius must be > 0 and margins >= 0')
-        lo, hi = self.person_band
-        if not 0 <= lo <= hi <= self.free_min_intensity <= 255:
-            raise ValueError('need 0 <= person_band lo <= hi <= free_min_intensity <= 255')
+        (f_lo, f_hi), (p_lo, p_hi) = self.free_band, self.person_band
+        if not (0 <= f_lo < f_hi <= 256 and 0 <= p_lo < p_hi <= 256):
+            raise ValueError('grey-level bands need 0 <= lo < hi <= 256')
+        if f_lo < p_hi and p_lo < f_hi:
+            raise ValueError(f'free_band {self.free_band} overlaps person_band '
+                             f'{self.person_band}')
         if self.median_size < 1 or self.grid_cells_max < 16 or self.cell_size_min <= 0.0:
             raise ValueError('median_size >= 1, grid_cells_max >= 16, cell_size_min > 0')
         if self.min_hits < 1 or self.max_candidates < 1:
@@ -256,10 +260,10 @@ class LandingSiteDetector:
             raise ValueError(f'expected a mono8 image (H x W), got shape {image.shape}')
         if self.config.median_size > 1:
             image = ndimage.median_filter(image, size=self.config.median_size, mode='nearest')
-        lo, hi = self.config.person_band
+        (f_lo, f_hi), (p_lo, p_hi) = self.config.free_band, self.config.person_band
         classes = np.full(image.shape, CLASS_OBSTACLE, dtype=np.uint8)
-        classes[image >= self.config.free_min_intensity] = CLASS_FREE
-        classes[(image >= lo) & (image < hi)] = CLASS_PERSON
+        classes[(image >= f_lo) & (image < f_hi)] = CLASS_FREE
+        classes[(image >= p_lo) & (image < p_hi)] = CLASS_PERSON
         return classes
 
     def analyse(self, image: np.ndarray, camera: CameraModel, position, euler,
@@ -300,8 +304,8 @@ class LandingSiteDetector:
                                  position.copy() if reference is None else reference, [],
                                  status)
         # Ground footprint of the image: the four corner rays, clipped to a sane range.
-        corners = [(0.0, 0.0), (camera.width, 0.0), (0.0, camera.height),
-                   (camera.width, camera.height)]
+        w, h = camera.width - 0.5, camera.height - 0.5
+        corners = [(-0.5, -0.5), (w, -0.5), (-0.5, h), (w, h)]
         hits = []
         for u, v in corners:
             ray = r_map_cam @ np.array([(u - camera.cx) / camera.fx,
@@ -331,12 +335,13 @@ class LandingSiteDetector:
         with np.errstate(divide='ignore', invalid='ignore'):
             u = camera.fx * p_cam[..., 0] / z_cam + camera.cx
             v = camera.fy * p_cam[..., 1] / z_cam + camera.cy
-        visible = (z_cam > 1e-6) & (u >= 0.0) & (u < camera.width) & (v >= 0.0) & (
-            v < camera.height)
+        # Pixel centres are at integer (u, v) (cx = (width - 1) / 2 in docs/simulator.md).
+        visible = (z_cam > 1e-6) & (u >= -0.5) & (u < camera.width - 0.5) & (v >= -0.5) & (
+            v < camera.height - 0.5)
         pixel_classes = self.classify(image)
         classes = np.full(gx.shape, CLASS_UNKNOWN, dtype=np.uint8)
-        ui = np.clip(np.floor(u[visible]).astype(int), 0, camera.width - 1)
-        vi = np.clip(np.floor(v[visible]).astype(int), 0, camera.height - 1)
+        ui = np.clip(np.floor(u[visible] + 0.5).astype(int), 0, camera.width - 1)
+        vi = np.clip(np.floor(v[visible] + 0.5).astype(int), 0, camera.height - 1)
         classes[visible] = pixel_classes[vi, ui]
         # Distance transforms [m]: pad with one ring of unknown so the grid's own edge
         # counts as "not seen" too.

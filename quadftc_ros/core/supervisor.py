@@ -21,6 +21,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from quadftc_ros.core.airframe import Airframe
+from quadftc_ros.core.frames import wrap_angle
 from quadftc_ros.core.landing_site import (
     CameraModel,
     LandingSiteConfig,
@@ -75,8 +76,11 @@ class SupervisorConfig:
         site_wait: hover this long for a site before landing in place [s].
         health_timeout: an input missing this long (sim time) -> FAILSAFE [s].
         failsafe_descent_rate: vertical speed of the failsafe descent [m/s].
-        waypoints: mission, N x 3 [m, map]; flown in order at the nominal limits.
-        mission_yaw: heading flown during the mission [rad].
+        waypoints: mission, N x 3 [m, map]; flown in order within the limits.
+        cruise_speed: horizontal speed of the mission legs [m/s] (capped by the limits).
+        mission_yaw: heading at the mission start [rad]; heading_rate: constant heading
+            rate during the mission [rad/s] (the paper's Section 5 runs turn at a constant
+            rate); after a landing decision the heading is held.
         mission_end: 'hold' (hover at the last waypoint) or 'land' (land there).
         takeoff_height: a vehicle lower than this above its resting height is on the ground [m].
         ground_z: ground height [m, map]; rest_height: base_link height when landed [m].
@@ -99,7 +103,9 @@ class SupervisorConfig:
     health_timeout: float = 0.2
     failsafe_descent_rate: float = 0.5
     waypoints: tuple[tuple[float, float, float], ...] = ((0.0, 0.0, 8.0),)
+    cruise_speed: float = 2.0
     mission_yaw: float = 0.0
+    heading_rate: float = 0.0
     mission_end: str = 'hold'
     takeoff_height: float = 0.2
     ground_z: float = 0.0
@@ -108,6 +114,104 @@ class SupervisorConfig:
     landing: LandingPlanConfig = LandingPlanConfig()
     touchdown: TouchdownConfig = TouchdownConfig()
     landing_site: LandingSiteConfig = LandingSiteConfig()
+
+    #: Flat keys of config/supervisor.yaml that are node plumbing, not core parameters.
+    NODE_KEYS = ('use_sim_time', 'airframe_file', 'lockstep', 'input_timeout',
+                 'marker_period', 'world', 'use_fdi')
+    #: The scenario runner's mission keys (config/scenarios/*.yaml `mission:`) -> fields.
+    MISSION_KEYS = {'mission.waypoints': 'waypoints', 'mission.cruise_speed_mps': 'cruise_speed',
+                    'mission.heading_rate_radps': 'heading_rate', 'mission.yaw': 'mission_yaw',
+                    'mission.end': 'mission_end', 'mission.on_fault': 'on_fault'}
+
+    @classmethod
+    def from_dict(cls, raw: dict, airframe: Airframe | None = None) -> SupervisorConfig:
+        """From the flat ``ros__parameters`` of config/supervisor.yaml (docs/aela.md).
+
+        ``vehicle_radius`` <= 0 takes the airframe's body_radius. Unknown keys raise
+        ValueError (a typo in a YAML must not silently fall back to a default).
+        """
+        flat: dict = {}
+        for key, value in raw.items():  # a YAML `mission:` block -> dotted ROS names
+            if isinstance(value, dict):
+                flat.update({f'{key}.{k}': v for k, v in value.items()})
+            else:
+                flat[key] = value
+        raw = {k: v for k, v in flat.items() if k not in cls.NODE_KEYS}
+        for key, name in cls.MISSION_KEYS.items():
+            if key in raw:
+                raw[name] = raw.pop(key)
+        if 'on_fault' in raw:
+            on_fault = raw.pop('on_fault')
+            if on_fault not in ('land', 'continue'):
+                raise ValueError(f"mission.on_fault must be 'land' or 'continue', got "
+                                 f'{on_fault!r}')
+            raw['continue_on_moderate_fault'] = on_fault == 'continue'
+        top = {'ts', 'minor_loss', 'major_loss', 'continue_on_moderate_fault',
+               'max_faulty_motors', 'settle_rate', 'settle_speed', 'settle_time_min',
+               'settle_time_max', 'low_altitude', 'immediate_radius', 'site_wait',
+               'health_timeout', 'failsafe_descent_rate', 'mission_yaw', 'mission_end',
+               'cruise_speed', 'heading_rate',
+               'takeoff_height', 'ground_z', 'rest_height'}
+        limit_keys = {'speed_xy', 'climb_rate', 'descent_rate', 'accel_xy', 'accel_up',
+                      'accel_down'}
+        limits_cfg = {'attitude_reserve', 'accel_tilt_fraction', 'stop_distance',
+                      'stop_height'}
+        landing_keys = {'approach_altitude_min', 'flare_height', 'final_descent_rate',
+                        'sink_depth'}
+        touchdown_keys = {'touchdown_max_height': 'max_height',
+                          'touchdown_speed': 'speed_threshold',
+                          'touchdown_lag': 'lag_threshold',
+                          'touchdown_confirm_time': 'confirm_time'}
+        site_keys = {'vehicle_radius': 'vehicle_radius', 'site_margin': 'margin',
+                     'person_margin': 'person_margin', 'free_band': 'free_band',
+                     'person_band': 'person_band', 'median_size': 'median_size',
+                     'site_min_hits': 'min_hits', 'site_switch_margin': 'switch_margin',
+                     'site_associate_radius': 'associate_radius',
+                     'site_min_altitude': 'min_altitude'}
+        known = (top | limit_keys | limits_cfg | landing_keys | set(touchdown_keys)
+                 | set(site_keys) | {'waypoints', 'tilt_max_deg'})
+        unknown = sorted(set(raw) - known - {'waypoints'})
+        if unknown:
+            raise ValueError(f'unknown supervisor parameters: {unknown}')
+        base = cls()
+        kwargs = {k: raw[k] for k in top if k in raw}
+        for key in ('max_faulty_motors',):
+            if key in kwargs:
+                kwargs[key] = int(kwargs[key])
+        if 'waypoints' in raw:
+            flat = [float(v) for v in raw['waypoints']]
+            if not flat or len(flat) % 3:
+                raise ValueError('waypoints must be a flat list of x, y, z triples')
+            kwargs['waypoints'] = tuple(tuple(flat[i:i + 3]) for i in range(0, len(flat), 3))
+        nominal = base.limits.nominal
+        nominal = replace(nominal, **{k: float(raw[k]) for k in limit_keys if k in raw})
+        if 'tilt_max_deg' in raw:
+            nominal = replace(nominal, tilt=math.radians(float(raw['tilt_max_deg'])))
+        kwargs['limits'] = replace(base.limits, nominal=nominal,
+                                   **{k: float(raw[k]) for k in limits_cfg if k in raw})
+        kwargs['landing'] = replace(base.landing, **{k: float(raw[k]) for k in landing_keys
+                                                     if k in raw})
+        kwargs['touchdown'] = replace(base.touchdown, **{
+            v: float(raw[k]) for k, v in touchdown_keys.items() if k in raw})
+        site = {}
+        for key, name in site_keys.items():
+            if key not in raw:
+                continue
+            value = raw[key]
+            if name in ('free_band', 'person_band'):
+                value = tuple(int(v) for v in value)
+            elif name in ('median_size', 'min_hits'):
+                value = int(value)
+            else:
+                value = float(value)
+            site[name] = value
+        if site.get('vehicle_radius', 0.0) <= 0.0:
+            site['vehicle_radius'] = (airframe.body_radius if airframe is not None
+                                      else base.landing_site.vehicle_radius)
+        kwargs['landing_site'] = replace(base.landing_site, **site)
+        config = cls(**kwargs)
+        config.validate()
+        return config
 
     def validate(self) -> None:
         """Raise ValueError on an inconsistent configuration."""
@@ -124,7 +228,8 @@ class SupervisorConfig:
             raise ValueError('waypoints must be a non-empty N x 3 array of finite numbers')
         if np.any(wp[:, 2] < self.ground_z + self.rest_height + self.low_altitude):
             raise ValueError('every waypoint must be above low_altitude')
-        for name in ('health_timeout', 'failsafe_descent_rate', 'site_wait', 'settle_rate'):
+        for name in ('health_timeout', 'failsafe_descent_rate', 'site_wait', 'settle_rate',
+                     'cruise_speed'):
             if not getattr(self, name) > 0.0:
                 raise ValueError(f'{name} must be > 0')
         if self.settle_time_max < self.settle_time_min:
@@ -219,10 +324,10 @@ def decide(config: SupervisorConfig, fault: FaultEstimate, *, height: float, spe
         return Decision('reconfigure_land', True, f'{what} while landing: land, reduced limits')
     if config.continue_on_moderate_fault:
         return Decision('reconfigure_continue', True,
-                        f'{what}: reconfigured, continue mission (configured), '
+                        f'{what}: reconfigure, continue mission (configured), '
                         f'{speed:.1f} m/s')
     return Decision('reconfigure_land', True,
-                    f'{what}: reconfigured, land at the best site ({speed:.1f} m/s)')
+                    f'{what}: reconfigure, then land at the best site ({speed:.1f} m/s)')
 
 
 _SEVERITY = {'none': 0, 'continue': 1, 'reconfigure_continue': 2, 'reconfigure_land': 3,
@@ -286,12 +391,18 @@ class Supervisor:
         self._last_t: float | None = None
         self._touch_position: np.ndarray | None = None
         self._watch_site_enabled = False
+        self._yaw_t0: float | None = None
 
     def _set_mode(self, t: float, mode: str, reason: str) -> None:
         if mode == self.mode and reason == self.mode_reason:
             return
         self.mode, self.mode_reason = mode, reason
         self.transitions.append((t, mode, reason))
+
+    @property
+    def last_time(self) -> float | None:
+        """Sim time of the latest estimate processed [s], or None."""
+        return self._last_t
 
     @property
     def mode_text(self) -> str:
@@ -319,8 +430,14 @@ class Supervisor:
     def _plan_mission_leg(self, t: float, est: EstimatedState) -> None:
         wp = np.asarray(self.config.waypoints, dtype=float)
         target = wp[self._waypoint]
-        self.trajectory = plan_hold(t, self._start_state(est), target, self.limits,
-                                    phase='cruise')
+        limits = replace(self.limits, speed_xy=min(self.limits.speed_xy,
+                                                   self.config.cruise_speed))
+        self.trajectory = plan_hold(t, self._start_state(est), target, limits, phase='cruise')
+
+    def _hold_yaw(self, est: EstimatedState) -> None:
+        """Stop the mission's heading profile and hold the current heading."""
+        self.yaw = float(est.euler[2])
+        self._yaw_t0 = None
 
     def _plan_landing(self, t: float, est: EstimatedState, site, *, approach_min=None,
                       descent_rate=None, watch: bool = False) -> None:
@@ -431,6 +548,7 @@ class Supervisor:
     def _start(self, t: float, est: EstimatedState) -> None:
         self._started = True
         self.yaw = self.config.mission_yaw
+        self._yaw_t0 = t
         wp = np.asarray(self.config.waypoints, dtype=float)
         if self._height(est.position[2]) < self.config.takeoff_height:
             self.phase = 'takeoff'
@@ -477,7 +595,7 @@ class Supervisor:
                 self._await_site_since is None):
             # Operator order: stop, then land at the best site (same path as a fault).
             self._await_site_since = t
-            self.yaw = float(est.euler[2])
+            self._hold_yaw(est)
             self._brake(t, est)
             self.phase = 'hold'
             self.events.append((t, self._land_requested))
@@ -489,8 +607,8 @@ class Supervisor:
         if self.mode == EMERGENCY_LANDING or (self.phase == 'landing'
                                               and self.mode in (NOMINAL, RECONFIGURED)):
             self._watch_site(t, est)
-            self._check_touchdown(t, est, 'touchdown at the chosen site'
-                                  if self.mode == EMERGENCY_LANDING else 'mission landed')
+            self._check_touchdown(t, est, 'touchdown' if self.mode == EMERGENCY_LANDING
+                                  else 'mission landed')
 
     def _on_new_decision(self, t, est, fault, decision: Decision) -> None:
         """A fault got worse (or appeared): apply the table's new action."""
@@ -517,8 +635,7 @@ class Supervisor:
         else:
             self.events.append((t, f'decision changed: {decision.reason}'))
         if decision.action in ('land_now', 'land_in_place'):
-            if decision.yaw_enabled:
-                self.yaw = float(est.euler[2])
+            self._hold_yaw(est)
             site = None
             if decision.action == 'land_now':
                 site = self._best_site(est, self.config.immediate_radius)
@@ -538,8 +655,8 @@ class Supervisor:
             self._set_mode(t, EMERGENCY_LANDING, f'{decision.reason}: landing {where}')
             return
         # continue / reconfigure_*: brake within the new limits, then settle.
-        self.yaw = float(est.euler[2]) if decision.action == 'reconfigure_land' else self.yaw
-        if decision.action in ('reconfigure_land',):
+        if decision.action == 'reconfigure_land':
+            self._hold_yaw(est)
             self._brake(t, est)
 
     def _settle(self, t: float, est: EstimatedState, fault: FaultEstimate) -> None:
@@ -638,6 +755,7 @@ class Supervisor:
             self._set_mode(t, FAILSAFE, f'{problem}: descending in place')
             self.yaw_enabled = self.yaw_enabled and self.decision.yaw_enabled
             if last is not None:
+                self._hold_yaw(last)
                 self._last_cmd = None  # plan from the last estimate
                 self._plan_landing(t, last, None, approach_min=0.0,
                                    descent_rate=self.config.failsafe_descent_rate)
@@ -658,5 +776,9 @@ class Supervisor:
             return Setpoint(t_next, pos, yaw=self.yaw, yaw_enabled=self.yaw_enabled)
         p, v, a = self.trajectory.sample(t_next)
         self._last_cmd = (p, v, a)
-        return Setpoint(t_next, p, v, a, yaw=self.yaw, yaw_rate=0.0, motors_armed=True,
+        yaw, yaw_rate = self.yaw, 0.0
+        if self._yaw_t0 is not None and self.config.heading_rate != 0.0:
+            yaw_rate = self.config.heading_rate
+            yaw = wrap_angle(self.yaw + yaw_rate * (t_next - self._yaw_t0))
+        return Setpoint(t_next, p, v, a, yaw=yaw, yaw_rate=yaw_rate, motors_armed=True,
                         yaw_enabled=self.yaw_enabled)

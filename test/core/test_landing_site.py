@@ -15,8 +15,8 @@ from quadftc_ros.core.landing_site import (
     SiteTracker,
 )
 
-GROUND, OBSTACLE, PERSON = 200, 40, 120
-CAMERA = CameraModel(width=160, height=120, fx=100.0, fy=100.0, cx=80.0, cy=60.0)
+GROUND, OBSTACLE, PERSON = 150, 60, 230
+CAMERA = CameraModel(width=160, height=120, fx=100.0, fy=100.0, cx=79.5, cy=59.5)
 CONFIG = LandingSiteConfig(vehicle_radius=0.35, margin=0.5, person_margin=2.0)
 REQ = CONFIG.required_clearance
 
@@ -28,7 +28,7 @@ def render(shapes, position, euler=(0.0, 0.0, 0.0), background=GROUND, camera=CA
     shapes: list of ('disc', cx, cy, r, value) or ('box', x0, y0, x1, y1, value).
     """
     r_map_cam = rotation_matrix_from_euler(*euler) @ camera.body_from_camera
-    v, u = np.mgrid[0:camera.height, 0:camera.width] + 0.5
+    v, u = np.mgrid[0:camera.height, 0:camera.width].astype(float)
     rays = np.stack([(u - camera.cx) / camera.fx, (v - camera.cy) / camera.fy,
                      np.ones_like(u)], axis=-1) @ r_map_cam.T
     s = -position[2] / rays[..., 2]
@@ -131,7 +131,7 @@ def test_bad_input_raises():
     with pytest.raises(ValueError):
         detector.analyse(np.zeros((120, 160), np.uint8), CAMERA, (0, np.nan, 10), (0, 0, 0))
     with pytest.raises(ValueError):
-        LandingSiteConfig(person_band=(200, 100)).validate()
+        LandingSiteConfig(person_band=(150, 250)).validate()
 
 
 def test_tracker_needs_hits_and_drops_a_site_that_becomes_occupied():

@@ -30,8 +30,8 @@ from quadftc_ros.core.supervisor import (
 from quadftc_ros.core.types import EstimatedState, FaultEstimate
 
 AIRFRAME = load_airframe(section='nominal')
-CAMERA = CameraModel(width=160, height=120, fx=100.0, fy=100.0, cx=80.0, cy=60.0)
-GROUND, OBSTACLE, PERSON = 200, 40, 120
+CAMERA = CameraModel(width=160, height=120, fx=100.0, fy=100.0, cx=79.5, cy=59.5)
+GROUND, OBSTACLE, PERSON = 150, 60, 230
 TS = 0.01
 CONFIG = SupervisorConfig(waypoints=((0.0, 0.0, 8.0), (20.0, 0.0, 8.0)))
 
@@ -39,7 +39,7 @@ CONFIG = SupervisorConfig(waypoints=((0.0, 0.0, 8.0), (20.0, 0.0, 8.0)))
 def render(shapes, position, euler, background=GROUND):
     """Flat-world camera: discs (x, y, r, value) painted on the ground plane z = 0."""
     r_map_cam = rotation_matrix_from_euler(*euler) @ CAMERA.body_from_camera
-    v, u = np.mgrid[0:CAMERA.height, 0:CAMERA.width] + 0.5
+    v, u = np.mgrid[0:CAMERA.height, 0:CAMERA.width].astype(float)
     rays = np.stack([(u - CAMERA.cx) / CAMERA.fx, (v - CAMERA.cy) / CAMERA.fy,
                      np.ones_like(u)], axis=-1) @ r_map_cam.T
     s = -position[2] / rays[..., 2]
@@ -327,3 +327,20 @@ def test_bad_config_is_rejected():
         SupervisorConfig(waypoints=((0.0, 0.0, 0.5),)).validate()
     with pytest.raises(ValueError):
         SupervisorConfig(mission_end='crash').validate()
+
+
+def test_config_from_the_node_yaml_and_the_scenario_mission_keys():
+    from quadftc_ros.core.closed_loop import load_node_parameters
+
+    raw = load_node_parameters('supervisor')
+    config = SupervisorConfig.from_dict(raw, AIRFRAME)
+    assert config.landing_site.vehicle_radius == AIRFRAME.body_radius
+    raw = {**raw, 'mission': {'waypoints': [0.0, 0.0, 8.0, 12.0, 0.0, 8.0],
+                              'cruise_speed_mps': 1.5, 'on_fault': 'continue'}}
+    config = SupervisorConfig.from_dict(raw, AIRFRAME)
+    assert config.waypoints == ((0.0, 0.0, 8.0), (12.0, 0.0, 8.0))
+    assert config.cruise_speed == 1.5 and config.continue_on_moderate_fault
+    with pytest.raises(ValueError, match='unknown'):
+        SupervisorConfig.from_dict({'minor_los': 0.1})
+    with pytest.raises(ValueError):
+        SupervisorConfig.from_dict({'mission.on_fault': 'panic'})

@@ -19,7 +19,6 @@
     step_timeout: 0.5            # [wall s] lockstep wait before stepping with the last command
     republish_period: 0.1        # [wall s] lockstep republish of the current step
     status_period: 0.1           # [sim s] /sim/status
-    ground_height: 0.0           # [m]
     airframe_file: ''            # '' = config/airframe.yaml (truth section)
     world: open_field            # config/worlds/NAME.yaml or a path
     noise_enabled: true

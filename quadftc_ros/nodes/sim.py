@@ -11,23 +11,31 @@ from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
-from sensor_msgs.msg import Imu, JointState
+from sensor_msgs.msg import CameraInfo, Image, Imu, JointState
 from std_msgs.msg import UInt32
 from std_srvs.srv import Trigger
 
 from quadftc_ros.core.airframe import load_airframe
 from quadftc_ros.core.sim_session import SimSession
 from quadftc_ros.core.simulator import Simulator, validate_motor_loss
+from quadftc_ros.core.world import load_world
 from quadftc_ros.nodes import conversions as conv
 from quadftc_ros.nodes.common import LATCHED_QOS, RELIABLE_QOS, declare_parameters, run_node
 from quadftc_ros.nodes.sim_params import (
     LIVE_PARAMETERS,
     SIM_PARAMETERS,
+    camera_from_parameters,
     sim_config_from_parameters,
 )
 
 __all__ = ['SimNode', 'main']
+
+#: Images: reliable (lockstep runs must be reproducible) but only the 2 newest queued.
+CAMERA_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2,
+                        reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.VOLATILE)
 
 
 class SimNode(Node):
@@ -37,7 +45,10 @@ class SimNode(Node):
         super().__init__('sim')
         self._values = declare_parameters(self, SIM_PARAMETERS, self._on_parameters)
         self._airframe = load_airframe(self._values['airframe_file'] or None, 'truth')
-        simulator = Simulator(sim_config_from_parameters(self._values), self._airframe)
+        self._world = load_world(self._values['world'])
+        self._camera = camera_from_parameters(self._values, self._world)
+        simulator = Simulator(sim_config_from_parameters(self._values, self._world.ground_z),
+                              self._airframe)
         self._initial_loss = list(self._values['motor_loss'])
         simulator.set_motor_loss(self._initial_loss)
         self._session = SimSession(simulator, self._values['mode'],
@@ -51,6 +62,8 @@ class SimNode(Node):
         self._pub_truth = pub(Odometry, '/sim/ground_truth', RELIABLE_QOS)
         self._pub_status = pub(DiagnosticArray, '/sim/status', RELIABLE_QOS)
         self._pub_episode = pub(UInt32, '/sim/episode', LATCHED_QOS)
+        self._pub_image = pub(Image, '/sim/camera/image', CAMERA_QOS)
+        self._pub_info = pub(CameraInfo, '/sim/camera/camera_info', CAMERA_QOS)
         self.create_subscription(JointState, '/control/motor_command', self._on_command,
                                  RELIABLE_QOS)
         self.create_service(Trigger, '/sim/reset', self._on_reset)
@@ -117,8 +130,28 @@ class SimNode(Node):
         if self._last_status_step is None or sim.step_index - self._last_status_step >= \
                 period_steps or sim.touchdown is not self._last_touchdown:
             self._publish_status()
+        if self._camera is not None and \
+                round(sim.episode_time / sim.output_period) % self._camera_steps() == 0:
+            self._publish_camera(t, state)
         self._last_publish = time.monotonic()
         self._session.outputs_published(self._last_publish)
+
+    def _camera_steps(self) -> int:
+        period = self._camera.config.period / self._session.simulator.output_period
+        return max(1, round(period))
+
+    def _publish_camera(self, t: float, state) -> None:
+        """The downward image of the true pose, and its intrinsics (docs/simulator.md)."""
+        camera = self._camera
+        pixels = camera.render(state.position, state.quaternion)
+        cfg = camera.config
+        messages = [(self._pub_image, conv.image_from_array(t, pixels, 'camera')),
+                    (self._pub_info, conv.camera_info_from_intrinsics(
+                        t, cfg.width, cfg.height, *cfg.intrinsics, 'camera'))]
+        for publisher, msg in messages:
+            publisher.publish(msg)
+        # Part of this step's outputs: republished with them while the sim waits.
+        self._outputs.extend(messages)
 
     def _publish_status(self) -> None:
         session, sim = self._session, self._session.simulator
@@ -148,7 +181,10 @@ class SimNode(Node):
         del request
         old = self._session.simulator
         try:
-            simulator = Simulator(sim_config_from_parameters(self._values), self._airframe)
+            world = load_world(self._values['world'])
+            simulator = Simulator(sim_config_from_parameters(self._values, world.ground_z),
+                                  self._airframe)
+            self._world, self._camera = world, camera_from_parameters(self._values, world)
         except ValueError as error:
             response.success, response.message = False, str(error)
             return response
@@ -168,7 +204,9 @@ class SimNode(Node):
         """Validate a parameter change as a whole; apply live ones, keep the rest for reset."""
         candidate = {**self._values, **changes}
         try:
-            sim_config_from_parameters(candidate)
+            world = load_world(candidate['world']) if 'world' in changes else self._world
+            sim_config_from_parameters(candidate, world.ground_z)
+            camera_from_parameters({**candidate, 'camera_period': 1.0}, world)
             if 'motor_loss' in changes:
                 validate_motor_loss(list(changes['motor_loss']))
             if 'airframe_file' in changes:

@@ -5,11 +5,16 @@ from __future__ import annotations
 import math
 from typing import Any
 
+import numpy as np
+
+from quadftc_ros.core.camera import CameraConfig, DownwardCamera
 from quadftc_ros.core.sensors import SensorNoiseConfig
 from quadftc_ros.core.simulator import FaultEvent, SimConfig
+from quadftc_ros.core.world import World
 from quadftc_ros.nodes.common import ParamSpec
 
-__all__ = ['SIM_PARAMETERS', 'LIVE_PARAMETERS', 'sim_config_from_parameters']
+__all__ = ['SIM_PARAMETERS', 'LIVE_PARAMETERS', 'sim_config_from_parameters',
+           'camera_from_parameters']
 
 S = ParamSpec
 #: Every parameter of `sim` (config/sim.yaml mirrors these defaults).
@@ -36,7 +41,6 @@ SIM_PARAMETERS = (
     S('republish_period', 0.1, 'lockstep: while waiting, republish the current step every '
       'this [wall s]', 0.001, 60.0),
     S('status_period', 0.1, 'period of /sim/status [sim s] (also sent on events)', 0.01, 60.0),
-    S('ground_height', 0.0, 'z of the ground plane [m, map]', -1000.0, 10000.0),
     S('airframe_file', '', 'airframe YAML (truth section used); empty = the package default'),
     S('world', 'open_field', 'world name (config/worlds/NAME.yaml) or path'),
     S('noise_enabled', True, 'sensor noise on/off (biases always apply)'),
@@ -61,8 +65,14 @@ LIVE_PARAMETERS = ('mode', 'paused', 'motor_loss', 'step_timeout', 'republish_pe
                    'status_period')
 
 
-def sim_config_from_parameters(values: dict[str, Any]) -> SimConfig:
-    """Parameter values -> validated SimConfig (ValueError with the reason otherwise)."""
+def sim_config_from_parameters(values: dict[str, Any], ground_z: float = 0.0) -> SimConfig:
+    """Parameter values -> validated SimConfig (ValueError with the reason otherwise).
+
+    Args:
+        values: the node's parameter values.
+        ground_z: ground height of the world [m, map] (the world file is its only source).
+
+    """
     times, motors, losses = (list(values[k]) for k in ('fault_times', 'fault_motors',
                                                        'fault_losses'))
     if not len(times) == len(motors) == len(losses):
@@ -89,6 +99,23 @@ def sim_config_from_parameters(values: dict[str, Any]) -> SimConfig:
         output_rate_hz=float(values['output_rate_hz']),
         initial_position=tuple(float(v) for v in values['initial_position']),
         initial_yaw=float(values['initial_yaw']), seed=int(values['seed']), noise=noise,
-        fault_schedule=schedule, ground_height=float(values['ground_height']))
+        fault_schedule=schedule, ground_height=float(ground_z))
     config.validate()
     return config
+
+
+def camera_from_parameters(values: dict[str, Any], world: World) -> DownwardCamera | None:
+    """The camera the parameters describe (None when camera_period is 0).
+
+    Its noise generator is seeded from ``seed`` but apart from the sensors' generator, so
+    turning the camera on or off does not change the sensor noise sequence.
+    """
+    config = CameraConfig(width=int(values['camera_width']),
+                          height=int(values['camera_height']),
+                          fov_deg=float(values['camera_fov_deg']),
+                          noise_std=float(values['camera_noise_std']),
+                          period=float(values['camera_period']))
+    config.validate()
+    if config.period <= 0.0:
+        return None
+    return DownwardCamera(config, world, np.random.default_rng([int(values['seed']), 1]))

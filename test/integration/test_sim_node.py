@@ -11,13 +11,14 @@ from nav_msgs.msg import Odometry
 from rcl_interfaces.srv import GetParameters, SetParameters
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import Imu, JointState
+from sensor_msgs.msg import CameraInfo, Image, Imu, JointState
 from std_msgs.msg import UInt32
 from std_srvs.srv import Trigger
 
 from quadftc_ros.core.airframe import load_airframe
 from quadftc_ros.nodes.common import LATCHED_QOS
 from quadftc_ros.nodes.conversions import (
+    array_from_image,
     diagnostics_to_key_values,
     joint_state_from_speeds,
     stamp_nanoseconds,
@@ -203,3 +204,29 @@ def test_realtime_mode_paces_steps_by_the_wall_clock(ros_graph):
     ros_graph.spin_for(1.0)
     advanced = (stamp_nanoseconds(clock[-1].clock) - first) * 1e-9
     assert 0.6 < advanced < 1.3, advanced
+
+
+def test_camera_publishes_mono8_images_and_intrinsics_at_its_period(ros_graph):
+    images = ros_graph.collect('/sim/camera/image', Image)
+    infos = ros_graph.collect('/sim/camera/camera_info', CameraInfo)
+    truth = ros_graph.collect('/sim/ground_truth', Odometry)
+    publisher = ros_graph.publisher('/control/motor_command', JointState)
+    _start_sim(ros_graph, world='park', initial_position=[8.0, 6.0, 10.0],
+               camera_period=0.05, camera_width=80, camera_height=60)
+    ros_graph.spin_until(lambda: truth and publisher.get_subscription_count() > 0, 15.0,
+                         'sim ready')
+    for k in range(11):
+        _command(ros_graph, publisher, k * TS_NS, truth)
+    ros_graph.spin_until(lambda: len({_step_ns(m) for m in images}) >= 3 and infos, 5.0,
+                         'three images')
+    # Steps 0, 5 and 10 (every 0.05 s of sim time; step 0 was republished while waiting).
+    assert sorted({_step_ns(m) for m in images}) == [0, 5 * TS_NS, 10 * TS_NS]
+    image, info = images[0], infos[0]
+    assert (image.encoding, image.width, image.height, image.step) == ('mono8', 80, 60, 80)
+    assert image.header.frame_id == info.header.frame_id == 'camera'
+    assert info.header.stamp == image.header.stamp
+    assert list(info.k) == pytest.approx([40.0, 0.0, 39.5, 0.0, 40.0, 29.5, 0.0, 0.0, 1.0])
+    pixels = array_from_image(image)
+    # Over the park: free ground, obstacles and people are all in view.
+    assert (pixels < 110).any() and (pixels >= 195).any()
+    assert ((pixels >= 110) & (pixels < 195)).mean() > 0.3

@@ -22,7 +22,7 @@ import yaml
 from quadftc_ros.core.airframe import default_config_dir
 from quadftc_ros.runner.environment import executable_path, graph_environment, isolated_domain
 from quadftc_ros.runner.processes import NodeCrashed, ProcessGroup
-from quadftc_ros.runner.scenario import GRAPH_NODES, Scenario
+from quadftc_ros.runner.scenario import Scenario
 
 __all__ = ['RunResult', 'run_scenario', 'write_parameter_file', 'node_command']
 
@@ -91,12 +91,13 @@ def _write_json(path: Path, data: dict) -> None:
 
 def run_scenario(scenario: Scenario, *, bag: Path | None, domain: int | None = None,
                  log_dir: Path | None = None, quiet: bool = False,
-                 discovery_timeout_s: float = 30.0, nodes: tuple[str, ...] = GRAPH_NODES
+                 discovery_timeout_s: float = 30.0, nodes: tuple[str, ...] | None = None
                  ) -> RunResult:
     """Run ``scenario`` end to end; returns how it ended (never leaves a process behind)."""
     log_dir = Path(log_dir or tempfile.mkdtemp(prefix=f'quadftc-{scenario.name}-'))
     log_dir.mkdir(parents=True, exist_ok=True)
     params = scenario.node_parameters()
+    nodes = tuple(nodes or scenario.nodes())
     if bag is not None:
         bag = Path(bag).resolve()
         bag.parent.mkdir(parents=True, exist_ok=True)

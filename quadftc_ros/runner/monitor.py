@@ -172,6 +172,7 @@ class GraphMonitor:
         """Spin until the scenario ends; returns 'completed', 'landed', 'interrupted' or
         'stalled'."""
         wall_start = time.monotonic()
+        interactive = sys.stderr.isatty()
         last_print = 0.0
         last_progress = (time.monotonic(), self.sim_time)
         while True:
@@ -193,13 +194,15 @@ class GraphMonitor:
             elif now - last_progress[0] > stall_timeout_s:
                 reason = 'stalled'
                 break
-            if not quiet and now - last_print > 0.25:
+            if not quiet and now - last_print > (0.25 if interactive else 5.0):
                 last_print = now
                 mode = self.modes[-1].split(':')[0] if self.modes else '-'
                 rtf = self.sim_time / max(now - wall_start, 1e-6)
-                sys.stderr.write(f'\r  t = {self.sim_time:7.2f} / {scenario.duration_s:.0f} s'
-                                 f'   mode {mode:<18}  {rtf:5.1f}x real time ')
+                line = (f'  t = {self.sim_time:7.2f} / {scenario.duration_s:.0f} s'
+                        f'   mode {mode:<18}  {rtf:5.1f}x real time ')
+                # One line rewritten in place on a terminal; plain lines in a log.
+                sys.stderr.write(f'\r{line}' if interactive else f'{line}\n')
                 sys.stderr.flush()
-        if not quiet:
+        if not quiet and interactive:
             sys.stderr.write('\n')
         return reason

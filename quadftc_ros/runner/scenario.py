@@ -90,6 +90,11 @@ class Scenario:
     def _raw_base(self) -> dict[str, Any]:
         return copy.deepcopy(self._raw) if hasattr(self, '_raw') else {}
 
+    def nodes(self) -> tuple[str, ...]:
+        """The nodes this scenario runs: all of the graph, less `fdi` when FDI is off (the
+        rate controller then mixes for a healthy vehicle, as in the paper's Fig. 7)."""
+        return tuple(n for n in GRAPH_NODES if self.fdi_enabled or n != 'fdi')
+
     def node_parameters(self) -> dict[str, dict[str, Any]]:
         """Per-node parameter overrides this scenario implies (on top of config/<node>.yaml)."""
         params: dict[str, dict[str, Any]] = {node: {} for node in GRAPH_NODES}
@@ -107,8 +112,7 @@ class Scenario:
         for node in ('ekf', 'fdi', 'rate_controller', 'attitude_controller',
                      'position_controller', 'supervisor'):
             params[node]['lockstep'] = lockstep
-        params['rate_controller']['rate_loop'] = self.rate_loop
-        params['rate_controller']['use_fdi'] = bool(self.fdi_enabled)
+        params['rate_controller']['rate_controller'] = self.rate_loop
         params['supervisor']['world'] = self.world
         params['supervisor']['use_fdi'] = bool(self.fdi_enabled)
         for key, value in self.mission.items():

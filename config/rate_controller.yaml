@@ -10,9 +10,9 @@
     input_timeout: 0.5                 # [s wall] then compute stale with the newest inputs
     # Adaptive NDI: reference model tau_m [s], C2 poles [-] (1/C2 SPR, Eq 39), k_m [-].
     ndi_reference_time_constant: [0.1, 0.1, 0.15]
-    ndi_c2_poles: [0.88, 0.3]
+    ndi_c2_poles: [0.86, 0.3]
     ndi_k_m: 0.0
-    ndi_delta_filter: 1.0              # 1 = the paper's last-sample Delta estimate
+    ndi_delta_filter: 0.5              # 1 = the paper's raw last-sample Delta estimate
     ndi_delta_limit: 2.0               # [rad/s per step] bound on |Delta_hat|
     # PID baseline (accelerations: torque = I * (...)).
     pid_kp: [12.0, 12.0, 6.0]          # [1/s]

@@ -54,6 +54,23 @@ def spr_margin(c2: np.ndarray, samples: int = 2049) -> float:
     return float(np.min(np.real(z_inv @ coeffs)))
 
 
+def _rotate_xy(v: np.ndarray, angle: float) -> np.ndarray:
+    """Rotate the 2-vector v by ``angle`` [rad] about +z."""
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([c * v[0] - s * v[1], s * v[0] + c * v[1]])
+
+
+def _lead_xy(u: np.ndarray, r_tau: float) -> np.ndarray:
+    """(u_x + i u_y)(1 - i r tau): the torque to command so that a lag delivers u."""
+    return np.array([u[0] + r_tau * u[1], u[1] - r_tau * u[0]])
+
+
+def _unlead_xy(u: np.ndarray, r_tau: float) -> np.ndarray:
+    """Inverse of _lead_xy."""
+    scale = 1.0 / (1.0 + r_tau * r_tau)
+    return scale * np.array([u[0] - r_tau * u[1], u[1] + r_tau * u[0]])
+
+
 def _vec3(values) -> np.ndarray:
     arr = np.asarray(values, dtype=float).reshape(-1)
     if arr.size == 1:
@@ -86,9 +103,9 @@ class AdaptiveNdiConfig:
     ts: float = 0.01
     reference_time_constant: np.ndarray = field(
         default_factory=lambda: np.array([0.1, 0.1, 0.15]))
-    c2_poles: tuple[float, float] = (0.88, 0.3)
+    c2_poles: tuple[float, float] = (0.86, 0.3)
     k_m: float = 0.0
-    delta_filter: float = 1.0
+    delta_filter: float = 0.5
     delta_limit: float = 2.0
     torque_limit: np.ndarray = field(default_factory=lambda: np.array([2.0, 2.0, 0.4]))
     yaw_damping_time_constant: float = 1.0
@@ -106,9 +123,9 @@ class AdaptiveNdiConfig:
             ts=float(raw.get('ts', 0.01)),
             reference_time_constant=_vec3(raw.get('ndi_reference_time_constant',
                                                   [0.1, 0.1, 0.15])),
-            c2_poles=tuple(float(v) for v in raw.get('ndi_c2_poles', [0.88, 0.3])),
+            c2_poles=tuple(float(v) for v in raw.get('ndi_c2_poles', [0.86, 0.3])),
             k_m=float(raw.get('ndi_k_m', 0.0)),
-            delta_filter=float(raw.get('ndi_delta_filter', 1.0)),
+            delta_filter=float(raw.get('ndi_delta_filter', 0.5)),
             delta_limit=float(raw.get('ndi_delta_limit', 2.0)),
             torque_limit=_vec3(raw.get('torque_limit', [2.0, 2.0, 0.4])),
             yaw_damping_time_constant=float(raw.get('yaw_damping_time_constant', 1.0)),
@@ -152,6 +169,7 @@ class AdaptiveNdiRateController:
         self._inertia = np.asarray(airframe_nominal.inertia, dtype=float)
         tau = _vec3(self.config.reference_time_constant)
         self._a_m = np.exp(-self.config.ts / tau)
+        self._motor_tau = 1.0 / airframe_nominal.motor_bandwidth
         self.reset()
 
     def reset(self) -> None:
@@ -162,6 +180,7 @@ class AdaptiveNdiRateController:
         self._v_prev: np.ndarray | None = None
         self._delta_hat = np.zeros(3)
         self._last_torque = np.zeros(3)
+        self._lead = 0.0
         self._t_prev: float | None = None
 
     @property
@@ -185,8 +204,12 @@ class AdaptiveNdiRateController:
         if torque.shape != (3,) or not np.all(np.isfinite(torque)):
             raise ValueError(f'applied torque must be 3 finite values, got {torque}')
         if self._x_prev is not None:
-            self._v_prev = self._v_from_torque(self._x_prev, torque)
+            # The delivered torque without the spinning-frame lead is what the inversion
+            # predicted the rates from.
             self._last_torque = torque.copy()
+            torque = torque.copy()
+            torque[:2] = _unlead_xy(torque[:2], self._lead)
+            self._v_prev = self._v_from_torque(self._x_prev, torque)
 
     def update(self, t: float, body_rates, sp: RateSetpoint) -> Wrench:
         """One sample: measured rates x(k) [rad/s, FLU] and r(k) -> U(k) (Eqs 17, 25, 35).
@@ -212,8 +235,20 @@ class AdaptiveNdiRateController:
             self._delta_hat = (1.0 - cfg.delta_filter) * self._delta_hat \
                 + cfg.delta_filter * raw
         e = x - self._x_m
+        e_prev = self._e_prev
         x_m_next = self._a_m * self._x_m + (1.0 - self._a_m) * r           # Eq 29
-        u_ad = x_m_next - c1 * e - c2 * self._e_prev + cfg.k_m * x - self._delta_hat
+        if not sp.yaw_enabled:
+            # Spinning with yaw given up: run the roll/pitch reference model and error
+            # history in a non-rotating frame, i.e. carry body(k) vectors into body(k+1)
+            # (rotated by -r Ts about z). A body-frame first-order model would lag a tilt
+            # command that is fixed in the world by atan(r tau_m): 56 deg at 15 rad/s.
+            turn = -x[2] * cfg.ts
+            x_m_next[:2] = _rotate_xy(x_m_next[:2], turn)
+            e = e.copy()
+            e[:2] = _rotate_xy(e[:2], turn)
+            e_prev = e_prev.copy()
+            e_prev[:2] = _rotate_xy(e_prev[:2], turn)
+        u_ad = x_m_next - c1 * e - c2 * e_prev + cfg.k_m * x - self._delta_hat
         v = -cfg.k_m * x + u_ad                                            # Eq 25
         torque = self._inertia * (v - x - cfg.ts * nominal_rate_drift(self._af, x)) / cfg.ts
         if not sp.yaw_enabled:
@@ -225,6 +260,14 @@ class AdaptiveNdiRateController:
         torque = np.clip(torque, -cfg.torque_limit, cfg.torque_limit)
         self._x_prev = x.copy()
         self._v_prev = self._v_from_torque(x, torque)
+        self._lead = 0.0
+        if not sp.yaw_enabled:
+            # Motor-lag lead in the spinning frame: a roll/pitch torque that is fixed in the
+            # world turns at -r in the body, and the first-order rotor lag 1/(1 + s tau)
+            # would deliver it late by atan(r tau); command U (1 - i r tau) instead.
+            self._lead = x[2] * self._motor_tau
+            torque[:2] = _lead_xy(torque[:2], self._lead)
+            torque = np.clip(torque, -cfg.torque_limit, cfg.torque_limit)
         self._e_prev = e
         self._x_m = x_m_next
         self._last_torque = torque.copy()

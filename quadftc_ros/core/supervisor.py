@@ -589,6 +589,10 @@ class Supervisor:
             self._advance_mission(t, est)
         decision = decide(cfg, fault, height=height, speed=speed, phase=self.phase)
         escalated = _SEVERITY[decision.action] > _SEVERITY[self.decision.action]
+        if self.mode == EMERGENCY_LANDING or self.phase == 'landing':
+            # Already landing: the descent itself crosses low_altitude, so only a fault
+            # that now forces yaw to be given up changes the plan (limits, same site).
+            escalated = escalated and not decision.yaw_enabled and self.yaw_enabled
         if escalated:
             self._on_new_decision(t, est, fault, decision)
         if self._land_requested and self.mode in (NOMINAL, RECONFIGURED) and (

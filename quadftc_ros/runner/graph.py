@@ -116,6 +116,7 @@ def run_scenario(scenario: Scenario, *, bag: Path | None, domain: int | None = N
     previous_int = signal.signal(signal.SIGINT, _on_sigint)
     previous_term = signal.signal(signal.SIGTERM, _on_sigint)
     start_wall = time.monotonic()
+    saved_environment = dict(os.environ)
     result = RunResult(scenario.label, bag, 1, 'not started', 0.0, 0.0, log_dir=log_dir)
     try:
         with isolated_domain(domain) as domain_id:
@@ -166,13 +167,15 @@ def run_scenario(scenario: Scenario, *, bag: Path | None, domain: int | None = N
         result.crashed = crash.name
         result.reason = f'node {crash.name} crashed with exit code {crash.returncode}'
         print(f'\n{crash}', file=sys.stderr)
-    except _Interrupted:
+    except (_Interrupted, KeyboardInterrupt):
         result.reason = 'interrupted'
         result.exit_code = 130
     except TimeoutError as error:
         result.exit_code = 4
         result.reason = str(error)
     finally:
+        os.environ.clear()
+        os.environ.update(saved_environment)
         signal.signal(signal.SIGINT, previous_int)
         signal.signal(signal.SIGTERM, previous_term)
         result.wall_time_s = time.monotonic() - start_wall

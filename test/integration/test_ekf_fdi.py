@@ -1,0 +1,107 @@
+"""sim + ekf + fdi (+ the three controllers) as real processes over DDS, in lockstep.
+
+A 40 % loss on motor 2 is injected through the sim's `motor_loss` parameter (the standard
+parameter service, as `ros2 param set /sim motor_loss ...` does) while hovering; /fdi/status
+must report motor_2 with effectiveness 0.60 +- 0.03 and no other motor. Then the latch is
+checked: /fdi/clear un-latches (the fault is still there, so it is found again later), and a
+/sim/reset (new /sim/episode) clears everything.
+"""
+
+import math
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from nav_msgs.msg import Odometry
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_srvs.srv import Trigger
+
+from quadftc_ros.nodes.conversions import (
+    diagnostics_to_fault_estimate,
+    stamp_nanoseconds,
+    state_from_odometry,
+)
+
+DEEP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2000,
+                      reliability=ReliabilityPolicy.RELIABLE)
+TS_NS = 10_000_000
+HOVER_Z = 2.0
+
+
+def _start(ros_graph) -> None:
+    ros_graph.start('sim', {'initial_position': [0.0, 0.0, HOVER_Z], 'camera_period': 0.0,
+                            'step_timeout': 3600.0})
+    ros_graph.start('ekf')
+    ros_graph.start('fdi')
+    for name in ('rate_controller', 'attitude_controller'):
+        ros_graph.start(name, {'odom_topic': '/ekf/odom'})
+    ros_graph.start('position_controller', {'odom_topic': '/ekf/odom',
+                                            'setpoint_source': 'waypoints',
+                                            'waypoints': [0.0, 0.0, HOVER_Z]})
+    ros_graph.wait_for_nodes(['sim', 'ekf', 'fdi', 'rate_controller', 'attitude_controller',
+                              'position_controller'], timeout_s=30.0)
+
+
+def _t(msg) -> float:
+    return stamp_nanoseconds(msg.header.stamp) * 1e-9
+
+
+def test_motor_2_loss_of_40_percent_is_reported_on_fdi_status(ros_graph):
+    truth = ros_graph.collect('/sim/ground_truth', Odometry, DEEP_QOS)
+    odom = ros_graph.collect('/ekf/odom', Odometry, DEEP_QOS)
+    status = ros_graph.collect('/fdi/status', DiagnosticArray, DEEP_QOS)
+    diagnostics = ros_graph.collect('/diagnostics', DiagnosticArray, DEEP_QOS)
+    _start(ros_graph)
+    ros_graph.spin_until(lambda: odom and _t(odom[-1]) >= 1.0, 90.0, 'sim time 1 s')
+
+    # The estimate: frames, covariance, one odom per sensor step stamped with that step.
+    last = odom[-1]
+    assert (last.header.frame_id, last.child_frame_id) == ('map', 'base_link')
+    assert np.all(np.diag(np.reshape(last.pose.covariance, (6, 6))) > 0.0)
+    steps = [stamp_nanoseconds(m.header.stamp) // TS_NS for m in odom]
+    assert steps == list(range(steps[0], steps[-1] + 1))
+    truth_at = {stamp_nanoseconds(m.header.stamp): state_from_odometry(m) for m in truth}
+    errors = [np.linalg.norm(state_from_odometry(m)[1] - truth_at[stamp_nanoseconds(
+        m.header.stamp)][1]) for m in odom[-50:]]
+    assert max(errors) < 0.05
+    healthy = diagnostics_to_fault_estimate(status[-1])
+    assert not healthy.any_detected
+
+    ok = ros_graph.set_parameters('sim', {'motor_loss': [0.0, 0.4, 0.0, 0.0]})
+    assert ok and ok[0][0], ok
+    t_inject = _t(odom[-1])
+    ros_graph.spin_until(lambda: status and diagnostics_to_fault_estimate(status[-1]).detected[1]
+                         and _t(status[-1]) >= t_inject + 0.1, 60.0, 'motor_2 detected')
+    fault = diagnostics_to_fault_estimate(status[-1])
+    np.testing.assert_array_equal(fault.detected, [False, True, False, False])
+    np.testing.assert_allclose(fault.effectiveness[1], 0.60, atol=0.03)
+    np.testing.assert_allclose(fault.effectiveness[[0, 2, 3]], 1.0)
+    assert t_inject <= fault.detected_at[1] <= t_inject + 0.1
+    levels = {s.name: s.level for s in status[-1].status}
+    assert levels == {'motor_1': DiagnosticStatus.OK, 'motor_2': DiagnosticStatus.WARN,
+                      'motor_3': DiagnosticStatus.OK, 'motor_4': DiagnosticStatus.OK}
+    ros_graph.spin_until(lambda: any(diagnostics_to_fault_estimate(m).detected[1]
+                                     for m in diagnostics), 10.0, 'detection on /diagnostics')
+    # Latched: still reported, with the same detection time, a while later.
+    n = len(status)
+    ros_graph.spin_until(lambda: len(status) > n + 20, 30.0, 'more status')
+    later = diagnostics_to_fault_estimate(status[-1])
+    assert later.detected[1] and later.detected_at[1] == fault.detected_at[1]
+    assert later.effectiveness[1] == fault.effectiveness[1]
+
+    # /fdi/clear un-latches; the loss is still there, so it is detected again, later.
+    response = ros_graph.call(Trigger, '/fdi/clear')
+    assert response.success
+    n = len(status)
+    ros_graph.spin_until(lambda: len(status) > n + 30, 30.0, 'status after clear')
+    after = [diagnostics_to_fault_estimate(m) for m in status[n:]]
+    assert any(not f.detected[1] for f in after)
+    again = [f for f in after if f.detected[1]]
+    assert again and again[-1].detected_at[1] > fault.detected_at[1]
+    assert not any(f.detected[[0, 2, 3]].any() for f in after)
+
+    # A sim reset (new /sim/episode, motor_loss back to its initial value) clears the FDI.
+    assert ros_graph.call(Trigger, '/sim/reset').success
+    n = len(status)
+    ros_graph.spin_until(lambda: len(status) > n + 30, 30.0, 'status after reset')
+    assert not diagnostics_to_fault_estimate(status[-1]).any_detected
+    assert math.isfinite(_t(status[-1]))

@@ -1,0 +1,128 @@
+"""The whole graph as separate processes: the paper's scenario 1 end to end, live injection.
+
+Scenario 1 (40 % loss on motor 2) inside the emergency-landing mission: the fault must be
+identified one sample after it happens, the vehicle must recover, and the supervisor must
+land it. Live injection goes through the product path: `quadftc run ... --no-faults` in one
+process, `quadftc fault` in another (the standard parameter service).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from bag_tools import diagnostic_values, read_topics, stamp_s  # noqa: E402
+from process_audit import processes_on_domain  # noqa: E402
+
+from quadftc_ros.runner.environment import isolated_domain  # noqa: E402
+from quadftc_ros.runner.graph import run_scenario  # noqa: E402
+from quadftc_ros.runner.scenario import load_scenario  # noqa: E402
+
+QUADFTC = str(Path(sys.prefix) / 'bin' / 'quadftc')
+FAULT_TIME = 14.0
+TS = 0.01
+
+
+def _first_detection(statuses) -> tuple[float, dict[str, dict[str, str]]]:
+    for msg in statuses:
+        flagged = {s.name: diagnostic_values(s) for s in msg.status if s.level != b'\x00'}
+        if flagged:
+            return stamp_s(msg.header), flagged
+    raise AssertionError('no motor was ever flagged on /fdi/status')
+
+
+def _tilt_deg(odom) -> float:
+    q = odom.pose.pose.orientation
+    # Angle between body z and world z: cos(tilt) = 1 - 2 (x^2 + y^2).
+    return math.degrees(math.acos(max(-1.0, min(1.0, 1.0 - 2.0 * (q.x**2 + q.y**2)))))
+
+
+@pytest.fixture(scope='module')
+def scenario1_bag(tmp_path_factory) -> Path:
+    bag = tmp_path_factory.mktemp('scenario1') / 'emergency_landing.mcap'
+    result = run_scenario(load_scenario('emergency_landing'), bag=bag, quiet=True,
+                          log_dir=bag.parent / 'logs')
+    assert result.exit_code == 0, f'run ended with {result.reason} (logs {result.log_dir})'
+    assert result.reason == 'landed'
+    return bag
+
+
+def test_scenario1_fault_on_motor2_identified_one_sample_later(scenario1_bag):
+    topics = read_topics(scenario1_bag, ['/fdi/status'])
+    detected_at, flagged = _first_detection(topics['/fdi/status'])
+    assert list(flagged) == ['motor_2'], f'wrong isolation: {flagged}'
+    assert detected_at == pytest.approx(FAULT_TIME + TS, abs=1e-6)
+    assert float(flagged['motor_2']['detected_at']) == pytest.approx(FAULT_TIME + TS, abs=1e-6)
+    final = {s.name: diagnostic_values(s) for s in topics['/fdi/status'][-1].status}
+    assert float(final['motor_2']['effectiveness']) == pytest.approx(0.60, abs=0.03)
+
+
+def test_scenario1_recovers_then_lands(scenario1_bag):
+    topics = read_topics(scenario1_bag, ['/sim/ground_truth', '/aela/mode', '/sim/status'])
+    truth = topics['/sim/ground_truth']
+    t = np.array([stamp_s(m.header) for m in truth])
+    z = np.array([m.pose.pose.position.z for m in truth])
+    tilt = np.array([_tilt_deg(m) for m in truth])
+    after = (t >= FAULT_TIME) & (t <= FAULT_TIME + 3.0)
+    assert tilt[after].max() < 15.0, f'max tilt after the fault {tilt[after].max():.1f} deg'
+    z_at_fault = z[np.searchsorted(t, FAULT_TIME)]
+    assert z_at_fault - z[after].min() < 0.3, 'altitude drop after the fault'
+    modes = [m.data.split(':')[0] for m in topics['/aela/mode']]
+    expected = ['NOMINAL', 'FAULT_DETECTED', 'RECONFIGURED', 'EMERGENCY_LANDING', 'LANDED']
+    assert [m for m in modes if m in expected] == expected, f'modes {modes}'
+    assert 'FAILSAFE' not in modes
+    assert z[-1] < 0.05, 'not on the ground at the end'
+
+
+def test_live_fault_injection_through_the_parameter_service(tmp_path):
+    bag = tmp_path / 'live.mcap'
+    with isolated_domain() as domain:
+        run = subprocess.Popen(
+            [QUADFTC, 'run', 'emergency_landing', '--no-faults', '--bag', str(bag),
+             '--domain-id', str(domain), '--quiet', '--log-dir', str(tmp_path / 'logs')],
+            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        try:
+            # Inject once the mission is under way (the mode topic says NOMINAL).
+            deadline = time.monotonic() + 120.0
+            injected = None
+            while injected is None and time.monotonic() < deadline:
+                time.sleep(2.0)
+                attempt = subprocess.run(
+                    [QUADFTC, 'fault', '--motor', '2', '--loss', '0.4', '--domain-id',
+                     str(domain), '--timeout', '2'], capture_output=True, text=True)
+                if attempt.returncode == 0:
+                    injected = attempt.stdout
+            assert injected and '0.4' in injected, 'fault injection never accepted'
+            output, _ = run.communicate(timeout=300)
+        finally:
+            if run.poll() is None:
+                run.kill()
+        assert run.returncode == 0, output
+        assert processes_on_domain(domain) == []
+    topics = read_topics(bag, ['/fdi/status', '/aela/mode'])
+    _, flagged = _first_detection(topics['/fdi/status'])
+    assert list(flagged) == ['motor_2']
+    modes = [m.data.split(':')[0] for m in topics['/aela/mode']]
+    assert modes[-1] == 'LANDED', modes
+
+
+def test_invalid_live_fault_is_rejected_with_a_reason(ros_graph):
+    ros_graph.start('sim', {'mode': 'lockstep'})
+    ros_graph.wait_for_nodes(['sim'])
+    env = dict(os.environ, ROS_DOMAIN_ID=str(ros_graph.domain))
+    attempt = subprocess.run([QUADFTC, 'fault', '--motor', '2', '--loss', '1.5',
+                              '--domain-id', str(ros_graph.domain)],
+                             capture_output=True, text=True, env=env)
+    assert attempt.returncode == 1
+    assert 'rejected' in attempt.stderr and 'motor_loss' in attempt.stderr
+    value = ros_graph.get_parameters('sim', ['motor_loss'])[0].double_array_value
+    assert list(value) == [0.0, 0.0, 0.0, 0.0]

@@ -191,11 +191,21 @@ class DownwardCamera:
                 result.append((slice(v0[i], v1[i]), slice(u0[i], u1[i])))
         return result
 
-    def render(self, position, quaternion) -> np.ndarray:
-        """The mono8 image (uint8, height x width, row 0 = top) with pixel noise."""
+    def render(self, position, quaternion, rng: np.random.Generator | None = None
+               ) -> np.ndarray:
+        """The mono8 image (uint8, height x width, row 0 = top) with pixel noise.
+
+        Args:
+            position: [m, map].
+            quaternion: [w, x, y, z] body -> map.
+            rng: noise source for this image (default: the camera's own generator); the
+                node passes one seeded per frame so that an image does not depend on
+                which earlier frames were rendered.
+
+        """
         value = self.render_clean(position, quaternion)
         if self.config.noise_std > 0.0:
-            value = value + self.config.noise_std * self.rng.standard_normal(
+            value = value + self.config.noise_std * (rng or self.rng).standard_normal(
                 value.shape, dtype=np.float32)
         return np.clip(np.rint(value), 0, 255).astype(np.uint8)
 

@@ -37,6 +37,7 @@ class SimSession:
         overruns: realtime steps that started more than one period late.
         ignored_commands: commands for another step, or malformed ones.
         last_error: reason the latest command was ignored ('' if none).
+
     """
 
     def __init__(self, simulator: Simulator, mode: str = 'lockstep',
@@ -74,7 +75,7 @@ class SimSession:
 
     @property
     def step_index(self) -> int:
-        """k of the outputs currently published."""
+        """Step index k of the outputs currently published."""
         return self.simulator.step_index
 
     @property
@@ -150,6 +151,27 @@ class SimSession:
             self._next_due += period
         self._advance()
         return True
+
+    @property
+    def degraded(self) -> bool:
+        """True once a lockstep timeout or a realtime overrun happened (status WARN)."""
+        return bool(self.timeouts or self.overruns)
+
+    def status_values(self) -> dict[str, object]:
+        """The key/values of /sim/status (docs/simulator.md), NaN where not applicable."""
+        sim = self.simulator
+        down = sim.touchdown
+        nan = float('nan')
+        return {
+            'step': sim.step_index, 't': sim.t, 'episode_time': sim.episode_time,
+            'mode': self.mode, 'paused': self.paused, 'timeouts': self.timeouts,
+            'overruns': self.overruns, 'ignored_commands': self.ignored_commands,
+            'motor_loss': ','.join(f'{v:g}' for v in sim.motor_loss),
+            'on_ground': sim.on_ground, 'touchdown': down is not None,
+            'touchdown_t': down.t if down else nan,
+            'touchdown_speed': down.vertical_speed if down else nan,
+            'touchdown_tilt': down.tilt if down else nan,
+        }
 
     def _advance(self) -> None:
         self._wait_start = None

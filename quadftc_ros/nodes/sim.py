@@ -5,6 +5,7 @@ from __future__ import annotations
 import time
 from typing import Any
 
+import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PointStamped, Vector3Stamped
 from nav_msgs.msg import Odometry
@@ -131,7 +132,11 @@ class SimNode(Node):
                 period_steps or sim.touchdown is not self._last_touchdown:
             self._publish_status()
         if self._camera is not None and \
-                round(sim.episode_time / sim.output_period) % self._camera_steps() == 0:
+                round(sim.episode_time / sim.output_period) % self._camera_steps() == 0 and \
+                self._pub_image.get_subscription_count() + \
+                self._pub_info.get_subscription_count() > 0:
+            # Rendered only for subscribers (1-3 ms a frame); the per-frame seed keeps every
+            # image the same whoever subscribed when.
             self._publish_camera(t, state)
         self._last_publish = time.monotonic()
         self._session.outputs_published(self._last_publish)
@@ -143,7 +148,8 @@ class SimNode(Node):
     def _publish_camera(self, t: float, state) -> None:
         """The downward image of the true pose, and its intrinsics (docs/simulator.md)."""
         camera = self._camera
-        pixels = camera.render(state.position, state.quaternion)
+        rng = np.random.default_rng([self._values['seed'], 2, self._session.step_index])
+        pixels = camera.render(state.position, state.quaternion, rng)
         cfg = camera.config
         messages = [(self._pub_image, conv.image_from_array(t, pixels, 'camera')),
                     (self._pub_info, conv.camera_info_from_intrinsics(
@@ -155,25 +161,13 @@ class SimNode(Node):
 
     def _publish_status(self) -> None:
         session, sim = self._session, self._session.simulator
-        down = sim.touchdown
-        values = {
-            'step': sim.step_index, 't': sim.t, 'episode': self._episode,
-            'episode_time': sim.episode_time, 'mode': session.mode, 'paused': session.paused,
-            'timeouts': session.timeouts, 'overruns': session.overruns,
-            'ignored_commands': session.ignored_commands,
-            'motor_loss': ','.join(f'{v:g}' for v in sim.motor_loss),
-            'on_ground': sim.on_ground, 'touchdown': down is not None,
-            'touchdown_t': down.t if down else float('nan'),
-            'touchdown_speed': down.vertical_speed if down else float('nan'),
-            'touchdown_tilt': down.tilt if down else float('nan'),
-        }
-        level = DiagnosticStatus.WARN if session.timeouts or session.overruns else \
-            DiagnosticStatus.OK
+        level = DiagnosticStatus.WARN if session.degraded else DiagnosticStatus.OK
         self._status_msg = conv.key_values_to_diagnostics(
-            sim.t, 'sim', ord(level), session.last_error or 'running', values)
+            sim.t, 'sim', ord(level), session.last_error or 'running',
+            {**session.status_values(), 'episode': self._episode})
         self._pub_status.publish(self._status_msg)
         self._last_status_step = sim.step_index
-        self._last_touchdown = down
+        self._last_touchdown = sim.touchdown
 
     # --- services and parameters ----------------------------------------------------------------
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response):

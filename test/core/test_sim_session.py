@@ -94,3 +94,14 @@ def test_reset_with_a_start_step_keeps_time_running_and_rearms_the_schedule():
     assert sim.motor_loss[0] == 0.0
     sim.step(HOVER)   # episode time 0.02 reached at the start of this step
     assert sim.motor_loss[0] == 0.3
+
+
+def test_status_values_report_counters_loss_and_touchdown():
+    session = _session(step_timeout=0.1)
+    session.simulator.set_motor_loss([0.0, 0.4, 0.0, 0.0])
+    session.outputs_published(0.0)
+    session.poll(1.0)
+    values = session.status_values()
+    assert values['step'] == 1 and values['timeouts'] == 1 and session.degraded
+    assert values['motor_loss'] == '0,0.4,0,0'
+    assert values['touchdown'] is False and values['on_ground'] is False

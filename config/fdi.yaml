@@ -6,7 +6,8 @@
     airframe_file: ''                 # '' = the package's config/airframe.yaml (nominal)
     lockstep: true                    # compute when odom(k) + wrench(k-1) are in
     input_timeout: 0.5                # [s wall] then compute stale with the newest inputs
-    period: 0.01                      # [s] nominal step Ts
+    ts: 0.01                          # [s] nominal step Ts (= sim output step)
+    odom_topic: /ekf/odom             # state estimate input
     # Thresholds on the model-based residual (the paper's 2 deg/s: above the noise, below
     # the 10 % jump of 2.55 deg/s; a 5 % loss, 1.3 deg/s, stays undetected).
     p_threshold_dps: 2.0              # [deg/s per sample]

@@ -196,6 +196,11 @@ class Estimator:
         """The noise model in use."""
         return self._config
 
+    def set_config(self, config: EkfConfig) -> None:
+        """Swap the noise model (Q, R, gate) without touching the state (live tuning)."""
+        self._config = config
+        self._hor.R = np.diag([config.position_std**2] * 2 + [config.velocity_std**2] * 2)
+
     @property
     def disturbance(self) -> np.ndarray:
         """Estimated unmodelled angular acceleration [d_p, d_q, d_r] [rad/s^2, body FLU]."""

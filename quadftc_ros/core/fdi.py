@@ -131,6 +131,10 @@ class FaultDetector:
         """Settings in use."""
         return self._config
 
+    def set_config(self, config: FdiConfig) -> None:
+        """Swap thresholds and settings without forgetting history or detections."""
+        self._config = config
+
     @property
     def last_residual(self) -> np.ndarray:
         """Residual r(k) of the last update [rad/s per sample, body FLU] (NaN if none)."""

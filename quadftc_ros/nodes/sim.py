@@ -73,6 +73,7 @@ class SimNode(Node):
         self._last_status_step = None
         self._last_touchdown = None
         self._status_msg = None
+        self._camera_step = -1
         self._outputs: list[tuple[Any, Any]] = []
         self._last_publish = 0.0
         self._timer = None
@@ -100,6 +101,7 @@ class SimNode(Node):
             self._publish_step()
         elif now - self._last_publish >= self._values['republish_period']:
             # Still waiting: step k's outputs again (same stamp) for late joiners.
+            self._camera_if_due()
             for publisher, msg in self._outputs:
                 publisher.publish(msg)
             if self._status_msg is not None:
@@ -131,23 +133,26 @@ class SimNode(Node):
         if self._last_status_step is None or sim.step_index - self._last_status_step >= \
                 period_steps or sim.touchdown is not self._last_touchdown:
             self._publish_status()
-        if self._camera is not None and \
-                round(sim.episode_time / sim.output_period) % self._camera_steps() == 0 and \
-                self._pub_image.get_subscription_count() + \
-                self._pub_info.get_subscription_count() > 0:
-            # Rendered only for subscribers (1-3 ms a frame); the per-frame seed keeps every
-            # image the same whoever subscribed when.
-            self._publish_camera(t, state)
+        self._camera_if_due()
         self._last_publish = time.monotonic()
         self._session.outputs_published(self._last_publish)
 
-    def _camera_steps(self) -> int:
-        period = self._camera.config.period / self._session.simulator.output_period
-        return max(1, round(period))
+    def _camera_if_due(self) -> None:
+        """The downward image of the true pose and its intrinsics, on camera steps.
 
-    def _publish_camera(self, t: float, state) -> None:
-        """The downward image of the true pose, and its intrinsics (docs/simulator.md)."""
-        camera = self._camera
+        Rendered only for subscribers (1-3 ms a frame), once per step; the per-frame seed
+        makes every image the same whoever subscribed when.
+        """
+        camera, sim = self._camera, self._session.simulator
+        if camera is None or self._camera_step == sim.step_index or \
+                self._pub_image.get_subscription_count() + \
+                self._pub_info.get_subscription_count() == 0:
+            return
+        steps = max(1, round(camera.config.period / sim.output_period))
+        if round(sim.episode_time / sim.output_period) % steps:
+            return
+        self._camera_step = sim.step_index
+        t, state = sim.t, sim.state
         rng = np.random.default_rng([self._values['seed'], 2, self._session.step_index])
         pixels = camera.render(state.position, state.quaternion, rng)
         cfg = camera.config
@@ -190,6 +195,7 @@ class SimNode(Node):
         self._episode += 1
         self._pub_episode.publish(UInt32(data=self._episode))
         self._last_status_step = None
+        self._camera_step = -1
         self._publish_step()
         response.success, response.message = True, f'episode {self._episode} at t={old.t:g} s'
         return response

@@ -1,0 +1,128 @@
+"""The AELA supervisor in the full graph of real processes (lockstep, noise on, camera on).
+
+sim -> ekf -> fdi -> rate/attitude/position controllers -> sim, with the supervisor flying a
+mission over the park world: a 40 % loss on motor 2 must show the modes in order on
+/aela/mode, a site away from every obstacle, and a landing with the motors stopped; killing
+the ekf process mid-flight must give FAILSAFE within 0.2 s of sim time.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+import signal
+
+import numpy as np
+from nav_msgs.msg import Odometry
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+from std_srvs.srv import Trigger
+
+from quadftc_ros.core.airframe import load_airframe
+from quadftc_ros.core.closed_loop import load_node_parameters
+from quadftc_ros.core.supervisor import SupervisorConfig
+from quadftc_ros.core.world import load_world
+from quadftc_ros.nodes.conversions import state_from_odometry, time_from_stamp
+
+DEEP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000,
+                      reliability=ReliabilityPolicy.RELIABLE)
+MODE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+START = [0.0, 0.0, 6.0]
+MISSION = {'waypoints': [0.0, 0.0, 6.0, 10.0, 0.0, 6.0], 'cruise_speed_mps': 2.0}
+WORLD = 'park'
+
+
+def _start(ros_graph, sim_extra: dict | None = None, sup_extra: dict | None = None):
+    ros_graph.start('sim', {'initial_position': START, 'world': WORLD, 'seed': 7,
+                            'step_timeout': 0.2, **(sim_extra or {})})
+    procs = {'ekf': ros_graph.start('ekf')}
+    for name in ('fdi', 'rate_controller', 'attitude_controller', 'position_controller'):
+        procs[name] = ros_graph.start(name)
+    procs['supervisor'] = ros_graph.start('supervisor', {'world': WORLD, 'mission': MISSION,
+                                                         **(sup_extra or {})})
+    ros_graph.wait_for_nodes(['sim', 'ekf', 'fdi', 'rate_controller', 'attitude_controller',
+                              'position_controller', 'supervisor'], timeout_s=60.0)
+    return procs
+
+
+def _modes(messages) -> list[str]:
+    seq = []
+    for msg in messages:
+        mode = msg.data.split(':', 1)[0]
+        if not seq or seq[-1] != mode:
+            seq.append(mode)
+    return seq
+
+
+def test_moderate_fault_mid_mission_lands_at_a_clear_site(ros_graph):
+    modes = ros_graph.collect('/aela/mode', String, MODE_QOS)
+    truth = ros_graph.collect('/sim/ground_truth', Odometry, DEEP_QOS)
+    commands = ros_graph.collect('/control/motor_command', JointState, DEEP_QOS)
+    _start(ros_graph, {'fault_times': [3.0], 'fault_motors': [2], 'fault_losses': [0.4]})
+    ros_graph.spin_until(lambda: any(m.data.startswith('LANDED') for m in modes),
+                         timeout_s=900.0, what='LANDED on /aela/mode')
+    ros_graph.spin_for(1.0)
+    text = [m.data for m in modes]
+    print('\n'.join(text))
+    assert _modes(modes) == ['NOMINAL', 'FAULT_DETECTED', 'RECONFIGURED',
+                             'EMERGENCY_LANDING', 'LANDED'], text
+    assert 'motor 2' in next(t for t in text if t.startswith('FAULT_DETECTED')), text
+    # The site, from the EMERGENCY_LANDING reason, is clear of every obstacle and person.
+    landing = next(t for t in text if t.startswith('EMERGENCY_LANDING'))
+    match = re.search(r'site \((-?[\d.]+), (-?[\d.]+)\)', landing)
+    assert match, landing
+    site = np.array([float(match.group(1)), float(match.group(2))])
+    world = load_world(WORLD)
+    config = SupervisorConfig.from_dict(load_node_parameters('supervisor'),
+                                        load_airframe(section='nominal'))
+    assert float(world.clearance(*site, 'obstacle')) >= (
+        config.landing_site.required_clearance - 0.15)
+    assert float(world.clearance(*site, 'person')) >= (
+        config.landing_site.required_person_clearance - 0.15)
+    # Landed on it (truth), and the motors were stopped afterwards.
+    final = state_from_odometry(truth[-1])[1]
+    assert final[2] < 0.01
+    print(f'site {site}, touchdown {final[:2]}, error {np.hypot(*(final[:2] - site)):.3f} m')
+    assert np.hypot(*(final[:2] - site)) < 0.3
+    assert np.allclose(commands[-1].velocity, 0.0)
+
+
+def test_killing_the_ekf_gives_failsafe_within_0_2_s_of_sim_time(ros_graph):
+    modes = ros_graph.collect('/aela/mode', String, MODE_QOS)
+    odom = ros_graph.collect('/ekf/odom', Odometry, DEEP_QOS)
+    clock = ros_graph.collect('/clock', Clock, DEEP_QOS)
+    procs = _start(ros_graph)
+    ros_graph.spin_until(lambda: odom and time_from_stamp(odom[-1].header.stamp) > 2.0,
+                         timeout_s=300.0, what='2 s of flight')
+    ros_graph.group.expected_exit.add('ekf')
+    os.killpg(procs['ekf'].popen.pid, signal.SIGKILL)
+    ros_graph.spin_until(lambda: any(m.data.startswith('FAILSAFE') for m in modes),
+                         timeout_s=120.0, what='FAILSAFE on /aela/mode')
+    t_noticed = time_from_stamp(clock[-1].clock)
+    t_last_odom = max(time_from_stamp(m.header.stamp) for m in odom)
+    failsafe = next(m.data for m in modes if m.data.startswith('FAILSAFE'))
+    assert 'no odom' in failsafe, failsafe
+    reported = float(re.search(r'for ([\d.]+) s', failsafe).group(1))
+    assert reported <= 0.2 + 1e-9
+    # The probe's clock can only be ahead of the supervisor's: this bounds it from above.
+    print(f'{failsafe}; last odom {t_last_odom:.2f} s, probe clock {t_noticed:.2f} s')
+    assert t_noticed - t_last_odom <= 0.2 + 0.011, (t_noticed, t_last_odom)
+    assert math.isfinite(t_noticed)
+
+
+def test_land_service_orders_an_emergency_landing(ros_graph):
+    modes = ros_graph.collect('/aela/mode', String, MODE_QOS)
+    odom = ros_graph.collect('/ekf/odom', Odometry, DEEP_QOS)
+    _start(ros_graph)
+    ros_graph.spin_until(lambda: odom and time_from_stamp(odom[-1].header.stamp) > 1.0,
+                         timeout_s=300.0, what='1 s of flight')
+    response = ros_graph.call(Trigger, '/aela/land')
+    assert response.success, response.message
+    ros_graph.spin_until(lambda: any(m.data.startswith('EMERGENCY_LANDING') for m in modes),
+                         timeout_s=300.0, what='EMERGENCY_LANDING')
+    assert 'operator' in next(m.data for m in modes if m.data.startswith('EMERGENCY'))

@@ -647,3 +647,83 @@ def aela_markers(t: float, *, site=None, site_radius: float = 0.0, path=None,
 
 
 __all__ += ['camera_model_from_info', 'mode_to_msg', 'aela_markers']
+
+
+# --- sim (per-step fast path, owner: sim) ---------------------------------------------------
+
+class SimOutputMessages:
+    """The sim's per-step messages, allocated once and refilled in place every step.
+
+    Building a message costs 5-25 us in rclpy (constructors re-check every field); setting the
+    scalar fields of an existing one costs ~2 us. Publishing serialises at once, so a message
+    can be refilled right after it was published. The fields follow imu_from_sample,
+    point_stamped, vector3_stamped, joint_state_from_speeds and odometry_from_state exactly.
+    """
+
+    def __init__(self, gyro_variance: float = 0.0, accel_variance: float = 0.0,
+                 attitude_variance: float = 0.0) -> None:
+        """Allocate the messages; the IMU covariances are fixed here (diagonal variances)."""
+        from rosgraph_msgs.msg import Clock
+
+        self.imu = imu_from_sample(SensorSample(0.0, np.zeros(3), np.zeros(3),
+                                                np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(3),
+                                                np.zeros(3), np.zeros(4)),
+                                   gyro_variance, accel_variance, attitude_variance)
+        self.position = point_stamped(0.0, np.zeros(3))
+        self.velocity = vector3_stamped(0.0, np.zeros(3))
+        self.motor_speeds = joint_state_from_speeds(0.0, np.zeros(4))
+        self.clock = Clock()
+        self.ground_truth = odometry_from_state(0.0, np.zeros(3), np.zeros(3),
+                                                np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(3))
+
+    def fill(self, t: float, sample: SensorSample, position, velocity, quaternion,
+             body_rates, rotor_speeds) -> None:
+        """Refill every message for sim time t [s].
+
+        Args:
+            t: stamp [s].
+            sample: the step's sensor sample (imu, position, velocity messages).
+            position: true position [m, map].
+            velocity: true velocity [m/s, map] (rotated into base_link for the twist).
+            quaternion: true attitude [w, x, y, z], body -> map.
+            body_rates: true body rates [rad/s, FLU].
+            rotor_speeds: true rotor speeds [rad/s].
+
+        """
+        total_ns = int(round(t * NANOSECONDS_PER_SECOND))
+        sec, nanosec = total_ns // NANOSECONDS_PER_SECOND, total_ns % NANOSECONDS_PER_SECOND
+        for header in (self.imu.header, self.position.header, self.velocity.header,
+                       self.motor_speeds.header, self.ground_truth.header):
+            header.stamp.sec, header.stamp.nanosec = sec, nanosec
+        self.clock.clock.sec, self.clock.clock.nanosec = sec, nanosec
+        _set3(self.imu.angular_velocity, sample.gyro)
+        _set3(self.imu.linear_acceleration, sample.accel)
+        _set_quaternion(self.imu.orientation, sample.attitude)
+        _set3(self.position.point, sample.position)
+        _set3(self.velocity.vector, sample.velocity)
+        self.motor_speeds.velocity = [float(v) for v in rotor_speeds]
+        pose = self.ground_truth.pose.pose
+        _set3(pose.position, position)
+        _set_quaternion(pose.orientation, quaternion)
+        qw, qx, qy, qz = (float(v) for v in quaternion)
+        vx, vy, vz = (float(v) for v in velocity)
+        twist = self.ground_truth.twist.twist
+        # R^T v: the rows of R^T are the body axes expressed in the map.
+        twist.linear.x = ((1 - 2 * (qy * qy + qz * qz)) * vx + 2 * (qx * qy + qw * qz) * vy
+                          + 2 * (qx * qz - qw * qy) * vz)
+        twist.linear.y = (2 * (qx * qy - qw * qz) * vx + (1 - 2 * (qx * qx + qz * qz)) * vy
+                          + 2 * (qy * qz + qw * qx) * vz)
+        twist.linear.z = (2 * (qx * qz + qw * qy) * vx + 2 * (qy * qz - qw * qx) * vy
+                          + (1 - 2 * (qx * qx + qy * qy)) * vz)
+        _set3(twist.angular, body_rates)
+
+
+def _set3(msg, values) -> None:
+    msg.x, msg.y, msg.z = (float(v) for v in values)
+
+
+def _set_quaternion(msg, q) -> None:
+    msg.w, msg.x, msg.y, msg.z = (float(v) for v in q)
+
+
+__all__ += ['SimOutputMessages']

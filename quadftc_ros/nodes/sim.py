@@ -79,6 +79,7 @@ class SimNode(Node):
         self._timer = None
         self._pace_timer = None
         self._make_timers()
+        self._make_messages()
         self._pub_episode.publish(UInt32(data=self._episode))
         self._publish_step()
 
@@ -111,20 +112,12 @@ class SimNode(Node):
     def _publish_step(self) -> None:
         sim = self._session.simulator
         t, state, sample = sim.t, sim.state, sim.sensors()
-        noise = sim.config.noise
-        stamp = conv.stamp_from_time(t)
-        imu = conv.imu_from_sample(sample, noise.gyro_std**2, noise.accel_std**2,
-                                   noise.attitude_std**2)
-        outputs = [
-            (self._pub_imu, imu),
-            (self._pub_position, conv.point_stamped(t, sample.position)),
-            (self._pub_velocity, conv.vector3_stamped(t, sample.velocity)),
-            (self._pub_speeds, conv.joint_state_from_speeds(t, state.rotor_speeds)),
-            (self._pub_clock, ClockMsg(clock=stamp)),
-            (self._pub_truth, conv.odometry_from_state(t, state.position, state.velocity,
-                                                       state.quaternion,
-                                                       state.angular_velocity)),
-        ]
+        msgs = self._messages
+        msgs.fill(t, sample, state.position, state.velocity, state.quaternion,
+                  state.angular_velocity, state.rotor_speeds)
+        outputs = [(self._pub_imu, msgs.imu), (self._pub_position, msgs.position),
+                   (self._pub_velocity, msgs.velocity), (self._pub_speeds, msgs.motor_speeds),
+                   (self._pub_clock, msgs.clock), (self._pub_truth, msgs.ground_truth)]
         # Sensors first: the next step's critical path (sim -> ekf -> ...) starts with them.
         for publisher, msg in outputs:
             publisher.publish(msg)
@@ -136,6 +129,14 @@ class SimNode(Node):
         self._camera_if_due()
         self._last_publish = time.monotonic()
         self._session.outputs_published(self._last_publish)
+
+    def _make_messages(self) -> None:
+        """Allocate the per-step messages (IMU covariances = the configured variances)."""
+        noise = self._session.simulator.config.noise
+        scale = 1.0 if noise.enabled else 0.0
+        self._messages = conv.SimOutputMessages(scale * noise.gyro_std**2,
+                                                scale * noise.accel_std**2,
+                                                scale * noise.attitude_std**2)
 
     def _camera_if_due(self) -> None:
         """The downward image of the true pose and its intrinsics, on camera steps.
@@ -196,6 +197,7 @@ class SimNode(Node):
         self._pub_episode.publish(UInt32(data=self._episode))
         self._last_status_step = None
         self._camera_step = -1
+        self._make_messages()
         self._publish_step()
         response.success, response.message = True, f'episode {self._episode} at t={old.t:g} s'
         return response

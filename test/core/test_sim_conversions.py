@@ -1,0 +1,68 @@
+"""The sim's message conversions (nodes/conversions.py, sim section): equal to the builders."""
+
+import numpy as np
+import pytest
+
+from quadftc_ros.core.frames import quat_from_euler
+from quadftc_ros.core.types import SensorSample
+from quadftc_ros.nodes.conversions import (
+    SimOutputMessages,
+    array_from_image,
+    camera_info_from_intrinsics,
+    diagnostics_to_key_values,
+    image_from_array,
+    imu_from_sample,
+    joint_state_from_speeds,
+    key_values_to_diagnostics,
+    odometry_from_state,
+    point_stamped,
+    stamp_nanoseconds,
+    vector3_stamped,
+)
+
+
+def test_refilled_messages_equal_freshly_built_ones():
+    t = 12.34
+    q = quat_from_euler(0.2, -0.1, 0.7)
+    sample = SensorSample(t, np.array([0.1, -0.2, 0.3]), np.array([0.5, 0.1, 9.7]),
+                          quat_from_euler(0.21, -0.09, 0.69), np.array([1.0, 2.0, 9.9]),
+                          np.array([0.4, -0.3, 0.2]), np.array([300.0, 310.0, 320.0, 330.0]))
+    truth = (np.array([1.0, 2.0, 10.0]), np.array([1.0, -0.5, 0.3]), q,
+             np.array([0.1, 0.2, 0.3]), np.array([301.0, 311.0, 321.0, 331.0]))
+    messages = SimOutputMessages(1e-5, 2e-3, 3e-5)
+    for _ in range(2):  # the second fill overwrites the first completely
+        messages.fill(t, sample, *truth)
+    assert messages.imu == imu_from_sample(sample, 1e-5, 2e-3, 3e-5)
+    assert messages.position == point_stamped(t, sample.position)
+    assert messages.velocity == vector3_stamped(t, sample.velocity)
+    assert messages.motor_speeds == joint_state_from_speeds(t, truth[4])
+    reference = odometry_from_state(t, *truth[:4])
+    got = messages.ground_truth
+    assert got.header == reference.header and got.pose == reference.pose
+    ref_twist, twist = reference.twist.twist, got.twist.twist
+    np.testing.assert_allclose([twist.linear.x, twist.linear.y, twist.linear.z],
+                               [ref_twist.linear.x, ref_twist.linear.y, ref_twist.linear.z],
+                               rtol=1e-14, atol=1e-15)
+    assert twist.angular == ref_twist.angular
+    assert stamp_nanoseconds(messages.clock.clock) == 12_340_000_000
+
+
+def test_mono8_image_round_trip_and_camera_info():
+    pixels = (np.arange(60 * 80) % 256).astype(np.uint8).reshape(60, 80)
+    msg = image_from_array(0.2, pixels)
+    assert (msg.encoding, msg.width, msg.height, msg.step, msg.is_bigendian) == (
+        'mono8', 80, 60, 80, 0)
+    assert msg.header.frame_id == 'camera'
+    np.testing.assert_array_equal(array_from_image(msg), pixels)
+    info = camera_info_from_intrinsics(0.2, 80, 60, 40.0, 40.0, 39.5, 29.5)
+    assert list(info.k) == pytest.approx([40.0, 0.0, 39.5, 0.0, 40.0, 29.5, 0.0, 0.0, 1.0])
+    assert info.distortion_model == 'plumb_bob' and list(info.d) == [0.0] * 5
+
+
+def test_status_key_values_round_trip():
+    msg = key_values_to_diagnostics(1.5, 'sim', 1, 'running', {'step': 150, 't': 1.5,
+                                                               'motor_loss': '0,0.4,0,0'})
+    assert msg.status[0].level == b'\x01'
+    assert diagnostics_to_key_values(msg, 'sim') == {'step': '150', 't': '1.5',
+                                                     'motor_loss': '0,0.4,0,0'}
+    assert diagnostics_to_key_values(msg, 'other') == {}

@@ -86,7 +86,10 @@ def test_every_contract_topic_is_published_with_the_contract_type(ros_graph):
     received = {topic: ros_graph.collect(topic, msg_type)
                 for topic, (msg_type, _) in expected.items()}
     episode = ros_graph.collect('/sim/episode', UInt32, LATCHED_QOS)
-    _start_sim(ros_graph)
+    process = _start_sim(ros_graph)
+    # A separate process running exactly what `ros2 run quadftc_ros sim` runs.
+    assert Path(process.command[0]).parts[-3:] == ('lib', 'quadftc_ros', 'sim')
+    assert process.popen.pid != os.getpid() and process.popen.poll() is None
     ros_graph.spin_until(lambda: all(received.values()) and episode, 15.0,
                          'every topic, missing: ' + ', '.join(
                              t for t, v in received.items() if not v))

@@ -130,6 +130,8 @@ class DownwardCamera:
             quaternion: body attitude [w, x, y, z], body FLU -> map.
 
         """
+        if not (np.all(np.isfinite(position)) and np.all(np.isfinite(quaternion))):
+            raise ValueError(f'camera pose is not finite: {position}, {quaternion}')
         cfg, world = self.config, self.world
         shape2d = (cfg.height, cfg.width)
         origin = tuple(float(v) for v in position)

@@ -165,6 +165,11 @@ def test_bad_world_files_are_rejected_with_a_reason(tmp_path):
         load_world(str(tmp_path / 'missing.yaml'))
 
 
+def test_a_non_finite_pose_is_rejected():
+    with pytest.raises(ValueError, match='not finite'):
+        _camera(_world()).render([0.0, float('nan'), 10.0], LEVEL)
+
+
 def test_invalid_camera_config_is_rejected():
     for kwargs in ({'width': 1}, {'fov_deg': 180.0}, {'noise_std': -1.0}, {'period': -0.1}):
         with pytest.raises(ValueError):

@@ -11,17 +11,23 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import sys
 import time
 from importlib import import_module
 
+import rclpy
 from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+from rclpy.task import Future
 
 from quadftc_ros.bag import BagWriter, BagWriterError
 from quadftc_ros.bag.recording import ALWAYS_RECORDED, Recording, TopicSelector, subscription_qos
-from quadftc_ros.nodes.common import ParamSpec, declare_parameters, run_node
+from quadftc_ros.nodes.common import ParamSpec, declare_parameters
 from quadftc_ros.nodes.conversions import qos_to_profile_dict
 
 PARAMS = (
@@ -38,6 +44,12 @@ PARAMS = (
               maximum=100000, read_only=True),
     ParamSpec('discovery_period', 0.1, 'graph polling period for new topics [s, wall]',
               minimum=0.01, maximum=10.0),
+    ParamSpec('executor', 'events', 'events = C++ events executor (cheapest per message); '
+              'single_threaded = Python executor, adds the publisher sequence-gap check',
+              choices=('events', 'single_threaded'), read_only=True),
+    ParamSpec('nice', 5, 'process niceness increment: under CPU contention the lockstep '
+              'chain goes first, the recorder catches up from its queues [-]', minimum=0,
+              maximum=19, read_only=True),
     ParamSpec('overwrite', False, 'replace an existing bag', read_only=True),
     ParamSpec('summary_file', '', 'JSON summary written on close; "" = none [path]',
               read_only=True),
@@ -55,6 +67,10 @@ class Recorder(Node):
     def __init__(self) -> None:
         super().__init__('recorder')
         self._p = declare_parameters(self, PARAMS, self._on_change)
+        if self._p['nice']:
+            # This thread only: the DDS threads (started with the participant) keep their
+            # priority, so acknowledgements to the sim stay prompt while callbacks wait.
+            os.nice(self._p['nice'])
         output = self._p['output'] or time.strftime('quadftc_%Y%m%d_%H%M%S.mcap')
         self._selector = TopicSelector(tuple(t for t in self._p['topics'] if t),
                                        tuple(t for t in self._p['exclude_topics'] if t))
@@ -112,11 +128,17 @@ class Recorder(Node):
             self.get_logger().debug(f'recording {topic} [{types[0]}]')
 
     def _make_callback(self, topic: str):
-        def _on_message(data: bytes, info: dict) -> None:
+        clock = self.get_clock()
+        if self._p['executor'] == 'events':  # it cannot deliver message info
+            def _on_message(data: bytes) -> None:
+                self.recording.on_message(topic, clock.now().nanoseconds, data)
+            return _on_message
+
+        def _on_message_info(data: bytes, info: dict) -> None:
             self.recording.on_message(
-                topic, self.get_clock().now().nanoseconds, data,
-                info.get('publication_sequence_number'), self._publisher_counts.get(topic) == 1)
-        return _on_message
+                topic, clock.now().nanoseconds, data, info.get('publication_sequence_number'),
+                self._publisher_counts.get(topic) == 1)
+        return _on_message_info
 
     def close(self) -> dict:
         """Close the bag and log/print the summary; idempotent."""
@@ -133,9 +155,37 @@ class Recorder(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    """``ros2 run quadftc_ros recorder``."""
+    """``ros2 run quadftc_ros recorder``: the Jazzy main, on the events executor by default.
+
+    The C++ events executor costs a fraction of the Python executor per message (what keeps
+    recording from slowing the lockstep graph), but it does not return on rclpy's own
+    signal handling: SIGINT/SIGTERM set a flag here instead, checked every 0.2 s.
+    """
     os.environ.setdefault('RCUTILS_COLORIZED_OUTPUT', '0')
-    return run_node(Recorder, args)
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop: list[int] = []
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda signum, _frame: stop.append(signum))
+    node = None
+    code = 0
+    try:
+        node = Recorder()
+        events = node.get_parameter('executor').value == 'events'
+        executor = EventsExecutor() if events else SingleThreadedExecutor()
+        executor.add_node(node)
+        never = Future()
+        while not stop and rclpy.ok():
+            executor.spin_until_future_complete(never, timeout_sec=0.2)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ValueError as error:
+        print(f'[recorder] error: {error}', file=sys.stderr)
+        code = 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
 
 
 if __name__ == '__main__':

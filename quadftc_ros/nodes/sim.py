@@ -145,12 +145,12 @@ class SimNode(Node):
         makes every image the same whoever subscribed when.
         """
         camera, sim = self._camera, self._session.simulator
-        if camera is None or self._camera_step == sim.step_index or \
-                self._pub_image.get_subscription_count() + \
-                self._pub_info.get_subscription_count() == 0:
+        if camera is None or self._camera_step == sim.step_index:
             return
         steps = max(1, round(camera.config.period / sim.output_period))
-        if round(sim.episode_time / sim.output_period) % steps:
+        if round(sim.episode_time / sim.output_period) % steps or \
+                self._pub_image.get_subscription_count() + \
+                self._pub_info.get_subscription_count() == 0:
             return
         self._camera_step = sim.step_index
         t, state = sim.t, sim.state

@@ -12,7 +12,7 @@ Per run it measures, from the simulator's truth:
 - landed: the simulator recorded a touchdown, the supervisor is LANDED with motors stopped;
 - landing error: touchdown point vs the site the supervisor chose [m];
 - touchdown vertical speed [m/s] and tilt [deg]: the larger of the simulator's
-  TouchdownReport and the logged truth of the last airborne step;
+  TouchdownReport and the logged truth just before the first contact;
 - obstacle violations: the touchdown footprint (body radius) overlapping an obstacle, or
   within body radius + 1 m of a person; or any point of the flown path inside an obstacle's
   footprint grown by the body radius while lower than its top + body radius (people: 2 m).
@@ -95,12 +95,19 @@ class CameraSupervisor:
                                camera=self.model if image is not None else None)
 
 
-def last_airborne(log, ground_z: float, t_touch: float) -> tuple[float, float]:
-    """|vertical speed| [m/s] and tilt [deg] of the truth at the last step before contact."""
-    airborne = np.where((log.t <= t_touch + 1e-9) & (log.position[:, 2] > ground_z + 1e-6))[0]
-    if not airborne.size:
+def last_airborne(log, ground_z: float) -> tuple[float, float]:
+    """|vertical speed| [m/s] and tilt [deg] of the truth just before the final first contact.
+
+    The simulator reports the latest contact, which after a hop of a few millimetres (thrust
+    still on until touchdown is confirmed) can be a much slower one.
+    """
+    flying = np.where(log.position[:, 2] > ground_z + 0.05)[0]
+    if not flying.size:
         return 0.0, 0.0
-    i = airborne[-1]
+    after = np.where(log.position[flying[-1]:, 2] <= ground_z + 1e-6)[0]
+    if not after.size:
+        return 0.0, 0.0
+    i = flying[-1] + after[0] - 1
     roll, pitch = log.euler[i, 0], log.euler[i, 1]
     tilt = math.degrees(math.acos(max(-1.0, min(1.0, math.cos(roll) * math.cos(pitch)))))
     return abs(float(log.velocity[i, 2])), tilt
@@ -157,9 +164,8 @@ def run_one(world_name: str, motor: int, loss: float, t_fault: float, seed: int)
                    and np.allclose(log.motor_command[-1], 0.0))
     result['landed'] = stopped
     if touch is not None:
-        # The simulator's report, cross-checked with the logged truth of the last airborne
-        # step (the larger of the two is kept).
-        vz_log, tilt_log = last_airborne(log, world.ground_z, touch.t)
+        # The simulator's report and the logged truth at the first contact: the larger.
+        vz_log, tilt_log = last_airborne(log, world.ground_z)
         result['touchdown_vz_mps'] = max(abs(float(touch.vertical_speed)), vz_log)
         result['touchdown_tilt_deg'] = max(math.degrees(float(touch.tilt)), tilt_log)
         tx, ty = float(touch.position[0]), float(touch.position[1])

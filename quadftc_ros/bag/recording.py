@@ -13,6 +13,7 @@ import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from quadftc_ros.bag.replay import stamp_ns
 from quadftc_ros.bag.writer import BagWriter, BagWriterError, QosProfileDict, qos_profile
 
 __all__ = ['ALWAYS_RECORDED', 'Recording', 'TopicSelector', 'TopicStats', 'subscription_qos']
@@ -110,6 +111,7 @@ class Recording:
     summary_file: Path | None = None
     stats: dict[str, TopicStats] = field(default_factory=dict)
     _channels: dict[str, int] = field(default_factory=dict)
+    _types: dict[str, str] = field(default_factory=dict)
     _summary: dict[str, object] | None = None
 
     @property
@@ -125,6 +127,7 @@ class Recording:
 
         """
         self._channels[topic] = self.writer.add_topic(topic, type_name, offered)
+        self._types[topic] = type_name
         self.stats.setdefault(topic, TopicStats())
 
     def on_message(self, topic: str, log_time_ns: int, data: bytes,
@@ -138,7 +141,9 @@ class Recording:
             data: serialized CDR bytes.
             publication_sequence: the publisher's sequence number of this sample, if known.
             single_publisher: True when the topic has exactly one publisher now.
-            publish_time_ns: the publisher's send time [ns]; defaults to the log time.
+            publish_time_ns: the publisher's send time [ns]; defaults to the message's own
+                stamp (header.stamp, clock, ...) when its type starts with one, which in
+                a lockstep run is the exact sim time of the step, else to the log time.
 
         """
         stats = self.stats.setdefault(topic, TopicStats())
@@ -152,6 +157,10 @@ class Recording:
         try:
             if channel is None:
                 raise BagWriterError(f'{topic} was not registered')
+            if publish_time_ns is None:
+                publish_time_ns = stamp_ns(self._types[topic], data)
+            if publish_time_ns is not None and publish_time_ns < 0:
+                publish_time_ns = None
             self.writer.write(channel, max(0, int(log_time_ns)), data, publish_time_ns)
         except BagWriterError:
             stats.failed += 1

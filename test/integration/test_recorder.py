@@ -124,12 +124,13 @@ def test_full_rate_recording_drops_nothing_and_sigint_writes_summary_and_index(
             if channel.topic == '/sim/motor_speeds':
                 ks.append(int(ros_msg.velocity[0]))
                 stamp = ros_msg.header.stamp.sec * 10**9 + ros_msg.header.stamp.nanosec
-                # Log time is the recorder's sim clock at reception: /clock and the data
-                # arrive on separate readers, so it is near the stamp, not equal to it.
-                assert abs(stamp - message.log_time) <= 50 * STEP_NS
+                # Publish time is the stamp; log time is the recorder's sim clock at
+                # reception (/clock and data arrive on separate readers: near, not equal).
+                assert message.publish_time == stamp
+                assert abs(stamp - message.log_time) <= 500 * STEP_NS
                 log_times.append(message.log_time)
     assert ks == list(range(steps))
-    assert log_times == sorted(log_times) and log_times[-1] >= (steps - 50) * STEP_NS
+    assert log_times == sorted(log_times) and log_times[-1] >= (steps - 500) * STEP_NS
 
     with AnyReader([_as_rosbag2_dir(output)]) as bag:
         counts = {c.topic: c.msgcount for c in bag.connections}

@@ -133,6 +133,8 @@ def test_worlds_load_with_obstacles_people_and_ground_truth_helpers():
     field = load_world('open_field')
     assert len(park.obstacles) >= 8 and len(park.people) >= 5
     assert len(field.obstacles) >= 2 and len(field.people) >= 1
+    village = load_world('village')
+    assert len(village.obstacles) >= 10 and len(village.people) >= 4
     # Take-off point of the demo is clear by 3 m; inside a tree the clearance is negative.
     assert park.clearance(0.0, 0.0) > 3.0
     assert park.clearance(6.0, 4.0) == pytest.approx(-1.5)

@@ -15,6 +15,7 @@ import json
 import math
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -115,6 +116,8 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--quick', action='store_true', help='motors 1 and 2 only, 15 s runs')
     args = parser.parse_args(argv)
+    # filterpy warns on near-singular innovations after a crash (100 % loss); not data.
+    warnings.filterwarnings('ignore', module='filterpy')
     duration = 15.0 if args.quick else 20.0
     motors = (1, 2) if args.quick else (1, 2, 3, 4)
     wall = time.monotonic()
@@ -140,20 +143,24 @@ def main(argv=None) -> int:
             print(f'FDI, motor {motor}, {loss:.0%}:', _fmt(m), flush=True)
 
     fig11 = {}
-    for loss in (0.3, 0.4, 0.5):
-        ada = metrics(run(motor=1, loss=loss, duration=duration))
-        pid = metrics(run(motor=1, loss=loss, rate_controller='pid', duration=duration))
-        fig11[f'{int(loss * 100)}pct'] = {
+    for fdi, tag in ((True, ''), (False, '_no_fdi')):
+        for loss in (0.3, 0.4, 0.5):
+            ada = metrics(run(motor=1, loss=loss, fdi=fdi, duration=duration))
+            pid = metrics(run(motor=1, loss=loss, fdi=fdi, rate_controller='pid',
+                              duration=duration))
+            key = f'{int(loss * 100)}pct{tag}'
+            fig11[key] = {
             'adaptive_rmse_m': ada['post_fault_pos_rmse_m'],
             'pid_rmse_m': pid['post_fault_pos_rmse_m'],
-            'ratio': pid['post_fault_pos_rmse_m'] / ada['post_fault_pos_rmse_m'],
-            'adaptive_max_tilt_deg': ada['max_tilt_deg'], 'pid_max_tilt_deg': pid['max_tilt_deg'],
-            'pid_recovery_s': pid['recovery_s'], 'adaptive_recovery_s': ada['recovery_s']}
-        print(f'Fig 11, motor 1, {loss:.0%}:', _fmt(fig11[f'{int(loss * 100)}pct']), flush=True)
+                'ratio': pid['post_fault_pos_rmse_m'] / ada['post_fault_pos_rmse_m'],
+                'adaptive_max_tilt_deg': ada['max_tilt_deg'],
+                'pid_max_tilt_deg': pid['max_tilt_deg'],
+                'pid_recovery_s': pid['recovery_s'], 'adaptive_recovery_s': ada['recovery_s']}
+            print(f'Fig 11, motor 1, {loss:.0%}, FDI {fdi}:', _fmt(fig11[key]), flush=True)
     scenarios['fig11'] = fig11
 
     large = {}
-    for loss in (0.6, 0.8, 1.0):
+    for loss in (0.6, 0.7, 0.8, 0.9, 1.0):
         s = survival(run(motor=2, loss=loss, duration=duration))
         large[f'm2_{int(loss * 100)}pct'] = s
         print(f'large loss, motor 2, {loss:.0%}:', _fmt(s), flush=True)
@@ -166,6 +173,7 @@ def main(argv=None) -> int:
         'max_alt_drop_m_10_50pct': max(m['max_alt_drop_m'] for m in fault_runs),
         'recovery_s_max': max(m['recovery_s'] for m in fault_runs),
         'adaptive_vs_pid_rmse_ratio_30pct': fig11['30pct']['ratio'],
+        'adaptive_vs_pid_rmse_ratio_30pct_no_fdi': fig11['30pct_no_fdi']['ratio'],
         'wall_s': time.monotonic() - wall,
         'scenarios': scenarios,
     }

@@ -9,11 +9,19 @@ import importlib.util
 import math
 
 import numpy as np
+import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
+from quadftc_ros.core.airframe import default_config_dir, load_airframe
+from quadftc_ros.core.closed_loop import ClosedLoop
+from quadftc_ros.core.ekf import Estimator, load_ekf_config
+from quadftc_ros.core.fdi import FaultDetector, load_fdi_config
+from quadftc_ros.core.frames import euler_from_quat
+from quadftc_ros.core.position_control import WaypointReference
+from quadftc_ros.core.simulator import FaultEvent, SimConfig
 from quadftc_ros.nodes.conversions import (
     diagnostics_to_key_values,
     stamp_nanoseconds,
@@ -84,3 +92,78 @@ def test_graph_recovers_a_30pct_fault_without_fdi(ros_graph):
     assert tilt[after].max() < 15.0
     assert HOVER_Z - positions[after, 2].min() < 0.3
     assert np.linalg.norm(positions[-1] - [0.0, 0.0, HOVER_Z]) < 0.1
+
+
+def _full_graph_available() -> bool:
+    return all(importlib.util.find_spec(f'quadftc_ros.nodes.{n}') for n in ('ekf', 'fdi'))
+
+
+def _start_full_graph(ros_graph, sim_params: dict, position_params: dict,
+                      rate_params: dict | None = None) -> None:
+    ros_graph.start('sim', {'initial_position': [0.0, 0.0, HOVER_Z], 'camera_period': 0.0,
+                            'step_timeout': 3600.0, **sim_params})
+    ros_graph.start('ekf')
+    ros_graph.start('fdi')
+    ros_graph.start('rate_controller', rate_params or {})
+    ros_graph.start('attitude_controller')
+    ros_graph.start('position_controller', position_params)
+    ros_graph.wait_for_nodes(['sim', 'ekf', 'fdi', 'rate_controller', 'attitude_controller',
+                              'position_controller'], timeout_s=40.0)
+
+
+WAYPOINTS = [0.0, 0.0, HOVER_Z, 1.0, 0.5, HOVER_Z + 0.5]
+
+
+@pytest.mark.skipif(not _full_graph_available(), reason='ekf/fdi nodes not installed')
+def test_graph_run_equals_the_headless_closed_loop(ros_graph):
+    """Same seed, same scenario: the real graph and core/closed_loop.py fly the same path."""
+    truth = ros_graph.collect('/sim/ground_truth', Odometry, DEEP_QOS)
+    seed, t_end = 5, 4.0
+    _start_full_graph(ros_graph, {'seed': seed, 'fault_times': [2.0], 'fault_motors': [2],
+                                  'fault_losses': [0.3]},
+                      {'setpoint_source': 'waypoints', 'waypoints': WAYPOINTS,
+                       'waypoint_segment_s': 3.0, 'yaw_rate': 0.1})
+    _run_until(ros_graph, truth, t_end, timeout_s=200.0)
+
+    nominal = load_airframe(section='nominal')
+    config_dir = default_config_dir()
+    loop = ClosedLoop(
+        SimConfig(initial_position=(0.0, 0.0, HOVER_Z), seed=seed,
+                  fault_schedule=[FaultEvent(2.0, 1, 0.3)]),
+        airframe_truth=load_airframe(section='truth'), airframe_nominal=nominal,
+        estimator=Estimator(load_ekf_config(config_dir / 'ekf.yaml'), nominal),
+        fault_detector=FaultDetector(load_fdi_config(config_dir / 'fdi.yaml'), nominal),
+        setpoint_fn=WaypointReference(np.reshape(WAYPOINTS, (-1, 3)), segment_s=3.0,
+                                      yaw_rate=0.1))
+    log = loop.run(t_end)
+    graph = {stamp_nanoseconds(m.header.stamp) // TS_NS: state_from_odometry(m)[1]
+             for m in truth}
+    steps = [k for k in range(len(log.t)) if k in graph]
+    assert len(steps) > 0.95 * len(log.t)
+    diff = np.array([np.linalg.norm(graph[k] - log.position[k]) for k in steps])
+    print(f'graph vs batch: {len(steps)} steps, max |dp| = {diff.max():.2e} m')
+    assert diff.max() < 1e-3
+
+
+@pytest.mark.skipif(not _full_graph_available(), reason='ekf/fdi nodes not installed')
+@pytest.mark.parametrize('motor, loss', [(2, 0.4), (1, 0.5)])
+def test_full_graph_with_fdi_recovers_a_fault(ros_graph, motor, loss):
+    truth = ros_graph.collect('/sim/ground_truth', Odometry, DEEP_QOS)
+    _start_full_graph(ros_graph, {'fault_times': [2.0], 'fault_motors': [motor],
+                                  'fault_losses': [loss]},
+                      {'setpoint_source': 'waypoints', 'waypoints': [0.0, 0.0, HOVER_Z]})
+    _run_until(ros_graph, truth, 5.5, timeout_s=240.0)
+    states = [state_from_odometry(m) for m in truth]
+    t = np.array([s[0] for s in states])
+    positions = np.array([s[1] for s in states])
+    euler = np.array([euler_from_quat(s[3]) for s in states])
+    after = t >= 2.0
+    error = np.linalg.norm(positions - [0.0, 0.0, HOVER_Z], axis=1)
+    tilt = np.degrees(np.abs(euler[after, :2]).max())
+    drop = HOVER_Z - positions[after, 2].min()
+    outside = t[after & (error > 0.1)]
+    recovery = outside[-1] - 2.0 if outside.size else 0.0
+    yaw = np.degrees(np.abs(euler[after, 2]).max())
+    print(f'graph, motor {motor} {loss:.0%}: tilt {tilt:.2f} deg, drop {drop:.3f} m, '
+          f'recovery {recovery:.2f} s, yaw {yaw:.2f} deg')
+    assert tilt < 15.0 and drop < 0.3 and recovery < 3.0 and yaw < 10.0

@@ -167,3 +167,27 @@ def test_full_graph_with_fdi_recovers_a_fault(ros_graph, motor, loss):
     print(f'graph, motor {motor} {loss:.0%}: tilt {tilt:.2f} deg, drop {drop:.3f} m, '
           f'recovery {recovery:.2f} s, yaw {yaw:.2f} deg')
     assert tilt < 15.0 and drop < 0.3 and recovery < 3.0 and yaw < 10.0
+
+
+@pytest.mark.skipif(not _full_graph_available(), reason='ekf/fdi nodes not installed')
+def test_full_graph_tracks_waypoints_with_a_heading_rate(ros_graph):
+    """Issue 4 nominal acceptance on the graph: position RMSE < 5 cm, heading error < 2 deg."""
+    truth = ros_graph.collect('/sim/ground_truth', Odometry, DEEP_QOS)
+    waypoints = [0.0, 0.0, HOVER_Z, 2.0, 0.0, 3.0, 2.0, 2.0, 3.0]
+    _start_full_graph(ros_graph, {'seed': 2},
+                      {'setpoint_source': 'waypoints', 'waypoints': waypoints,
+                       'waypoint_segment_s': 4.0, 'yaw_rate': 0.1})
+    _run_until(ros_graph, truth, 10.0, timeout_s=400.0)
+    reference = WaypointReference(np.reshape(waypoints, (-1, 3)), segment_s=4.0, yaw_rate=0.1)
+    rows = []
+    for msg in truth:
+        t, position, _, quaternion, _ = state_from_odometry(msg)
+        if t >= 2.0:
+            sp = reference(t)
+            yaw_error = math.remainder(euler_from_quat(quaternion)[2] - sp.yaw, 2 * math.pi)
+            rows.append((np.linalg.norm(position - sp.position), abs(math.degrees(yaw_error))))
+    rows = np.array(rows)
+    rmse = float(np.sqrt(np.mean(rows[:, 0]**2)))
+    print(f'graph nominal: position RMSE {rmse:.4f} m, max heading error {rows[:, 1].max():.2f} '
+          f'deg over {len(rows)} steps')
+    assert rmse < 0.05 and rows[:, 1].max() < 2.0

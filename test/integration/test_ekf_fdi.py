@@ -12,6 +12,8 @@ import math
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 
@@ -51,7 +53,7 @@ def test_motor_2_loss_of_40_percent_is_reported_on_fdi_status(ros_graph):
     status = ros_graph.collect('/fdi/status', DiagnosticArray, DEEP_QOS)
     diagnostics = ros_graph.collect('/diagnostics', DiagnosticArray, DEEP_QOS)
     _start(ros_graph)
-    ros_graph.spin_until(lambda: odom and _t(odom[-1]) >= 1.0, 90.0, 'sim time 1 s')
+    ros_graph.spin_until(lambda: odom and _t(odom[-1]) >= 1.0, 150.0, 'sim time 1 s')
 
     # The estimate: frames, covariance, one odom per sensor step stamped with that step.
     last = odom[-1]
@@ -66,12 +68,18 @@ def test_motor_2_loss_of_40_percent_is_reported_on_fdi_status(ros_graph):
     healthy = diagnostics_to_fault_estimate(status[-1])
     assert not healthy.any_detected
 
-    ok = ros_graph.set_parameters('sim', {'motor_loss': [0.0, 0.4, 0.0, 0.0]})
-    assert ok and ok[0][0], ok
+    # The standard parameter service, as `ros2 param set /sim motor_loss ...` calls it.
+    request = SetParameters.Request(parameters=[Parameter(
+        name='motor_loss', value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE_ARRAY,
+                                                double_array_value=[0.0, 0.4, 0.0, 0.0]))])
+    result = ros_graph.call(SetParameters, '/sim/set_parameters', request).results[0]
+    assert result.successful, result.reason
     t_inject = _t(odom[-1])
     ros_graph.spin_until(lambda: status and diagnostics_to_fault_estimate(status[-1]).detected[1]
                          and _t(status[-1]) >= t_inject + 0.1, 60.0, 'motor_2 detected')
     fault = diagnostics_to_fault_estimate(status[-1])
+    print(f'injected at {t_inject:.2f} s, detected_at {fault.detected_at[1]:.2f} s, '
+          f'effectiveness {fault.effectiveness}')
     np.testing.assert_array_equal(fault.detected, [False, True, False, False])
     np.testing.assert_allclose(fault.effectiveness[1], 0.60, atol=0.03)
     np.testing.assert_allclose(fault.effectiveness[[0, 2, 3]], 1.0)

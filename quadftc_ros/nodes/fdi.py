@@ -1,0 +1,117 @@
+"""fdi node: the rotor-fault detector (core/fdi.py) on /ekf/odom and /control/wrench.
+
+Computes fdi_status(k) from odom(k) and the wrench commanded at step k-1 (docs/architecture.md
+pipelining) and publishes /fdi/status every step (one DiagnosticStatus per motor, GRAPH.md),
+and /diagnostics once per ``diagnostics_period`` of sim time and at once on a detection.
+Detections stay latched until /fdi/clear (std_srvs/Trigger) or a new /sim/episode.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import WrenchStamped
+from std_srvs.srv import Trigger
+
+from quadftc_ros.core.fdi import FaultDetector, FdiConfig
+from quadftc_ros.core.types import EstimatedState, Wrench
+from quadftc_ros.nodes import conversions as conv
+from quadftc_ros.nodes.common import RELIABLE_QOS, ParamSpec, run_node
+from quadftc_ros.nodes.control_common import LockstepControllerNode
+
+__all__ = ['FdiNode', 'main']
+
+_DEFAULTS = FdiConfig()
+_NO_WRENCH = 'no wrench before the first one'
+P = ParamSpec
+PARAMETERS = (
+    P('p_threshold_dps', math.degrees(_DEFAULTS.p_threshold),
+      'roll-rate residual threshold [deg/s per sample]', 0.01, 1000.0),
+    P('q_threshold_dps', math.degrees(_DEFAULTS.q_threshold),
+      'pitch-rate residual threshold [deg/s per sample]', 0.01, 1000.0),
+    P('command_change_gain', _DEFAULTS.command_change_gain,
+      'threshold widening per commanded rate change [-]', 0.0, 100.0),
+    P('magnitude_samples', _DEFAULTS.magnitude_samples,
+      'residual samples averaged for Eqs 48-49 [-]', 1, 100),
+    P('min_thrust', _DEFAULTS.min_thrust, 'floor of T_i in Eqs 48-49 [N]', 1e-3, 100.0),
+    P('diagnostics_period', 1.0, '/diagnostics republish period [s sim]', 0.01, 3600.0),
+)
+
+
+class FdiNode(LockstepControllerNode):
+    """Thin shell: odom(k) + wrench(k-1) -> FaultDetector.update -> /fdi/status."""
+
+    PARAMETERS = PARAMETERS
+    SECONDARY = {'wrench': -1}
+    OPTIONAL = ('wrench',)
+
+    def __init__(self) -> None:
+        self.detector: FaultDetector | None = None
+        super().__init__('fdi')
+        self._pub_status = self.create_publisher(DiagnosticArray, '/fdi/status', RELIABLE_QOS)
+        self._pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', RELIABLE_QOS)
+        self.create_subscription(WrenchStamped, '/control/wrench', self._on_wrench,
+                                 RELIABLE_QOS)
+        self.create_service(Trigger, '/fdi/clear', self._on_clear)
+        self._last_diag_t = -math.inf
+        self._detected_before = 0
+
+    def _config(self) -> FdiConfig:
+        p = self.params
+        return FdiConfig.from_dict({
+            'period': p['ts'], 'p_threshold_dps': p['p_threshold_dps'],
+            'q_threshold_dps': p['q_threshold_dps'],
+            'command_change_gain': p['command_change_gain'],
+            'magnitude_samples': p['magnitude_samples'], 'min_thrust': p['min_thrust']})
+
+    def make_cores(self) -> None:
+        """Build the detector, or swap its settings on a live change (keeps detections)."""
+        if self.detector is None:
+            self.detector = FaultDetector(self._config(), self.nominal)
+        else:
+            self.detector.set_config(self._config())
+
+    def reset_cores(self) -> None:
+        """New episode: forget history and detections."""
+        self.detector.reset()
+        self._last_diag_t = -math.inf
+        self._detected_before = 0
+
+    def _on_wrench(self, msg: WrenchStamped) -> None:
+        try:
+            value = conv.wrench_from_msg(msg)
+        except conv.MessageError as error:
+            self.get_logger().warning(f'dropping wrench: {error}')
+            return
+        self.push_secondary('wrench', msg.header.stamp, value, before_first=_NO_WRENCH)
+
+    def _on_clear(self, request: Trigger.Request, response: Trigger.Response):
+        self.detector.clear()
+        self._detected_before = 0
+        response.success, response.message = True, 'FDI detections cleared'
+        return response
+
+    def compute(self, step: int, est: EstimatedState, secondary: dict[str, Any],
+                first: bool) -> None:
+        """odom(k) + wrench(k-1) -> fdi_status(k) (+ /diagnostics when due)."""
+        wrench = secondary.get('wrench')
+        fault = self.detector.update(est, wrench if isinstance(wrench, Wrench) else None)
+        msg = conv.fault_estimate_to_diagnostics(fault)
+        self._pub_status.publish(msg)
+        detected = int(fault.detected.sum())
+        due = fault.t - self._last_diag_t >= float(self.params['diagnostics_period']) - 1e-9
+        if due or detected != self._detected_before:
+            self._pub_diag.publish(msg)
+            self._last_diag_t = fault.t
+        if detected > self._detected_before:
+            self.get_logger().warning(
+                f'rotor fault detected at t={fault.t:.3f} s: effectiveness '
+                f'{[round(float(e), 3) for e in fault.effectiveness]}')
+        self._detected_before = detected
+
+
+def main(args=None) -> int:
+    """Entry point of ``ros2 run quadftc_ros fdi``."""
+    return run_node(FdiNode, args)

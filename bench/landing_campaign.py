@@ -16,7 +16,8 @@ Per run it measures, from the simulator's truth:
 - obstacle violations: the touchdown footprint (body radius) overlapping an obstacle, or
   within body radius + 1 m of a person; or any point of the flown path inside an obstacle's
   footprint grown by the body radius while lower than its top + body radius (people: 2 m).
-  ``min_touchdown_clearance_m`` reports the margin actually left.
+  ``min_touchdown_clearance_m`` / ``min_touchdown_person_clearance_m`` report the margins
+  actually left (distance from the touchdown point to the nearest footprint).
 
     .venv/bin/python bench/landing_campaign.py [--quick] [--seed N] [--worlds a,b]
 
@@ -104,13 +105,16 @@ def last_airborne(log, ground_z: float) -> tuple[float, float]:
     flying = np.where(log.position[:, 2] > ground_z + 0.05)[0]
     if not flying.size:
         return 0.0, 0.0
-    after = np.where(log.position[flying[-1]:, 2] <= ground_z + 1e-6)[0]
-    if not after.size:
+    # First row within 1 mm of the ground (at 0.3 m/s a 10 ms step covers 3 mm); the impact
+    # is within the two steps before it.
+    near = np.where(log.position[flying[-1]:, 2] <= ground_z + 1e-3)[0]
+    if not near.size:
         return 0.0, 0.0
-    i = flying[-1] + after[0] - 1
-    roll, pitch = log.euler[i, 0], log.euler[i, 1]
-    tilt = math.degrees(math.acos(max(-1.0, min(1.0, math.cos(roll) * math.cos(pitch)))))
-    return abs(float(log.velocity[i, 2])), tilt
+    j = flying[-1] + near[0]
+    rows = slice(max(j - 2, 0), j + 1)
+    roll, pitch = log.euler[rows, 0], log.euler[rows, 1]
+    tilt = np.degrees(np.arccos(np.clip(np.cos(roll) * np.cos(pitch), -1.0, 1.0)))
+    return float(np.max(np.abs(log.velocity[rows, 2]))), float(np.max(tilt))
 
 
 def path_violations(world, positions: np.ndarray, radius: float) -> int:
@@ -171,7 +175,8 @@ def run_one(world_name: str, motor: int, loss: float, t_fault: float, seed: int)
         tx, ty = float(touch.position[0]), float(touch.position[1])
         obstacle_clear = float(world.clearance(tx, ty, 'obstacle'))
         person_clear = float(world.clearance(tx, ty, 'person'))
-        result['touchdown_clearance_m'] = min(obstacle_clear, person_clear)
+        result['touchdown_clearance_m'] = obstacle_clear
+        result['touchdown_person_clearance_m'] = person_clear
         violation = obstacle_clear < radius or person_clear < radius + PERSON_STANDOFF
         result['landing_err_m'] = (float(np.hypot(tx - site[0], ty - site[1]))
                                    if site is not None else math.inf)
@@ -220,6 +225,8 @@ def main(argv=None) -> int:
                                    for r in results),
         'min_touchdown_clearance_m': min((r['touchdown_clearance_m'] for r in touched),
                                          default=math.nan),
+        'min_touchdown_person_clearance_m': min(
+            (r['touchdown_person_clearance_m'] for r in touched), default=math.nan),
         'worlds': worlds,
         'motors': list(motors),
         'losses': list(losses),

@@ -11,10 +11,12 @@ import math
 
 import numpy as np
 import pytest
+import yaml
 
 from quadftc_ros.core.airframe import default_config_dir, load_airframe
 from quadftc_ros.core.fdi import FaultDetector, FdiConfig, load_fdi_config
-from quadftc_ros.core.fdi_calibration import run_fault, run_nominal
+from quadftc_ros.core.fdi_calibration import PAPER_TABLE2_DPS, run_fault, run_nominal
+from quadftc_ros.core.fdi_calibration import main as calibration_main
 from quadftc_ros.core.types import EstimatedState, Wrench
 
 NOMINAL = load_airframe(section='nominal')
@@ -151,3 +153,25 @@ def test_manoeuvre_fault_within_30_ms_and_5_pp():
 
 def test_no_false_alarm_in_a_noisy_aggressive_nominal_flight():
     assert run_nominal(20.0, seed=21) == 0
+
+
+# --- calibration (quadftc calibrate-fdi) -------------------------------------------------
+
+def test_calibration_writes_a_table_with_the_projects_signs(tmp_path):
+    out = tmp_path / 'fdi_table.yaml'
+    assert calibration_main(['--seeds', '1', '--losses', '0.5', '--output', str(out)]) == 0
+    table = yaml.safe_load(out.read_text())
+    signs = {name: motor['sign'] for name, motor in table['motors'].items()}
+    assert signs == {'motor_1': 1, 'motor_2': -1, 'motor_3': -1, 'motor_4': 1}
+    for motor in table['motors'].values():
+        row = motor['jumps']['0.50']
+        assert np.sign(row['jump_dps']) == motor['sign']
+        np.testing.assert_allclose(abs(row['jump_dps']), 12.62, rtol=0.06)  # one noisy seed
+
+
+def test_committed_table_is_within_5_percent_of_the_papers_table_2():
+    table = yaml.safe_load((default_config_dir() / 'fdi_table.yaml').read_text())
+    for motor in table['motors'].values():
+        for loss, row in motor['jumps'].items():
+            np.testing.assert_allclose(abs(row['jump_dps']), PAPER_TABLE2_DPS[float(loss)],
+                                       rtol=0.05)

@@ -10,6 +10,7 @@ import rclpy
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import GetParameters, SetParameters
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 from diagnostic_msgs.msg import DiagnosticArray
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
@@ -86,7 +87,8 @@ class GraphMonitor:
         self._landed_at: float | None = None
 
     def __enter__(self) -> GraphMonitor:
-        rclpy.init(args=[])
+        # The runner handles Ctrl-C itself (to stop the graph in order): no rclpy handler.
+        rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
         self.node = Node('quadftc_runner')
         self.node.create_subscription(Clock, '/clock', self._on_clock, RELIABLE_QOS)
         self.node.create_subscription(String, '/aela/mode', self._on_mode, LATCHED_QOS)

@@ -233,3 +233,24 @@ def test_camera_publishes_mono8_images_and_intrinsics_at_its_period(ros_graph):
     # Over the park: free ground, obstacles and people are all in view.
     assert (pixels < 110).any() and (pixels >= 195).any()
     assert ((pixels >= 110) & (pixels < 195)).mean() > 0.3
+
+
+def test_touchdown_is_reported_on_status_and_the_vehicle_rests_on_the_ground(ros_graph):
+    truth = ros_graph.collect('/sim/ground_truth', Odometry)
+    status = ros_graph.collect('/sim/status', DiagnosticArray)
+    publisher = ros_graph.publisher('/control/motor_command', JointState)
+    # All rotors lost from the start: a free fall from 1 m.
+    _start_sim(ros_graph, initial_position=[0.0, 0.0, 1.0], motor_loss=[1.0] * 4)
+    ros_graph.spin_until(lambda: truth and publisher.get_subscription_count() > 0, 15.0,
+                         'sim ready')
+    for k in range(60):
+        _command(ros_graph, publisher, k * TS_NS, truth)
+    assert min(m.pose.pose.position.z for m in truth) >= 0.0
+    assert truth[-1].pose.pose.position.z == 0.0
+    ros_graph.spin_until(lambda: status and diagnostics_to_key_values(
+        status[-1], 'sim').get('touchdown') == 'True', 5.0, 'touchdown on status')
+    values = diagnostics_to_key_values(status[-1], 'sim')
+    assert values['on_ground'] == 'True'
+    assert float(values['touchdown_speed']) == pytest.approx(-math.sqrt(2 * AIRFRAME.gravity),
+                                                             rel=5e-3)
+    assert float(values['touchdown_tilt']) == pytest.approx(0.0, abs=1e-9)

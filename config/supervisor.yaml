@@ -21,6 +21,7 @@
     immediate_radius: 4.0              # [m] a "land at once" uses a known site this close
     site_wait: 4.0                     # [s] hover for a site, then land in place
     health_timeout: 0.2                # [s sim] missing odom / controller output -> FAILSAFE
+    health_wall_timeout: 0.2           # [s wall] ... and silent this long (0 = sim time only)
     failsafe_descent_rate: 0.5         # [m/s]
     world: open_field                  # config/worlds/NAME.yaml: only its ground height is used
     use_fdi: true                      # false: /fdi/status ignored (no fault response)

@@ -75,6 +75,8 @@ class SupervisorConfig:
         immediate_radius: a "land at once" uses a known site only within this [m].
         site_wait: hover this long for a site before landing in place [s].
         health_timeout: an input missing this long (sim time) -> FAILSAFE [s].
+        health_wall_timeout: ... and silent this long in wall time [s] (0 = sim time only):
+            tells a dead node from one lagging behind a busy machine.
         failsafe_descent_rate: vertical speed of the failsafe descent [m/s].
         waypoints: mission, N x 3 [m, map]; flown in order within the limits.
         cruise_speed: horizontal speed of the mission legs [m/s] (capped by the limits).
@@ -101,6 +103,7 @@ class SupervisorConfig:
     immediate_radius: float = 4.0
     site_wait: float = 4.0
     health_timeout: float = 0.2
+    health_wall_timeout: float = 0.2
     failsafe_descent_rate: float = 0.5
     waypoints: tuple[tuple[float, float, float], ...] = ((0.0, 0.0, 8.0),)
     cruise_speed: float = 2.0
@@ -149,8 +152,8 @@ class SupervisorConfig:
         top = {'ts', 'minor_loss', 'major_loss', 'continue_on_moderate_fault',
                'max_faulty_motors', 'settle_rate', 'settle_speed', 'settle_time_min',
                'settle_time_max', 'low_altitude', 'immediate_radius', 'site_wait',
-               'health_timeout', 'failsafe_descent_rate', 'mission_yaw', 'mission_end',
-               'cruise_speed', 'heading_rate',
+               'health_timeout', 'health_wall_timeout', 'failsafe_descent_rate',
+               'mission_yaw', 'mission_end', 'cruise_speed', 'heading_rate',
                'takeoff_height', 'ground_z', 'rest_height'}
         limit_keys = {'speed_xy', 'climb_rate', 'descent_rate', 'accel_xy', 'accel_up',
                       'accel_down'}
@@ -239,26 +242,37 @@ class SupervisorConfig:
 
 @dataclass
 class HealthReport:
-    """What the node saw of the graph, in sim time.
+    """What the node saw of the graph.
 
     Attributes:
-        last_seen: input name (``WATCHED``) -> stamp time of its latest message [s]; an
+        last_seen: input name (``WATCHED``) -> stamp time of its latest message [s, sim]; an
             input never seen yet is not watched (the graph may still be starting).
+        silent_for: input name -> wall time since its latest message arrived [s]; absent =
+            unknown (treated as silent). In lockstep a dead node stops both; a node that is
+            alive but lagging behind a busy machine still sends (old stamps), and is not a
+            reason for FAILSAFE.
         non_finite: names of inputs whose latest message held NaN/inf.
 
     """
 
     last_seen: dict[str, float] = field(default_factory=dict)
+    silent_for: dict[str, float] = field(default_factory=dict)
     non_finite: set[str] = field(default_factory=set)
 
-    def problem(self, t: float, timeout: float) -> str | None:
-        """The first health problem at sim time t [s], as a reason string, or None."""
+    def problem(self, t: float, timeout: float, wall_timeout: float = 0.0) -> str | None:
+        """The first health problem at sim time t [s], as a reason string, or None.
+
+        An input is missing when its latest stamp is ``timeout`` [s sim] old and nothing of
+        it has arrived for ``wall_timeout`` [s wall] (0 = sim time only).
+        """
         for name in WATCHED:
             if name in self.non_finite:
                 return f'{name} published NaN'
         for name in WATCHED:
             seen = self.last_seen.get(name)
-            if seen is not None and t - seen >= timeout - 1e-9:
+            if seen is None or t - seen < timeout - 1e-9:
+                continue
+            if self.silent_for.get(name, math.inf) >= wall_timeout:
                 return f'no {name} for {t - seen:.2f} s'
         return None
 
@@ -515,7 +529,7 @@ class Supervisor:
                                   'ekf published NaN' if not finite else 'estimate invalid')
         self._last_t = t
         if health is not None and self.mode not in (LANDED, FAILSAFE):
-            problem = health.problem(t, cfg.health_timeout)
+            problem = health.problem(t, cfg.health_timeout, cfg.health_wall_timeout)
             if problem is not None:
                 return self._failsafe(t, problem)
         self._last_good = est
@@ -538,7 +552,8 @@ class Supervisor:
         if self.mode == LANDED or not math.isfinite(t):
             return None
         if self.mode != FAILSAFE:
-            problem = health.problem(t, self.config.health_timeout)
+            problem = health.problem(t, self.config.health_timeout,
+                                     self.config.health_wall_timeout)
             if problem is None:
                 return None
             return self._failsafe(t, problem)

@@ -83,6 +83,7 @@ class SupervisorNode(Node):
                              timeout_s=float(self.params['input_timeout']),
                              optional_before=('fdi',))
         self.health = HealthReport()
+        self.arrived: dict[str, float] = {}  # wall time of each input's latest message
         self.camera = None
         self.frame: tuple[float, np.ndarray] | None = None
         self.published = 0
@@ -112,6 +113,7 @@ class SupervisorNode(Node):
             self._on_clock(None)
             return
         self.health.last_seen['odom'] = est.t
+        self.arrived['odom'] = time.monotonic()
         self.sync.push_primary(conv.step_from_stamp(msg.header.stamp, self.ts), est,
                                time.monotonic())
         self._poll()
@@ -141,6 +143,7 @@ class SupervisorNode(Node):
 
     def _on_watched(self, name: str, msg: JointState) -> None:
         self.health.last_seen[name] = conv.time_from_stamp(msg.header.stamp)
+        self.arrived[name] = time.monotonic()
         if not all(math.isfinite(v) for v in [*msg.position, *msg.velocity]):
             self.health.non_finite.add(name)
 
@@ -150,6 +153,7 @@ class SupervisorNode(Node):
         if t - self.health.last_seen.get('odom', -math.inf) <= 1.5 * self.ts and (
                 'odom' not in self.health.non_finite):
             return
+        self._silence()
         sp = self.core.tick(t, self.health)
         if sp is not None:
             self.pub_sp.publish(conv.setpoint_to_trajectory(sp))
@@ -159,7 +163,12 @@ class SupervisorNode(Node):
         response.success, response.message = self.core.request_landing()
         return response
 
+    def _silence(self) -> None:
+        now = time.monotonic()
+        self.health.silent_for = {n: now - t for n, t in self.arrived.items()}
+
     def _poll(self) -> None:
+        self._silence()
         for ready in self.sync.poll(time.monotonic()):
             self._compute(ready.primary, ready.secondary.get('fdi'))
 

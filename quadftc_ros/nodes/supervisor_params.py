@@ -35,6 +35,8 @@ SUPERVISOR_PARAMETERS = (
       0.01, 600.0),
     S('health_timeout', 0.2, 'odom or a controller output missing this long -> FAILSAFE '
       '[s sim]', 0.01, 10.0),
+    S('health_wall_timeout', 0.2, '... and silent this long in wall time [s] (0 = sim time '
+      'only): a node lagging behind a busy machine still sends', 0.0, 60.0),
     S('failsafe_descent_rate', 0.5, 'vertical speed of the failsafe descent [m/s]', 0.05, 5.0),
     # Mission.
     S('world', 'open_field', 'world name or path (config/worlds): its ground height is used'),

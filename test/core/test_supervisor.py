@@ -344,3 +344,12 @@ def test_config_from_the_node_yaml_and_the_scenario_mission_keys():
         SupervisorConfig.from_dict({'minor_los': 0.1})
     with pytest.raises(ValueError):
         SupervisorConfig.from_dict({'mission.on_fault': 'panic'})
+
+
+def test_a_lagging_but_alive_controller_is_not_a_failsafe():
+    health = HealthReport(last_seen={'odom': 5.0, 'attitude_setpoint': 4.7},
+                          silent_for={'odom': 0.0, 'attitude_setpoint': 0.01})
+    assert health.problem(5.0, 0.2, 0.2) is None  # stamps old, messages still arriving
+    health.silent_for['attitude_setpoint'] = 0.5
+    assert 'attitude_setpoint' in health.problem(5.0, 0.2, 0.2)
+    assert health.problem(5.0, 0.2, 0.0) is not None  # sim-time-only rule

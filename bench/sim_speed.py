@@ -10,6 +10,7 @@ Prints progress lines, then ONE JSON object as the last line:
   lockstep_echo_rtf   the `sim` executable in lockstep answered by a minimal echo process
   lockstep_ms_per_step
   lockstep_vs_limit   lockstep_ms_per_step / (dds_rtt_ms + core time per step)
+  loadavg_1min        the machine's load when the run ended (best-of-N runs reduce its effect)
 
 `python bench/sim_speed.py echo STEPS` is the echo process (used as a subprocess).
 """
@@ -17,6 +18,7 @@ Prints progress lines, then ONE JSON object as the last line:
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 import time
@@ -128,7 +130,7 @@ def main() -> None:
     # Alternate the two DDS measurements and keep the best of each, so that both see the
     # same machine load as far as possible.
     rtts, echoes = [], []
-    for _ in range(2):
+    for _ in range(3):
         rtts.append(measure_relay_chain(2, steps=1000, log_dir=log_dir / 'relay'))
         print(f'bare DDS round trip: {rtts[-1]["ms_per_step"]:.3f} ms')
         echoes.append(lockstep_echo(1000, log_dir / 'echo'))
@@ -144,6 +146,8 @@ def main() -> None:
         'lockstep_echo_rtf': round(echo['rtf'], 2),
         'lockstep_ms_per_step': round(echo['ms_per_step'], 4),
         'lockstep_vs_limit': round(echo['ms_per_step'] / limit_ms, 3),
+        # The machine is shared: the load during the run says how much to trust the above.
+        'loadavg_1min': round(os.getloadavg()[0], 2),
     }))
 
 

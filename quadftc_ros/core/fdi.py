@@ -60,6 +60,9 @@ class FdiConfig:
             proportional instead of a hard gate).
         magnitude_samples: residual samples averaged for the magnitude (>= 1).
         min_thrust: smallest motor thrust used in Eqs 48-49 [N] (avoids dividing by ~0).
+        settle_samples: residual samples after a reset before detection is armed (the EKF
+            and the controllers restart after a sim reset, and their transients are not
+            faults).
 
     """
 
@@ -69,6 +72,7 @@ class FdiConfig:
     command_change_gain: float = 0.1
     magnitude_samples: int = 2
     min_thrust: float = 0.5
+    settle_samples: int = 20
 
     def __post_init__(self) -> None:
         for item in fields(self):
@@ -81,6 +85,8 @@ class FdiConfig:
             raise ValueError('FdiConfig command_change_gain must be >= 0, min_thrust > 0')
         if int(self.magnitude_samples) != self.magnitude_samples or self.magnitude_samples < 1:
             raise ValueError('FdiConfig magnitude_samples must be an integer >= 1')
+        if int(self.settle_samples) != self.settle_samples or self.settle_samples < 0:
+            raise ValueError('FdiConfig settle_samples must be an integer >= 0')
 
     @classmethod
     def from_dict(cls, raw: dict) -> FdiConfig:
@@ -91,7 +97,8 @@ class FdiConfig:
             if key.endswith('_threshold_dps'):
                 values[key.replace('_dps', '')] = math.radians(float(value))
             elif key in names:
-                values[key] = int(value) if key == 'magnitude_samples' else float(value)
+                integer = key in ('magnitude_samples', 'settle_samples')
+                values[key] = int(value) if integer else float(value)
             else:
                 raise ValueError(f'unknown FdiConfig key {key!r}')
         return cls(**values)
@@ -153,6 +160,7 @@ class FaultDetector:
         self._speed_act: np.ndarray | None = None
         self._residual = np.full(3, np.nan)
         self._threshold = np.array([self._config.p_threshold, self._config.q_threshold])
+        self._tested = 0  # residual samples since reset
         self.clear()
 
     def clear(self) -> None:
@@ -260,8 +268,9 @@ class FaultDetector:
             if self._detected[motor] and len(samples) < cfg.magnitude_samples:
                 samples.append(self._loss_from_residual(motor, residual, mean_thrusts))
                 self._effectiveness[motor] = 1.0 - float(np.clip(np.mean(samples), 0.0, 1.0))
-        if np.any(self._detected):
-            return  # latched: one faulty motor at a time, until clear()
+        self._tested += 1
+        if np.any(self._detected) or self._tested <= cfg.settle_samples:
+            return  # latched (one faulty motor at a time, until clear()) or still settling
         # Isolation: the residual component beyond its threshold, largest first.
         scores = np.zeros(4)
         for motor, (axis, sign) in enumerate(ISOLATION):

@@ -95,6 +95,9 @@ class EkfNode(Node):
         self.rejected = 0
         self._pub = self.create_publisher(Odometry, '/ekf/odom', RELIABLE_QOS)
         sub = self.create_subscription
+        # First, so that when a reset and the new step's sensors are ready together the
+        # executor takes the episode change first.
+        sub(UInt32, '/sim/episode', self._on_episode, LATCHED_QOS)
         sub(Imu, '/sim/imu', self._on_imu, RELIABLE_QOS)
         sub(PointStamped, '/sim/position', lambda m: self._on_secondary('position', m),
             RELIABLE_QOS)
@@ -102,7 +105,6 @@ class EkfNode(Node):
             RELIABLE_QOS)
         sub(JointState, '/sim/motor_speeds', lambda m: self._on_secondary('motor_speeds', m),
             RELIABLE_QOS)
-        sub(UInt32, '/sim/episode', self._on_episode, LATCHED_QOS)
         # Steady-clock timer only for the stale-input timeout; never paces computation.
         self.create_timer(0.02, self._poll, clock=Clock(clock_type=ClockType.STEADY_TIME))
 

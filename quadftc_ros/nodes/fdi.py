@@ -36,6 +36,8 @@ PARAMETERS = (
     P('magnitude_samples', _DEFAULTS.magnitude_samples,
       'residual samples averaged for Eqs 48-49 [-]', 1, 100),
     P('min_thrust', _DEFAULTS.min_thrust, 'floor of T_i in Eqs 48-49 [N]', 1e-3, 100.0),
+    P('settle_samples', _DEFAULTS.settle_samples,
+      'samples after a reset before detection is armed [-]', 0, 10000),
     P('diagnostics_period', 1.0, '/diagnostics republish period [s sim]', 0.01, 3600.0),
 )
 
@@ -64,7 +66,8 @@ class FdiNode(LockstepControllerNode):
             'period': p['ts'], 'p_threshold_dps': p['p_threshold_dps'],
             'q_threshold_dps': p['q_threshold_dps'],
             'command_change_gain': p['command_change_gain'],
-            'magnitude_samples': p['magnitude_samples'], 'min_thrust': p['min_thrust']})
+            'magnitude_samples': p['magnitude_samples'], 'min_thrust': p['min_thrust'],
+            'settle_samples': p['settle_samples']})
 
     def make_cores(self) -> None:
         """Build the detector, or swap its settings on a live change (keeps detections)."""

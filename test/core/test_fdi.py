@@ -22,6 +22,8 @@ from quadftc_ros.core.types import EstimatedState, Wrench
 NOMINAL = load_airframe(section='nominal')
 TS = 0.01
 HOVER = Wrench(t=0.0, thrust=NOMINAL.weight, torque=np.zeros(3))
+#: Synthetic tests arm at once; the settling window after a reset is tested on its own.
+CONFIG = FdiConfig(settle_samples=0)
 
 
 def _est(t: float, rates) -> EstimatedState:
@@ -53,7 +55,7 @@ def test_config_file_loads_the_papers_2_deg_per_s_thresholds():
 
 def test_commanded_rate_change_leaves_no_residual():
     """Rates that follow the commanded torque (through the motor lag) are not a fault."""
-    detector = FaultDetector(FdiConfig(), NOMINAL)
+    detector = FaultDetector(CONFIG, NOMINAL)
     torque = np.array([0.05, -0.03, 0.0])
     wrench = Wrench(t=0.0, thrust=NOMINAL.weight, torque=torque)
     detector.update(_est(0.0, np.zeros(3)), HOVER)     # lag state at hover
@@ -71,7 +73,7 @@ def test_commanded_rate_change_leaves_no_residual():
 
 @pytest.mark.parametrize('motor, axis, sign', [(0, 1, +1), (1, 0, -1), (2, 1, -1), (3, 0, +1)])
 def test_isolation_signs_and_magnitude_in_the_projects_flu_convention(motor, axis, sign):
-    detector = FaultDetector(FdiConfig(), NOMINAL)
+    detector = FaultDetector(CONFIG, NOMINAL)
     jump = np.zeros(3)
     jump[axis] = sign * 0.3 * _jump_per_loss(axis)         # a 30 % loss at hover
     out = _feed(detector, [np.zeros(3)] * 5 + [jump, 2 * jump])
@@ -84,21 +86,21 @@ def test_isolation_signs_and_magnitude_in_the_projects_flu_convention(motor, axi
 
 def test_five_percent_loss_stays_below_threshold_and_ten_percent_does_not():
     for loss, detected in ((0.05, False), (0.10, True)):
-        detector = FaultDetector(FdiConfig(), NOMINAL)
+        detector = FaultDetector(CONFIG, NOMINAL)
         jump = np.array([-loss * _jump_per_loss(0), 0.0, 0.0])
         out = _feed(detector, [np.zeros(3)] * 3 + [k * jump for k in range(1, 20)])
         assert bool(out.detected[1]) is detected
 
 
 def test_complete_loss_saturates_the_magnitude_at_one():
-    detector = FaultDetector(FdiConfig(), NOMINAL)
+    detector = FaultDetector(CONFIG, NOMINAL)
     jump = np.array([0.0, 1.2 * _jump_per_loss(1), 0.0])
     out = _feed(detector, [np.zeros(3)] * 3 + [jump, 2 * jump])
     assert out.detected[0] and out.effectiveness[0] == 0.0
 
 
 def test_detection_is_latched_until_clear_and_reset():
-    detector = FaultDetector(FdiConfig(), NOMINAL)
+    detector = FaultDetector(CONFIG, NOMINAL)
     jump = np.array([0.3 * _jump_per_loss(0), 0.0, 0.0])
     out = _feed(detector, [np.zeros(3)] * 3 + [jump] + [jump] * 20)   # rate then constant
     assert out.detected[3] and not out.detected[:3].any()
@@ -109,8 +111,16 @@ def test_detection_is_latched_until_clear_and_reset():
     assert not detector.update(_est(0.0, np.zeros(3)), HOVER).any_detected
 
 
+def test_no_detection_while_settling_after_a_reset():
+    detector = FaultDetector(FdiConfig(settle_samples=20), NOMINAL)
+    jump = np.array([0.3 * _jump_per_loss(0), 0.0, 0.0])
+    assert not _feed(detector, [np.zeros(3)] * 3 + [jump]).any_detected       # restart
+    detector.reset()
+    assert _feed(detector, [np.zeros(3)] * 25 + [jump]).detected[3]           # armed later
+
+
 def test_bad_input_changes_nothing():
-    detector = FaultDetector(FdiConfig(), NOMINAL)
+    detector = FaultDetector(CONFIG, NOMINAL)
     _feed(detector, [np.zeros(3)] * 3)
     with pytest.raises(ValueError, match='stale'):
         detector.update(_est(0.01, np.zeros(3)), HOVER)

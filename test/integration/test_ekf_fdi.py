@@ -10,6 +10,7 @@ checked: /fdi/clear un-latches (the fault is still there, so it is found again l
 import math
 
 import numpy as np
+import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
@@ -43,6 +44,17 @@ def _start(ros_graph) -> None:
                               'position_controller'], timeout_s=30.0)
 
 
+def _set(ros_graph, node: str, name: str, value):
+    """One parameter through /<node>/set_parameters; returns its SetParametersResult."""
+    if isinstance(value, list):
+        wire = ParameterValue(type=ParameterType.PARAMETER_DOUBLE_ARRAY,
+                              double_array_value=value)
+    else:
+        wire = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value)
+    request = SetParameters.Request(parameters=[Parameter(name=name, value=wire)])
+    return ros_graph.call(SetParameters, f'/{node}/set_parameters', request).results[0]
+
+
 def _t(msg) -> float:
     return stamp_nanoseconds(msg.header.stamp) * 1e-9
 
@@ -68,11 +80,12 @@ def test_motor_2_loss_of_40_percent_is_reported_on_fdi_status(ros_graph):
     healthy = diagnostics_to_fault_estimate(status[-1])
     assert not healthy.any_detected
 
+    # Invalid tuning is refused with a reason by both nodes, valid tuning is taken live.
+    assert not _set(ros_graph, 'ekf', 'gyro_std', -1.0).successful
+    assert not _set(ros_graph, 'fdi', 'p_threshold_dps', 0.0).successful
+    assert _set(ros_graph, 'fdi', 'q_threshold_dps', 2.0).successful
     # The standard parameter service, as `ros2 param set /sim motor_loss ...` calls it.
-    request = SetParameters.Request(parameters=[Parameter(
-        name='motor_loss', value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE_ARRAY,
-                                                double_array_value=[0.0, 0.4, 0.0, 0.0]))])
-    result = ros_graph.call(SetParameters, '/sim/set_parameters', request).results[0]
+    result = _set(ros_graph, 'sim', 'motor_loss', [0.0, 0.4, 0.0, 0.0])
     assert result.successful, result.reason
     t_inject = _t(odom[-1])
     ros_graph.spin_until(lambda: status and diagnostics_to_fault_estimate(status[-1]).detected[1]
@@ -83,7 +96,12 @@ def test_motor_2_loss_of_40_percent_is_reported_on_fdi_status(ros_graph):
     np.testing.assert_array_equal(fault.detected, [False, True, False, False])
     np.testing.assert_allclose(fault.effectiveness[1], 0.60, atol=0.03)
     np.testing.assert_allclose(fault.effectiveness[[0, 2, 3]], 1.0)
-    assert t_inject <= fault.detected_at[1] <= t_inject + 0.1
+    # Detected at the first sample whose true roll rate shows the loss (one-sample jump).
+    rates = sorted((_t(m), m.twist.twist.angular.x) for m in truth if _t(m) >= t_inject)
+    t_jump = next(t1 for (_, p0), (t1, p1) in zip(rates, rates[1:], strict=False)
+                  if p1 - p0 < -math.radians(5.0))
+    print(f'first true jump at {t_jump:.2f} s')
+    assert fault.detected_at[1] == pytest.approx(t_jump, abs=1e-6)
     levels = {s.name: s.level for s in status[-1].status}
     assert levels == {'motor_1': DiagnosticStatus.OK, 'motor_2': DiagnosticStatus.WARN,
                       'motor_3': DiagnosticStatus.OK, 'motor_4': DiagnosticStatus.OK}

@@ -39,7 +39,7 @@ WORLD = 'park'
 
 def _start(ros_graph, sim_extra: dict | None = None, sup_extra: dict | None = None):
     ros_graph.start('sim', {'initial_position': START, 'world': WORLD, 'seed': 7,
-                            'step_timeout': 0.2, **(sim_extra or {})})
+                            **(sim_extra or {})})
     procs = {'ekf': ros_graph.start('ekf')}
     for name in ('fdi', 'rate_controller', 'attitude_controller', 'position_controller'):
         procs[name] = ros_graph.start(name)
@@ -96,7 +96,8 @@ def test_killing_the_ekf_gives_failsafe_within_0_2_s_of_sim_time(ros_graph):
     modes = ros_graph.collect('/aela/mode', String, MODE_QOS)
     odom = ros_graph.collect('/ekf/odom', Odometry, DEEP_QOS)
     clock = ros_graph.collect('/clock', Clock, DEEP_QOS)
-    procs = _start(ros_graph)
+    # A short lockstep wait so that the dead ekf's 0.2 s of sim time pass in 4 s of wall time.
+    procs = _start(ros_graph, {'step_timeout': 0.2})
     ros_graph.spin_until(lambda: odom and time_from_stamp(odom[-1].header.stamp) > 2.0,
                          timeout_s=300.0, what='2 s of flight')
     ros_graph.group.expected_exit.add('ekf')

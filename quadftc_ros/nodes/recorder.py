@@ -21,14 +21,13 @@ from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
 from quadftc_ros.bag import BagWriter, BagWriterError
 from quadftc_ros.bag.recording import ALWAYS_RECORDED, Recording, TopicSelector, subscription_qos
 from quadftc_ros.nodes.common import ParamSpec, declare_parameters
-from quadftc_ros.nodes.conversions import qos_to_profile_dict
+from quadftc_ros.nodes.conversions import qos_from_profile_dict, qos_to_profile_dict
 
 PARAMS = (
     ParamSpec('output', '', 'bag path: *.mcap = one file, else a rosbag2 directory [path]',
@@ -97,7 +96,8 @@ class Recorder(Node):
     def _discover(self) -> None:
         for topic, types in self.get_topic_names_and_types():
             if topic in self._subs:
-                self._publisher_counts[topic] = self.count_publishers(topic)
+                if self._p['executor'] != 'events':  # only the gap check needs the count
+                    self._publisher_counts[topic] = self.count_publishers(topic)
                 continue
             wanted = self._selector.wants(topic) or (
                 not self._selector.include and topic in ALWAYS_RECORDED
@@ -115,13 +115,8 @@ class Recorder(Node):
                 self.get_logger().warning(f'not recording {topic} [{types[0]}]: {err}')
                 self._subs[topic] = None
                 continue
-            qos = subscription_qos(offered, depth=self._p['queue_depth'])
-            profile = QoSProfile(
-                history=HistoryPolicy.KEEP_LAST, depth=qos['depth'],
-                reliability=ReliabilityPolicy.RELIABLE if qos['reliability'] == 'reliable'
-                else ReliabilityPolicy.BEST_EFFORT,
-                durability=DurabilityPolicy.TRANSIENT_LOCAL
-                if qos['durability'] == 'transient_local' else DurabilityPolicy.VOLATILE)
+            profile = qos_from_profile_dict(
+                subscription_qos(offered, depth=self._p['queue_depth']))
             self._publisher_counts[topic] = len(infos)
             self._subs[topic] = self.create_subscription(
                 msg_class, topic, self._make_callback(topic), profile, raw=True)

@@ -209,7 +209,13 @@ def main(argv=None) -> int:
             for loss in losses:
                 t_fault = float(rng.uniform(*FAULT_WINDOW))
                 seed = int(rng.integers(1, 2**31 - 1))
-                result = run_one(world_name, motor, loss, t_fault, seed)
+                try:
+                    result = run_one(world_name, motor, loss, t_fault, seed)
+                except ValueError as error:  # a failed run counts as not landed
+                    result = {'world': world_name, 'motor': motor, 'loss': loss,
+                              't_fault': round(t_fault, 2), 'landed': False,
+                              'touchdown_violation': False, 'path_violations': 0,
+                              'error': str(error)}
                 results.append(result)
                 print(json.dumps(result), flush=True)
     touched = [r for r in results if 'touchdown_vz_mps' in r]

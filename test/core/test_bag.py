@@ -20,7 +20,9 @@ from quadftc_ros.bag import (
     full_definition,
     qos_profile,
     recover,
+    rosbag2_directory,
 )
+from quadftc_ros.bag.__main__ import main as bag_tool
 from quadftc_ros.bag.msgdefs import DEFINITION_SEPARATOR, share_dirs
 
 STEP_NS = 10_000_000  # 100 Hz lockstep step [ns]
@@ -223,3 +225,30 @@ def test_writer_rejects_bad_input_without_changing_state(tmp_path):
         BagWriter(path)
     with pytest.raises(ValueError):
         qos_profile(reliability='sometimes')
+
+
+def test_directory_view_of_a_single_file_reads_with_anyreader(tmp_path):
+    path = tmp_path / 'run.mcap'
+    _write_bag(path, steps=40)
+    view = rosbag2_directory(path, tmp_path / 'view')
+    with AnyReader([view]) as reader:
+        assert {c.topic: c.msgcount for c in reader.connections}['/sim/imu'] == 40
+        assert sum(1 for c, _, raw in reader.messages()
+                   if reader.deserialize(raw, c.msgtype) is not None) == 81
+
+
+def test_bag_tool_filters_recovers_and_reports(tmp_path, capsys):
+    path = tmp_path / 'run.mcap'
+    _write_bag(path, steps=200, chunk_size=4096)
+    assert bag_tool(['filter', str(path), str(tmp_path / 'f.mcap'), '--exclude',
+                     '/sim/motor_speeds']) == 0
+    kept = BagReader(tmp_path / 'f.mcap').scan().topics
+    assert set(kept) == {'/sim/imu', '/aela/mode'} and kept['/sim/imu'].count == 200
+    broken = tmp_path / 'broken.mcap'
+    broken.write_bytes(path.read_bytes()[:20000])
+    assert bag_tool(['recover', str(broken), str(tmp_path / 'fixed.mcap')]) == 0
+    assert BagReader(tmp_path / 'fixed.mcap').scan().complete
+    capsys.readouterr()
+    assert bag_tool(['info', str(broken)]) == 0
+    assert 'complete:  False' in capsys.readouterr().out
+    assert bag_tool(['info', str(tmp_path / 'missing.mcap')]) == 2

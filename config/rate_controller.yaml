@@ -12,7 +12,7 @@
     ndi_reference_time_constant: [0.1, 0.1, 0.15]
     ndi_c2_poles: [0.86, 0.3]
     ndi_k_m: 0.0
-    ndi_delta_filter: 0.5              # 1 = the paper's raw last-sample Delta estimate
+    ndi_delta_filter: 0.3              # 1 = the paper's raw last-sample Delta estimate
     ndi_delta_limit: 2.0               # [rad/s per step] bound on |Delta_hat|
     # PID baseline (accelerations: torque = I * (...)).
     pid_kp: [12.0, 12.0, 6.0]          # [1/s]

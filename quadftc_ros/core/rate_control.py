@@ -105,7 +105,7 @@ class AdaptiveNdiConfig:
         default_factory=lambda: np.array([0.1, 0.1, 0.15]))
     c2_poles: tuple[float, float] = (0.86, 0.3)
     k_m: float = 0.0
-    delta_filter: float = 0.5
+    delta_filter: float = 0.3
     delta_limit: float = 2.0
     torque_limit: np.ndarray = field(default_factory=lambda: np.array([2.0, 2.0, 0.4]))
     yaw_damping_time_constant: float = 1.0
@@ -125,7 +125,7 @@ class AdaptiveNdiConfig:
                                                   [0.1, 0.1, 0.15])),
             c2_poles=tuple(float(v) for v in raw.get('ndi_c2_poles', [0.86, 0.3])),
             k_m=float(raw.get('ndi_k_m', 0.0)),
-            delta_filter=float(raw.get('ndi_delta_filter', 0.5)),
+            delta_filter=float(raw.get('ndi_delta_filter', 0.3)),
             delta_limit=float(raw.get('ndi_delta_limit', 2.0)),
             torque_limit=_vec3(raw.get('torque_limit', [2.0, 2.0, 0.4])),
             yaw_damping_time_constant=float(raw.get('yaw_damping_time_constant', 1.0)),

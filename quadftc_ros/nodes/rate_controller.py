@@ -28,7 +28,7 @@ PARAMETERS = (
     P('ndi_c2_poles', [0.86, 0.3], 'roots of C2(z^-1) [-] (1/C2 must be SPR)', -0.999,
       0.999, 2),
     P('ndi_k_m', 0.0, 'feedback gain k_m of Eq 25 [-]', -0.999, 0.999),
-    P('ndi_delta_filter', 0.5, 'weight of the newest Delta sample [-]', 1e-3, 1.0),
+    P('ndi_delta_filter', 0.3, 'weight of the newest Delta sample [-]', 1e-3, 1.0),
     P('ndi_delta_limit', 2.0, 'bound on |Delta_hat| [rad/s per step]', 1e-3, 100.0),
     P('pid_kp', [12.0, 12.0, 6.0], 'PID proportional gain [1/s]', 0.0, 1e3, 3),
     P('pid_ki', [20.0, 20.0, 5.0], 'PID integral gain [1/s^2]', 0.0, 1e4, 3),

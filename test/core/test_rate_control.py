@@ -120,3 +120,44 @@ def test_rate_controllers_are_selectable_by_name():
                       AdaptiveNdiRateController)
     with pytest.raises(ValueError):
         make_rate_controller('lqr', raw, NOMINAL)
+
+
+def _lagged_plant(x, torque_cmd, torque_act, substeps: int = 20):
+    """Rigid body (Euler coupling) behind the first-order rotor lag of the airframe."""
+    h = TS / substeps
+    for _ in range(substeps):
+        torque_act = torque_act + h * NOMINAL.motor_bandwidth * (torque_cmd - torque_act)
+        x = x + h * (nominal_rate_drift(NOMINAL, x) + torque_act / INERTIA)
+    return x, torque_act
+
+
+def _spinning_run(yaw_enabled: bool, spin: float = 15.0, steps: int = 400):
+    """Spinning at ``spin`` [rad/s] behind the rotor lag; command a world-fixed tilt rate."""
+    ctl = AdaptiveNdiRateController(_unlimited(), NOMINAL)
+    x = np.array([0.0, 0.0, spin])
+    torque_act = np.zeros(3)
+    command_world = np.array([0.3, -0.2])
+    errors = []
+    for k in range(steps):
+        yaw = spin * k * TS
+        c, s = np.cos(-yaw), np.sin(-yaw)               # world -> body(k) about z
+        cmd = np.array([c * command_world[0] - s * command_world[1],
+                        s * command_world[0] + c * command_world[1], spin])
+        errors.append(np.linalg.norm(x[:2] - cmd[:2]) / np.linalg.norm(command_world))
+        sp = RateSetpoint(t=k * TS, body_rates=cmd, thrust=15.0, yaw_enabled=yaw_enabled)
+        wrench = ctl.update(k * TS, x, sp)
+        x, torque_act = _lagged_plant(x, wrench.torque, torque_act)
+        x[2] = spin                                     # the spin is not what is tested
+    return np.array(errors)
+
+
+def test_yaw_given_up_tracks_a_world_fixed_tilt_rate_while_spinning():
+    settled = slice(100, None)                          # after 10 tau_m, for 3 s
+    spinning_frame = _spinning_run(yaw_enabled=False)[settled]
+    body_frame = _spinning_run(yaw_enabled=True)[settled]
+    # A body-frame first-order model lags a command turning at 15 rad/s by atan(1.5):
+    # |1 - 1/(1 - 1.5j)| = 0.83 of the command; the non-rotating reference model does not.
+    assert body_frame.max() > 0.5
+    assert spinning_frame.max() < 0.05
+    # ... and stays stable (no slow divergence) up to the spin of a 100 % loss.
+    assert _spinning_run(yaw_enabled=False, spin=25.0)[settled].max() < 0.15

@@ -33,7 +33,11 @@ AIRFRAME = load_airframe(section='nominal')
 CAMERA = CameraModel(width=160, height=120, fx=100.0, fy=100.0, cx=79.5, cy=59.5)
 GROUND, OBSTACLE, PERSON = 150, 60, 230
 TS = 0.01
-CONFIG = SupervisorConfig(waypoints=((0.0, 0.0, 8.0), (20.0, 0.0, 8.0)))
+# A coarser site grid than the node's (120 instead of 240 cells a side) keeps these
+# closed-loop logic tests fast; the detector itself is tested at full size.
+CONFIG = SupervisorConfig(waypoints=((0.0, 0.0, 8.0), (20.0, 0.0, 8.0)),
+                          landing_site=replace(SupervisorConfig().landing_site,
+                                               grid_cells_max=120))
 
 
 def render(shapes, position, euler, background=GROUND):

@@ -20,6 +20,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
+from visualization_msgs.msg import Marker, MarkerArray
 
 from quadftc_ros.core.airframe import load_airframe
 from quadftc_ros.core.closed_loop import load_node_parameters
@@ -63,6 +64,7 @@ def test_moderate_fault_mid_mission_lands_at_a_clear_site(ros_graph):
     modes = ros_graph.collect('/aela/mode', String, MODE_QOS)
     truth = ros_graph.collect('/sim/ground_truth', Odometry, DEEP_QOS)
     commands = ros_graph.collect('/control/motor_command', JointState, DEEP_QOS)
+    markers = ros_graph.collect('/aela/markers', MarkerArray, DEEP_QOS)
     _start(ros_graph, {'fault_times': [3.0], 'fault_motors': [2], 'fault_losses': [0.4]})
     ros_graph.spin_until(lambda: any(m.data.startswith('LANDED') for m in modes),
                          timeout_s=900.0, what='LANDED on /aela/mode')
@@ -90,6 +92,10 @@ def test_moderate_fault_mid_mission_lands_at_a_clear_site(ros_graph):
     print(f'site {site}, touchdown {final[:2]}, error {np.hypot(*(final[:2] - site)):.3f} m')
     assert np.hypot(*(final[:2] - site)) < 0.3
     assert np.allclose(commands[-1].velocity, 0.0)
+    # The site marker shows the same site.
+    shown = [m.markers[0] for m in markers if m.markers and m.markers[0].action == Marker.ADD]
+    assert shown and np.hypot(shown[-1].pose.position.x - site[0],
+                              shown[-1].pose.position.y - site[1]) < 0.05
 
 
 def test_killing_the_ekf_gives_failsafe_within_0_2_s_of_sim_time(ros_graph):

@@ -12,9 +12,10 @@ and sigma = (+1, -1, +1, -1) the yaw direction of each rotor, the clockwise pair
 sees u + w and the counter-clockwise pair (2, 4) only u - w, so every feasibility question
 reduces to two independent intervals and is solved exactly (no iteration):
 
-1. the largest roll/pitch scale s in [0, 1] for which *some* thrust and yaw fit;
-2. the thrust closest to the demand given s (yaw still free);
-3. the yaw closest to the demand given s and thrust.
+1. per axis, the largest roll (pitch) scale in [0, 1] for which *some* thrust and yaw
+   fit (roll uses only rotors 2, 4 and pitch only 1, 3, so the axes are independent);
+2. the thrust closest to the demand given those (yaw still free);
+3. the yaw closest to the demand given roll/pitch and thrust.
 
 A motor whose effectiveness is below ``complete_loss_effectiveness`` is treated as lost
 (E_i fixed at 0, commanded speed 0): nothing is ever divided by a near-zero effectiveness.
@@ -73,7 +74,8 @@ class MixResult:
         speeds: commanded rotor speeds Omega_1..4 [rad/s].
         effective_thrusts: E_i [N], what the rotors deliver if the effectiveness is right.
         achieved: the wrench [u_z N, u_phi, u_theta, u_psi N m] those thrusts produce (Eq 7).
-        roll_pitch_scale: s in [0, 1], 1 = roll/pitch torque served in full.
+        roll_pitch_scale: the smaller of the roll and pitch scales in [0, 1] (1 = served
+            in full).
         yaw_enabled: whether yaw was controlled in this mix.
         saturated: True if any demand component was not served in full.
 
@@ -153,21 +155,28 @@ class Mixer:
         # Roll/pitch part of Eq 8 (per motor, [N]).
         rp = np.array([-u_theta, u_phi, u_theta, -u_phi]) / (2.0 * length)
 
-        # 1) roll/pitch scale: pair (i, j) sharing the same u +- w needs, for some common
-        #    value c, lo_i - s rp_i <= c <= hi_i - s rp_i for both members.
-        scale = 1.0
+        # 1) roll/pitch scales. In the '+' layout pitch lives only on the pair (1, 3) and
+        #    roll only on (2, 4), and the pairs are independent (one sees u/4 + w', the
+        #    other u/4 - w'), so each axis gets the largest scale its own pair allows and a
+        #    saturated (or one-sided, after a rotor loss) axis costs the other nothing.
+        #    Pair members a, b need a common c with lo - s rp <= c <= hi - s rp:
+        #    lo_a - s rp_a <= hi_b - s rp_b  <=>  s (rp_b - rp_a) <= hi_b - lo_a.
+        pair_scale = []
         for i, j in ((0, 2), (1, 3)):
+            s_pair = 1.0
             for a, b in ((i, j), (j, i)):
-                # need lo_a - s rp_a <= hi_b - s rp_b  <=>  s (rp_b - rp_a) <= hi_b - lo_a
                 slope = rp[b] - rp[a]
                 room = hi[b] - lo[a]
                 if slope > 1e-12:
-                    scale = min(scale, max(room / slope, 0.0))
+                    s_pair = min(s_pair, max(room / slope, 0.0))
                 elif room < 0.0:
-                    scale = 0.0
-        scale = _clip(scale, 0.0, 1.0)
-        low = lo - scale * rp
-        high = hi - scale * rp
+                    s_pair = 0.0
+            pair_scale.append(_clip(s_pair, 0.0, 1.0))
+        scales = np.array([pair_scale[0], pair_scale[1], pair_scale[0], pair_scale[1]])
+        scale = min(pair_scale)
+        rp = scales * rp
+        low = lo - rp
+        high = hi - rp
         cw_lo, cw_hi = max(low[0], low[2]), min(high[0], high[2])    # range of u/4 + w'
         ccw_lo, ccw_hi = max(low[1], low[3]), min(high[1], high[3])  # range of u/4 - w'
         # Rounding can leave an empty interval by ~1e-15: collapse it.
@@ -188,7 +197,7 @@ class Mixer:
         w_demand = u_psi / (4.0 * k)
         w_cmd = _clip(w_demand, w_lo, w_hi)
 
-        effective = np.clip(quarter + scale * rp + w_cmd * _SIGMA, lo, hi)
+        effective = np.clip(quarter + rp + w_cmd * _SIGMA, lo, hi)
         speeds = np.zeros(4)
         ok = ~lost
         # Eq 47: divide by the effectiveness only where it is well away from zero.

@@ -90,3 +90,14 @@ def test_motors_stop_on_non_positive_thrust_and_bad_input_is_rejected():
         mixer.mix(Wrench(0.0, np.nan, np.zeros(3)))
     with pytest.raises(ValueError):
         mixer.mix(Wrench(0.0, W, np.zeros(3)), np.array([1.0, 1.5, 1.0, 1.0]))
+
+
+def test_an_infeasible_roll_demand_does_not_cost_pitch():
+    mixer = Mixer(NOMINAL)
+    eff = np.array([1.0, 0.0, 1.0, 1.0])             # motor 2 lost: roll torque only <= 0
+    demand = np.array([W, 0.1, -0.05, 0.0])          # positive roll cannot be produced
+    speeds = mixer.mix(Wrench(0.0, demand[0], demand[1:]), eff)
+    got = _delivered(speeds, eff)
+    np.testing.assert_allclose(got[2], demand[2], rtol=1e-9)     # pitch in full
+    np.testing.assert_allclose(got[1], 0.0, atol=1e-12)         # roll: the closest feasible
+    np.testing.assert_allclose(got[0], demand[0], rtol=1e-9)

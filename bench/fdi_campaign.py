@@ -19,15 +19,20 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 import time
 from pathlib import Path
 
-import numpy as np
-import yaml
+# Small-matrix filter arithmetic: BLAS worker threads only contend (5x slower on 2 cores).
+os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
+os.environ.setdefault('OMP_NUM_THREADS', '1')
 
-from quadftc_ros.core.airframe import default_config_dir
-from quadftc_ros.core.fdi_calibration import run_fault, run_nominal
+import numpy as np  # noqa: E402
+import yaml  # noqa: E402
+
+from quadftc_ros.core.airframe import default_config_dir  # noqa: E402
+from quadftc_ros.core.fdi_calibration import run_fault, run_nominal  # noqa: E402
 
 LOSSES = (0.1, 0.2, 0.3, 0.4, 0.5, 1.0)
 TS = 0.01

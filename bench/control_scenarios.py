@@ -88,6 +88,12 @@ def metrics(log: ClosedLoopLog) -> dict:
     }
 
 
+def fault_deviation(faulty: ClosedLoopLog, clean: ClosedLoopLog) -> float:
+    """RMS after the fault of |p_faulty - p_clean| [m] (same seed, same rate loop)."""
+    after = faulty.window(T_FAULT)
+    return rms(np.linalg.norm(faulty.position[after] - clean.position[after], axis=1))
+
+
 def survival(log: ClosedLoopLog, limit_deg: float = 30.0) -> dict:
     """For a complete/large loss: how long roll and pitch stay below ``limit_deg``."""
     after = log.window(T_FAULT)
@@ -143,16 +149,24 @@ def main(argv=None) -> int:
             print(f'FDI, motor {motor}, {loss:.0%}:', _fmt(m), flush=True)
 
     fig11 = {}
+    # Fault-free runs of each rate loop (same seed): the post-fault deviation from them is
+    # the part of the error the fault caused (each loop's own tracking error removed).
+    clean = {name: run(rate_controller=name, duration=duration)
+             for name in ('adaptive_ndi', 'pid')}
     for fdi, tag in ((True, ''), (False, '_no_fdi')):
         for loss in (0.3, 0.4, 0.5):
-            ada = metrics(run(motor=1, loss=loss, fdi=fdi, duration=duration))
-            pid = metrics(run(motor=1, loss=loss, fdi=fdi, rate_controller='pid',
-                              duration=duration))
+            logs = {name: run(motor=1, loss=loss, fdi=fdi, rate_controller=name,
+                              duration=duration) for name in ('adaptive_ndi', 'pid')}
+            ada, pid = metrics(logs['adaptive_ndi']), metrics(logs['pid'])
+            dev = {name: fault_deviation(logs[name], clean[name]) for name in logs}
             key = f'{int(loss * 100)}pct{tag}'
             fig11[key] = {
-            'adaptive_rmse_m': ada['post_fault_pos_rmse_m'],
-            'pid_rmse_m': pid['post_fault_pos_rmse_m'],
+                'adaptive_rmse_m': ada['post_fault_pos_rmse_m'],
+                'pid_rmse_m': pid['post_fault_pos_rmse_m'],
                 'ratio': pid['post_fault_pos_rmse_m'] / ada['post_fault_pos_rmse_m'],
+                'adaptive_fault_deviation_rms_m': dev['adaptive_ndi'],
+                'pid_fault_deviation_rms_m': dev['pid'],
+                'deviation_ratio': dev['pid'] / dev['adaptive_ndi'],
                 'adaptive_max_tilt_deg': ada['max_tilt_deg'],
                 'pid_max_tilt_deg': pid['max_tilt_deg'],
                 'pid_recovery_s': pid['recovery_s'], 'adaptive_recovery_s': ada['recovery_s']}
@@ -174,6 +188,7 @@ def main(argv=None) -> int:
         'recovery_s_max': max(m['recovery_s'] for m in fault_runs),
         'adaptive_vs_pid_rmse_ratio_30pct': fig11['30pct']['ratio'],
         'adaptive_vs_pid_rmse_ratio_30pct_no_fdi': fig11['30pct_no_fdi']['ratio'],
+        'adaptive_vs_pid_fault_deviation_ratio_30pct': fig11['30pct']['deviation_ratio'],
         'wall_s': time.monotonic() - wall,
         'scenarios': scenarios,
     }

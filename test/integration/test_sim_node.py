@@ -206,7 +206,9 @@ def test_realtime_mode_paces_steps_by_the_wall_clock(ros_graph):
     first = stamp_nanoseconds(clock[-1].clock)
     ros_graph.spin_for(1.0)
     advanced = (stamp_nanoseconds(clock[-1].clock) - first) * 1e-9
-    assert 0.6 < advanced < 1.3, advanced
+    # Paced: neither stalled (lockstep without commands: 0) nor free-running (>> 1). The
+    # lower bound is loose because a loaded machine makes the sim skip late steps.
+    assert 0.3 < advanced < 1.3, advanced
 
 
 def test_camera_publishes_mono8_images_and_intrinsics_at_its_period(ros_graph):

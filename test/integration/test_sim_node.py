@@ -256,3 +256,33 @@ def test_touchdown_is_reported_on_status_and_the_vehicle_rests_on_the_ground(ros
     assert float(values['touchdown_speed']) == pytest.approx(-math.sqrt(2 * AIRFRAME.gravity),
                                                              rel=5e-3)
     assert float(values['touchdown_tilt']) == pytest.approx(0.0, abs=1e-9)
+
+
+def _noisy_run(ros_graph) -> list[tuple[float, float, float]]:
+    """Start a noisy sim with a fault, answer 15 steps, return gyro x/y and accel z per step."""
+    imu = ros_graph.collect('/sim/imu', Imu)
+    truth = ros_graph.collect('/sim/ground_truth', Odometry)
+    publisher = ros_graph.publisher('/control/motor_command', JointState)
+    _start_sim(ros_graph, noise_enabled=True, seed=17,
+               fault_times=[0.05], fault_motors=[2], fault_losses=[0.3])
+    ros_graph.spin_until(lambda: truth and publisher.get_subscription_count() > 0, 15.0,
+                         'sim ready')
+    for k in range(15):
+        _command(ros_graph, publisher, k * TS_NS, truth)
+    ros_graph.spin_until(lambda: _step_ns(imu[-1]) == 15 * TS_NS, 5.0, 'imu of step 15')
+    by_step = {_step_ns(m): (m.angular_velocity.x, m.angular_velocity.y,
+                             m.linear_acceleration.z) for m in imu}
+    ros_graph.group.stop('sim')
+    ros_graph.spin_until(lambda: 'sim' not in ros_graph.node.get_node_names(), 10.0,
+                         'sim gone')
+    ros_graph.node.destroy_publisher(publisher)
+    return [by_step[k * TS_NS] for k in range(16)]
+
+
+def test_same_seed_gives_the_same_noisy_outputs_in_a_second_process(ros_graph):
+    """Lockstep determinism: a restarted sim with the same seed repeats its sensor stream."""
+    first, second = _noisy_run(ros_graph), _noisy_run(ros_graph)
+    assert first == second
+    # The noise is on, and the fault on motor 2 at 0.05 s shows in the gyro (roll rate < 0).
+    assert len({r[2] for r in first}) > 10
+    assert first[15][0] < -0.1

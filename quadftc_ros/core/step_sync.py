@@ -14,6 +14,7 @@ Pure Python: the node passes step indices (from stamps) and monotonic wall times
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from collections.abc import Callable
 from typing import Any
 
 __all__ = ['StepSync', 'ReadyStep']
@@ -44,13 +45,20 @@ class StepSync:
             usually; a secondary stamped k + offset is the one step k needs).
         lockstep: True waits for exact steps; False fires on every primary (realtime).
         timeout_s: wall seconds a pending primary waits before firing stale.
-        optional_before: secondaries not required while no message of theirs has ever
-            arrived (e.g. fdi_status before the fdi node is up).
+        optional_before: secondaries that may have no producer in the graph (fdi_status
+            when FDI is off). Every secondary is required for step k exactly when
+            k + offset >= k0, the first step this node computes (so the first steps never
+            wait for inputs that cannot exist yet, and the rule does not depend on arrival
+            order); an optional one is additionally skipped while ``source_present(name)``
+            says it has no publisher.
+        source_present: name -> whether the stream has a producer (a discovery query in
+            the node); None means every producer is assumed present.
         max_buffer: per-stream message buffer (older steps are dropped).
     """
 
     def __init__(self, offsets: dict[str, int], *, lockstep: bool = True,
                  timeout_s: float = 0.25, optional_before: tuple[str, ...] = (),
+                 source_present: Callable[[str], bool] | None = None,
                  max_buffer: int = 64) -> None:
         if timeout_s <= 0.0:
             raise ValueError(f'timeout_s must be > 0, got {timeout_s}')
@@ -58,6 +66,7 @@ class StepSync:
         self._lockstep = lockstep
         self._timeout_s = timeout_s
         self._optional_before = set(optional_before)
+        self._source_present = source_present
         self._max_buffer = max_buffer
         self.reset()
 
@@ -67,6 +76,7 @@ class StepSync:
         self._secondary: dict[str, dict[int, Any]] = {name: {} for name in self._offsets}
         self._latest: dict[str, tuple[int, Any] | None] = {name: None for name in self._offsets}
         self._last_fired: int | None = None
+        self._first_step: int | None = None
         self.stale_count = 0
         self.duplicate_count = 0
 
@@ -96,13 +106,19 @@ class StepSync:
         self._pending[step] = (value, wall_time)
 
     def _needed(self, name: str, step: int) -> bool:
-        return not (name in self._optional_before and self._latest[name] is None)
+        first = step if self._first_step is None else self._first_step
+        if step + self._offsets[name] < first:
+            return False  # stamped before this node's first step: it never comes
+        if name in self._optional_before and self._latest[name] is None \
+                and self._source_present is not None and not self._source_present(name):
+            return False  # no producer in the graph (e.g. FDI switched off)
+        return True
 
     def _complete(self, step: int) -> bool:
         return all(step + offset in self._secondary[name]
                    for name, offset in self._offsets.items() if self._needed(name, step))
 
-    def _build(self, step: int, value: Any, stale_ok: bool) -> ReadyStep:
+    def _build(self, step: int, value: Any) -> ReadyStep:
         secondary: dict[str, Any] = {}
         stale: list[str] = []
         for name, offset in self._offsets.items():
@@ -111,6 +127,11 @@ class StepSync:
             if wanted in buffer:
                 secondary[name] = buffer[wanted]
                 continue
+            if not self._needed(name, step):
+                # Not expected for this step: None, whatever happened to arrive (the
+                # caller substitutes its start-up default; arrival order must not matter).
+                secondary[name] = None
+                continue
             # Newest value not from the future of this step; else the newest at all.
             older = [s for s in buffer if s <= wanted]
             if older:
@@ -118,8 +139,7 @@ class StepSync:
             else:
                 latest = self._latest[name]
                 secondary[name] = latest[1] if latest else None
-            if self._needed(name, step) or secondary[name] is not None:
-                stale.append(name)
+            stale.append(name)
         if stale:
             self.stale_count += 1
         return ReadyStep(step, value, secondary, stale)
@@ -129,12 +149,13 @@ class StepSync:
         ready: list[ReadyStep] = []
         for step in sorted(self._pending):
             value, arrived = self._pending[step]
-            newer_exists = any(other > step for other in self._pending)
             timed_out = wall_time - arrived >= self._timeout_s
-            if not self._lockstep or self._complete(step) or newer_exists or timed_out:
-                ready.append(self._build(step, value, stale_ok=True))
+            if not self._lockstep or self._complete(step) or timed_out:
+                ready.append(self._build(step, value))
                 del self._pending[step]
                 self._last_fired = step
+                if self._first_step is None:
+                    self._first_step = step
             else:
                 break
         return ready

@@ -81,7 +81,10 @@ class SimNode(Node):
         self._make_timers()
         self._make_messages()
         self._pub_episode.publish(UInt32(data=self._episode))
-        self._publish_step()
+        if not self._session.paused:
+            self._publish_step()
+        # Started paused (the runner does so), step 0 goes out only at the release, when
+        # every subscriber is matched: nobody can miss the first step, so runs repeat.
 
     # --- stepping -----------------------------------------------------------------------------
     def _on_command(self, msg: JointState) -> None:
@@ -230,8 +233,11 @@ class SimNode(Node):
         if 'paused' in changes:
             if changes['paused']:
                 session.paused = True
-            elif session.release():
+            elif session.release() or not self._outputs:
                 self._publish_step()
+            else:
+                # The lockstep wait for this step starts at the release, not at the pause.
+                session.outputs_published(time.monotonic())
         if {'motor_loss', 'mode', 'paused'} & changes.keys():
             self._publish_status()  # an event: tell the supervisor and runner at once
         deferred = sorted(set(changes) - set(LIVE_PARAMETERS))

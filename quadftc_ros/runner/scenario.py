@@ -61,6 +61,7 @@ class Scenario:
     mission: dict[str, Any] = field(default_factory=dict)
     end_on_landed: bool = True
     settle_after_landed_s: float = 1.0
+    step_timeout_s: float = 3.0
     parameters: dict[str, dict[str, Any]] = field(default_factory=dict)
     variant: str = ''
     variants: list[dict[str, Any]] = field(default_factory=list)
@@ -109,9 +110,14 @@ class Scenario:
         sim['fault_motors'] = [int(f.motor) for f in self.faults] or [0]
         sim['fault_losses'] = [float(f.loss) for f in self.faults] or [0.0]
         lockstep = self.mode == 'lockstep'
+        # Lockstep waits are for dead nodes, not slow ones: on a loaded 2-core machine a
+        # step can take a few hundred ms, and a wait that gives up early breaks determinism.
+        # The runner notices a crashed node by its exit, long before these expire.
+        sim['step_timeout'] = float(self.step_timeout_s)
         for node in ('ekf', 'fdi', 'rate_controller', 'attitude_controller',
                      'position_controller', 'supervisor'):
             params[node]['lockstep'] = lockstep
+            params[node]['input_timeout'] = float(self.step_timeout_s)
         params['rate_controller']['rate_controller'] = self.rate_loop
         params['supervisor']['world'] = self.world
         params['supervisor']['use_fdi'] = bool(self.fdi_enabled)
@@ -148,7 +154,7 @@ def _require(condition: bool, message: str) -> None:
 def _build(name: str, raw: dict[str, Any], variant: str = '') -> Scenario:
     known = {'description', 'duration_s', 'mode', 'seed', 'world', 'initial_position',
              'initial_yaw', 'noise', 'faults', 'rate_loop', 'fdi', 'mission', 'end',
-             'parameters', 'variants'}
+             'parameters', 'variants', 'step_timeout_s'}
     unknown = set(raw) - known
     _require(not unknown, f'{name}: unknown keys {sorted(unknown)}')
     faults = []
@@ -177,11 +183,13 @@ def _build(name: str, raw: dict[str, Any], variant: str = '') -> Scenario:
         mission=dict(raw.get('mission') or {}),
         end_on_landed=bool(end.get('on_landed', True)),
         settle_after_landed_s=float(end.get('settle_s', 1.0)),
+        step_timeout_s=float(raw.get('step_timeout_s', 3.0)),
         parameters={k: dict(v) for k, v in (raw.get('parameters') or {}).items()},
         variant=variant,
         variants=[] if variant else list(raw.get('variants') or []),
     )
     _require(scenario.duration_s > 0.0, f'{name}: duration_s must be > 0')
+    _require(scenario.step_timeout_s > 0.0, f'{name}: step_timeout_s must be > 0')
     _require(scenario.mode in MODES, f'{name}: mode must be one of {MODES}')
     _require(scenario.rate_loop in RATE_LOOPS, f'{name}: rate_loop must be one of {RATE_LOOPS}')
     _require(len(scenario.initial_position) == 3, f'{name}: initial_position needs 3 values')

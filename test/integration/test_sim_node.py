@@ -286,3 +286,18 @@ def test_same_seed_gives_the_same_noisy_outputs_in_a_second_process(ros_graph):
     # The noise is on, and the fault on motor 2 at 0.05 s shows in the gyro (roll rate < 0).
     assert len({r[2] for r in first}) > 10
     assert first[15][0] < -0.1
+
+
+def test_started_paused_it_publishes_step_0_only_at_the_release(ros_graph):
+    truth = ros_graph.collect('/sim/ground_truth', Odometry)
+    publisher = ros_graph.publisher('/control/motor_command', JointState)
+    _start_sim(ros_graph, paused=True)
+    ros_graph.spin_until(lambda: publisher.get_subscription_count() > 0, 15.0, 'sim matched')
+    ros_graph.spin_for(0.5)
+    assert truth == []  # held: nobody can miss step 0 (runs repeat exactly)
+    ((ok, reason),) = _set_parameters(ros_graph, {'paused': False})
+    assert ok, reason
+    ros_graph.spin_until(lambda: truth, 5.0, 'step 0 after the release')
+    assert {_step_ns(m) for m in truth} == {0}
+    _command(ros_graph, publisher, 0, truth)
+    assert _step_ns(truth[-1]) == TS_NS

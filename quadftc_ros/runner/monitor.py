@@ -40,8 +40,8 @@ def _parameter_value(value) -> ParameterValue:
     raise TypeError(f'unsupported parameter value {value!r}')
 
 
-def set_remote_parameters(node: Node, target: str, values: dict, timeout_s: float = 5.0
-                          ) -> list[tuple[bool, str]]:
+def set_remote_parameters(node: Node, target: str, values: dict, timeout_s: float = 5.0,
+                          executor=None) -> list[tuple[bool, str]]:
     """Call ``/<target>/set_parameters`` (the standard parameter service, as `ros2 param set`).
 
     Returns one (successful, reason) per parameter; raises TimeoutError if nobody answers.
@@ -53,7 +53,8 @@ def set_remote_parameters(node: Node, target: str, values: dict, timeout_s: floa
         request = SetParameters.Request(parameters=[
             Parameter(name=name, value=_parameter_value(value)) for name, value in values.items()])
         future = client.call_async(request)
-        rclpy.spin_until_future_complete(node, future, timeout_sec=timeout_s)
+        rclpy.spin_until_future_complete(node, future, executor=executor,
+                                         timeout_sec=timeout_s)
         if not future.done() or future.result() is None:
             raise TimeoutError(f'/{target}/set_parameters did not answer')
         return [(r.successful, r.reason) for r in future.result().results]
@@ -62,14 +63,15 @@ def set_remote_parameters(node: Node, target: str, values: dict, timeout_s: floa
 
 
 def get_remote_parameters(node: Node, target: str, names: list[str],
-                          timeout_s: float = 5.0) -> list[ParameterValue]:
+                          timeout_s: float = 5.0, executor=None) -> list[ParameterValue]:
     """Call ``/<target>/get_parameters``."""
     client = node.create_client(GetParameters, f'/{target}/get_parameters')
     try:
         if not client.wait_for_service(timeout_sec=timeout_s):
             raise TimeoutError(f'no parameter service /{target}/get_parameters')
         future = client.call_async(GetParameters.Request(names=names))
-        rclpy.spin_until_future_complete(node, future, timeout_sec=timeout_s)
+        rclpy.spin_until_future_complete(node, future, executor=executor,
+                                         timeout_sec=timeout_s)
         if not future.done() or future.result() is None:
             raise TimeoutError(f'/{target}/get_parameters did not answer')
         return list(future.result().values)

@@ -113,11 +113,11 @@ class RosGraph:
     def set_parameters(self, target: str, values: dict[str, Any],
                        timeout_s: float = 5.0) -> list[tuple[bool, str]]:
         """The standard parameter service call (what `ros2 param set` does)."""
-        return set_remote_parameters(self.node, target, values, timeout_s)
+        return set_remote_parameters(self.node, target, values, timeout_s, self.executor)
 
     def get_parameters(self, target: str, names: list[str], timeout_s: float = 5.0):
         """The standard get_parameters service call."""
-        return get_remote_parameters(self.node, target, names, timeout_s)
+        return get_remote_parameters(self.node, target, names, timeout_s, self.executor)
 
     def call(self, srv_type, name: str, request=None, timeout_s: float = 5.0):
         """Call a service and return its response (AssertionError on timeout)."""

@@ -11,6 +11,7 @@
     marker_period: 0.2                 # [s sim] /aela/markers
     # --- decision table
     minor_loss: 0.10                   # [-] below: continue the mission
+    minor_loss_margin: 0.02            # [-] ... by this much (FDI estimate uncertainty)
     major_loss: 0.50                   # [-] above (or a lost rotor): land at once, no yaw
     max_faulty_motors: 1               # more: land at once, yaw given up
     settle_rate: 0.35                  # [rad/s] roll/pitch rates below: recovered

@@ -64,6 +64,9 @@ class SupervisorConfig:
     Attributes:
         ts: estimator / setpoint step [s].
         minor_loss: below this loss a fault is minor: continue the mission [-].
+        minor_loss_margin: the estimate must be below minor_loss by this much to count as
+            minor [-]: the FDI's magnitude estimate is uncertain by about this, and the
+            safe side of the continue/land boundary is landing.
         major_loss: above this (or a lost rotor) land at once with yaw given up [-].
         continue_on_moderate_fault: for minor_loss <= loss <= major_loss, continue the
             mission (reduced limits) instead of landing at the best site.
@@ -92,6 +95,7 @@ class SupervisorConfig:
 
     ts: float = 0.01
     minor_loss: float = 0.10
+    minor_loss_margin: float = 0.02
     major_loss: float = 0.50
     continue_on_moderate_fault: bool = False
     max_faulty_motors: int = 1
@@ -149,7 +153,7 @@ class SupervisorConfig:
                 raise ValueError(f"mission.on_fault must be 'land' or 'continue', got "
                                  f'{on_fault!r}')
             raw['continue_on_moderate_fault'] = on_fault == 'continue'
-        top = {'ts', 'minor_loss', 'major_loss', 'continue_on_moderate_fault',
+        top = {'ts', 'minor_loss', 'minor_loss_margin', 'major_loss', 'continue_on_moderate_fault',
                'max_faulty_motors', 'settle_rate', 'settle_speed', 'settle_time_min',
                'settle_time_max', 'low_altitude', 'immediate_radius', 'site_wait',
                'health_timeout', 'health_wall_timeout', 'failsafe_descent_rate',
@@ -222,6 +226,8 @@ class SupervisorConfig:
             raise ValueError('ts must be > 0')
         if not 0.0 <= self.minor_loss <= self.major_loss <= 1.0:
             raise ValueError('need 0 <= minor_loss <= major_loss <= 1')
+        if not 0.0 <= self.minor_loss_margin <= self.minor_loss:
+            raise ValueError('need 0 <= minor_loss_margin <= minor_loss')
         if self.max_faulty_motors < 1:
             raise ValueError('max_faulty_motors must be >= 1')
         if self.mission_end not in ('hold', 'land'):
@@ -326,7 +332,7 @@ def decide(config: SupervisorConfig, fault: FaultEstimate, *, height: float, spe
     if loss > config.major_loss:
         return Decision('land_now', False, f'{what} > {100 * config.major_loss:.0f} %: '
                         'land at once, yaw given up')
-    if loss < config.minor_loss:
+    if loss < config.minor_loss - config.minor_loss_margin:
         return Decision('continue', True, f'{what} < {100 * config.minor_loss:.0f} %: '
                         'continue mission')
     if phase == 'takeoff':

@@ -20,6 +20,8 @@ SUPERVISOR_PARAMETERS = (
     S('marker_period', 0.2, 'period of /aela/markers [sim s]', 0.01, 60.0),
     # Decision table.
     S('minor_loss', 0.10, 'below this loss: continue the mission [-]', 0.0, 1.0),
+    S('minor_loss_margin', 0.02, 'a fault is minor only below minor_loss minus this (FDI '
+      'magnitude uncertainty; when in doubt, land) [-]', 0.0, 1.0),
     S('major_loss', 0.50, 'above this loss: land at once, yaw given up [-]', 0.0, 1.0),
     S('max_faulty_motors', 1, 'more faulty motors than this: land at once, yaw given up',
       1, 4),

@@ -357,3 +357,12 @@ def test_a_lagging_but_alive_controller_is_not_a_failsafe():
     health.silent_for['attitude_setpoint'] = 0.5
     assert 'attitude_setpoint' in health.problem(5.0, 0.2, 0.2)
     assert health.problem(5.0, 0.2, 0.0) is not None  # sim-time-only rule
+
+
+def test_an_estimate_just_below_the_minor_threshold_lands():
+    # 9 % estimated for what may be a 10 % loss: within the FDI's uncertainty -> land.
+    fault = fault_at(0.0, {2: 0.09})(0.0)
+    assert decide(CONFIG, fault, height=8.0, speed=1.0, phase='cruise').action == (
+        'reconfigure_land')
+    fault = fault_at(0.0, {2: 0.07})(0.0)
+    assert decide(CONFIG, fault, height=8.0, speed=1.0, phase='cruise').action == 'continue'

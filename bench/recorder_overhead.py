@@ -50,13 +50,15 @@ def _echo(steps: int, consume: bool) -> None:
     publisher = node.create_publisher(JointState, '/control/motor_command', RELIABLE_QOS)
     command = JointState(name=['motor_1', 'motor_2', 'motor_3', 'motor_4'],
                          velocity=[load_airframe().hover_speed] * 4)
-    state = {'last': -1, 'answered': 0, 't0': 0.0}
+    state = {'last': -1, 'first': -1, 'answered': 0, 't0': 0.0}
 
     def on_speeds(msg: JointState) -> None:
         stamp = stamp_nanoseconds(msg.header.stamp)
         if stamp <= state['last']:
             return  # the sim republished a step already answered
         state['last'] = stamp
+        if state['first'] < 0:
+            state['first'] = stamp
         command.header.stamp = msg.header.stamp
         publisher.publish(command)
         state['answered'] += 1
@@ -73,7 +75,8 @@ def _echo(steps: int, consume: bool) -> None:
         rclpy.spin_once(node, timeout_sec=0.1)
     elapsed = time.monotonic() - state['t0']
     print(json.dumps({'steps': steps, 'wall_s': elapsed, 'rtf': steps * STEP_S / elapsed,
-                      'last_stamp_ns': state['last']}), flush=True)
+                      'first_stamp_ns': state['first'], 'last_stamp_ns': state['last']}),
+          flush=True)
     node.destroy_node()
     rclpy.try_shutdown()
 
@@ -93,21 +96,31 @@ def _run(steps: int, work: Path, record: bool, consume: bool) -> dict:
     with isolated_domain() as domain:
         env = graph_environment(domain)
         with ProcessGroup(env, work / 'logs') as group:
-            if record:
-                rec_params = write_parameter_file(work / 'recorder.params.yaml', 'recorder', {
-                    'output': str(bag), 'summary_file': str(summary), 'use_sim_time': True,
-                    **json.loads(os.environ.get('RECORDER_PARAMS', '{}'))})
-                group.start('recorder', node_command('recorder', rec_params))
-            group.start('sim', node_command('sim', sim_params))
-            echo = subprocess.Popen(
-                [sys.executable, __file__, 'echo', str(steps), 'consume' if consume else 'bare'],
-                env=env, stdout=subprocess.PIPE, text=True)
+            probe = _Probe(domain)
             try:
-                _release_sim(domain, group, record)
-                out, _ = echo.communicate(timeout=900)
+                if record:
+                    rec_params = write_parameter_file(
+                        work / 'recorder.params.yaml', 'recorder', {
+                            'output': str(bag), 'summary_file': str(summary),
+                            'use_sim_time': True,
+                            **json.loads(os.environ.get('RECORDER_PARAMS', '{}'))})
+                    group.start('recorder', node_command('recorder', rec_params))
+                group.start('sim', node_command('sim', sim_params))
+                if record:  # before the echo answers step 0 (the sim republishes it till then)
+                    probe.wait_subscribed('recorder', _Probe.TOPICS, group, settle_s=2.0)
+                echo = subprocess.Popen(
+                    [sys.executable, __file__, 'echo', str(steps),
+                     'consume' if consume else 'bare'],
+                    env=env, stdout=subprocess.PIPE, text=True)
+                try:
+                    probe.wait_subscribed('overhead_echo', _Probe.TOPICS[:1], group)
+                    probe.release_sim()
+                    out, _ = echo.communicate(timeout=900)
+                finally:
+                    if echo.poll() is None:
+                        echo.kill()
             finally:
-                if echo.poll() is None:
-                    echo.kill()
+                probe.close()
             result = json.loads(out.strip().splitlines()[-1])
             result['sim_cpu_s'] = _cpu_seconds(group.processes['sim'].popen.pid)
             group.stop('sim')
@@ -120,8 +133,10 @@ def _run(steps: int, work: Path, record: bool, consume: bool) -> dict:
         reader = BagReader(bag)
         stamps = {stamp_ns(m.type_name, m.data) for m in reader.messages()
                   if m.topic == '/sim/motor_speeds'}
-        # Independent of the recorder's own counts: every lockstep step must be in the bag.
-        expected = set(range(0, result['last_stamp_ns'] + 1, int(STEP_S * 1e9)))
+        # Independent of the recorder's own counts: every step the sim published (all that
+        # the echo answered) must be in the bag.
+        expected = set(range(result['first_stamp_ns'], result['last_stamp_ns'] + 1,
+                             int(STEP_S * 1e9)))
         result['missing_steps'] = len(expected - stamps)
         result.update(dropped=report['dropped'], received=report['received'],
                       written=report['written'], in_bag=sum(
@@ -137,36 +152,59 @@ def _cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 
 
-def _release_sim(domain: int, group, record: bool) -> None:
-    """Un-pause the sim once the echo (and the recorder) subscribe its topics."""
-    import rclpy
-    from rclpy.node import Node
+class _Probe:
+    """An rclpy node on the bench's domain: waits for subscriptions, releases the sim."""
 
-    from quadftc_ros.runner.monitor import set_remote_parameters
+    TOPICS = ('/sim/motor_speeds', '/sim/imu', '/sim/ground_truth', '/clock')
 
-    rclpy.init(domain_id=domain)
-    node = Node('overhead_bench')
-    needed = {'overhead_echo'} | ({'recorder'} if record else set())
-    topics = ('/sim/motor_speeds', '/sim/imu', '/sim/ground_truth', '/clock')
-    try:
+    def __init__(self, domain: int) -> None:
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.node import Node
+
+        self._rclpy = rclpy
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain)
+        self.node = Node('overhead_bench', context=self.context)
+
+    def wait_subscribed(self, node_name: str, topics: tuple[str, ...], group,
+                        settle_s: float = 0.5) -> None:
+        """Block until ``node_name`` subscribes every topic, then let matching settle."""
         deadline = time.monotonic() + 60.0
-        while True:
+        while not all(node_name in {i.node_name for i in
+                                    self.node.get_subscriptions_info_by_topic(t)}
+                      for t in topics):
             group.check()
-            subscribed = [{i.node_name for i in node.get_subscriptions_info_by_topic(t)}
-                          for t in topics]
-            if all(needed - {'overhead_echo'} <= s for s in subscribed) and (
-                    'overhead_echo' in subscribed[0]):
-                break
             if time.monotonic() > deadline:
-                raise TimeoutError(f'subscriptions not discovered: {subscribed}')
+                raise TimeoutError(f'{node_name} did not subscribe {topics}')
             time.sleep(0.05)
-        time.sleep(0.5)  # a subscription is discovered a few ms before it matches
-        ok, reason = set_remote_parameters(node, 'sim', {'paused': False})[0]
-        if not ok:
-            raise RuntimeError(f'cannot release the sim: {reason}')
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+        # Seeing a subscription here does not mean the sim has matched it yet (each pair of
+        # participants runs its own endpoint discovery): give matching time.
+        time.sleep(settle_s)
+
+    def release_sim(self) -> None:
+        """Set the sim's ``paused`` parameter to false (standard parameter service)."""
+        from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+        from rcl_interfaces.srv import SetParameters
+        from rclpy.executors import SingleThreadedExecutor
+
+        client = self.node.create_client(SetParameters, '/sim/set_parameters')
+        if not client.wait_for_service(timeout_sec=10.0):
+            raise TimeoutError('no /sim/set_parameters')
+        future = client.call_async(SetParameters.Request(parameters=[Parameter(
+            name='paused', value=ParameterValue(type=ParameterType.PARAMETER_BOOL,
+                                                bool_value=False))]))
+        executor = SingleThreadedExecutor(context=self.context)
+        executor.add_node(self.node)
+        executor.spin_until_future_complete(future, timeout_sec=10.0)
+        executor.shutdown()
+        if not future.done() or not future.result().results[0].successful:
+            raise RuntimeError('cannot release the sim')
+
+    def close(self) -> None:
+        """Destroy the node and its context."""
+        self.node.destroy_node()
+        self._rclpy.try_shutdown(context=self.context)
 
 
 def main(argv: list[str]) -> None:

@@ -29,6 +29,7 @@ from quadftc_ros.core.fdi import FaultDetector, load_fdi_config  # noqa: E402
 from quadftc_ros.core.frames import wrap_angle  # noqa: E402
 from quadftc_ros.core.position_control import WaypointReference  # noqa: E402
 from quadftc_ros.core.simulator import FaultEvent, SimConfig  # noqa: E402
+from quadftc_ros.core.types import Setpoint  # noqa: E402
 
 TRUTH = load_airframe(section='truth')
 NOMINAL = load_airframe(section='nominal')
@@ -49,8 +50,11 @@ def reference() -> WaypointReference:
 
 def run(*, motor: int | None = None, loss: float = 0.0, fdi: bool = True,
         rate_controller: str = 'adaptive_ndi', duration: float = 20.0,
-        seed: int = 1) -> ClosedLoopLog:
-    """One closed-loop run; ``motor`` is 1..4 (None = no fault)."""
+        seed: int = 1, setpoint_fn=None, return_loop: bool = False):
+    """One closed-loop run; ``motor`` is 1..4 (None = no fault).
+
+    Returns the log (and the ClosedLoop when ``return_loop``).
+    """
     faults = [] if motor is None else [FaultEvent(T_FAULT, motor - 1, loss)]
     cfg = SimConfig(initial_position=START, seed=seed, fault_schedule=faults)
     config_dir = default_config_dir()
@@ -59,9 +63,30 @@ def run(*, motor: int | None = None, loss: float = 0.0, fdi: bool = True,
         else None
     loop = ClosedLoop(cfg, airframe_truth=TRUTH, airframe_nominal=NOMINAL,
                       rate_controller=rate_controller, estimator=estimator,
-                      fault_detector=detector, setpoint_fn=reference(),
+                      fault_detector=detector, setpoint_fn=setpoint_fn or reference(),
                       rng=np.random.default_rng(seed))
-    return loop.run(duration)
+    log = loop.run(duration)
+    return (log, loop) if return_loop else log
+
+
+def descent_after_fault(descent_rate: float = 0.5):
+    """Setpoints of what the supervisor does on a large loss.
+
+    Stop the mission at the fault, hold x, y and the heading, and descend at
+    ``descent_rate`` [m/s] to the ground.
+    """
+    ref = reference()
+    at_fault = ref(T_FAULT)
+
+    def setpoint(t: float) -> Setpoint:
+        if t < T_FAULT:
+            return ref(t)
+        z = max(0.0, at_fault.position[2] - descent_rate * (t - T_FAULT))
+        moving = z > 0.0
+        return Setpoint(t=t, position=np.array([*at_fault.position[:2], z]),
+                        velocity=np.array([0.0, 0.0, -descent_rate if moving else 0.0]),
+                        yaw=at_fault.yaw)
+    return setpoint
 
 
 def metrics(log: ClosedLoopLog) -> dict:
@@ -94,21 +119,31 @@ def fault_deviation(faulty: ClosedLoopLog, clean: ClosedLoopLog) -> float:
     return rms(np.linalg.norm(faulty.position[after] - clean.position[after], axis=1))
 
 
-def survival(log: ClosedLoopLog, limit_deg: float = 30.0) -> dict:
-    """For a complete/large loss: how long roll and pitch stay below ``limit_deg``."""
+def survival(log: ClosedLoopLog, touchdown, limit_deg: float = 30.0) -> dict:
+    """Large loss with a descent: roll/pitch bound, spin rate, arrival on the ground.
+
+    ``bounded_for_s``: time after the fault until the tilt first exceeds ``limit_deg`` in
+    the air, or until touchdown.
+    """
     after = log.window(T_FAULT)
     tilt = np.degrees(np.abs(log.euler[:, :2]).max(axis=1))
-    bad = np.where(after & (tilt > limit_deg))[0]
-    end = log.t[bad[0]] if bad.size else log.t[-1] + 0.01
+    airborne = log.position[:, 2] > 0.05
+    bad = np.where(after & airborne & (tilt > limit_deg))[0]
+    landed = np.where(after & ~airborne)[0]
+    end_air = log.t[landed[0]] if landed.size else log.t[-1] + 0.01
+    end = min(log.t[bad[0]], end_air) if bad.size else end_air
     ok = after & (log.t < end)
     spin = np.abs(log.body_rates[ok & log.window(T_FAULT + 2.0), 2])
     return {
         'bounded_for_s': float(end - T_FAULT),
-        'bounded_whole_run': bool(not bad.size),
+        'reached_ground_upright': bool(landed.size and not bad.size),
         'max_tilt_deg': float(tilt[ok].max()) if ok.any() else math.nan,
         'spin_rate_radps': float(np.mean(spin)) if spin.size else math.nan,
-        'max_alt_drop_m': float(np.max(log.sp_position[ok, 2] - log.position[ok, 2])),
-        'pos_err_at_end_m': float(log.position_error()[ok][-1]),
+        'max_alt_error_m': float(np.max(np.abs(log.sp_position[ok, 2] - log.position[ok, 2]))),
+        'max_horizontal_error_m': float(np.max(np.linalg.norm(
+            log.sp_position[ok, :2] - log.position[ok, :2], axis=1))),
+        'touchdown_speed_mps': float(-touchdown.vertical_speed) if touchdown else math.nan,
+        'touchdown_tilt_deg': float(math.degrees(touchdown.tilt)) if touchdown else math.nan,
     }
 
 
@@ -175,7 +210,9 @@ def main(argv=None) -> int:
 
     large = {}
     for loss in (0.6, 0.7, 0.8, 0.9, 1.0):
-        s = survival(run(motor=2, loss=loss, duration=duration))
+        log, loop = run(motor=2, loss=loss, duration=duration,
+                        setpoint_fn=descent_after_fault(), return_loop=True)
+        s = survival(log, loop.sim.touchdown)
         large[f'm2_{int(loss * 100)}pct'] = s
         print(f'large loss, motor 2, {loss:.0%}:', _fmt(s), flush=True)
     scenarios['large_loss'] = large

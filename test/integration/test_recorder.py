@@ -18,6 +18,7 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rosbags.highlevel import AnyReader
 
+from quadftc_ros.analysis import fault_truth, load_run
 from quadftc_ros.bag import BagReader, full_definition, recover, rosbag2_directory
 
 pytestmark = pytest.mark.integration
@@ -195,3 +196,27 @@ def _schema(reader: BagReader, topic: str):
     info = reader.topics[topic]
     return Schema(id=1, name=info.type_name, encoding='ros2msg',
                   data=info.definition.encode())
+
+
+def test_fault_injection_through_the_parameter_service_is_in_the_bag(ros_graph, tmp_path):
+    """`ros2 param set /sim motor_loss ...` shows up in /parameter_events and in analysis."""
+    output = tmp_path / 'faults.mcap'
+    recorder = ros_graph.start('recorder', {'output': str(output)})
+    ros_graph.wait_for_nodes(['recorder'])
+    ros_graph.start('sim', {'paused': True})
+    ros_graph.wait_for_nodes(['sim'])
+    ros_graph.spin_until(lambda: 'recorder' in {
+        i.node_name for i in ros_graph.node.get_subscriptions_info_by_topic('/sim/status')},
+        20, 'the recorder on /sim/status')
+    ros_graph.spin_for(1.5)  # endpoint matching after discovery
+    assert ros_graph.set_parameters('sim', {'motor_loss': [0.0, 0.4, 0.0, 0.0]})[0][0]
+    ros_graph.spin_for(1.0)
+    ros_graph.group.expected_exit.add('recorder')
+    assert _stop(recorder, signal.SIGINT) == 0, recorder.log_tail()
+
+    run = load_run(output)
+    injections = [(node, name, value) for _, node, name, value in run.fault_parameters
+                  if name == 'motor_loss']
+    assert ('/sim', 'motor_loss', [0.0, 0.4, 0.0, 0.0]) in injections
+    truth = fault_truth(run)
+    assert (truth.motor, truth.loss) == (2, 0.4)

@@ -6,6 +6,8 @@ Prints progress lines, then ONE JSON object as the last line:
   physics_hz          the physics rate of core_rtf (the simulator's default)
   core_rtf_500hz      the same at 500 Hz physics
   core_us_per_step    wall time of one output step of the core [us]
+  core_rtf_cpu        simulated s per CPU second of the core (what the code costs, whatever
+                      else the shared machine runs)
   dds_rtt_ms          a bare two-process DDS round trip (bench/relay_chain.py, 2 hops)
   lockstep_echo_rtf   the `sim` executable in lockstep answered by a minimal echo process
   lockstep_ms_per_step
@@ -31,8 +33,9 @@ sys.path.insert(0, str(ROOT / 'bench'))
 WARMUP_STEPS = 50
 
 
-def core_speed(physics_hz: float, steps: int = 1000, repeats: int = 5) -> tuple[float, float]:
-    """(real-time factor, wall us per output step) of the headless core with noise on.
+def core_speed(physics_hz: float, steps: int = 1000, repeats: int = 5
+               ) -> tuple[float, float, float]:
+    """(real-time factor, wall us per output step, CPU-time RTF) of the core, noise on.
 
     Best of ``repeats`` runs: the machine is shared, and the minimum measures the code rather
     than the other processes.
@@ -46,14 +49,16 @@ def core_speed(physics_hz: float, steps: int = 1000, repeats: int = 5) -> tuple[
     # A slowly varying, asymmetric command so that the motor lag and all terms are live.
     commands = [[airframe.hover_speed * (1.0 + 0.02 * ((k // 7 + i) % 3 - 1))
                  for i in range(4)] for k in range(64)]
-    best = float('inf')
+    best, best_cpu = float('inf'), float('inf')
     for _ in range(repeats):
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.process_time()
         for k in range(steps):
             sim.step(commands[k % 64])
             sim.sensors()
         best = min(best, time.perf_counter() - start)
-    return steps * sim.output_period / best, 1e6 * best / steps
+        best_cpu = min(best_cpu, time.process_time() - start_cpu)
+    simulated = steps * sim.output_period
+    return simulated / best, 1e6 * best / steps, simulated / best_cpu
 
 
 def _echo(steps: int) -> None:
@@ -122,9 +127,10 @@ def main() -> None:
     from quadftc_ros.core.simulator import SimConfig
 
     physics_hz = SimConfig().physics_rate_hz
-    core_rtf, core_us = core_speed(physics_hz)
-    print(f'core: rtf {core_rtf:.1f} at {physics_hz:g} Hz physics ({core_us:.1f} us/step)')
-    core_rtf_500, _ = core_speed(500.0)
+    core_rtf, core_us, core_cpu = core_speed(physics_hz)
+    print(f'core: rtf {core_rtf:.1f} at {physics_hz:g} Hz physics ({core_us:.1f} us/step, '
+          f'{core_cpu:.1f} per CPU second)')
+    core_rtf_500, _, _ = core_speed(500.0)
     print(f'core: rtf {core_rtf_500:.1f} at 500 Hz physics')
     log_dir = Path('/tmp/quadftc-bench-sim-speed')
     # Alternate the two DDS measurements and keep the best of each, so that both see the
@@ -142,6 +148,7 @@ def main() -> None:
     print(json.dumps({
         'core_rtf': round(core_rtf, 1), 'physics_hz': physics_hz,
         'core_rtf_500hz': round(core_rtf_500, 1), 'core_us_per_step': round(core_us, 1),
+        'core_rtf_cpu': round(core_cpu, 1),
         'dds_rtt_ms': round(rtt['ms_per_step'], 4),
         'lockstep_echo_rtf': round(echo['rtf'], 2),
         'lockstep_ms_per_step': round(echo['ms_per_step'], 4),

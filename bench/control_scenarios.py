@@ -147,6 +147,17 @@ def survival(log: ClosedLoopLog, touchdown, limit_deg: float = 30.0) -> dict:
     }
 
 
+def _finite(value):
+    """NaN -> None recursively, so that the summary is strict JSON."""
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_finite(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
 def _fmt(d: dict) -> str:
     return ' '.join(f'{k}={v:.3f}' if isinstance(v, float) else f'{k}={v}'
                     for k, v in d.items())
@@ -229,7 +240,7 @@ def main(argv=None) -> int:
         'wall_s': time.monotonic() - wall,
         'scenarios': scenarios,
     }
-    print(json.dumps(summary))
+    print(json.dumps(_finite(summary), allow_nan=False))
     return 0
 
 

@@ -8,7 +8,7 @@
     # [""] = every discovered topic (plus /parameter_events and /rosout).
     topics: [""]
     exclude_topics: [""]
-    compression: lz4          # lz4 | zstd | none (zstd needs the zstandard module)
+    compression: lz4          # lz4 | zstd | none (mcap-python readers need `zstandard` for zstd)
     chunk_size: 262144        # [bytes] uncompressed; at most this much is lost on SIGKILL
     queue_depth: 1000         # [messages] per-topic reader history
     discovery_period: 0.1     # [s, wall] graph polling for new topics

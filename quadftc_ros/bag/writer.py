@@ -29,8 +29,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import yaml
-from mcap.writer import CompressionType, Writer
 
+from quadftc_ros.bag.mcap_file import McapFile
 from quadftc_ros.bag.msgdefs import full_definition, normalize_type_name, type_hash
 
 __all__ = ['BagSummary', 'BagWriter', 'BagWriterError', 'QosProfileDict', 'bag_file_path',
@@ -41,8 +41,7 @@ ROSBAG2_METADATA_VERSION = 9
 
 QosProfileDict = dict[str, object]
 
-_COMPRESSION = {'lz4': CompressionType.LZ4, 'zstd': CompressionType.ZSTD,
-                'none': CompressionType.NONE}
+_COMPRESSION = {'lz4': 'lz4', 'zstd': 'zstd', 'none': ''}
 
 
 class BagWriterError(RuntimeError):
@@ -219,20 +218,15 @@ class BagWriter:
         except OSError as err:
             raise BagWriterError(f'cannot write {self.file_path}: {err}') from err
         self._ros_distro = ros_distro
-        try:
-            self._writer = Writer(self._file, chunk_size=chunk_size,
-                                  compression=_COMPRESSION[compression])
-        except Exception as err:  # mcap raises when the compression library is missing
-            self._file.close()
-            raise BagWriterError(f'cannot compress with {compression}: {err}') from err
-        self._writer.start(profile='ros2', library='quadftc_ros bag writer (mcap-python)')
+        self._writer = McapFile(self._file, compression=_COMPRESSION[compression],
+                                chunk_size=chunk_size)
+        self._writer.start(profile='ros2', library='quadftc_ros bag writer')
         self._schemas: dict[str, int] = {}
         self._topics: dict[str, _Topic] = {}
         self._by_channel: dict[int, _Topic] = {}
         self._count = 0
         self._start_ns: int | None = None
         self._end_ns = 0
-        self._flushed_pos = self._file.tell()
         self._closed = False
 
     @property
@@ -274,14 +268,13 @@ class BagWriter:
                                      f'not {type_name}')
             return known.channel_id
         if type_name not in self._schemas:
-            self._schemas[type_name] = self._writer.register_schema(
-                name=type_name, encoding='ros2msg', data=definition.encode('utf-8'))
+            self._schemas[type_name] = self._writer.add_schema(
+                type_name, 'ros2msg', definition.encode('utf-8'))
         qos = list(offered_qos or [])
         digest = type_hash(type_name)
-        channel_id = self._writer.register_channel(
-            topic=topic, message_encoding='cdr', schema_id=self._schemas[type_name],
-            metadata={'offered_qos_profiles': qos_profiles_yaml(qos),
-                      'topic_type_hash': digest})
+        channel_id = self._writer.add_channel(
+            topic, 'cdr', self._schemas[type_name],
+            {'offered_qos_profiles': qos_profiles_yaml(qos), 'topic_type_hash': digest})
         entry = _Topic(topic, type_name, channel_id, qos, digest)
         self._topics[topic] = entry
         self._by_channel[channel_id] = entry
@@ -309,21 +302,20 @@ class BagWriter:
             raise BagWriterError(f'negative log time {log_time_ns} ns')
         if not isinstance(data, (bytes, bytearray, memoryview)):
             raise BagWriterError(f'data must be bytes, got {type(data).__name__}')
-        self._writer.add_message(
-            channel_id=channel_id, log_time=int(log_time_ns), data=bytes(data),
-            publish_time=int(log_time_ns if publish_time_ns is None else publish_time_ns),
-            sequence=entry.count)
+        log_time_ns = int(log_time_ns)
+        wrote_chunk = self._writer.add_message(
+            channel_id, entry.count, log_time_ns,
+            log_time_ns if publish_time_ns is None else int(publish_time_ns), data)
         entry.count += 1
         self._count += 1
         if self._start_ns is None or log_time_ns < self._start_ns:
-            self._start_ns = int(log_time_ns)
-        self._end_ns = max(self._end_ns, int(log_time_ns))
-        # mcap's Writer writes a chunk to the file object when it fills; push it to the OS
-        # at once so that a SIGKILL cannot leave a complete chunk in our user-space buffer.
-        position = self._file.tell()
-        if position != self._flushed_pos:
+            self._start_ns = log_time_ns
+        if log_time_ns > self._end_ns:
+            self._end_ns = log_time_ns
+        if wrote_chunk:
+            # Push the complete chunk to the OS at once: a SIGKILL then cannot leave it in
+            # our user-space buffer.
             self._file.flush()
-            self._flushed_pos = position
 
     def summary(self) -> BagSummary:
         """Counts so far (or final, once closed)."""

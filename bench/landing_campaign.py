@@ -186,6 +186,8 @@ def run_one(world_name: str, motor: int, loss: float, t_fault: float, seed: int)
     result['path_violations'] = path_violations(world, log.position, radius)
     detected = [t for t, m, _ in supervisor.transitions if m == 'FAULT_DETECTED']
     result['detected_after_s'] = round(detected[0] - t_fault, 3) if detected else None
+    # What the FDI identified (the supervisor's limits come from it).
+    result['identified_loss'] = round(float(1.0 - np.min(log.effectiveness[-1])), 3)
     result['sim_s'] = round(loop.t, 2)
     return result
 

@@ -675,7 +675,9 @@ class Supervisor:
                 where = 'in place'
             else:
                 where = f'at site ({site[0]:.1f}, {site[1]:.1f})'
-            self._plan_landing(t, est, site[:2], watch=where != 'in place')
+            # No re-checking of the site here: a vehicle that gave up yaw spins, its frames
+            # come from a fast-changing heading, and there is no time for a second choice.
+            self._plan_landing(t, est, site[:2], watch=False)
             self.phase = 'landing'
             self._set_mode(t, EMERGENCY_LANDING, f'{decision.reason}: landing {where}')
             return

@@ -188,17 +188,14 @@ class QuinticSegment:
         return out
 
 
-def _within(seg: QuinticSegment, limits: FlightLimits, v_allow: np.ndarray,
-            a_allow: np.ndarray, samples: int = 48) -> bool:
-    """True when the sampled segment stays within the limits (loosened to the start state)."""
+def _excess(seg: QuinticSegment, v_allow: np.ndarray, a_allow: np.ndarray,
+            samples: int = 48) -> float:
+    """Largest sampled ratio of |speed| or |acceleration| to its allowance (<= 1: feasible)."""
     t = seg.t0 + np.linspace(0.0, seg.duration, samples)
     _, v, a = seg.sample(t, order=2)
-    v_xy = np.hypot(v[0], v[1])
-    a_xy = np.hypot(a[0], a[1])
-    tol = 1e-6
-    return bool(np.all(v_xy <= v_allow[0] + tol) and np.all(v[2] <= v_allow[1] + tol)
-                and np.all(-v[2] <= v_allow[2] + tol) and np.all(a_xy <= a_allow[0] + tol)
-                and np.all(a[2] <= a_allow[1] + tol) and np.all(-a[2] <= a_allow[2] + tol))
+    ratios = (np.hypot(v[0], v[1]) / v_allow[0], v[2] / v_allow[1], -v[2] / v_allow[2],
+              np.hypot(a[0], a[1]) / a_allow[0], a[2] / a_allow[1], -a[2] / a_allow[2])
+    return float(max(np.max(r) for r in ratios))
 
 
 def plan_segment(t0: float, start: tuple, end: tuple, limits: FlightLimits,
@@ -209,10 +206,14 @@ def plan_segment(t0: float, start: tuple, end: tuple, limits: FlightLimits,
     A start state already beyond a limit (e.g. flying faster than the damaged vehicle's
     new speed limit) loosens that limit to the start value, so braking is always possible.
     Durations grow geometrically from a kinematic lower bound; the first feasible one is
-    taken (feasibility is not monotonic in T when v0 != 0, so no bisection).
+    taken (feasibility is not monotonic in T when v0 != 0, so no bisection). A large start
+    acceleration can make every duration overshoot it; then the start acceleration is
+    dropped (a step in the acceleration feed-forward, not in position or velocity), and if
+    even that fails the least-violating segment is returned: the supervisor must always
+    have a plan.
 
     Raises:
-        ValueError: non-finite states, or no feasible duration up to ``t_max``.
+        ValueError: non-finite states.
 
     """
     p0, v0, a0 = (np.asarray(x, dtype=float) for x in start)
@@ -223,21 +224,26 @@ def plan_segment(t0: float, start: tuple, end: tuple, limits: FlightLimits,
     v_allow = np.array([max(limits.speed_xy, np.hypot(*v0[:2]), np.hypot(*v1[:2])),
                         max(limits.climb_rate, v0[2], v1[2]),
                         max(limits.descent_rate, -v0[2], -v1[2])])
-    a_allow = np.array([max(limits.accel_xy, np.hypot(*a0[:2]), np.hypot(*a1[:2])),
-                        max(limits.accel_up, a0[2], a1[2]),
-                        max(limits.accel_down, -a0[2], -a1[2])])
     d_xy = float(np.hypot(*(p1[:2] - p0[:2])))
     d_z = abs(float(p1[2] - p0[2]))
-    # Rest-to-rest minimum-jerk peaks: v = 1.875 d / T, a = 5.774 d / T^2.
-    lower = max(t_min, 1.875 * d_xy / v_allow[0], 1.875 * d_z / min(v_allow[1:]),
-                math.sqrt(5.774 * d_xy / a_allow[0]), math.sqrt(5.774 * d_z / min(a_allow[1:])))
-    duration = lower
-    while duration <= t_max:
-        seg = QuinticSegment.between(t0, duration, p0, v0, a0, p1, v1, a1, phase)
-        if _within(seg, limits, v_allow, a_allow):
-            return seg
-        duration *= growth
-    raise ValueError(f'no segment within limits up to {t_max} s ({phase})')
+    best: tuple[float, QuinticSegment] | None = None
+    for a_start in (a0, np.zeros(3)) if np.any(a0 != 0.0) else (a0,):
+        a_allow = np.array([max(limits.accel_xy, np.hypot(*a_start[:2]), np.hypot(*a1[:2])),
+                            max(limits.accel_up, a_start[2], a1[2]),
+                            max(limits.accel_down, -a_start[2], -a1[2])])
+        # Rest-to-rest minimum-jerk peaks: v = 1.875 d / T, a = 5.774 d / T^2.
+        duration = max(t_min, 1.875 * d_xy / v_allow[0], 1.875 * d_z / min(v_allow[1:]),
+                       math.sqrt(5.774 * d_xy / a_allow[0]),
+                       math.sqrt(5.774 * d_z / min(a_allow[1:])))
+        while duration <= t_max:
+            seg = QuinticSegment.between(t0, duration, p0, v0, a_start, p1, v1, a1, phase)
+            excess = _excess(seg, v_allow, a_allow)
+            if excess <= 1.0 + 1e-6:
+                return seg
+            if best is None or excess < best[0]:
+                best = (excess, seg)
+            duration *= growth
+    return best[1]
 
 
 def _cruise_limits(direction: np.ndarray, limits: FlightLimits) -> tuple[float, float]:

@@ -181,8 +181,12 @@ class SupervisorNode(Node):
             self.started = True  # trim for step k0: hold where the vehicle is
             hold = Setpoint(t=est.t, position=np.nan_to_num(est.position))
             self.pub_sp.publish(conv.setpoint_to_trajectory(hold))
-        sp = self.core.update(est, fault or FaultEstimate(est.t), image=image, camera=camera,
-                              health=self.health)
+        try:
+            sp = self.core.update(est, fault or FaultEstimate(est.t), image=image,
+                                  camera=camera, health=self.health)
+        except ValueError as error:  # never leave the position loop without a setpoint
+            self.get_logger().error(f't={est.t:.2f}: {error}; holding')
+            sp = Setpoint(t=est.t + self.ts, position=np.nan_to_num(est.position))
         self.pub_sp.publish(conv.setpoint_to_trajectory(sp))
         self._publish_modes()
         if est.t >= self.next_markers:

@@ -155,3 +155,13 @@ def test_bad_segment_input_raises():
                      (np.ones(3), np.zeros(3), np.zeros(3)), limits)
     with pytest.raises(ValueError):
         available_thrust(AIRFRAME, [1.0, 1.0, 1.0])
+
+
+def test_a_start_acceleration_beyond_every_duration_still_gives_a_plan():
+    limits = flight_limits(AIRFRAME, [1.0, 0.3, 1.0, 1.0], yaw_enabled=False)
+    start = (np.array([0.0, 0, 5.0]), np.array([1.5, -0.5, 0.0]), np.array([6.0, 4.0, 0.0]))
+    end = (np.array([2.0, 0.0, 5.0]), np.zeros(3), np.zeros(3))
+    seg = plan_segment(0.0, start, end, limits)
+    for got, want in zip(seg.sample(seg.t_end, order=2), end, strict=True):
+        np.testing.assert_allclose(got, want, atol=1e-9)
+    np.testing.assert_allclose(seg.sample(0.0, order=1)[1], start[1], atol=1e-12)

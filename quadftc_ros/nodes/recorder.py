@@ -3,7 +3,9 @@
 Raw (serialized) subscriptions: the CDR bytes go to the bag untouched. Topics are
 discovered by polling the graph on a wall-clock timer (sim time may not run yet); each is
 subscribed with a QoS compatible with all its publishers (`bag.recording.subscription_qos`).
-Log times come from the node clock, i.e. /clock with use_sim_time. SIGINT or SIGTERM close
+Log times are sim time: the latest /clock stamp received, read from the raw /clock messages
+the recorder takes anyway (with use_sim_time, rclpy would add a second, deserialising /clock
+subscription per node: the recorder switches that off). SIGINT or SIGTERM close
 the bag with its summary and index and print the received/written counts.
 """
 
@@ -21,11 +23,14 @@ from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
+from rosgraph_msgs.msg import Clock as ClockMsg
 
 from quadftc_ros.bag import BagWriter, BagWriterError
 from quadftc_ros.bag.recording import ALWAYS_RECORDED, Recording, TopicSelector, subscription_qos
+from quadftc_ros.bag.replay import stamp_ns
 from quadftc_ros.nodes.common import ParamSpec, declare_parameters
 from quadftc_ros.nodes.conversions import qos_from_profile_dict, qos_to_profile_dict
 
@@ -82,11 +87,34 @@ class Recorder(Node):
         self.recording = Recording(writer, self._p['summary_file'] or None)
         self._subs: dict[str, object] = {}
         self._publisher_counts: dict[str, int] = {}
+        self._sim_time = self.get_parameter('use_sim_time').value
+        self._now_ns = 0  # latest /clock stamp [ns]
+        if self._sim_time:
+            self.set_parameters([Parameter('use_sim_time', value=False)])
+            self.get_logger().info('log times are sim time, read from /clock by the '
+                                   'recorder itself (node clock: use_sim_time off)')
+        if self._sim_time and not self._wants('/clock'):  # else the recorded /clock does it
+            self._clock_sub = self.create_subscription(
+                ClockMsg, '/clock', self._on_clock, qos_from_profile_dict(
+                    {'reliability': 'best_effort'}, self._p['queue_depth']), raw=True)
         self._wall = Clock(clock_type=ClockType.STEADY_TIME)
         self._timer = self.create_timer(self._p['discovery_period'], self._discover,
                                         clock=self._wall)
         self._discover()
         self.get_logger().info(f'recording to {writer.path}')
+
+    def _wants(self, topic: str) -> bool:
+        return self._selector.wants(topic) or (
+            not self._selector.include and topic in ALWAYS_RECORDED
+            and topic not in self._selector.exclude)
+
+    def _on_clock(self, data: bytes) -> None:
+        stamp = stamp_ns('rosgraph_msgs/msg/Clock', data)
+        if stamp is not None and stamp > self._now_ns:
+            self._now_ns = stamp
+
+    def _log_time(self) -> int:
+        return self._now_ns if self._sim_time else self.get_clock().now().nanoseconds
 
     def _on_change(self, changes: dict) -> str | None:
         if 'discovery_period' in changes:
@@ -99,10 +127,7 @@ class Recorder(Node):
                 if self._p['executor'] != 'events':  # only the gap check needs the count
                     self._publisher_counts[topic] = self.count_publishers(topic)
                 continue
-            wanted = self._selector.wants(topic) or (
-                not self._selector.include and topic in ALWAYS_RECORDED
-                and topic not in self._selector.exclude)
-            if not wanted or len(types) != 1:
+            if not self._wants(topic) or len(types) != 1:
                 continue
             infos = self.get_publishers_info_by_topic(topic)
             if not infos:
@@ -123,15 +148,20 @@ class Recorder(Node):
             self.get_logger().debug(f'recording {topic} [{types[0]}]')
 
     def _make_callback(self, topic: str):
-        clock = self.get_clock()
+        now, on_message = self._log_time, self.recording.on_message
+        track_clock = topic == '/clock' and self._sim_time
         if self._p['executor'] == 'events':  # it cannot deliver message info
             def _on_message(data: bytes) -> None:
-                self.recording.on_message(topic, clock.now().nanoseconds, data)
+                if track_clock:
+                    self._on_clock(data)
+                on_message(topic, now(), data)
             return _on_message
 
         def _on_message_info(data: bytes, info: dict) -> None:
-            self.recording.on_message(
-                topic, clock.now().nanoseconds, data, info.get('publication_sequence_number'),
+            if track_clock:
+                self._on_clock(data)
+            on_message(
+                topic, now(), data, info.get('publication_sequence_number'),
                 self._publisher_counts.get(topic) == 1)
         return _on_message_info
 

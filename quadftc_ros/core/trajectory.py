@@ -450,6 +450,8 @@ class TouchdownConfig:
         speed_threshold: |vertical speed| below this counts as stopped [m/s].
         lag_threshold: estimate above the descending setpoint by at least this [m].
         confirm_time: conditions held this long [s].
+        rest_tolerance: at most this above the resting height counts as on the ground
+            whatever the setpoint [m].
 
     """
 
@@ -457,6 +459,7 @@ class TouchdownConfig:
     speed_threshold: float = 0.12
     lag_threshold: float = 0.1
     confirm_time: float = 0.2
+    rest_tolerance: float = 0.05
 
 
 class TouchdownDetector:
@@ -483,8 +486,10 @@ class TouchdownDetector:
             return True
         cfg = self.config
         height = z - (self.ground_z + self.rest_height)
+        # Either the ground holds the vehicle above a still-descending setpoint, or it is
+        # simply resting at the ground (a hard landing or a fall while the plan was higher).
         contact = (height < cfg.max_height and abs(vz) < cfg.speed_threshold
-                   and z - z_setpoint > cfg.lag_threshold)
+                   and (z - z_setpoint > cfg.lag_threshold or height < cfg.rest_tolerance))
         if not contact:
             self._since = None
             return False

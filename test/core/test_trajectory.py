@@ -165,3 +165,9 @@ def test_a_start_acceleration_beyond_every_duration_still_gives_a_plan():
     for got, want in zip(seg.sample(seg.t_end, order=2), end, strict=True):
         np.testing.assert_allclose(got, want, atol=1e-9)
     np.testing.assert_allclose(seg.sample(0.0, order=1)[1], start[1], atol=1e-12)
+
+
+def test_touchdown_detected_after_a_fall_while_the_plan_was_still_high():
+    det = TouchdownDetector()
+    hits = [det.update(0.01 * k, 0.0, 0.0, 5.0) for k in range(30)]
+    assert not hits[10] and hits[-1]

@@ -3,7 +3,8 @@
 Fault runs: motors 1-4 x losses {10, 20, 30, 40, 50, 100} % x N random fault times (on the
 sample grid, seeded), at hover and while manoeuvring (moving setpoints on a circle, a
 constant heading rate, as the paper's scenarios), sensor noise on. Plus 5 % losses at hover
-(must stay undetected) and M fault-free noisy flights with aggressive setpoint steps.
+(must stay undetected), faults at continuous random times at hover (reported apart), and
+M fault-free noisy flights with aggressive setpoint steps.
 
 The last line printed is one JSON object with the fields of issue 3:
 runs, detect_delay_max_ms_hover, detect_delay_max_ms_maneuver, isolation_accuracy,
@@ -65,6 +66,15 @@ def main(argv: list[str] | None = None) -> int:
                                           after=args.after))
         print(f'{"manoeuvre" if manoeuvre else "hover"}: {len(runs)} fault runs, '
               f'{time.monotonic() - started:.0f} s', file=sys.stderr)
+    # Faults that start inside a step (continuous random times), reported apart: the first
+    # sample then carries only part of the jump.
+    offgrid = []
+    for motor in range(4):
+        for loss in LOSSES:
+            for t_fault in rng.uniform(2.0, 6.0, size=2):
+                seed += 1
+                offgrid.append(run_fault(motor, loss, float(t_fault), manoeuvre=False,
+                                         seed=seed, after=args.after))
     small = []
     for motor in range(4):
         for t_fault in _fault_times(rng, args.times, 2.0, 6.0):
@@ -100,13 +110,18 @@ def main(argv: list[str] | None = None) -> int:
     for failure in failures:
         print(f'FAILED: {failure}', file=sys.stderr)
     result = {
-        'runs': len(runs) + len(small) + args.nominal,
+        'runs': len(runs) + len(offgrid) + len(small) + args.nominal,
         'fault_runs': len(runs),
         'detect_delay_max_ms_hover': worst(1e3 * r.delay for r in pick(False)),
         'detect_delay_max_ms_maneuver': worst(1e3 * r.delay for r in pick(True)),
         'isolation_accuracy': round(float(np.mean(correct)), 4),
         'magnitude_err_max_pp_hover': worst(r.magnitude_error_pp for r in pick(False)),
         'magnitude_err_max_pp_maneuver': worst(r.magnitude_error_pp for r in pick(True)),
+        'offgrid_runs': len(offgrid),
+        'offgrid_isolation_accuracy': round(float(np.mean(
+            [r.detected_motor == r.motor and r.false_motors == 0 for r in offgrid])), 4),
+        'offgrid_detect_delay_max_ms_hover': worst(1e3 * r.delay for r in offgrid),
+        'offgrid_magnitude_err_max_pp_hover': worst(r.magnitude_error_pp for r in offgrid),
         'nominal_flights': args.nominal,
         'nominal_duration_s': args.nominal_duration,
         'false_alarms': int(sum(1 for a in nominal_alarms if a) + early),

@@ -13,7 +13,7 @@
     p_threshold_dps: 2.0              # [deg/s per sample]
     q_threshold_dps: 2.0              # [deg/s per sample]
     command_change_gain: 0.1          # [-] threshold widening per commanded rate change
-    magnitude_samples: 2              # samples averaged for Eqs 48-49 (before reconfig)
+    magnitude_samples: 2              # samples for Eqs 48-49 (largest kept, before reconfig)
     min_thrust: 0.5                   # [N] floor of T_i in Eqs 48-49
     settle_samples: 20                # samples after a reset before detection is armed
     diagnostics_period: 1.0           # [s sim] /diagnostics republish period

@@ -22,9 +22,10 @@ This module keeps that structure and makes it hold beyond hover:
   r_p < -p_thr -> motor 2 (left), r_q < -q_thr -> motor 3 (rear), r_p > +p_thr -> motor 4
   (right). The paper's Table 2 signs are the opposite (its body axes differ).
 * Magnitude (Eqs 48-49 with the actual thrust): f = I |r| / (l T_i Ts), T_i the faulty
-  motor's thrust (lagged Eq 8 of the commanded wrench, W/4 at hover), averaged over the
+  motor's thrust (lagged Eq 8 of the commanded wrench, W/4 at hover), the largest over the
   first ``magnitude_samples`` samples after detection (before any reconfiguration that the
-  published estimate triggers can show in the rates), then latched.
+  published estimate triggers can show in the rates; the largest because a fault starting
+  inside a step shows only part of its jump in the first sample), then latched.
 """
 
 from __future__ import annotations
@@ -58,7 +59,8 @@ class FdiConfig:
         command_change_gain: threshold widening per unit of commanded rate change
             |Ts I^-1 (tau_cmd(k-1) - tau_cmd(k-2))| [-] (the paper's "du small" guard, made
             proportional instead of a hard gate).
-        magnitude_samples: residual samples averaged for the magnitude (>= 1).
+        magnitude_samples: residual samples after detection whose largest loss estimate is
+            kept (>= 1).
         min_thrust: smallest motor thrust used in Eqs 48-49 [N] (avoids dividing by ~0).
         settle_samples: residual samples after a reset before detection is armed (the EKF
             and the controllers restart after a sim reset, and their transients are not
@@ -267,7 +269,9 @@ class FaultDetector:
             samples = self._samples[motor]
             if self._detected[motor] and len(samples) < cfg.magnitude_samples:
                 samples.append(self._loss_from_residual(motor, residual, mean_thrusts))
-                self._effectiveness[motor] = 1.0 - float(np.clip(np.mean(samples), 0.0, 1.0))
+                # The largest, not the mean: a fault that starts inside a step shows only
+                # part of its jump in the first sample, the next one carries all of it.
+                self._effectiveness[motor] = 1.0 - float(np.clip(max(samples), 0.0, 1.0))
         self._tested += 1
         if np.any(self._detected) or self._tested <= cfg.settle_samples:
             return  # latched (one faulty motor at a time, until clear()) or still settling

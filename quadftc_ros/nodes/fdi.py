@@ -34,7 +34,7 @@ PARAMETERS = (
     P('command_change_gain', _DEFAULTS.command_change_gain,
       'threshold widening per commanded rate change [-]', 0.0, 100.0),
     P('magnitude_samples', _DEFAULTS.magnitude_samples,
-      'residual samples averaged for Eqs 48-49 [-]', 1, 100),
+      'residual samples for Eqs 48-49 (largest kept) [-]', 1, 100),
     P('min_thrust', _DEFAULTS.min_thrust, 'floor of T_i in Eqs 48-49 [N]', 1e-3, 100.0),
     P('settle_samples', _DEFAULTS.settle_samples,
       'samples after a reset before detection is armed [-]', 0, 10000),
@@ -48,6 +48,7 @@ class FdiNode(LockstepControllerNode):
     PARAMETERS = PARAMETERS
     SECONDARY = {'wrench': -1}
     OPTIONAL = ('wrench',)
+    SECONDARY_TOPICS = {'wrench': '/control/wrench'}
 
     def __init__(self) -> None:
         self.detector: FaultDetector | None = None

@@ -143,6 +143,13 @@ def test_hover_fault_is_isolated_one_sample_later_with_magnitude_within_3_pp(mot
     assert run.magnitude_error_pp <= 3.0
 
 
+def test_fault_inside_a_step_is_still_sized_within_3_pp():
+    """A fault 5 ms into a step shows half its jump in the first sample; the next one is kept."""
+    run = run_fault(1, 0.4, 1.005, manoeuvre=False, seed=6, after=0.3)
+    assert run.detected_motor == 1 and run.delay <= 0.015 + 1e-9
+    assert run.magnitude_error_pp <= 3.0
+
+
 def test_hover_complete_rotor_loss_is_detected_in_one_sample():
     run = run_fault(2, 1.0, 1.0, manoeuvre=False, seed=5, after=0.2)
     assert run.detected_motor == 2 and run.delay == pytest.approx(TS, abs=1e-6)

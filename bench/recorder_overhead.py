@@ -7,8 +7,9 @@ subscribes its topics (as `quadftc run` does), so every step is in the bag.
 Usage: ``python bench/recorder_overhead.py [STEPS] [PAIRS] [--bare]`` (defaults 1500 steps,
 3 pairs; ``--bare``: the echo reads only /sim/motor_speeds, so without the recorder most sim
 topics have no reader at all and the recorder also pays for their delivery).
-Runs alternate without/with so that load from other processes hits both alike; the medians
-are compared. The last line printed is one JSON object:
+Runs alternate without/with so that load from other processes hits both alike; ``overhead``
+is 1 - the median over pairs of rtf_with / rtf_without. The last line printed is one JSON
+object:
 ``{"rtf_without", "rtf_with", "overhead", "dropped", "received", "written", ...}``.
 ``python bench/recorder_overhead.py echo STEPS consume|bare`` is the echo (a subprocess).
 """
@@ -224,10 +225,20 @@ def main(argv: list[str]) -> None:
               flush=True)
     rtf_without = statistics.median(r['rtf'] for r in without)
     rtf_with = statistics.median(r['rtf'] for r in with_rec)
+    # Each pair runs back to back, under about the same load from the rest of the machine:
+    # the median of the per-pair ratios is less sensitive to load swings between pairs.
+    ratio = statistics.median(w['rtf'] / o['rtf'] for w, o in zip(with_rec, without,
+                                                                   strict=True))
     print(json.dumps({
         'rtf_without': round(rtf_without, 3),
         'rtf_with': round(rtf_with, 3),
-        'overhead': round(1.0 - rtf_with / rtf_without, 4),
+        'overhead': round(1.0 - ratio, 4),
+        'overhead_of_medians': round(1.0 - rtf_with / rtf_without, 4),
+        'recorder_cpu_ms_per_step': round(1e3 * statistics.median(
+            r['recorder_cpu_s'] for r in with_rec) / (steps + WARMUP_STEPS), 4),
+        'sim_cpu_extra_ms_per_step': round(1e3 * statistics.median(
+            w['sim_cpu_s'] - o['sim_cpu_s'] for w, o in zip(with_rec, without, strict=True))
+            / (steps + WARMUP_STEPS), 4),
         'dropped': sum(r['dropped'] + r['missing_steps'] for r in with_rec),
         'missing_steps': sum(r['missing_steps'] for r in with_rec),
         'received': sum(r['received'] for r in with_rec),

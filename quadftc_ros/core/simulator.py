@@ -129,7 +129,8 @@ class Simulator:
     Attributes:
         config: the SimConfig (re-read by :meth:`reset`).
         airframe: the truth parameters flown.
-        step_index: k, number of output periods since reset; t = k Ts.
+        step_index: k, the output step; t = k Ts (k starts at reset's start_step, 0 by
+            default, so that a node can keep its clock running across episodes).
         output_period: Ts [s].
         on_ground: True while resting on the ground.
         touchdown: report of the latest first contact after flight, or None.

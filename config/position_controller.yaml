@@ -15,6 +15,8 @@
     thrust_max_ratio: 1.9              # [-] of the weight
     delay_steps: 2                     # pipelining: odom(k) -> attitude_setpoint(k+1) -> ...
     yaw_rate_limit: 1.5                # [rad/s]
+    jerk_limit: 10.0                   # [m/s^3] setpoint jerk used for feed-forward
+    tilt_rate_ff_limit: 1.0            # [rad/s] roll/pitch-rate feed-forward bound
     # Until the supervisor runs: setpoints from /aela/setpoint or from waypoints below.
     setpoint_source: topic             # topic | waypoints
     waypoints: [0.0, 0.0, 2.0]         # flat list of x, y, z [m, map] triples

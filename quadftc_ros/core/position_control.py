@@ -55,6 +55,9 @@ class PositionControlConfig:
         thrust_max_ratio: upper bound of u_z as a fraction of the weight [-].
         delay_steps: transport delay compensated by prediction [steps] (2 in the graph).
         yaw_rate_limit: |heading-rate feed-forward| bound [rad/s].
+        jerk_limit: |setpoint jerk| used for the feed-forward [m/s^3] (the jerk is the
+            setpoint acceleration differenced per step: a jump in a new plan must not kick).
+        tilt_rate_ff_limit: |roll/pitch-rate feed-forward| bound [rad/s].
 
     """
 
@@ -68,6 +71,8 @@ class PositionControlConfig:
     thrust_max_ratio: float = 1.9
     delay_steps: int = 2
     yaw_rate_limit: float = 1.5
+    jerk_limit: float = 10.0
+    tilt_rate_ff_limit: float = 1.0
 
     @classmethod
     def from_dict(cls, raw: dict) -> PositionControlConfig:
@@ -81,7 +86,9 @@ class PositionControlConfig:
                   thrust_min_ratio=float(raw.get('thrust_min_ratio', 0.3)),
                   thrust_max_ratio=float(raw.get('thrust_max_ratio', 1.9)),
                   delay_steps=int(raw.get('delay_steps', 2)),
-                  yaw_rate_limit=float(raw.get('yaw_rate_limit', 1.5)))
+                  yaw_rate_limit=float(raw.get('yaw_rate_limit', 1.5)),
+                  jerk_limit=float(raw.get('jerk_limit', 10.0)),
+                  tilt_rate_ff_limit=float(raw.get('tilt_rate_ff_limit', 1.0)))
         cfg.validate()
         return cfg
 
@@ -100,6 +107,8 @@ class PositionControlConfig:
             raise ValueError('need 0 < thrust_min_ratio < 1 < thrust_max_ratio')
         if not 0 <= self.delay_steps <= 10 or self.yaw_rate_limit <= 0.0:
             raise ValueError('delay_steps in [0, 10] and yaw_rate_limit > 0 required')
+        if self.jerk_limit < 0.0 or self.tilt_rate_ff_limit < 0.0:
+            raise ValueError('jerk_limit and tilt_rate_ff_limit must be >= 0')
 
 
 class PositionController:
@@ -188,7 +197,8 @@ class PositionController:
         # to that instant (a reference left at step k would lag by delay * velocity).
         pe = (sp_pos + delay * sp_vel) - (pos + delay * vel)
         ve = sp_vel - vel
-        jerk = np.zeros(3) if self._acc_prev is None else (sp_acc - self._acc_prev) / cfg.ts
+        jerk = np.zeros(3) if self._acc_prev is None else np.clip(
+            (sp_acc - self._acc_prev) / cfg.ts, -cfg.jerk_limit, cfg.jerk_limit)
         self._acc_prev = sp_acc.copy()
         if self._pe_prev is None:
             self._pe_prev, self._ve_prev = pe.copy(), ve.copy()
@@ -221,7 +231,8 @@ class PositionController:
         # acceleration alone needs (the jerk of the setpoint, through Eq 41).
         tilt_ff = self.attitude_from_acceleration(ff, yaw_tilt)[0][:2]
         tilt_rate_ff = np.zeros(2) if self._tilt_ff_prev is None \
-            else (tilt_ff - self._tilt_ff_prev) / cfg.ts
+            else np.clip((tilt_ff - self._tilt_ff_prev) / cfg.ts, -cfg.tilt_rate_ff_limit,
+                         cfg.tilt_rate_ff_limit)
         self._tilt_ff_prev = tilt_ff
         self.saturated = clipped
         self.last_accel = demand

@@ -35,6 +35,9 @@ PARAMETERS = (
     P('thrust_max_ratio', 1.9, 'maximum thrust / weight [-]', 1.01, 4.0),
     P('delay_steps', 2, 'transport delay compensated by prediction [steps]', 0, 10),
     P('yaw_rate_limit', 1.5, 'heading-rate feed-forward bound [rad/s]', 1e-3, 10.0),
+    P('jerk_limit', 10.0, 'bound of the setpoint jerk used for feed-forward [m/s^3]', 0.0,
+      1e3),
+    P('tilt_rate_ff_limit', 1.0, 'roll/pitch-rate feed-forward bound [rad/s]', 0.0, 10.0),
     P('setpoint_source', 'topic', 'where setpoints come from', choices=('topic', 'waypoints')),
     P('waypoints', [0.0, 0.0, 2.0], 'flat x, y, z list [m, map] (waypoints mode)'),
     P('waypoint_segment_s', 5.0, 'duration of each waypoint segment [s]', 0.1, 1e4),
@@ -47,6 +50,7 @@ class PositionControllerNode(LockstepControllerNode):
 
     PARAMETERS = PARAMETERS
     OPTIONAL = ('setpoint',)
+    SECONDARY_TOPICS = {'setpoint': '/aela/setpoint'}
 
     def __init__(self) -> None:
         self._reference: WaypointReference | None = None

@@ -5,7 +5,11 @@ import math
 import numpy as np
 
 from quadftc_ros.core.airframe import load_airframe
-from quadftc_ros.core.position_control import PositionControlConfig, PositionController
+from quadftc_ros.core.position_control import (
+    PositionControlConfig,
+    PositionController,
+    WaypointReference,
+)
 from quadftc_ros.core.types import EstimatedState, Setpoint
 
 NOMINAL = load_airframe(section='nominal')
@@ -69,3 +73,26 @@ def test_disarmed_setpoint_commands_zero_thrust():
     ctl = PositionController(None, NOMINAL)
     sp = Setpoint(t=0.0, position=np.zeros(3), motors_armed=False)
     assert ctl.update(0.0, _est([0.0, 0.0, 0.0]), sp).thrust == 0.0
+
+
+def test_waypoint_reference_is_smooth_and_rests_at_the_waypoints():
+    ref = WaypointReference([[0, 0, 2], [2, 0, 3], [2, 2, 3]], segment_s=4.0, yaw_rate=0.1)
+    for t, point in ((0.0, [0, 0, 2]), (4.0, [2, 0, 3]), (8.0, [2, 2, 3]), (20.0, [2, 2, 3])):
+        sp = ref(t)
+        np.testing.assert_allclose(sp.position, point, atol=1e-12)
+        np.testing.assert_allclose(sp.velocity, 0.0, atol=1e-12)
+        np.testing.assert_allclose(sp.acceleration, 0.0, atol=1e-12)
+    mid = ref(2.0)                            # minimum jerk: peak speed 15/8 * d / T
+    np.testing.assert_allclose(mid.velocity, [15.0 / 8.0 * 2.0 / 4.0, 0.0, 15.0 / 32.0])
+    np.testing.assert_allclose(ref(3.0).yaw, 0.3)
+
+
+def test_a_setpoint_jump_does_not_kick_the_feed_forward():
+    cfg = PositionControlConfig()
+    ctl = PositionController(cfg, NOMINAL)
+    still = Setpoint(t=0.0, position=np.array([0.0, 0.0, 2.0]))
+    ctl.update(0.0, _est([0.0, 0.0, 2.0]), still)
+    jump = Setpoint(t=0.01, position=np.array([0.0, 0.0, 2.0]),
+                    acceleration=np.array([3.0, 0.0, 0.0]))
+    att = ctl.update(0.01, _est([0.0, 0.0, 2.0]), jump)
+    assert np.all(np.abs(att.euler_rates_ff[:2]) <= cfg.tilt_rate_ff_limit + 1e-12)

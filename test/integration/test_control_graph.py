@@ -191,3 +191,21 @@ def test_full_graph_tracks_waypoints_with_a_heading_rate(ros_graph):
     print(f'graph nominal: position RMSE {rmse:.4f} m, max heading error {rows[:, 1].max():.2f} '
           f'deg over {len(rows)} steps')
     assert rmse < 0.05 and rows[:, 1].max() < 2.0
+
+
+def test_controller_parameters_are_validated_through_the_parameter_service(ros_graph):
+    ros_graph.start('rate_controller')
+    ros_graph.start('position_controller')
+    ros_graph.wait_for_nodes(['rate_controller', 'position_controller'])
+    # A design polynomial whose 1/C2 is not strictly positive real (Eq 39) is refused.
+    [(ok, reason)] = ros_graph.set_parameters('rate_controller', {'ndi_c2_poles': [0.85, 0.85]})
+    assert not ok and 'positive real' in reason
+    [(ok, reason)] = ros_graph.set_parameters('rate_controller', {'rate_controller': 'lqr'})
+    assert not ok
+    [(ok, _)] = ros_graph.set_parameters('rate_controller', {'rate_controller': 'pid'})
+    assert ok
+    [(ok, reason)] = ros_graph.set_parameters('position_controller', {'tilt_max_deg': 95.0})
+    assert not ok and 'tilt_max_deg' in reason
+    [(ok, reason)] = ros_graph.set_parameters('position_controller',
+                                              {'waypoints': [0.0, 1.0]})
+    assert not ok and 'triples' in reason

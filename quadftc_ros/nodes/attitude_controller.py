@@ -32,6 +32,7 @@ class AttitudeControllerNode(LockstepControllerNode):
     PARAMETERS = PARAMETERS
     SECONDARY = {'attitude_setpoint': 0}
     OPTIONAL = ('attitude_setpoint',)
+    SECONDARY_TOPICS = {'attitude_setpoint': '/control/attitude_setpoint'}
 
     def __init__(self) -> None:
         super().__init__('attitude_controller')

@@ -44,6 +44,8 @@ class LockstepControllerNode(Node):
     SECONDARY: dict[str, int] = {}
     #: secondaries not waited for until their first message (a node that is not up yet).
     OPTIONAL: tuple[str, ...] = ()
+    #: optional secondary -> its topic: not waited for while the topic has no publisher.
+    SECONDARY_TOPICS: dict[str, str] = {}
 
     def __init__(self, name: str) -> None:
         super().__init__(name)
@@ -53,7 +55,8 @@ class LockstepControllerNode(Node):
         self.make_cores()
         self._sync = StepSync(dict(self.SECONDARY), lockstep=bool(self.params['lockstep']),
                               timeout_s=float(self.params['input_timeout']),
-                              optional_before=self.OPTIONAL)
+                              optional_before=self.OPTIONAL,
+                              source_present=self._source_present)
         self._seen_secondary: set[str] = set()
         self._episode: int | None = None
         self.started = False
@@ -78,6 +81,10 @@ class LockstepControllerNode(Node):
         raise NotImplementedError
 
     # --- plumbing ---------------------------------------------------------------------------
+    def _source_present(self, name: str) -> bool:
+        topic = self.SECONDARY_TOPICS.get(name)
+        return topic is None or self.count_publishers(topic) > 0
+
     def step_of(self, stamp) -> int:
         """Step index k of a header stamp."""
         return conv.step_from_stamp(stamp, float(self.params['ts']))

@@ -48,6 +48,7 @@ class RateControllerNode(LockstepControllerNode):
     PARAMETERS = PARAMETERS
     SECONDARY = {'rate_setpoint': 0, 'fdi': -1}
     OPTIONAL = ('fdi',)
+    SECONDARY_TOPICS = {'fdi': '/fdi/status'}
 
     def __init__(self) -> None:
         super().__init__('rate_controller')

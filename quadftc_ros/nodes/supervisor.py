@@ -81,7 +81,8 @@ class SupervisorNode(Node):
         self.core = Supervisor(config, self.nominal, self.world)
         self.sync = StepSync({'fdi': 0}, lockstep=bool(self.params['lockstep']),
                              timeout_s=float(self.params['input_timeout']),
-                             optional_before=('fdi',))
+                             optional_before=('fdi',),
+                             source_present=lambda _: self.count_publishers('/fdi/status') > 0)
         self.health = HealthReport()
         self.arrived: dict[str, float] = {}  # wall time of each input's latest message
         self.camera = None

@@ -75,6 +75,7 @@ class SimNode(Node):
         self._status_msg = None
         self._camera_step = -1
         self._outputs: list[tuple[Any, Any]] = []
+        self._step_published = False  # nothing goes out before the first step (paused start)
         self._last_publish = 0.0
         self._timer = None
         self._pace_timer = None
@@ -103,7 +104,8 @@ class SimNode(Node):
         now = time.monotonic()
         if self._session.poll(now):
             self._publish_step()
-        elif now - self._last_publish >= self._values['republish_period']:
+        elif self._step_published and \
+                now - self._last_publish >= self._values['republish_period']:
             # Still waiting: step k's outputs again (same stamp) for late joiners.
             self._camera_if_due()
             for publisher, msg in self._outputs:
@@ -125,6 +127,7 @@ class SimNode(Node):
         for publisher, msg in outputs:
             publisher.publish(msg)
         self._outputs = outputs
+        self._step_published = True
         period_steps = max(1, round(self._values['status_period'] / sim.output_period))
         if self._last_status_step is None or sim.step_index - self._last_status_step >= \
                 period_steps or sim.touchdown is not self._last_touchdown:
@@ -233,7 +236,7 @@ class SimNode(Node):
         if 'paused' in changes:
             if changes['paused']:
                 session.paused = True
-            elif session.release() or not self._outputs:
+            elif session.release() or not self._step_published:
                 self._publish_step()
             else:
                 # The lockstep wait for this step starts at the release, not at the pause.

@@ -10,7 +10,8 @@ PACKAGE_NAME = 'quadftc_ros'
 HERE = Path(__file__).resolve().parent
 
 # Load the executable table without importing the package (its deps may be absent at build).
-_spec = importlib.util.spec_from_file_location('entry_points', HERE / PACKAGE_NAME / 'entry_points.py')
+_spec = importlib.util.spec_from_file_location(
+    'entry_points', HERE / PACKAGE_NAME / 'entry_points.py')
 _entry_points = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(_entry_points)
 

@@ -84,8 +84,10 @@ def _driver(hops: int, steps: int, period_s: float) -> None:
 
 def measure_relay_chain(hops: int, steps: int = 1000, period_s: float = 0.01,
                         log_dir: Path | None = None) -> dict:
-    """Run a driver + ``hops - 1`` relays (``hops`` messages in series per step) and return
-    {'hops', 'steps', 'wall_s', 'rtf', 'ms_per_step'}."""
+    """Run a driver and ``hops - 1`` relays: ``hops`` messages in series per step.
+
+    Returns {'hops', 'steps', 'wall_s', 'rtf', 'ms_per_step'}.
+    """
     if hops < 1:
         raise ValueError('hops must be >= 1')
     log_dir = Path(log_dir or '/tmp/quadftc-relay')

@@ -9,8 +9,12 @@ from dataclasses import dataclass
 from typing import Any
 
 import rclpy
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                SetParametersResult)
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -37,6 +41,7 @@ class ParamSpec:
         description: what it is, with the unit in brackets. minimum/maximum: inclusive
         bounds for numbers (and for each element of numeric arrays). length: required
         array length, or None. choices: allowed string values, or None.
+
     """
 
     name: str
@@ -104,13 +109,15 @@ def declare_parameters(node: Node, specs: Sequence[ParamSpec],
     ValueError so the node refuses to start with a clear reason.
 
     Args:
-        node: the node. specs: the parameters.
+        node: the node.
+        specs: the parameters.
         on_change: called with {name: new value} after the per-parameter checks pass; it
             returns a reason string to reject the whole change, or None to accept it (and
             then applies it).
 
     Returns:
         The start-up values {name: value}.
+
     """
     table = {spec.name: spec for spec in specs}
     values: dict[str, Any] = {}

@@ -11,18 +11,36 @@ import math
 import numpy as np
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import (PointStamped, Quaternion, Transform, Twist, Vector3,
-                               Vector3Stamped, WrenchStamped)
+from geometry_msgs.msg import (
+    PointStamped,
+    Quaternion,
+    Transform,
+    Twist,
+    Vector3,
+    Vector3Stamped,
+    WrenchStamped,
+)
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import Imu, JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
-from quadftc_ros.core.frames import (body_rates_from_euler_rates, euler_from_quat,
-                                     euler_rates_from_body_rates, quat_from_euler,
-                                     rotation_matrix_from_quat)
+from quadftc_ros.core.frames import (
+    body_rates_from_euler_rates,
+    euler_from_quat,
+    euler_rates_from_body_rates,
+    quat_from_euler,
+    rotation_matrix_from_quat,
+)
 from quadftc_ros.core.rotors import MOTOR_NAMES
-from quadftc_ros.core.types import (AttitudeSetpoint, EstimatedState, FaultEstimate,
-                                    RateSetpoint, SensorSample, Setpoint, Wrench)
+from quadftc_ros.core.types import (
+    AttitudeSetpoint,
+    EstimatedState,
+    FaultEstimate,
+    RateSetpoint,
+    SensorSample,
+    Setpoint,
+    Wrench,
+)
 
 __all__ = [
     'stamp_from_time', 'time_from_stamp', 'step_from_time', 'step_from_stamp',
@@ -139,9 +157,16 @@ def odometry_from_state(t: float, position, velocity_map, quaternion, body_rates
     """State -> nav_msgs/Odometry: pose in ``frame_id``, twist in ``child_frame_id`` (body).
 
     Args:
-        t: stamp [s]. position: [m, map]. velocity_map: [m/s, map] (rotated into the body
-        frame, as nav_msgs requires). quaternion: [w, x, y, z] body -> map.
+        t: stamp [s].
+        position: [m, map].
+        velocity_map: [m/s, map] (rotated into the body frame, as nav_msgs requires).
+        quaternion: [w, x, y, z] body -> map.
         body_rates: [rad/s, FLU].
+        frame_id: pose frame.
+        child_frame_id: twist frame (the body).
+        pose_covariance: 6x6 or None.
+        twist_covariance: 6x6 or None.
+
     """
     msg = Odometry()
     msg.header.stamp = stamp_from_time(t)
@@ -243,8 +268,10 @@ def vector3_stamped(t: float, vector, frame_id: str = 'map') -> Vector3Stamped:
 
 def sensor_sample_from_msgs(imu: Imu, position: PointStamped, velocity: Vector3Stamped,
                             motor_speeds: JointState) -> SensorSample:
-    """The sim's four sensor messages of one step -> SensorSample (NaNs are kept for the EKF
-    to reject; a wrong motor name set raises MessageError)."""
+    """The sim's four sensor messages of one step -> SensorSample.
+
+    NaNs are kept for the EKF to reject; a wrong motor name set raises MessageError.
+    """
     _, speeds = speeds_from_joint_state(motor_speeds) if all(
         math.isfinite(v) for v in motor_speeds.velocity) else (
         0.0, np.array(list(motor_speeds.velocity), dtype=float))

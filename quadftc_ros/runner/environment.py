@@ -30,8 +30,10 @@ def executable_path(name: str, prefix: Path | None = None) -> Path:
 
 
 def graph_environment(domain: int, base: dict[str, str] | None = None) -> dict[str, str]:
-    """Child environment: ROS_DOMAIN_ID, LOCALHOST discovery unless the caller set another
-    range, Fast DDS, and the ament prefix of this install."""
+    """Child environment: ROS_DOMAIN_ID, discovery, Fast DDS, this install's ament prefix.
+
+    Discovery is LOCALHOST unless the caller's environment already names another range.
+    """
     env = dict(os.environ if base is None else base)
     env['ROS_DOMAIN_ID'] = str(domain)
     env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')

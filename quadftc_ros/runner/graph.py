@@ -21,7 +21,7 @@ import yaml
 
 from quadftc_ros.core.airframe import default_config_dir
 from quadftc_ros.runner.environment import executable_path, graph_environment, isolated_domain
-from quadftc_ros.runner.processes import NodeCrashed, ProcessGroup
+from quadftc_ros.runner.processes import NodeCrashedError, ProcessGroup
 from quadftc_ros.runner.scenario import Scenario
 
 __all__ = ['RunResult', 'run_scenario', 'write_parameter_file', 'node_command']
@@ -79,10 +79,6 @@ def node_command(node: str, override_file: Path | None,
     return command
 
 
-class _Interrupted(Exception):
-    pass
-
-
 def _write_json(path: Path, data: dict) -> None:
     import json
 
@@ -122,8 +118,8 @@ def run_scenario(scenario: Scenario, *, bag: Path | None, domain: int | None = N
         with isolated_domain(domain) as domain_id:
             env = graph_environment(domain_id)
             if not quiet:
-                print(f'   ROS_DOMAIN_ID={domain_id} (inject faults with: ROS_DOMAIN_ID={domain_id}'
-                      ' quadftc fault --motor N --loss F)', flush=True)
+                print(f'   ROS_DOMAIN_ID={domain_id} (inject faults with: '
+                      f'ROS_DOMAIN_ID={domain_id} quadftc fault --motor N --loss F)', flush=True)
             # The runner's own node joins the same private domain.
             os.environ.update({k: env[k] for k in ('ROS_DOMAIN_ID',
                                                    'ROS_AUTOMATIC_DISCOVERY_RANGE',
@@ -162,12 +158,12 @@ def run_scenario(scenario: Scenario, *, bag: Path | None, domain: int | None = N
                 # Simulator first (no more data), recorder last (it closes the bag).
                 order = ['sim'] + [n for n in nodes if n not in ('sim', 'recorder')]
                 group.stop_all(order=order)
-    except NodeCrashed as crash:
+    except NodeCrashedError as crash:
         result.exit_code = 3
         result.crashed = crash.name
         result.reason = f'node {crash.name} crashed with exit code {crash.returncode}'
         print(f'\n{crash}', file=sys.stderr)
-    except (_Interrupted, KeyboardInterrupt):
+    except KeyboardInterrupt:
         result.reason = 'interrupted'
         result.exit_code = 130
     except TimeoutError as error:

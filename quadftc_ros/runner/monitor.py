@@ -7,11 +7,11 @@ import time
 from collections.abc import Callable
 
 import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import GetParameters, SetParameters
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
-from diagnostic_msgs.msg import DiagnosticArray
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
 
@@ -154,13 +154,33 @@ class GraphMonitor:
 
     def wait_for_recorder(self, group: ProcessGroup, timeout_s: float,
                           stop: Callable[[], bool]) -> None:
-        """Block until the recorder subscribes the graph's main topics, then let matching
-        settle (discovery of a subscription precedes its match by a few milliseconds)."""
+        """Block until the recorder subscribes the graph's main topics, then let matching settle.
+
+        Discovery of a subscription precedes its match by a few milliseconds.
+        """
         def missing() -> list[str]:
             return [t for t in RECORDED_PROBE_TOPICS if 'recorder' not in
                     {i.node_name for i in self.node.get_subscriptions_info_by_topic(t)}]
         self._wait(lambda: not missing(), lambda: f'recorder on {missing()}', group,
                    timeout_s, stop)
+
+        # Then every other topic the graph publishes (the recorder subscribes as it
+        # discovers them); one it leaves out by configuration must not hold the run.
+        def unrecorded() -> list[str]:
+            gaps = []
+            for topic, _ in self.node.get_topic_names_and_types():
+                publishers = {i.node_name for i in self.node.get_publishers_info_by_topic(topic)}
+                if publishers - {'quadftc_runner', 'recorder'} and 'recorder' not in {
+                        i.node_name for i in self.node.get_subscriptions_info_by_topic(topic)}:
+                    gaps.append(topic)
+            return gaps
+        deadline = time.monotonic() + 5.0
+        while unrecorded() and time.monotonic() < deadline:
+            group.check()
+            rclpy.spin_once(self.node, timeout_sec=0.05)
+        left = unrecorded()
+        if left:
+            print(f'note: the recorder does not subscribe {left}', file=sys.stderr)
         settle = time.monotonic() + 0.5
         while time.monotonic() < settle:
             rclpy.spin_once(self.node, timeout_sec=0.05)
@@ -173,8 +193,10 @@ class GraphMonitor:
 
     def follow(self, scenario: Scenario, group: ProcessGroup, *, quiet: bool,
                stop: Callable[[], bool], stall_timeout_s: float = 30.0) -> str:
-        """Spin until the scenario ends; returns 'completed', 'landed', 'interrupted' or
-        'stalled'."""
+        """Spin until the scenario ends.
+
+        Returns 'completed', 'landed', 'interrupted' or 'stalled'.
+        """
         wall_start = time.monotonic()
         interactive = sys.stderr.isatty()
         last_print = 0.0

@@ -14,10 +14,10 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-__all__ = ['NodeProcess', 'ProcessGroup', 'NodeCrashed']
+__all__ = ['NodeProcess', 'ProcessGroup', 'NodeCrashedError']
 
 
-class NodeCrashed(RuntimeError):
+class NodeCrashedError(RuntimeError):
     """A node process ended on its own while the graph was running."""
 
     def __init__(self, name: str, returncode: int, log_tail: str) -> None:
@@ -76,11 +76,11 @@ class ProcessGroup:
         return process
 
     def check(self) -> None:
-        """Raise NodeCrashed if any node ended that was not asked to."""
+        """Raise NodeCrashedError if any node ended that was not asked to."""
         for name, process in self.processes.items():
             code = process.popen.poll()
             if code is not None and name not in self.expected_exit:
-                raise NodeCrashed(name, code, process.log_tail())
+                raise NodeCrashedError(name, code, process.log_tail())
 
     def pids(self) -> list[int]:
         """PIDs of the processes still alive."""

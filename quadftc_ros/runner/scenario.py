@@ -1,5 +1,4 @@
-"""Scenario files (config/scenarios/NAME.yaml): what a run flies, and how it maps to node
-parameters.
+"""Scenario files (config/scenarios/NAME.yaml): what a run flies, and its node parameters.
 
 A scenario states the initial state, the mission, the fault schedule, noise and seeds, the
 world, the duration and the controller variant. A scenario may define `variants` (e.g. the
@@ -92,8 +91,10 @@ class Scenario:
         return copy.deepcopy(self._raw) if hasattr(self, '_raw') else {}
 
     def nodes(self) -> tuple[str, ...]:
-        """The nodes this scenario runs: all of the graph, less `fdi` when FDI is off (the
-        rate controller then mixes for a healthy vehicle, as in the paper's Fig. 7)."""
+        """The nodes this scenario runs: all of the graph, less `fdi` when FDI is off.
+
+        Without an fdi node the rate controller mixes for a healthy vehicle (paper Fig. 7).
+        """
         return tuple(n for n in GRAPH_NODES if self.fdi_enabled or n != 'fdi')
 
     def node_parameters(self) -> dict[str, dict[str, Any]]:
@@ -198,11 +199,24 @@ def _build(name: str, raw: dict[str, Any], variant: str = '') -> Scenario:
 
 
 def load_scenario(name_or_path: str) -> Scenario:
-    """Load and validate a scenario by name or path (variants not yet expanded)."""
+    """Load and validate a scenario by name or path (variants not yet expanded).
+
+    ``NAME/VARIANT`` selects one variant of a scenario that has several.
+    """
+    variant = None
+    if '/' in name_or_path and not Path(name_or_path).exists():
+        name_or_path, variant = name_or_path.rsplit('/', 1)
     path = scenario_path(name_or_path)
     try:
         raw = yaml.safe_load(path.read_text()) or {}
     except yaml.YAMLError as error:
         raise ScenarioError(f'{path}: {error}') from error
     _require(isinstance(raw, dict), f'{path}: a scenario is a mapping')
-    return _build(path.stem, raw)
+    scenario = _build(path.stem, raw)
+    if variant is None:
+        return scenario
+    for run in scenario.expand():
+        if run.variant == variant:
+            return run
+    names = [run.variant for run in scenario.expand() if run.variant]
+    raise ScenarioError(f'{path.stem} has no variant {variant!r}; variants: {names}')

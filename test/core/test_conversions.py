@@ -7,8 +7,14 @@ import pytest
 from builtin_interfaces.msg import Time
 
 from quadftc_ros.core.frames import quat_from_euler
-from quadftc_ros.core.types import (AttitudeSetpoint, EstimatedState, FaultEstimate,
-                                    RateSetpoint, Setpoint, Wrench)
+from quadftc_ros.core.types import (
+    AttitudeSetpoint,
+    EstimatedState,
+    FaultEstimate,
+    RateSetpoint,
+    Setpoint,
+    Wrench,
+)
 from quadftc_ros.nodes import conversions as conv
 
 

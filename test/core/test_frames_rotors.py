@@ -27,8 +27,8 @@ def test_max_thrust_is_about_twice_hover(airframe):
 
 def test_eq8_inverts_eq7(airframe):
     wrench = np.array([15.0, 0.2, -0.1, 0.02])
-    np.testing.assert_allclose(wrench_from_thrusts(airframe, thrusts_from_wrench(airframe, wrench)),
-                               wrench, atol=1e-12)
+    thrusts = thrusts_from_wrench(airframe, wrench)
+    np.testing.assert_allclose(wrench_from_thrusts(airframe, thrusts), wrench, atol=1e-12)
     np.testing.assert_allclose(allocation_matrix(airframe) @ np.linalg.inv(
         allocation_matrix(airframe)), np.eye(4), atol=1e-12)
 

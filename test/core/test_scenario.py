@@ -1,0 +1,62 @@
+"""Scenario files: the fixed names exist, load, validate and map onto node parameters."""
+
+import pytest
+
+from quadftc_ros.runner.scenario import ScenarioError, _build, load_scenario
+
+FIXED_NAMES = ['fig7_motor2_no_fdi', 'fig9_motor2_40', 'fig10_motor1', 'fig11_pid_vs_adaptive',
+               'emergency_landing']
+
+
+@pytest.mark.parametrize('name', FIXED_NAMES)
+def test_every_fixed_scenario_loads_and_expands(name):
+    runs = load_scenario(name).expand()
+    assert runs and all(run.duration_s > 0 for run in runs)
+    for run in runs:
+        params = run.node_parameters()
+        assert params['sim']['use_sim_time'] is False
+        assert all(params[n]['use_sim_time'] for n in params if n != 'sim')
+
+
+def test_variants_replace_the_fault_schedule():
+    runs = load_scenario('fig10_motor1').expand()
+    assert [r.variant for r in runs] == ['loss30', 'loss40', 'loss50']
+    assert [r.faults[0].loss for r in runs] == [0.3, 0.4, 0.5]
+    assert {r.faults[0].motor for r in runs} == {1}
+
+
+def test_a_single_variant_can_be_selected():
+    run = load_scenario('fig11_pid_vs_adaptive/pid')
+    assert run.rate_loop == 'pid' and run.label == 'fig11_pid_vs_adaptive/pid'
+
+
+def test_fault_schedule_maps_onto_the_sim_parallel_arrays():
+    params = load_scenario('fig9_motor2_40').node_parameters()['sim']
+    assert params['fault_times'] == [10.0]
+    assert params['fault_motors'] == [2]
+    assert params['fault_losses'] == [0.4]
+    no_faults = load_scenario('fig9_motor2_40').without_faults().node_parameters()['sim']
+    assert no_faults['fault_times'] == [-1.0]  # the sim's placeholder for "none"
+
+
+def test_fdi_off_runs_without_the_fdi_node():
+    runs = load_scenario('fig7_motor2_no_fdi').expand()
+    assert all('fdi' not in run.nodes() for run in runs)
+    assert 'fdi' in load_scenario('fig9_motor2_40').nodes()
+
+
+@pytest.mark.parametrize('raw, message', [
+    ({'faults': [{'t': 1.0, 'motor': 5, 'loss': 0.1}]}, 'motor must be 1..4'),
+    ({'faults': [{'t': 1.0, 'motor': 1, 'loss': 1.5}]}, 'loss must be in'),
+    ({'mode': 'fast'}, 'mode must be one of'),
+    ({'rate_loop': 'lqr'}, 'rate_loop must be one of'),
+    ({'duration': 3}, 'unknown keys'),
+])
+def test_bad_scenarios_are_rejected_with_a_reason(raw, message):
+    with pytest.raises(ScenarioError, match=message):
+        _build('bad', raw)
+
+
+def test_unknown_scenario_lists_the_known_ones():
+    with pytest.raises(ScenarioError, match='emergency_landing'):
+        load_scenario('no_such_scenario')

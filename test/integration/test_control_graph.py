@@ -41,10 +41,19 @@ def _odom_topic() -> str:
         '/sim/ground_truth'
 
 
+def _release(ros_graph) -> None:
+    """Unpause the sim once the probe's subscriptions are matched, so no step is missed."""
+    ros_graph.spin_until(lambda: ros_graph.node.count_publishers('/sim/ground_truth') > 0,
+                         20.0, 'the probe to discover /sim/ground_truth')
+    ros_graph.spin_for(0.5)
+    [(ok, reason)] = ros_graph.set_parameters('sim', {'paused': False})
+    assert ok, reason
+
+
 def _start_graph(ros_graph, sim_params: dict, position_params: dict):
     odom = _odom_topic()
     ros_graph.start('sim', {'initial_position': [0.0, 0.0, HOVER_Z], 'camera_period': 0.0,
-                            'step_timeout': 3600.0, **sim_params})
+                            'step_timeout': 3600.0, 'paused': True, **sim_params})
     names = ['sim', 'rate_controller', 'attitude_controller', 'position_controller']
     if odom == '/ekf/odom':
         ros_graph.start('ekf')
@@ -53,6 +62,7 @@ def _start_graph(ros_graph, sim_params: dict, position_params: dict):
     ros_graph.start('attitude_controller', {'odom_topic': odom})
     ros_graph.start('position_controller', {'odom_topic': odom, **position_params})
     ros_graph.wait_for_nodes(names, timeout_s=30.0)
+    _release(ros_graph)
 
 
 def _run_until(ros_graph, truth: list, t_end: float, timeout_s: float) -> None:
@@ -101,7 +111,7 @@ def _full_graph_available() -> bool:
 def _start_full_graph(ros_graph, sim_params: dict, position_params: dict,
                       rate_params: dict | None = None) -> None:
     ros_graph.start('sim', {'initial_position': [0.0, 0.0, HOVER_Z], 'camera_period': 0.0,
-                            'step_timeout': 3600.0, **sim_params})
+                            'step_timeout': 3600.0, 'paused': True, **sim_params})
     ros_graph.start('ekf')
     ros_graph.start('fdi')
     ros_graph.start('rate_controller', rate_params or {})
@@ -109,6 +119,7 @@ def _start_full_graph(ros_graph, sim_params: dict, position_params: dict,
     ros_graph.start('position_controller', position_params)
     ros_graph.wait_for_nodes(['sim', 'ekf', 'fdi', 'rate_controller', 'attitude_controller',
                               'position_controller'], timeout_s=40.0)
+    _release(ros_graph)
 
 
 WAYPOINTS = [0.0, 0.0, HOVER_Z, 1.0, 0.5, HOVER_Z + 0.5]

@@ -5,6 +5,7 @@
     use_sim_time: true
     airframe_file: ''                  # '' = the package's config/airframe.yaml (nominal)
     rate_controller: adaptive_ndi      # adaptive_ndi | pid
+    use_fdi: true                      # false: no fdi node in the graph (healthy mixing)
     ts: 0.01                           # [s] loop period = sim output step
     lockstep: true                     # compute when odom(k)+rate_sp(k)+fdi(k-1) are in
     input_timeout: 0.5                 # [s wall] then compute stale with the newest inputs

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+import os
+import signal
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -15,9 +17,12 @@ from rcl_interfaces.msg import (
     ParameterDescriptor,
     SetParametersResult,
 )
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+from rclpy.task import Future
 
 __all__ = ['RELIABLE_QOS', 'LATCHED_QOS', 'ParamSpec', 'declare_parameters', 'run_node',
            'validate_value']
@@ -148,25 +153,47 @@ def declare_parameters(node: Node, specs: Sequence[ParamSpec],
     return values
 
 
-def run_node(node_factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
+def run_node(node_factory: Callable[[], Node], args: Sequence[str] | None = None,
+             executor: str | None = None) -> int:
     """The Jazzy ``main``: init -> spin -> destroy_node -> shutdown; returns an exit code.
 
-    A node that fails to construct (e.g. an invalid parameter) prints the reason and exits 2.
+    Args:
+        node_factory: builds the node (after rclpy.init).
+        args: command-line arguments (``--ros-args ...``).
+        executor: 'events' (rclpy's C++ events executor, several times cheaper per message
+            than the Python executor, which keeps the lockstep chain fast) or
+            'single_threaded'; default from QUADFTC_EXECUTOR, else 'events'.
+
+    SIGINT and SIGTERM end the spin cleanly (the events executor does not return on rclpy's
+    own signal handling, so they set a flag checked every 0.2 s). A node that fails to
+    construct (e.g. an invalid parameter) prints the reason and exits 2.
+
     """
-    rclpy.init(args=args)
+    choice = executor or os.environ.get('QUADFTC_EXECUTOR', 'events')
+    if choice not in ('events', 'single_threaded'):
+        print(f'unknown executor {choice!r}: events | single_threaded', file=sys.stderr)
+        return 2
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop: list[int] = []
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda signum, _frame: stop.append(signum))
     node = None
     code = 0
     try:
         node = node_factory()
-        rclpy.spin(node)
+        spinner = EventsExecutor() if choice == 'events' else SingleThreadedExecutor()
+        spinner.add_node(node)
+        never = Future()
+        while not stop and rclpy.ok():
+            spinner.spin_until_future_complete(never, timeout_sec=0.2)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ValueError as error:
-        print(f'[{getattr(node, "get_name", lambda: "node")()}] error: {error}', file=sys.stderr)
+        name = node.get_name() if node is not None else 'node'
+        print(f'[{name}] error: {error}', file=sys.stderr)
         code = 2
     finally:
         if node is not None:
             node.destroy_node()
-        if rclpy.ok():
-            rclpy.try_shutdown()
+        rclpy.try_shutdown()
     return code

@@ -44,7 +44,7 @@ class LockstepControllerNode(Node):
     SECONDARY: dict[str, int] = {}
     #: secondaries not waited for until their first message (a node that is not up yet).
     OPTIONAL: tuple[str, ...] = ()
-    #: optional secondary -> its topic: not waited for while the topic has no publisher.
+    #: secondary -> its topic (documentation of the wiring).
     SECONDARY_TOPICS: dict[str, str] = {}
 
     def __init__(self, name: str) -> None:
@@ -82,8 +82,13 @@ class LockstepControllerNode(Node):
 
     # --- plumbing ---------------------------------------------------------------------------
     def _source_present(self, name: str) -> bool:
-        topic = self.SECONDARY_TOPICS.get(name)
-        return topic is None or self.count_publishers(topic) > 0
+        # By configuration, not by discovery: whether a publisher happens to be discovered
+        # at the first step is a race, and lockstep runs must not depend on one.
+        return self.input_enabled(name)
+
+    def input_enabled(self, name: str) -> bool:
+        """Whether optional input ``name`` has a producer in this graph (subclass hook)."""
+        return True
 
     def step_of(self, stamp) -> int:
         """Step index k of a header stamp."""

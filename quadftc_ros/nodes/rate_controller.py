@@ -23,6 +23,8 @@ from quadftc_ros.nodes.control_common import LockstepControllerNode
 P = ParamSpec
 PARAMETERS = (
     P('rate_controller', 'adaptive_ndi', 'rate-loop law', choices=tuple(RATE_CONTROLLERS)),
+    P('use_fdi', True, 'wait for /fdi/status every step and mix for the identified faults '
+      '(false: no fdi node in the graph, healthy mixing, as in the paper Fig. 7)'),
     P('ndi_reference_time_constant', [0.1, 0.1, 0.15], 'reference model tau_m [s]', 1e-3,
       10.0, 3),
     P('ndi_c2_poles', [0.86, 0.3], 'roots of C2(z^-1) [-] (1/C2 must be SPR)', -0.999,
@@ -49,6 +51,10 @@ class RateControllerNode(LockstepControllerNode):
     SECONDARY = {'rate_setpoint': 0, 'fdi': -1}
     OPTIONAL = ('fdi',)
     SECONDARY_TOPICS = {'fdi': '/fdi/status'}
+
+    def input_enabled(self, name: str) -> bool:
+        """/fdi/status is expected only with use_fdi."""
+        return name != 'fdi' or bool(self.params['use_fdi'])
 
     def __init__(self) -> None:
         super().__init__('rate_controller')
@@ -92,7 +98,7 @@ class RateControllerNode(LockstepControllerNode):
         t = self.time_of(step)
         hover = RateSetpoint(t=t, body_rates=np.zeros(3), thrust=self.nominal.weight)
         sp, armed = secondary.get('rate_setpoint') or (hover, True)
-        fault = secondary.get('fdi') or FaultEstimate(t=t)
+        fault = (secondary.get('fdi') if self.params['use_fdi'] else None) or FaultEstimate(t=t)
         sp = with_yaw_policy(sp, self.mixer, fault.effectiveness)
         wrench = self.law.update(t, est.body_rates, sp)
         if not armed:

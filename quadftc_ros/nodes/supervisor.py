@@ -82,7 +82,7 @@ class SupervisorNode(Node):
         self.sync = StepSync({'fdi': 0}, lockstep=bool(self.params['lockstep']),
                              timeout_s=float(self.params['input_timeout']),
                              optional_before=('fdi',),
-                             source_present=lambda _: self.count_publishers('/fdi/status') > 0)
+                             source_present=lambda _: bool(self.params['use_fdi']))
         self.health = HealthReport()
         self.arrived: dict[str, float] = {}  # wall time of each input's latest message
         self.camera = None

@@ -120,6 +120,7 @@ class Scenario:
             params[node]['lockstep'] = lockstep
             params[node]['input_timeout'] = float(self.step_timeout_s)
         params['rate_controller']['rate_controller'] = self.rate_loop
+        params['rate_controller']['use_fdi'] = bool(self.fdi_enabled)
         params['supervisor']['world'] = self.world
         params['supervisor']['use_fdi'] = bool(self.fdi_enabled)
         for key, value in self.mission.items():

@@ -58,7 +58,7 @@ def _start_graph(ros_graph, sim_params: dict, position_params: dict):
     if odom == '/ekf/odom':
         ros_graph.start('ekf')
         names.append('ekf')
-    ros_graph.start('rate_controller', {'odom_topic': odom})
+    ros_graph.start('rate_controller', {'odom_topic': odom, 'use_fdi': False})
     ros_graph.start('attitude_controller', {'odom_topic': odom})
     ros_graph.start('position_controller', {'odom_topic': odom, **position_params})
     ros_graph.wait_for_nodes(names, timeout_s=30.0)

@@ -29,6 +29,7 @@ class VehicleState:
         quaternion: [w, x, y, z], body FLU -> map.
         angular_velocity: body rates [p, q, r] [rad/s, base_link FLU].
         rotor_speeds: Omega_1..4 [rad/s] (always >= 0; direction from rotors.SPIN_DIRECTIONS).
+
     """
 
     position: np.ndarray = _vec(3)
@@ -55,6 +56,7 @@ class SensorSample:
         position: x, y from GNSS, z from the altimeter [m, map].
         velocity: GNSS velocity [m/s, map].
         rotor_speeds: measured rotor speeds [rad/s] (ESC telemetry).
+
     """
 
     t: float
@@ -76,9 +78,11 @@ class EstimatedState:
         euler: (roll phi, pitch theta, yaw psi) [rad], ZYX.
         euler_rates: (phi_dot, theta_dot, psi_dot) [rad/s].
         body_rates: [p, q, r] [rad/s, FLU] (derived from the Euler rates).
-        covariance: full state covariance of the filter (order documented in
-            docs/estimation.md); pose_covariance/twist_covariance 6x6 for nav_msgs/Odometry.
+        pose_covariance, twist_covariance: 6x6 blocks for nav_msgs/Odometry (the filters'
+            full covariances are Estimator.attitude_covariance / horizontal_covariance,
+            docs/estimation.md).
         valid: False when the estimate is unusable (NaN input that could not be rejected).
+
     """
 
     t: float
@@ -100,6 +104,7 @@ class Wrench:
         t: sim time of the step it was computed for [s].
         thrust: u_z [N] along body +z.
         torque: [u_phi, u_theta, u_psi] [N m, FLU].
+
     """
 
     t: float
@@ -116,6 +121,7 @@ class FaultEstimate:
         effectiveness: per motor 1 - estimated loss, in [0, 1].
         detected: per motor, True once a fault on it has been detected (latched).
         detected_at: per motor, sim time of detection [s] or NaN.
+
     """
 
     t: float
@@ -139,6 +145,7 @@ class Setpoint:
         yaw: heading [rad]; yaw_rate: [rad/s].
         motors_armed: False commands the motors stopped (after touchdown).
         yaw_enabled: False when yaw control is given up (large faults).
+
     """
 
     t: float
@@ -158,6 +165,7 @@ class AttitudeSetpoint:
     Attributes:
         t: sim time [s]; euler: (phi, theta, psi) [rad]; euler_rates_ff: [rad/s];
         thrust: u_z [N]; yaw_enabled: False when yaw is given up.
+
     """
 
     t: float
@@ -174,6 +182,7 @@ class RateSetpoint:
     Attributes:
         t: sim time [s]; body_rates: [p, q, r] [rad/s, FLU]; thrust: u_z [N];
         yaw_enabled: False when yaw is given up.
+
     """
 
     t: float
@@ -197,6 +206,7 @@ class TouchdownReport:
     Attributes:
         t: sim time of contact [s]; position: [m, map]; vertical_speed: [m/s] (<= 0);
         tilt: angle between body z and world z [rad].
+
     """
 
     t: float

@@ -415,7 +415,7 @@ def trajectory_to_setpoint(msg: MultiDOFJointTrajectory) -> Setpoint:
 
 # --- fault status ---------------------------------------------------------------------------
 
-def fault_estimate_to_diagnostics(fault: FaultEstimate, warn_loss: float = 0.0,
+def fault_estimate_to_diagnostics(fault: FaultEstimate,
                                   hardware_id: str = 'quadftc_fdi') -> DiagnosticArray:
     """FaultEstimate -> DiagnosticArray, one status per motor (GRAPH.md, Fixed).
 

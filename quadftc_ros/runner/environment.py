@@ -44,6 +44,10 @@ def graph_environment(domain: int, base: dict[str, str] | None = None) -> dict[s
         paths.insert(0, prefix)
     env['AMENT_PREFIX_PATH'] = os.pathsep.join(paths)
     env['PYTHONUNBUFFERED'] = '1'
+    # Small matrices, many processes on few cores: BLAS worker threads only add contention
+    # (an EKF step costs 2.15 ms of CPU with OpenBLAS threads, 0.42 ms without).
+    for name in ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS'):
+        env.setdefault(name, '1')
     return env
 
 

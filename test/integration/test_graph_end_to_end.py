@@ -23,6 +23,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bag_tools import diagnostic_values, read_topics, stamp_s  # noqa: E402
 from process_audit import processes_on_domain  # noqa: E402
 
+from quadftc_ros.core.frames import euler_from_quat  # noqa: E402
 from quadftc_ros.runner.environment import isolated_domain  # noqa: E402
 from quadftc_ros.runner.graph import run_scenario  # noqa: E402
 from quadftc_ros.runner.scenario import load_scenario  # noqa: E402
@@ -32,18 +33,18 @@ FAULT_TIME = 14.0
 TS = 0.01
 
 
+def _level(status) -> int:
+    # byte fields decode as int (mcap_ros2) or as a one-byte bytes object (rclpy).
+    level = status.level
+    return level[0] if isinstance(level, (bytes, bytearray)) else int(level)
+
+
 def _first_detection(statuses) -> tuple[float, dict[str, dict[str, str]]]:
     for msg in statuses:
-        flagged = {s.name: diagnostic_values(s) for s in msg.status if s.level != b'\x00'}
+        flagged = {s.name: diagnostic_values(s) for s in msg.status if _level(s) != 0}
         if flagged:
             return stamp_s(msg.header), flagged
     raise AssertionError('no motor was ever flagged on /fdi/status')
-
-
-def _tilt_deg(odom) -> float:
-    q = odom.pose.pose.orientation
-    # Angle between body z and world z: cos(tilt) = 1 - 2 (x^2 + y^2).
-    return math.degrees(math.acos(max(-1.0, min(1.0, 1.0 - 2.0 * (q.x**2 + q.y**2)))))
 
 
 @pytest.fixture(scope='module')
@@ -67,13 +68,38 @@ def test_scenario1_fault_on_motor2_identified_one_sample_later(scenario1_bag):
 
 
 def test_scenario1_recovers_then_lands(scenario1_bag):
-    topics = read_topics(scenario1_bag, ['/sim/ground_truth', '/aela/mode', '/sim/status'])
+    topics = read_topics(scenario1_bag, ['/sim/ground_truth', '/aela/mode',
+                                         '/control/attitude_setpoint', '/aela/setpoint'])
     truth = topics['/sim/ground_truth']
     t = np.array([stamp_s(m.header) for m in truth])
     z = np.array([m.pose.pose.position.z for m in truth])
-    tilt = np.array([_tilt_deg(m) for m in truth])
+    euler = {round(stamp_s(m.header), 2): euler_from_quat(
+        [m.pose.pose.orientation.w, m.pose.pose.orientation.x, m.pose.pose.orientation.y,
+         m.pose.pose.orientation.z]) for m in truth}
+    # Attitude error against what the position loop commanded: the fault's own transient
+    # (the vehicle is braking from cruise at the same time, so the absolute tilt is the
+    # plan's, not the fault's). Measured: 8.6 deg peak.
+    errors = []
+    for msg in topics['/control/attitude_setpoint']:
+        k = round(stamp_s(msg.header), 2)
+        if FAULT_TIME <= k <= FAULT_TIME + 5.0 and k in euler:
+            roll, pitch, _ = euler[k]
+            errors.append((k, math.degrees(max(abs(roll - msg.position[0]),
+                                               abs(pitch - msg.position[1])))))
+    peak = max(e for _, e in errors)
+    assert peak < 10.0, f'attitude error after the fault peaks at {peak:.1f} deg'
+    # Recovered: the position error against the supervisor's setpoint stays within 10 cm
+    # (measured: 5 cm at most, 2-3 cm RMS, in the 6 s after the fault).
+    position = {round(stamp_s(m.header), 2): np.array(
+        [m.pose.pose.position.x, m.pose.pose.position.y, m.pose.pose.position.z])
+        for m in truth}
+    tracking = [float(np.linalg.norm(position[k] - np.array(
+        [p.x, p.y, p.z]))) for k, p in (
+        (round(stamp_s(m.header), 2), m.points[0].transforms[0].translation)
+        for m in topics['/aela/setpoint']) if FAULT_TIME <= k <= FAULT_TIME + 6.0
+        and k in position]
+    assert max(tracking) < 0.10, f'position error after the fault {max(tracking):.3f} m'
     after = (t >= FAULT_TIME) & (t <= FAULT_TIME + 3.0)
-    assert tilt[after].max() < 15.0, f'max tilt after the fault {tilt[after].max():.1f} deg'
     z_at_fault = z[np.searchsorted(t, FAULT_TIME)]
     assert z_at_fault - z[after].min() < 0.3, 'altitude drop after the fault'
     modes = [m.data.split(':')[0] for m in topics['/aela/mode']]

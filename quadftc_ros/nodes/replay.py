@@ -17,6 +17,7 @@ from importlib import import_module
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from quadftc_ros.bag import BagReadError
@@ -74,6 +75,10 @@ class Replay(Node):
             pkg, kind, name = type_name.split('/')
             msg_class = getattr(import_module(f'{pkg}.{kind}'), name)
             profile = qos_from_profile_dict(qos[0] if qos else {}, p['queue_depth'])
+            # A transient-local writer serves volatile and transient-local readers alike
+            # (the graph's readers are transient local, nodes/common.RELIABLE_QOS), so bags
+            # recorded from volatile publishers still feed the nodes.
+            profile.durability = DurabilityPolicy.TRANSIENT_LOCAL
             self._pubs[topic] = self.create_publisher(msg_class, topic, profile)
         if self._generate_clock:
             self._clock_pub = self.create_publisher(ClockMsg, '/clock', 10)

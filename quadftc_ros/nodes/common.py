@@ -27,14 +27,13 @@ from rclpy.task import Future
 __all__ = ['RELIABLE_QOS', 'LATCHED_QOS', 'ParamSpec', 'declare_parameters', 'run_node',
            'validate_value']
 
-#: Per-step data: reliable so lockstep never loses a step, depth 10 to absorb bursts, and
-#: transient local so that a reader matched a moment after a sample went out (a node still
-#: finishing discovery when the sim is released) still gets it: a lockstep run must not
-#: depend on how fast each process discovers the others. Volatile readers (``ros2 topic
-#: echo``) stay compatible.
+#: Per-step data: reliable so lockstep never loses a step, depth 10 to absorb bursts;
+#: volatile, so that any publisher (``ros2 topic pub``, ``ros2 bag play``, a user's node)
+#: is compatible. A lockstep run therefore relies on every reader being matched before the
+#: simulator is released (the runner waits for discovery and then lets matching settle).
 RELIABLE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                           reliability=ReliabilityPolicy.RELIABLE,
-                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
+                          durability=DurabilityPolicy.VOLATILE)
 #: State that late joiners must see (mode, episode counter): transient local, last value.
 LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                          reliability=ReliabilityPolicy.RELIABLE,

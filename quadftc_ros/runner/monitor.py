@@ -181,7 +181,10 @@ class GraphMonitor:
         left = unrecorded()
         if left:
             print(f'note: the recorder does not subscribe {left}', file=sys.stderr)
-        settle = time.monotonic() + 0.5
+        # Discovery seen here precedes the match inside every other process; on a loaded
+        # machine that lag reaches a few hundred ms, and a reader matched after step 0 went
+        # out would start one step late (a different run).
+        settle = time.monotonic() + 2.0
         while time.monotonic() < settle:
             rclpy.spin_once(self.node, timeout_sec=0.05)
 

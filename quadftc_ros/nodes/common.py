@@ -157,7 +157,7 @@ def declare_parameters(node: Node, specs: Sequence[ParamSpec],
 
 
 def run_node(node_factory: Callable[[], Node], args: Sequence[str] | None = None,
-             executor: str | None = None) -> int:
+             executor: str | Callable[[Node], str] | None = None) -> int:
     """The Jazzy ``main``: init -> spin -> destroy_node -> shutdown; returns an exit code.
 
     Args:
@@ -165,14 +165,16 @@ def run_node(node_factory: Callable[[], Node], args: Sequence[str] | None = None
         args: command-line arguments (``--ros-args ...``).
         executor: 'events' (rclpy's C++ events executor, several times cheaper per message
             than the Python executor, which keeps the lockstep chain fast) or
-            'single_threaded'; default from QUADFTC_EXECUTOR, else 'events'.
+            'single_threaded', or a function of the built node returning one (a node that
+            makes it a parameter); default from QUADFTC_EXECUTOR, else 'events'.
 
     SIGINT and SIGTERM end the spin cleanly (the events executor does not return on rclpy's
     own signal handling, so they set a flag checked every 0.2 s). A node that fails to
     construct (e.g. an invalid parameter) prints the reason and exits 2.
 
     """
-    choice = executor or os.environ.get('QUADFTC_EXECUTOR', 'events')
+    default = os.environ.get('QUADFTC_EXECUTOR', 'events')
+    choice = executor if isinstance(executor, str) else default
     if choice not in ('events', 'single_threaded'):
         print(f'unknown executor {choice!r}: events | single_threaded', file=sys.stderr)
         return 2
@@ -184,6 +186,8 @@ def run_node(node_factory: Callable[[], Node], args: Sequence[str] | None = None
     code = 0
     try:
         node = node_factory()
+        if callable(executor):
+            choice = executor(node)
         spinner = EventsExecutor() if choice == 'events' else SingleThreadedExecutor()
         spinner.add_node(node)
         never = Future()

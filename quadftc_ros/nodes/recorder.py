@@ -13,25 +13,19 @@ from __future__ import annotations
 
 import json
 import os
-import signal
 import sys
 import time
 from importlib import import_module
 
-import rclpy
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.signals import SignalHandlerOptions
-from rclpy.task import Future
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from quadftc_ros.bag import BagWriter, BagWriterError
 from quadftc_ros.bag.recording import ALWAYS_RECORDED, Recording, TopicSelector, subscription_qos
 from quadftc_ros.bag.replay import stamp_ns
-from quadftc_ros.nodes.common import ParamSpec, declare_parameters
+from quadftc_ros.nodes.common import ParamSpec, declare_parameters, run_node
 from quadftc_ros.nodes.conversions import qos_from_profile_dict, qos_to_profile_dict
 
 PARAMS = (
@@ -180,37 +174,14 @@ class Recorder(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    """``ros2 run quadftc_ros recorder``: the Jazzy main, on the events executor by default.
+    """``ros2 run quadftc_ros recorder``: the Jazzy main (nodes/common.run_node).
 
-    The C++ events executor costs a fraction of the Python executor per message (what keeps
-    recording from slowing the lockstep graph), but it does not return on rclpy's own
-    signal handling: SIGINT/SIGTERM set a flag here instead, checked every 0.2 s.
+    The executor is the node's `executor` parameter: the C++ events executor by default,
+    which costs a fraction of the Python executor per message (what keeps recording from
+    slowing the lockstep graph); SIGINT/SIGTERM close the bag cleanly either way.
     """
     os.environ.setdefault('RCUTILS_COLORIZED_OUTPUT', '0')
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stop: list[int] = []
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda signum, _frame: stop.append(signum))
-    node = None
-    code = 0
-    try:
-        node = Recorder()
-        events = node.get_parameter('executor').value == 'events'
-        executor = EventsExecutor() if events else SingleThreadedExecutor()
-        executor.add_node(node)
-        never = Future()
-        while not stop and rclpy.ok():
-            executor.spin_until_future_complete(never, timeout_sec=0.2)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ValueError as error:
-        print(f'[recorder] error: {error}', file=sys.stderr)
-        code = 2
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return run_node(Recorder, args, executor=lambda node: node.get_parameter('executor').value)
 
 
 if __name__ == '__main__':

@@ -73,9 +73,16 @@ def test_motor_2_loss_of_40_percent_is_reported_on_fdi_status(ros_graph):
     assert np.all(np.diag(np.reshape(last.pose.covariance, (6, 6))) > 0.0)
     steps = [stamp_nanoseconds(m.header.stamp) // TS_NS for m in odom]
     assert steps == list(range(steps[0], steps[-1] + 1))
+    # The sim publishes ground truth after the sensors, so the probe may hold odom(k)
+    # before truth(k): wait for the truth of the last estimate before comparing.
+    last_ns = stamp_nanoseconds(odom[-1].header.stamp)
+    ros_graph.spin_until(lambda: truth and stamp_nanoseconds(truth[-1].header.stamp)
+                         >= last_ns, 10.0, 'ground truth of the last estimate')
     truth_at = {stamp_nanoseconds(m.header.stamp): state_from_odometry(m) for m in truth}
+    compared = [m for m in odom[-50:] if stamp_nanoseconds(m.header.stamp) in truth_at]
+    assert len(compared) >= 45
     errors = [np.linalg.norm(state_from_odometry(m)[1] - truth_at[stamp_nanoseconds(
-        m.header.stamp)][1]) for m in odom[-50:]]
+        m.header.stamp)][1]) for m in compared]
     assert max(errors) < 0.05
     healthy = diagnostics_to_fault_estimate(status[-1])
     assert not healthy.any_detected

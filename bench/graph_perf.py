@@ -2,7 +2,9 @@
 
 Measures, in one run:
 - lockstep_rtf: the whole graph (every node its own process, 100 Hz, no recorder) in
-  lockstep, sim seconds per wall second over a hover-with-fault scenario;
+  lockstep, sim seconds per wall second over a hover-with-fault scenario, from the sim's
+  release to the end (process start-up and discovery excluded; with them:
+  lockstep_rtf_with_startup);
 - chain_hops: messages in series per lockstep step (sim -> ekf -> rate_controller -> sim);
 - limit_rtf: a bare DDS relay chain of minimal nodes with the same number of hops;
 - realtime_latency_p50_ms / p99_ms: sensor stamp to motor command received by the sim, in
@@ -71,17 +73,20 @@ def main(argv: list[str] | None = None) -> int:
     realtime_status = _sim_status(work / 'realtime')
 
     result = {
-        'lockstep_rtf': round(lockstep.real_time_factor, 3),
+        'lockstep_rtf': round(lockstep.running_real_time_factor, 3),
+        'lockstep_rtf_with_startup': round(lockstep.real_time_factor, 3),
         'lockstep_reason': lockstep.reason,
         'chain_hops': CHAIN_HOPS,
         'limit_rtf': round(limit['rtf'], 3),
-        'lockstep_vs_limit': round(lockstep.real_time_factor / limit['rtf'], 3),
+        'lockstep_vs_limit': round(lockstep.running_real_time_factor / limit['rtf'], 3),
         'realtime_latency_p50_ms': realtime_status.get('latency_p50_ms'),
         'realtime_latency_p99_ms': realtime_status.get('latency_p99_ms'),
+        'realtime_latency_samples': realtime_status.get('latency_samples'),
         'realtime_run_s': round(time.monotonic() - started, 1),
         'realtime_reason': realtime.reason,
         'timeouts': int(lockstep_status.get('timeouts', -1)),
         'overruns': int(realtime_status.get('overruns', -1)),
+        'cpu_total': round(sum(cpu.values()) / max(lockstep.sim_time_s, 1e-9), 3),
         'cpu_per_node': {name: round(seconds / max(lockstep.sim_time_s, 1e-9), 3)
                          for name, seconds in sorted(cpu.items())},
     }

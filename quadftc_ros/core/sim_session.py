@@ -9,6 +9,8 @@ other steps are ignored and counted (stale duplicates are normal after a republi
 Realtime: steps are paced by a wall clock (the node polls with a steady-clock timer) using
 the latest command whatever its stamp; a step that starts more than one period late is an
 overrun: it is counted and the schedule re-anchored (no burst of catch-up steps).
+The loop latency is measured there: from the wall time step k's outputs went out to the
+wall time the first motor command stamped k came back (p50 / p99 over the run).
 
 Wall times are passed in [s] from a monotonic clock; the session never reads a clock.
 """
@@ -16,13 +18,21 @@ Wall times are passed in [s] from a monotonic clock; the session never reads a c
 from __future__ import annotations
 
 import math
+from collections import OrderedDict
 from collections.abc import Sequence
+
+import numpy as np
 
 from quadftc_ros.core.simulator import Simulator
 
 __all__ = ['SimSession', 'MODES']
 
 MODES = ('lockstep', 'realtime')
+
+# Latency samples kept (a ring): 10 min at 100 Hz, the longest benchmark run.
+LATENCY_SAMPLES = 60_000
+# Publish times remembered: a command for an older step counts as lost, not as latency.
+PENDING_STEPS = 16
 
 
 class SimSession:
@@ -37,6 +47,7 @@ class SimSession:
         overruns: realtime steps that started more than one period late.
         ignored_commands: commands for another step, or malformed ones.
         last_error: reason the latest command was ignored ('' if none).
+        latency_count: realtime loop-latency samples taken since the last reset.
 
     """
 
@@ -59,6 +70,9 @@ class SimSession:
         self.overruns = 0
         self.ignored_commands = 0
         self.last_error = ''
+        self.latency_count = 0
+        self._latency = np.zeros(LATENCY_SAMPLES)
+        self._published_at: OrderedDict[int, float] = OrderedDict()
 
     def set_mode(self, mode: str) -> None:
         """Switch mode (takes effect at once)."""
@@ -66,6 +80,7 @@ class SimSession:
             raise ValueError(f'mode must be one of {MODES}, got {mode!r}')
         self.mode = mode
         self._next_due = None
+        self._published_at = OrderedDict()
 
     def set_step_timeout(self, step_timeout: float) -> None:
         """Lockstep wait limit [wall s], > 0."""
@@ -86,6 +101,18 @@ class SimSession:
     def outputs_published(self, wall_now: float) -> None:
         """The node published step k's outputs at wall_now: the lockstep wait starts."""
         self._wait_start = wall_now
+        if self.mode == 'realtime':
+            self._published_at[self.simulator.step_index] = wall_now
+            while len(self._published_at) > PENDING_STEPS:
+                self._published_at.popitem(last=False)
+
+    def latency_percentiles_ms(self) -> tuple[float, float]:
+        """Realtime loop latency p50 and p99 [ms] (NaN before the first sample)."""
+        n = min(self.latency_count, LATENCY_SAMPLES)
+        if n == 0:
+            return math.nan, math.nan
+        p50, p99 = np.percentile(self._latency[:n], [50.0, 99.0])
+        return 1e3 * float(p50), 1e3 * float(p99)
 
     def restart(self) -> None:
         """After a simulator reset: forget waits, schedules and early commands."""
@@ -95,8 +122,12 @@ class SimSession:
         self._early = None
         self.reset_counters()
 
-    def on_command(self, step: int, speeds: Sequence[float]) -> bool:
-        """A motor command stamped with step ``step`` [rad/s]. True when the sim stepped."""
+    def on_command(self, step: int, speeds: Sequence[float],
+                   wall_now: float | None = None) -> bool:
+        """A motor command stamped with step ``step`` [rad/s]. True when the sim stepped.
+
+        ``wall_now`` [s, monotonic] is when it arrived (realtime latency; optional).
+        """
         values = [float(v) for v in speeds]
         if len(values) != 4 or not all(math.isfinite(v) for v in values):
             self.ignored_commands += 1
@@ -104,6 +135,10 @@ class SimSession:
             return False
         if self.mode == 'realtime':
             self._command = values
+            sent = self._published_at.pop(step, None)
+            if sent is not None and wall_now is not None:
+                self._latency[self.latency_count % LATENCY_SAMPLES] = wall_now - sent
+                self.latency_count += 1
             return False
         current = self.simulator.step_index
         if step != current:
@@ -162,10 +197,12 @@ class SimSession:
         sim = self.simulator
         down = sim.touchdown
         nan = float('nan')
+        p50, p99 = self.latency_percentiles_ms()
         return {
             'step': sim.step_index, 't': sim.t, 'episode_time': sim.episode_time,
             'mode': self.mode, 'paused': self.paused, 'timeouts': self.timeouts,
             'overruns': self.overruns, 'ignored_commands': self.ignored_commands,
+            'latency_p50_ms': p50, 'latency_p99_ms': p99, 'latency_samples': self.latency_count,
             'motor_loss': ','.join(f'{v:g}' for v in sim.motor_loss),
             'on_ground': sim.on_ground, 'touchdown': down is not None,
             'touchdown_t': down.t if down else nan,

@@ -191,8 +191,20 @@ def run_node(node_factory: Callable[[], Node], args: Sequence[str] | None = None
         spinner = EventsExecutor() if choice == 'events' else SingleThreadedExecutor()
         spinner.add_node(node)
         never = Future()
+        profile_dir = os.environ.get('QUADFTC_PROFILE_DIR')
+        profiler = None
+        if profile_dir:
+            # Developer aid: where a node's CPU goes (docs/dev/TEAM.md, "Profiling").
+            import cProfile
+
+            profiler = cProfile.Profile()
+            profiler.enable()
         while not stop and rclpy.ok():
             spinner.spin_until_future_complete(never, timeout_sec=0.2)
+        if profiler is not None:
+            profiler.disable()
+            os.makedirs(profile_dir, exist_ok=True)
+            profiler.dump_stats(os.path.join(profile_dir, f'{node.get_name()}.{os.getpid()}.prof'))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ValueError as error:

@@ -97,7 +97,7 @@ class SimNode(Node):
                                       throttle_duration_sec=1.0)
             return
         step = conv.step_from_stamp(msg.header.stamp, self._session.simulator.output_period)
-        if self._session.on_command(step, speeds):
+        if self._session.on_command(step, speeds, time.monotonic()):
             self._publish_step()
 
     def _on_timer(self) -> None:

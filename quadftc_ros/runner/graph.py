@@ -53,11 +53,17 @@ class RunResult:
     modes: list[str] = field(default_factory=list)
     crashed: str | None = None
     log_dir: Path | None = None
+    run_wall_s: float = 0.0  # wall time from the sim's release to the end (no start-up)
 
     @property
     def real_time_factor(self) -> float:
-        """Simulated seconds per wall second."""
+        """Simulated seconds per wall second, start-up and shutdown included."""
         return self.sim_time_s / self.wall_time_s if self.wall_time_s > 0 else 0.0
+
+    @property
+    def running_real_time_factor(self) -> float:
+        """Simulated seconds per wall second while the sim ran (from the release)."""
+        return self.sim_time_s / self.run_wall_s if self.run_wall_s > 0 else 0.0
 
 
 def write_parameter_file(path: Path, node: str, params: dict[str, Any]) -> Path:
@@ -146,8 +152,10 @@ def run_scenario(scenario: Scenario, *, bag: Path | None, domain: int | None = N
                     monitor.wait_for_recorder(group, discovery_timeout_s,
                                               lambda: interrupted['flag'])
                 monitor.release_sim()
+                released = time.monotonic()
                 reason = monitor.follow(scenario, group, quiet=quiet,
                                         stop=lambda: interrupted['flag'])
+                result.run_wall_s = time.monotonic() - released
                 result.reason = reason
                 result.exit_code = 0 if reason in ('completed', 'landed') else 1
                 result.sim_time_s = monitor.sim_time

@@ -1,5 +1,7 @@
 """Unit tests of core/sim_session.py: lockstep and realtime stepping policy, pause, counters."""
 
+import math
+
 import pytest
 
 from quadftc_ros.core.airframe import load_airframe
@@ -105,3 +107,24 @@ def test_status_values_report_counters_loss_and_touchdown():
     assert values['step'] == 1 and values['timeouts'] == 1 and session.degraded
     assert values['motor_loss'] == '0,0.4,0,0'
     assert values['touchdown'] is False and values['on_ground'] is False
+
+
+def test_realtime_latency_is_publish_to_command_of_the_same_step():
+    """p50/p99 are measured from the publish of step k to the first command stamped k."""
+    session = _session(mode='realtime')
+    assert math.isnan(session.latency_percentiles_ms()[0])
+    wall = 100.0
+    assert not session.poll(wall - 0.01)  # anchors the schedule: first step due at `wall`
+    for k in range(100):
+        session.outputs_published(wall)
+        # 1 ms round trip, 5 ms on one step in a hundred; a duplicate adds no sample.
+        delay = 0.005 if k == 50 else 0.001
+        session.on_command(session.step_index, HOVER, wall + delay)
+        session.on_command(session.step_index, HOVER, wall + 0.009)
+        wall += 0.01
+        assert session.poll(wall - 0.01 + 1e-6)
+    p50, p99 = session.latency_percentiles_ms()
+    assert session.latency_count == 100
+    assert p50 == pytest.approx(1.0, abs=1e-6)
+    assert 1.0 < p99 <= 5.0
+    assert session.status_values()['latency_samples'] == 100

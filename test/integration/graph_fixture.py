@@ -27,7 +27,7 @@ from rclpy.qos import QoSProfile
 
 from quadftc_ros.nodes.common import RELIABLE_QOS
 from quadftc_ros.runner.environment import graph_environment, isolated_domain
-from quadftc_ros.runner.graph import node_command, write_parameter_file
+from quadftc_ros.runner.graph import CHAIN_CONNECTIONS, node_command, write_parameter_file
 from quadftc_ros.runner.monitor import get_remote_parameters, set_remote_parameters
 from quadftc_ros.runner.processes import NodeProcess, ProcessGroup
 
@@ -92,6 +92,27 @@ class RosGraph:
         """Block until every node in ``names`` is discovered."""
         self.spin_until(lambda: set(names) <= set(self.node.get_node_names()), timeout_s,
                         f'nodes {names}')
+
+    def release_sim(self, settle_s: float = 1.5, timeout_s: float = 60.0) -> None:
+        """Un-pause a sim started with ``paused: True`` once the graph is wired.
+
+        Waits until every chain connection between the started nodes has its publishers
+        and subscribers in the graph (as the runner does), lets the matching settle, then
+        sets ``paused: False``: no reader can miss step 0, so the lockstep chain never
+        waits on a late joiner.
+        """
+        started = set(self.group.processes)
+        for topic, publishers, subscribers in CHAIN_CONNECTIONS:
+            if not set(publishers + subscribers) <= started:
+                continue
+            self.spin_until(
+                lambda t=topic, p=publishers, s=subscribers:
+                    self.node.count_publishers(t) >= len(p)
+                    and self.node.count_subscribers(t) >= len(s),
+                timeout_s, f'{topic} wired')
+        self.spin_for(settle_s)
+        [(ok, reason)] = self.set_parameters('sim', {'paused': False})
+        assert ok, f'could not release the sim: {reason}'
 
     def collect(self, topic: str, msg_type, qos: QoSProfile = RELIABLE_QOS,
                 keep: int = 100_000) -> list:

@@ -45,9 +45,7 @@ def _release(ros_graph) -> None:
     """Unpause the sim once the probe's subscriptions are matched, so no step is missed."""
     ros_graph.spin_until(lambda: ros_graph.node.count_publishers('/sim/ground_truth') > 0,
                          20.0, 'the probe to discover /sim/ground_truth')
-    ros_graph.spin_for(0.5)
-    [(ok, reason)] = ros_graph.set_parameters('sim', {'paused': False})
-    assert ok, reason
+    ros_graph.release_sim()
 
 
 def _start_graph(ros_graph, sim_params: dict, position_params: dict):

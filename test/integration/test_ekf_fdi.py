@@ -44,9 +44,7 @@ def _start(ros_graph) -> None:
                               'position_controller'], timeout_s=30.0)
     # As the runner does: let every reader match before step 0 goes out (a reader matched
     # later would miss it, and with a one-hour step timeout the chain would wait on it).
-    ros_graph.spin_for(2.0)
-    [(ok, reason)] = ros_graph.set_parameters('sim', {'paused': False})
-    assert ok, reason
+    ros_graph.release_sim(settle_s=2.0)
 
 
 def _set(ros_graph, node: str, name: str, value):

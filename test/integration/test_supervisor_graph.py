@@ -40,7 +40,7 @@ WORLD = 'park'
 
 def _start(ros_graph, sim_extra: dict | None = None, sup_extra: dict | None = None):
     ros_graph.start('sim', {'initial_position': START, 'world': WORLD, 'seed': 7,
-                            **(sim_extra or {})})
+                            'paused': True, **(sim_extra or {})})
     procs = {'ekf': ros_graph.start('ekf')}
     for name in ('fdi', 'rate_controller', 'attitude_controller', 'position_controller'):
         procs[name] = ros_graph.start(name)
@@ -48,6 +48,7 @@ def _start(ros_graph, sim_extra: dict | None = None, sup_extra: dict | None = No
                                                          **(sup_extra or {})})
     ros_graph.wait_for_nodes(['sim', 'ekf', 'fdi', 'rate_controller', 'attitude_controller',
                               'position_controller', 'supervisor'], timeout_s=60.0)
+    ros_graph.release_sim()
     return procs
 
 

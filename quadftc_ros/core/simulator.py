@@ -7,7 +7,8 @@ motor command held (zero-order hold), as N = physics_rate_hz / output_rate_hz RK
 a substep splits it. Ground contact is a unilateral constraint: the vehicle never goes below
 ``ground_height``; at the first contact after flight it records a TouchdownReport (vertical
 speed and tilt interpolated to the crossing), then rests level (yaw kept) at the contact
-point until its thrust lifts it off again.
+point until its thrust lifts it off again. A hop lower than ``REFLIGHT_HEIGHT`` after a
+contact is a bounce, not a flight: the report keeps the first (hardest) impact.
 """
 
 from __future__ import annotations
@@ -28,6 +29,9 @@ __all__ = ['FaultEvent', 'SimConfig', 'Simulator', 'validate_motor_loss']
 
 # Times within this of each other [s] are the same instant (steps are 1e-3 s apart).
 _TIME_EPS = 1e-9
+#: Height [m] above the ground a vehicle must climb after a contact for the next contact to
+#: count as a new touchdown (below it, a bounce of the same landing).
+REFLIGHT_HEIGHT = 0.25
 
 
 @dataclass(frozen=True)
@@ -133,7 +137,8 @@ class Simulator:
             default, so that a node can keep its clock running across episodes).
         output_period: Ts [s].
         on_ground: True while resting on the ground.
-        touchdown: report of the latest first contact after flight, or None.
+        touchdown: report of the first contact of the latest landing, or None (bounces
+            lower than REFLIGHT_HEIGHT belong to the landing they follow).
 
     """
 
@@ -192,6 +197,7 @@ class Simulator:
             self._speeds = [self.airframe.hover_speed] * 4
         self._x = (x0, y0, z0, 0.0, 0.0, 0.0, *quat, 0.0, 0.0, 0.0)
         self._rest = self._x
+        self._height_since_contact = math.inf  # no contact yet: the next one is a touchdown
         self._command = [s / self.airframe.motor_gain for s in self._speeds]
         self._apply_due_events(0.0)
 
@@ -316,6 +322,8 @@ class Simulator:
             if x[2] <= ground or self.on_ground:
                 x = self._ground_contact(x_prev, x, t_offset + t_a, t_offset + t_b)
         self._x = x
+        if not self.on_ground and x[2] - ground > self._height_since_contact:
+            self._height_since_contact = x[2] - ground  # sampled per step: ample for 0.25 m
         self._speeds = [c + g * self._decay_period for c, g in zip(targets, gaps, strict=True)]
         self._command = command
         self.step_index += 1
@@ -340,17 +348,20 @@ class Simulator:
         ground = self.config.ground_height
         if x[2] > ground:
             self.on_ground = False
+            self._height_since_contact = max(self._height_since_contact, x[2] - ground)
             return x
         if not self.on_ground:
             z_a, z_b = x_prev[2], x[2]
             frac = (z_a - ground) / (z_a - z_b) if z_a > z_b else 1.0
             crossing = [a + frac * (b - a) for a, b in zip(x_prev, x, strict=True)]
             qw, qx, qy, qz = x[6:10]
-            cos_tilt = max(-1.0, min(1.0, 1.0 - 2.0 * (qx * qx + qy * qy)))
-            self.touchdown = TouchdownReport(
-                t=t_a + frac * (t_b - t_a),
-                position=np.array([crossing[0], crossing[1], ground]),
-                vertical_speed=min(0.0, crossing[5]), tilt=math.acos(cos_tilt))
+            if self._height_since_contact >= REFLIGHT_HEIGHT:
+                cos_tilt = max(-1.0, min(1.0, 1.0 - 2.0 * (qx * qx + qy * qy)))
+                self.touchdown = TouchdownReport(
+                    t=t_a + frac * (t_b - t_a),
+                    position=np.array([crossing[0], crossing[1], ground]),
+                    vertical_speed=min(0.0, crossing[5]), tilt=math.acos(cos_tilt))
+            self._height_since_contact = 0.0
             yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
             # The legs settle it level where it touched down (no tip-over model).
             self._rest = (crossing[0], crossing[1], ground, 0.0, 0.0, 0.0,

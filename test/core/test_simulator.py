@@ -239,3 +239,31 @@ def test_invalid_config_is_rejected_with_a_reason():
         Simulator(SimConfig(fault_schedule=[FaultEvent(1.0, 4, 0.2)]), AIRFRAME)
     with pytest.raises(ValueError, match='gyro_std'):
         Simulator(SimConfig(noise=SensorNoiseConfig(gyro_std=-1.0)), AIRFRAME)
+
+
+def _fall_to_the_ground(sim: Simulator) -> None:
+    while not sim.on_ground:
+        sim.step([0.0] * 4)
+
+
+def _climb(sim: Simulator, height: float) -> None:
+    while sim.on_ground or sim.state.position[2] < height:
+        sim.step([1.4 * AIRFRAME.hover_speed] * 4)
+
+
+def test_a_bounce_keeps_the_first_impact_and_a_new_flight_makes_a_new_report():
+    """A hop below REFLIGHT_HEIGHT after a crash must not overwrite the crash's impact speed."""
+    from quadftc_ros.core.simulator import REFLIGHT_HEIGHT
+
+    sim = _sim(z=1.0)
+    _fall_to_the_ground(sim)
+    impact = sim.touchdown
+    assert impact.vertical_speed == pytest.approx(-math.sqrt(2 * AIRFRAME.gravity), rel=5e-3)
+    _climb(sim, 0.05)                       # a 5 cm hop (the motors kept running)
+    _fall_to_the_ground(sim)
+    assert sim.touchdown is impact          # still the 4.4 m/s impact, not the hop's ~1 m/s
+    _climb(sim, REFLIGHT_HEIGHT + 0.3)      # a real flight: the next contact is a new landing
+    _fall_to_the_ground(sim)
+    assert sim.touchdown is not impact
+    assert sim.touchdown.t > impact.t
+    assert -sim.touchdown.vertical_speed > 1.0

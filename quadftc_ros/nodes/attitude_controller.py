@@ -38,7 +38,7 @@ class AttitudeControllerNode(LockstepControllerNode):
         super().__init__('attitude_controller')
         self._pub = self.create_publisher(JointState, '/control/rate_setpoint', RELIABLE_QOS)
         self.create_subscription(JointState, '/control/attitude_setpoint', self._on_sp,
-                                 RELIABLE_QOS)
+                                 self.input_qos)
 
     def make_cores(self) -> None:
         """Build the attitude loop from the parameters."""
@@ -64,12 +64,12 @@ class AttitudeControllerNode(LockstepControllerNode):
         hover = self.nominal.weight
         if first:
             trim = RateSetpoint(t=t, body_rates=np.zeros(3), thrust=hover)
-            self._pub.publish(conv.rate_setpoint_to_msg(trim))
+            self.outputs.publish(self._pub, conv.rate_setpoint_to_msg(trim))
         hold = AttitudeSetpoint(t=t, euler=np.array([0.0, 0.0, est.euler[2]]), thrust=hover)
         sp, armed = secondary.get('attitude_setpoint') or (hold, True)
         out = self.loop.update(t, est, sp)
         out.t = self.time_of(step + 1)
-        self._pub.publish(conv.rate_setpoint_to_msg(out, armed=armed))
+        self.outputs.publish(self._pub, conv.rate_setpoint_to_msg(out, armed=armed))
 
 
 def main(args=None) -> int:

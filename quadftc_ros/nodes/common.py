@@ -24,7 +24,8 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
-__all__ = ['RELIABLE_QOS', 'LATCHED_QOS', 'ParamSpec', 'declare_parameters', 'run_node',
+__all__ = ['RELIABLE_QOS', 'LATEST_QOS', 'step_input_qos', 'LATCHED_QOS', 'StepOutputs',
+           'ParamSpec', 'declare_parameters', 'run_node',
            'validate_value']
 
 #: Per-step data: reliable so lockstep never loses a step, depth 10 to absorb bursts;
@@ -34,6 +35,58 @@ __all__ = ['RELIABLE_QOS', 'LATCHED_QOS', 'ParamSpec', 'declare_parameters', 'ru
 RELIABLE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                           reliability=ReliabilityPolicy.RELIABLE,
                           durability=DurabilityPolicy.VOLATILE)
+#: Per-step inputs in realtime mode: reliable, newest sample only. A node that fell behind
+#: then computes on the latest sample instead of working through a backlog, each old sample
+#: of which would add one period of latency to the loop.
+LATEST_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                        reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.VOLATILE)
+
+
+def step_input_qos(lockstep: bool) -> QoSProfile:
+    """QoS of a per-step input: every sample in lockstep, the newest only in realtime."""
+    return RELIABLE_QOS if lockstep else LATEST_QOS
+
+
+class StepOutputs:
+    """What a node published for the latest step it computed, kept to send it again.
+
+    In lockstep the simulator republishes step k while it waits for the command. A node
+    that receives a duplicate of the primary input it already computed re-sends these
+    outputs (same stamps), so the duplicate cascades down the chain: a reader that was
+    matched after step k went out catches up within one republish period instead of
+    making the whole chain wait for a timeout (docs/architecture.md).
+    """
+
+    def __init__(self) -> None:
+        self.step: int | None = None
+        self._sent: list[tuple[Any, Any]] = []
+
+    def begin(self, step: int) -> None:
+        """Start recording the outputs of ``step``."""
+        self.step = step
+        self._sent = []
+
+    def publish(self, publisher, msg) -> None:
+        """Publish ``msg`` and keep it as an output of the current step."""
+        publisher.publish(msg)
+        self._sent.append((publisher, msg))
+
+    def is_duplicate(self, step: int) -> bool:
+        """True for the primary input of the step computed last (a republish)."""
+        return self.step is not None and step == self.step
+
+    def republish(self) -> None:
+        """Send the outputs of the step computed last again."""
+        for publisher, msg in self._sent:
+            publisher.publish(msg)
+
+    def clear(self) -> None:
+        """Forget (episode change)."""
+        self.step = None
+        self._sent = []
+
+
 #: State that late joiners must see (mode, episode counter): transient local, last value.
 LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                          reliability=ReliabilityPolicy.RELIABLE,

@@ -21,7 +21,13 @@ from quadftc_ros.core.airframe import load_airframe
 from quadftc_ros.core.step_sync import StepSync
 from quadftc_ros.core.types import EstimatedState
 from quadftc_ros.nodes import conversions as conv
-from quadftc_ros.nodes.common import LATCHED_QOS, RELIABLE_QOS, ParamSpec, declare_parameters
+from quadftc_ros.nodes.common import (
+    LATCHED_QOS,
+    ParamSpec,
+    StepOutputs,
+    declare_parameters,
+    step_input_qos,
+)
 
 __all__ = ['BASE_PARAMETERS', 'LockstepControllerNode']
 
@@ -60,8 +66,11 @@ class LockstepControllerNode(Node):
         self._seen_secondary: set[str] = set()
         self._episode: int | None = None
         self.started = False
+        # Chosen at start-up from `lockstep` (every sample) or realtime (newest only).
+        self.input_qos = step_input_qos(bool(self.params['lockstep']))
+        self.outputs = StepOutputs()  # compute() publishes through it (republish cascade)
         self.create_subscription(Odometry, self.params['odom_topic'], self._on_odom,
-                                 RELIABLE_QOS)
+                                 self.input_qos)
         self.create_subscription(UInt32, '/sim/episode', self._on_episode, LATCHED_QOS)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(0.02, self._poll, clock=self._steady)
@@ -130,6 +139,7 @@ class LockstepControllerNode(Node):
             self.reset_cores()
             self._sync.reset()
             self._seen_secondary.clear()
+            self.outputs.clear()
             self.started = False
         self._episode = msg.data
 
@@ -139,7 +149,11 @@ class LockstepControllerNode(Node):
         except conv.MessageError as error:
             self.get_logger().warning(f'dropping odometry: {error}')
             return
-        self._sync.push_primary(self.step_of(msg.header.stamp), est, time.monotonic())
+        step = self.step_of(msg.header.stamp)
+        if self.params['lockstep'] and self.outputs.is_duplicate(step):
+            self.outputs.republish()  # the sim is republishing a step: pass it on
+            return
+        self._sync.push_primary(step, est, time.monotonic())
         self._poll()
 
     def _poll(self) -> None:
@@ -149,6 +163,7 @@ class LockstepControllerNode(Node):
                 continue
             first = not self.started
             self.started = True
+            self.outputs.begin(ready.step)
             try:
                 self.compute(ready.step, ready.primary, ready.secondary, first)
             except ValueError as error:

@@ -25,8 +25,10 @@ from quadftc_ros.nodes.common import (
     LATCHED_QOS,
     RELIABLE_QOS,
     ParamSpec,
+    StepOutputs,
     declare_parameters,
     run_node,
+    step_input_qos,
 )
 
 __all__ = ['EkfNode', 'main']
@@ -93,18 +95,18 @@ class EkfNode(Node):
                               timeout_s=float(self.params['input_timeout']))
         self._episode: int | None = None
         self.rejected = 0
+        self._outputs = StepOutputs()  # republish cascade (nodes/common.StepOutputs)
         self._pub = self.create_publisher(Odometry, '/ekf/odom', RELIABLE_QOS)
         sub = self.create_subscription
         # First, so that when a reset and the new step's sensors are ready together the
         # executor takes the episode change first.
         sub(UInt32, '/sim/episode', self._on_episode, LATCHED_QOS)
-        sub(Imu, '/sim/imu', self._on_imu, RELIABLE_QOS)
-        sub(PointStamped, '/sim/position', lambda m: self._on_secondary('position', m),
-            RELIABLE_QOS)
-        sub(Vector3Stamped, '/sim/velocity', lambda m: self._on_secondary('velocity', m),
-            RELIABLE_QOS)
+        qos = step_input_qos(bool(self.params['lockstep']))  # fixed at start-up
+        sub(Imu, '/sim/imu', self._on_imu, qos)
+        sub(PointStamped, '/sim/position', lambda m: self._on_secondary('position', m), qos)
+        sub(Vector3Stamped, '/sim/velocity', lambda m: self._on_secondary('velocity', m), qos)
         sub(JointState, '/sim/motor_speeds', lambda m: self._on_secondary('motor_speeds', m),
-            RELIABLE_QOS)
+            qos)
         # Steady-clock timer only for the stale-input timeout; never paces computation.
         self.create_timer(0.02, self._poll, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
@@ -128,10 +130,15 @@ class EkfNode(Node):
         if self._episode is not None and msg.data != self._episode:
             self.estimator.reset()
             self._sync.reset()
+            self._outputs.clear()
         self._episode = msg.data
 
     def _on_imu(self, msg: Imu) -> None:
-        self._sync.push_primary(self._step(msg.header.stamp), msg, time.monotonic())
+        step = self._step(msg.header.stamp)
+        if self.params['lockstep'] and self._outputs.is_duplicate(step):
+            self._outputs.republish()  # the sim is republishing a step: pass it on
+            return
+        self._sync.push_primary(step, msg, time.monotonic())
         self._poll()
 
     def _on_secondary(self, name: str, msg) -> None:
@@ -152,7 +159,8 @@ class EkfNode(Node):
                 self.get_logger().warning(f'step {ready.step}: sample rejected: {error}',
                                           throttle_duration_sec=1.0)
                 continue
-            self._pub.publish(conv.estimated_state_to_odometry(est))
+            self._outputs.begin(ready.step)
+            self._outputs.publish(self._pub, conv.estimated_state_to_odometry(est))
 
 
 def main(args=None) -> int:

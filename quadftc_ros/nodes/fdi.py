@@ -56,7 +56,7 @@ class FdiNode(LockstepControllerNode):
         self._pub_status = self.create_publisher(DiagnosticArray, '/fdi/status', RELIABLE_QOS)
         self._pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', RELIABLE_QOS)
         self.create_subscription(WrenchStamped, '/control/wrench', self._on_wrench,
-                                 RELIABLE_QOS)
+                                 self.input_qos)
         self.create_service(Trigger, '/fdi/clear', self._on_clear)
         self._last_diag_t = -math.inf
         self._detected_before = 0
@@ -103,7 +103,7 @@ class FdiNode(LockstepControllerNode):
         wrench = secondary.get('wrench')
         fault = self.detector.update(est, wrench if isinstance(wrench, Wrench) else None)
         msg = conv.fault_estimate_to_diagnostics(fault)
-        self._pub_status.publish(msg)
+        self.outputs.publish(self._pub_status, msg)
         detected = int(fault.detected.sum())
         due = fault.t - self._last_diag_t >= float(self.params['diagnostics_period']) - 1e-9
         if due or detected != self._detected_before:

@@ -58,7 +58,7 @@ class PositionControllerNode(LockstepControllerNode):
         self._pub = self.create_publisher(JointState, '/control/attitude_setpoint',
                                           RELIABLE_QOS)
         self.create_subscription(MultiDOFJointTrajectory, '/aela/setpoint', self._on_sp,
-                                 RELIABLE_QOS)
+                                 self.input_qos)
 
     @property
     def SECONDARY(self) -> dict[str, int]:  # noqa: N802 - the base class's hook name
@@ -95,7 +95,7 @@ class PositionControllerNode(LockstepControllerNode):
         if first:
             trim = AttitudeSetpoint(t=t, euler=np.array([0.0, 0.0, est.euler[2]]),
                                     thrust=self.nominal.weight)
-            self._pub.publish(conv.attitude_setpoint_to_msg(trim))
+            self.outputs.publish(self._pub, conv.attitude_setpoint_to_msg(trim))
         if self.params['setpoint_source'] == 'waypoints':
             if self._reference is None:
                 self._reference = WaypointReference(self.params['waypoints'], t0=t,
@@ -108,7 +108,8 @@ class PositionControllerNode(LockstepControllerNode):
             sp = secondary.get('setpoint') or hold
         out = self.loop.update(t, est, sp)
         out.t = self.time_of(step + 1)
-        self._pub.publish(conv.attitude_setpoint_to_msg(out, armed=sp.motors_armed))
+        self.outputs.publish(self._pub,
+                             conv.attitude_setpoint_to_msg(out, armed=sp.motors_armed))
 
 
 def main(args=None) -> int:

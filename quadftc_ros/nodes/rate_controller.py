@@ -61,8 +61,8 @@ class RateControllerNode(LockstepControllerNode):
         self._pub_cmd = self.create_publisher(JointState, '/control/motor_command', RELIABLE_QOS)
         self._pub_wrench = self.create_publisher(WrenchStamped, '/control/wrench', RELIABLE_QOS)
         self.create_subscription(JointState, '/control/rate_setpoint', self._on_rate_sp,
-                                 RELIABLE_QOS)
-        self.create_subscription(DiagnosticArray, '/fdi/status', self._on_fdi, RELIABLE_QOS)
+                                 self.input_qos)
+        self.create_subscription(DiagnosticArray, '/fdi/status', self._on_fdi, self.input_qos)
 
     def make_cores(self) -> None:
         """Build the rate law and mixer from the parameters (validated by the cores)."""
@@ -106,8 +106,8 @@ class RateControllerNode(LockstepControllerNode):
         speeds = self.mixer.mix(wrench, fault.effectiveness, yaw_enabled=sp.yaw_enabled)
         achieved = self.mixer.achieved_wrench(t)
         self.law.notify_applied(achieved.torque)
-        self._pub_cmd.publish(conv.joint_state_from_speeds(t, speeds))
-        self._pub_wrench.publish(conv.wrench_to_msg(achieved))
+        self.outputs.publish(self._pub_cmd, conv.joint_state_from_speeds(t, speeds))
+        self.outputs.publish(self._pub_wrench, conv.wrench_to_msg(achieved))
 
 
 def main(args=None) -> int:

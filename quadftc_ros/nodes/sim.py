@@ -23,7 +23,13 @@ from quadftc_ros.core.sim_session import SimSession
 from quadftc_ros.core.simulator import Simulator, validate_motor_loss
 from quadftc_ros.core.world import load_world
 from quadftc_ros.nodes import conversions as conv
-from quadftc_ros.nodes.common import LATCHED_QOS, RELIABLE_QOS, declare_parameters, run_node
+from quadftc_ros.nodes.common import (
+    LATCHED_QOS,
+    RELIABLE_QOS,
+    declare_parameters,
+    run_node,
+    step_input_qos,
+)
 from quadftc_ros.nodes.sim_params import (
     LIVE_PARAMETERS,
     SIM_PARAMETERS,
@@ -65,8 +71,9 @@ class SimNode(Node):
         self._pub_episode = pub(UInt32, '/sim/episode', LATCHED_QOS)
         self._pub_image = pub(Image, '/sim/camera/image', CAMERA_QOS)
         self._pub_info = pub(CameraInfo, '/sim/camera/camera_info', CAMERA_QOS)
+        # Newest command only in realtime (fixed at start-up: a later mode change keeps it).
         self.create_subscription(JointState, '/control/motor_command', self._on_command,
-                                 RELIABLE_QOS)
+                                 step_input_qos(self._values['mode'] == 'lockstep'))
         self.create_service(Trigger, '/sim/reset', self._on_reset)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._episode = 0
@@ -102,7 +109,12 @@ class SimNode(Node):
 
     def _on_timer(self) -> None:
         now = time.monotonic()
+        timeouts = self._session.timeouts
         if self._session.poll(now):
+            if self._session.timeouts > timeouts:
+                self.get_logger().warning(
+                    f'lockstep: no motor command for step {self._session.step_index - 1} '
+                    f'within {self._session.step_timeout:g} s; stepped with the last one')
             self._publish_step()
         elif self._step_published and \
                 now - self._last_publish >= self._values['republish_period']:

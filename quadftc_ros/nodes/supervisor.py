@@ -31,7 +31,14 @@ from quadftc_ros.core.supervisor import HealthReport, Supervisor, SupervisorConf
 from quadftc_ros.core.types import FaultEstimate, Setpoint
 from quadftc_ros.core.world import load_world
 from quadftc_ros.nodes import conversions as conv
-from quadftc_ros.nodes.common import LATCHED_QOS, RELIABLE_QOS, declare_parameters, run_node
+from quadftc_ros.nodes.common import (
+    LATCHED_QOS,
+    RELIABLE_QOS,
+    StepOutputs,
+    declare_parameters,
+    run_node,
+    step_input_qos,
+)
 from quadftc_ros.nodes.supervisor_params import STARTUP_ONLY, SUPERVISOR_PARAMETERS
 
 #: Transient local like LATCHED_QOS, but keeps the last transitions so that two in one step
@@ -62,8 +69,9 @@ class SupervisorNode(Node):
                                             RELIABLE_QOS)
         self.pub_mode = self.create_publisher(String, '/aela/mode', MODE_QOS)
         self.pub_markers = self.create_publisher(MarkerArray, '/aela/markers', SMALL_QOS)
-        self.create_subscription(Odometry, '/ekf/odom', self._on_odom, RELIABLE_QOS)
-        self.create_subscription(DiagnosticArray, '/fdi/status', self._on_fdi, RELIABLE_QOS)
+        qos = step_input_qos(bool(self.params['lockstep']))  # fixed at start-up
+        self.create_subscription(Odometry, '/ekf/odom', self._on_odom, qos)
+        self.create_subscription(DiagnosticArray, '/fdi/status', self._on_fdi, qos)
         self.create_subscription(Image, '/sim/camera/image', self._on_image, SMALL_QOS)
         self.create_subscription(CameraInfo, '/sim/camera/camera_info', self._on_info,
                                  SMALL_QOS)
@@ -71,7 +79,7 @@ class SupervisorNode(Node):
         self.create_subscription(ClockMsg, '/clock', self._on_clock, RELIABLE_QOS)
         for name, topic in WATCHED_TOPICS.items():
             self.create_subscription(JointState, topic,
-                                     lambda msg, n=name: self._on_watched(n, msg), RELIABLE_QOS)
+                                     lambda msg, n=name: self._on_watched(n, msg), qos)
         self.create_service(Trigger, '/aela/land', self._on_land)
         self.create_timer(0.02, self._poll, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
@@ -89,6 +97,7 @@ class SupervisorNode(Node):
         self.frame: tuple[float, np.ndarray] | None = None
         self.published = 0
         self.started = False
+        self.outputs = StepOutputs()  # republish cascade (nodes/common.StepOutputs)
         self.next_markers = -math.inf
 
     def _on_change(self, changes: dict[str, Any]) -> str | None:
@@ -115,8 +124,11 @@ class SupervisorNode(Node):
             return
         self.health.last_seen['odom'] = est.t
         self.arrived['odom'] = time.monotonic()
-        self.sync.push_primary(conv.step_from_stamp(msg.header.stamp, self.ts), est,
-                               time.monotonic())
+        step = conv.step_from_stamp(msg.header.stamp, self.ts)
+        if self.params['lockstep'] and self.outputs.is_duplicate(step):
+            self.outputs.republish()  # the sim is republishing a step: pass it on
+            return
+        self.sync.push_primary(step, est, time.monotonic())
         self._poll()
 
     def _on_fdi(self, msg: DiagnosticArray) -> None:
@@ -171,6 +183,7 @@ class SupervisorNode(Node):
     def _poll(self) -> None:
         self._silence()
         for ready in self.sync.poll(time.monotonic()):
+            self.outputs.begin(ready.step)
             self._compute(ready.primary, ready.secondary.get('fdi'))
 
     def _compute(self, est, fault: FaultEstimate | None) -> None:
@@ -181,14 +194,14 @@ class SupervisorNode(Node):
         if not self.started:
             self.started = True  # trim for step k0: hold where the vehicle is
             hold = Setpoint(t=est.t, position=np.nan_to_num(est.position))
-            self.pub_sp.publish(conv.setpoint_to_trajectory(hold))
+            self.outputs.publish(self.pub_sp, conv.setpoint_to_trajectory(hold))
         try:
             sp = self.core.update(est, fault or FaultEstimate(est.t), image=image,
                                   camera=camera, health=self.health)
         except ValueError as error:  # never leave the position loop without a setpoint
             self.get_logger().error(f't={est.t:.2f}: {error}; holding')
             sp = Setpoint(t=est.t + self.ts, position=np.nan_to_num(est.position))
-        self.pub_sp.publish(conv.setpoint_to_trajectory(sp))
+        self.outputs.publish(self.pub_sp, conv.setpoint_to_trajectory(sp))
         self._publish_modes()
         if est.t >= self.next_markers:
             self.next_markers = est.t + float(self.params['marker_period'])

@@ -114,7 +114,11 @@ def test_killing_the_ekf_gives_failsafe_within_0_2_s_of_sim_time(ros_graph):
     t_noticed = time_from_stamp(clock[-1].clock)
     t_last_odom = max(time_from_stamp(m.header.stamp) for m in odom)
     failsafe = next(m.data for m in modes if m.data.startswith('FAILSAFE'))
-    assert 'no odom' in failsafe, failsafe
+    # odom stops first; the controllers downstream stop within a step of it, and when the
+    # kill falls between odom(k) and motor_command(k) the command is the first to be 0.2 s
+    # old. Either names the chain the dead ekf stopped.
+    assert re.search(r'no (odom|attitude_setpoint|rate_setpoint|motor_command) for',
+                     failsafe), failsafe
     reported = float(re.search(r'for ([\d.]+) s', failsafe).group(1))
     assert reported <= 0.2 + 1e-9
     # The probe's clock can only be ahead of the supervisor's: this bounds it from above.

@@ -19,18 +19,10 @@ import numpy as np
 
 from quadftc_ros.core.airframe import Airframe
 from quadftc_ros.core.frames import body_rates_from_euler_rates, wrap_angle
-from quadftc_ros.core.types import AttitudeSetpoint, EstimatedState, RateSetpoint
+from quadftc_ros.core.types import AttitudeSetpoint, EstimatedState, RateSetpoint, axis_vector
 
 __all__ = ['AttitudeControlConfig', 'AttitudeController']
 
-
-def _vec3(values) -> np.ndarray:
-    arr = np.asarray(values, dtype=float).reshape(-1)
-    if arr.size == 1:
-        arr = np.full(3, float(arr[0]))
-    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
-        raise ValueError(f'expected 3 finite values (roll, pitch, yaw), got {values}')
-    return arr
 
 
 @dataclass
@@ -56,8 +48,8 @@ class AttitudeControlConfig:
     def from_dict(cls, raw: dict) -> AttitudeControlConfig:
         """Build from a flat dict of YAML parameter names (config/attitude_controller.yaml)."""
         cfg = cls(ts=float(raw.get('ts', 0.01)),
-                  gain=_vec3(raw.get('gain', [6.0, 6.0, 2.5])),
-                  rate_limit=_vec3(raw.get('rate_limit', [3.5, 3.5, 1.5])),
+                  gain=axis_vector(raw.get('gain', [6.0, 6.0, 2.5])),
+                  rate_limit=axis_vector(raw.get('rate_limit', [3.5, 3.5, 1.5])),
                   delay_steps=int(raw.get('delay_steps', 1)),
                   feedforward=bool(raw.get('feedforward', True)))
         cfg.validate()
@@ -67,12 +59,12 @@ class AttitudeControlConfig:
         """Raise ValueError on a non-positive gain/limit or a negative delay."""
         if not (math.isfinite(self.ts) and self.ts > 0.0):
             raise ValueError('ts must be > 0')
-        if np.any(_vec3(self.gain) <= 0.0) or np.any(_vec3(self.rate_limit) <= 0.0):
+        if np.any(axis_vector(self.gain) <= 0.0) or np.any(axis_vector(self.rate_limit) <= 0.0):
             raise ValueError('gain and rate_limit must be > 0')
         if not 0 <= self.delay_steps <= 10:
             raise ValueError('delay_steps must be in [0, 10]')
         # Discrete stability of the delayed first-order loop: K Ts (1 + delay) well below 1.
-        if np.any(_vec3(self.gain) * self.ts * (1 + self.delay_steps) >= 0.5):
+        if np.any(axis_vector(self.gain) * self.ts * (1 + self.delay_steps) >= 0.5):
             raise ValueError('gain too high for the sample time and delay')
 
 

@@ -15,18 +15,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from quadftc_ros.core.airframe import Airframe
-from quadftc_ros.core.types import RateSetpoint, Wrench
+from quadftc_ros.core.types import RateSetpoint, Wrench, axis_vector
 
 __all__ = ['PidRateConfig', 'PidRateController']
 
-
-def _vec3(values) -> np.ndarray:
-    arr = np.asarray(values, dtype=float).reshape(-1)
-    if arr.size == 1:
-        arr = np.full(3, float(arr[0]))
-    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
-        raise ValueError(f'expected 3 finite values (roll, pitch, yaw), got {values}')
-    return arr
 
 
 @dataclass
@@ -57,12 +49,12 @@ class PidRateConfig:
         """Build from a flat dict of YAML parameter names (config/rate_controller.yaml)."""
         cfg = cls(
             ts=float(raw.get('ts', 0.01)),
-            kp=_vec3(raw.get('pid_kp', [12.0, 12.0, 6.0])),
-            ki=_vec3(raw.get('pid_ki', [20.0, 20.0, 5.0])),
-            kd=_vec3(raw.get('pid_kd', [0.1, 0.1, 0.0])),
-            integrator_limit=_vec3(raw.get('pid_integrator_limit', [0.5, 0.5, 0.5])),
+            kp=axis_vector(raw.get('pid_kp', [12.0, 12.0, 6.0])),
+            ki=axis_vector(raw.get('pid_ki', [20.0, 20.0, 5.0])),
+            kd=axis_vector(raw.get('pid_kd', [0.1, 0.1, 0.0])),
+            integrator_limit=axis_vector(raw.get('pid_integrator_limit', [0.5, 0.5, 0.5])),
             derivative_cutoff_hz=float(raw.get('pid_derivative_cutoff_hz', 20.0)),
-            torque_limit=_vec3(raw.get('torque_limit', [2.0, 2.0, 0.4])),
+            torque_limit=axis_vector(raw.get('torque_limit', [2.0, 2.0, 0.4])),
             yaw_damping_time_constant=float(raw.get('yaw_damping_time_constant', 1.0)),
         )
         cfg.validate()
@@ -73,9 +65,10 @@ class PidRateConfig:
         if not (math.isfinite(self.ts) and self.ts > 0.0):
             raise ValueError('ts must be > 0')
         for name in ('kp', 'ki', 'kd'):
-            if np.any(_vec3(getattr(self, name)) < 0.0):
+            if np.any(axis_vector(getattr(self, name)) < 0.0):
                 raise ValueError(f'{name} must be >= 0')
-        if np.any(_vec3(self.integrator_limit) <= 0.0) or np.any(_vec3(self.torque_limit) <= 0):
+        if np.any(axis_vector(self.integrator_limit) <= 0.0) or \
+                np.any(axis_vector(self.torque_limit) <= 0):
             raise ValueError('limits must be > 0')
         if self.derivative_cutoff_hz <= 0.0 or self.yaw_damping_time_constant <= 0.0:
             raise ValueError('derivative_cutoff_hz and yaw_damping_time_constant must be > 0')

@@ -27,18 +27,13 @@ import numpy as np
 
 from quadftc_ros.core.airframe import Airframe
 from quadftc_ros.core.frames import wrap_angle
-from quadftc_ros.core.types import AttitudeSetpoint, EstimatedState, Setpoint
+from quadftc_ros.core.types import AttitudeSetpoint, EstimatedState, Setpoint, axis_vector
 
 __all__ = ['PositionControlConfig', 'PositionController', 'WaypointReference']
 
 
 def _vec3(values, what='(x, y, z)') -> np.ndarray:
-    arr = np.asarray(values, dtype=float).reshape(-1)
-    if arr.size == 1:
-        arr = np.full(3, float(arr[0]))
-    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
-        raise ValueError(f'expected 3 finite values {what}, got {values}')
-    return arr
+    return axis_vector(values, what)
 
 
 @dataclass

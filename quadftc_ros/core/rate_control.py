@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from quadftc_ros.core.airframe import Airframe
-from quadftc_ros.core.types import RateSetpoint, Wrench
+from quadftc_ros.core.types import RateSetpoint, Wrench, axis_vector
 
 __all__ = ['AdaptiveNdiConfig', 'AdaptiveNdiRateController', 'nominal_rate_drift',
            'spr_margin', 'RATE_CONTROLLERS', 'make_rate_controller']
@@ -70,14 +70,6 @@ def _unlead_xy(u: np.ndarray, r_tau: float) -> np.ndarray:
     scale = 1.0 / (1.0 + r_tau * r_tau)
     return scale * np.array([u[0] - r_tau * u[1], u[1] + r_tau * u[0]])
 
-
-def _vec3(values) -> np.ndarray:
-    arr = np.asarray(values, dtype=float).reshape(-1)
-    if arr.size == 1:
-        arr = np.full(3, float(arr[0]))
-    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
-        raise ValueError(f'expected 3 finite values (roll, pitch, yaw), got {values}')
-    return arr
 
 
 @dataclass
@@ -121,13 +113,13 @@ class AdaptiveNdiConfig:
         """Build from a flat dict of the YAML parameter names (see config/rate_controller.yaml)."""
         cfg = cls(
             ts=float(raw.get('ts', 0.01)),
-            reference_time_constant=_vec3(raw.get('ndi_reference_time_constant',
+            reference_time_constant=axis_vector(raw.get('ndi_reference_time_constant',
                                                   [0.1, 0.1, 0.15])),
             c2_poles=tuple(float(v) for v in raw.get('ndi_c2_poles', [0.86, 0.3])),
             k_m=float(raw.get('ndi_k_m', 0.0)),
             delta_filter=float(raw.get('ndi_delta_filter', 0.3)),
             delta_limit=float(raw.get('ndi_delta_limit', 2.0)),
-            torque_limit=_vec3(raw.get('torque_limit', [2.0, 2.0, 0.4])),
+            torque_limit=axis_vector(raw.get('torque_limit', [2.0, 2.0, 0.4])),
             yaw_damping_time_constant=float(raw.get('yaw_damping_time_constant', 1.0)),
         )
         cfg.validate()
@@ -137,7 +129,7 @@ class AdaptiveNdiConfig:
         """Raise ValueError when a gain would make the loop meaningless or unstable."""
         if not (math.isfinite(self.ts) and self.ts > 0.0):
             raise ValueError('ts must be > 0')
-        tau = _vec3(self.reference_time_constant)
+        tau = axis_vector(self.reference_time_constant)
         if np.any(tau <= 0.0):
             raise ValueError('reference_time_constant must be > 0')
         if len(self.c2_poles) != 2 or any(not -1.0 < p < 1.0 for p in self.c2_poles):
@@ -148,7 +140,7 @@ class AdaptiveNdiConfig:
             raise ValueError('k_m must be in (-1, 1)')
         if not 0.0 < self.delta_filter <= 1.0:
             raise ValueError('delta_filter must be in (0, 1]')
-        if self.delta_limit <= 0.0 or np.any(_vec3(self.torque_limit) <= 0.0):
+        if self.delta_limit <= 0.0 or np.any(axis_vector(self.torque_limit) <= 0.0):
             raise ValueError('delta_limit and torque_limit must be > 0')
         if self.yaw_damping_time_constant <= 0.0:
             raise ValueError('yaw_damping_time_constant must be > 0')
@@ -167,7 +159,7 @@ class AdaptiveNdiRateController:
         self.config.validate()
         self._af = airframe_nominal
         self._inertia = np.asarray(airframe_nominal.inertia, dtype=float)
-        tau = _vec3(self.config.reference_time_constant)
+        tau = axis_vector(self.config.reference_time_constant)
         self._a_m = np.exp(-self.config.ts / tau)
         self._motor_tau = 1.0 / airframe_nominal.motor_bandwidth
         self.reset()

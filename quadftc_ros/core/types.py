@@ -11,8 +11,23 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ['VehicleState', 'SensorSample', 'EstimatedState', 'Wrench', 'FaultEstimate',
-           'Setpoint', 'AttitudeSetpoint', 'RateSetpoint', 'MotorCommand', 'TouchdownReport']
+__all__ = ['axis_vector', 'VehicleState', 'SensorSample', 'EstimatedState', 'Wrench',
+           'FaultEstimate', 'Setpoint', 'AttitudeSetpoint', 'RateSetpoint', 'MotorCommand', 'TouchdownReport']
+
+
+def axis_vector(values, what: str = '(roll, pitch, yaw)') -> np.ndarray:
+    """A per-axis config value as 3 finite floats; a scalar applies to all three axes.
+
+    Raises:
+        ValueError: naming ``what`` the three entries are, on a wrong size or a NaN/inf.
+
+    """
+    arr = np.asarray(values, dtype=float).reshape(-1)
+    if arr.size == 1:
+        arr = np.full(3, float(arr[0]))
+    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
+        raise ValueError(f'expected 3 finite values {what}, got {values}')
+    return arr
 
 
 def _vec(n: int):

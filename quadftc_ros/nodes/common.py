@@ -81,6 +81,16 @@ class StepOutputs:
         for publisher, msg in self._sent:
             publisher.publish(msg)
 
+    def pass_on_duplicate(self, step: int, lockstep: bool) -> bool:
+        """In lockstep, re-send the outputs if ``step`` was computed last; True if so.
+
+        Call with the step of each primary input; True means "a republish: do not compute".
+        """
+        if lockstep and self.is_duplicate(step):
+            self.republish()
+            return True
+        return False
+
     def clear(self) -> None:
         """Forget (episode change)."""
         self.step = None

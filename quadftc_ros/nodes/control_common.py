@@ -150,9 +150,8 @@ class LockstepControllerNode(Node):
             self.get_logger().warning(f'dropping odometry: {error}')
             return
         step = self.step_of(msg.header.stamp)
-        if self.params['lockstep'] and self.outputs.is_duplicate(step):
-            self.outputs.republish()  # the sim is republishing a step: pass it on
-            return
+        if self.outputs.pass_on_duplicate(step, bool(self.params['lockstep'])):
+            return  # the sim is republishing a step: passed on
         self._sync.push_primary(step, est, time.monotonic())
         self._poll()
 

@@ -135,9 +135,8 @@ class EkfNode(Node):
 
     def _on_imu(self, msg: Imu) -> None:
         step = self._step(msg.header.stamp)
-        if self.params['lockstep'] and self._outputs.is_duplicate(step):
-            self._outputs.republish()  # the sim is republishing a step: pass it on
-            return
+        if self._outputs.pass_on_duplicate(step, bool(self.params['lockstep'])):
+            return  # the sim is republishing a step: passed on
         self._sync.push_primary(step, msg, time.monotonic())
         self._poll()
 

@@ -125,9 +125,8 @@ class SupervisorNode(Node):
         self.health.last_seen['odom'] = est.t
         self.arrived['odom'] = time.monotonic()
         step = conv.step_from_stamp(msg.header.stamp, self.ts)
-        if self.params['lockstep'] and self.outputs.is_duplicate(step):
-            self.outputs.republish()  # the sim is republishing a step: pass it on
-            return
+        if self.outputs.pass_on_duplicate(step, bool(self.params['lockstep'])):
+            return  # the sim is republishing a step: passed on
         self.sync.push_primary(step, est, time.monotonic())
         self._poll()
 

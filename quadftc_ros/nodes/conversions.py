@@ -306,15 +306,22 @@ def wrench_from_msg(msg: WrenchStamped) -> Wrench:
 
 # --- setpoints ------------------------------------------------------------------------------
 
+def _setpoint_joint_state(t: float, frame_id: str, names, axes, thrust: float, armed: bool,
+                          yaw_enabled: bool) -> JointState:
+    """The named-array layout both inner setpoints share: 3 axes, thrust, armed, yaw flag."""
+    msg = JointState()
+    msg.header.stamp = stamp_from_time(t)
+    msg.header.frame_id = frame_id
+    msg.name = list(names)
+    msg.position = [float(axes[0]), float(axes[1]), float(axes[2]), float(thrust),
+                    1.0 if armed else 0.0, 1.0 if yaw_enabled else 0.0]
+    return msg
+
+
 def rate_setpoint_to_msg(sp: RateSetpoint, armed: bool = True) -> JointState:
     """RateSetpoint -> JointState (names roll_rate, pitch_rate, yaw_rate, thrust, flags)."""
-    msg = JointState()
-    msg.header.stamp = stamp_from_time(sp.t)
-    msg.header.frame_id = 'base_link'
-    msg.name = list(RATE_SETPOINT_NAMES)
-    msg.position = [float(sp.body_rates[0]), float(sp.body_rates[1]), float(sp.body_rates[2]),
-                    float(sp.thrust), 1.0 if armed else 0.0, 1.0 if sp.yaw_enabled else 0.0]
-    return msg
+    return _setpoint_joint_state(sp.t, 'base_link', RATE_SETPOINT_NAMES, sp.body_rates,
+                                 sp.thrust, armed, sp.yaw_enabled)
 
 
 def rate_setpoint_from_msg(msg: JointState) -> tuple[RateSetpoint, bool]:
@@ -330,12 +337,8 @@ def rate_setpoint_from_msg(msg: JointState) -> tuple[RateSetpoint, bool]:
 
 def attitude_setpoint_to_msg(sp: AttitudeSetpoint, armed: bool = True) -> JointState:
     """AttitudeSetpoint -> JointState (names roll, pitch, yaw, thrust, flags; velocity = ff)."""
-    msg = JointState()
-    msg.header.stamp = stamp_from_time(sp.t)
-    msg.header.frame_id = 'map'
-    msg.name = list(ATTITUDE_SETPOINT_NAMES)
-    msg.position = [float(sp.euler[0]), float(sp.euler[1]), float(sp.euler[2]),
-                    float(sp.thrust), 1.0 if armed else 0.0, 1.0 if sp.yaw_enabled else 0.0]
+    msg = _setpoint_joint_state(sp.t, 'map', ATTITUDE_SETPOINT_NAMES, sp.euler, sp.thrust,
+                                armed, sp.yaw_enabled)
     msg.velocity = [float(sp.euler_rates_ff[0]), float(sp.euler_rates_ff[1]),
                     float(sp.euler_rates_ff[2]), 0.0, 0.0, 0.0]
     return msg

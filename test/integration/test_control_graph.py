@@ -218,3 +218,32 @@ def test_controller_parameters_are_validated_through_the_parameter_service(ros_g
     [(ok, reason)] = ros_graph.set_parameters('position_controller',
                                               {'waypoints': [0.0, 1.0]})
     assert not ok and 'triples' in reason
+
+
+def test_controllers_started_after_the_ekf_computed_step_0_join_through_the_cascade(ros_graph):
+    """Late joiners downstream of the ekf: without the republish cascade this would hang.
+
+    The sim is released with only the ekf running (one-hour step timeout), so odom(0) goes
+    out to nobody. The controllers start later; they can only get odom(0) because the ekf
+    re-sends it when the sim republishes step 0. The chain must then run with 0 timeouts.
+    """
+    truth = ros_graph.collect('/sim/ground_truth', Odometry, DEEP_QOS)
+    status = ros_graph.collect('/sim/status', DiagnosticArray)
+    ros_graph.start('sim', {'initial_position': [0.0, 0.0, HOVER_Z], 'camera_period': 0.0,
+                            'step_timeout': 3600.0, 'paused': True})
+    ros_graph.start('ekf')
+    ros_graph.wait_for_nodes(['sim', 'ekf'], timeout_s=30.0)
+    ros_graph.release_sim()
+    ros_graph.spin_for(1.0)  # odom(0) has gone out, to no controller
+    assert truth and stamp_nanoseconds(truth[-1].header.stamp) == 0  # waiting at step 0
+    ros_graph.start('rate_controller', {'use_fdi': False})
+    ros_graph.start('attitude_controller')
+    ros_graph.start('position_controller', {'setpoint_source': 'waypoints',
+                                            'waypoints': [0.0, 0.0, HOVER_Z]})
+    _run_until(ros_graph, truth, 1.0, timeout_s=120.0)
+    ros_graph.spin_until(lambda: status and float(diagnostics_to_key_values(
+        status[-1], 'sim').get('step', '0')) > 50, 10.0, 'a status after step 50')
+    values = diagnostics_to_key_values(status[-1], 'sim')
+    assert float(values['timeouts']) == 0.0, values
+    position = state_from_odometry(truth[-1])[1]
+    assert np.linalg.norm(position - [0.0, 0.0, HOVER_Z]) < 0.1

@@ -79,6 +79,7 @@ class SimNode(Node):
         self._episode = 0
         self._last_status_step = None
         self._last_touchdown = None
+        self._last_loss: tuple[float, ...] | None = None
         self._status_msg = None
         self._camera_step = -1
         self._outputs: list[tuple[Any, Any]] = []
@@ -142,7 +143,9 @@ class SimNode(Node):
         self._step_published = True
         period_steps = max(1, round(self._values['status_period'] / sim.output_period))
         if self._last_status_step is None or sim.step_index - self._last_status_step >= \
-                period_steps or sim.touchdown is not self._last_touchdown:
+                period_steps or sim.touchdown is not self._last_touchdown or \
+                tuple(sim.motor_loss) != self._last_loss:
+            # Events (touchdown, a scheduled fault taking effect) go out at once.
             self._publish_status()
         self._camera_if_due()
         self._last_publish = time.monotonic()
@@ -192,6 +195,7 @@ class SimNode(Node):
         self._pub_status.publish(self._status_msg)
         self._last_status_step = sim.step_index
         self._last_touchdown = sim.touchdown
+        self._last_loss = tuple(sim.motor_loss)
 
     # --- services and parameters ----------------------------------------------------------------
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response):

@@ -301,3 +301,25 @@ def test_started_paused_it_publishes_step_0_only_at_the_release(ros_graph):
     assert {_step_ns(m) for m in truth} == {0}
     _command(ros_graph, publisher, 0, truth)
     assert _step_ns(truth[-1]) == TS_NS
+
+
+def test_a_scheduled_fault_is_announced_on_status_at_the_step_it_takes_effect(ros_graph):
+    """/sim/status goes out at once when a scheduled loss applies (status_period 10 s)."""
+    status = ros_graph.collect('/sim/status', DiagnosticArray)
+    truth = ros_graph.collect('/sim/ground_truth', Odometry)
+    publisher = ros_graph.publisher('/control/motor_command', JointState)
+    _start_sim(ros_graph, status_period=10.0, fault_times=[0.05], fault_motors=[2],
+               fault_losses=[0.4])
+    ros_graph.spin_until(lambda: truth and publisher.get_subscription_count() > 0, 15.0,
+                         'step 0 and the sim subscribed')
+    for k in range(8):
+        _command(ros_graph, publisher, k * TS_NS, truth)
+    ros_graph.spin_for(0.3)
+    losses = {}
+    for msg in status:
+        values = diagnostics_to_key_values(msg, 'sim')
+        losses.setdefault(round(float(values['t']), 3), values['motor_loss'])
+    # The fault acts from t = 0.05 on, so step 0.06 is the first output it shaped: the
+    # status goes out then, 10 s before the next periodic one.
+    assert losses.get(0.06) == '0,0.4,0,0', losses
+    assert all(loss == '0,0,0,0' for t, loss in losses.items() if t < 0.06), losses

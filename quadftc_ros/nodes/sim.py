@@ -1,21 +1,18 @@
-"""The `sim` node: the airframe simulator on DDS, and the graph's clock (docs/simulator.md)."""
+"""The `sim` node: the airframe simulator on DDS, and the graph's clock (docs/simulator.md).
+
+The node decides when to step (core/sim_session.py) and handles parameters and /sim/reset;
+what goes out each step is nodes/sim_outputs.py.
+"""
 
 from __future__ import annotations
 
 import time
 from typing import Any
 
-import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from geometry_msgs.msg import PointStamped, Vector3Stamped
-from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rosgraph_msgs.msg import Clock as ClockMsg
-from sensor_msgs.msg import CameraInfo, Image, Imu, JointState
-from std_msgs.msg import UInt32
+from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from quadftc_ros.core.airframe import load_airframe
@@ -23,13 +20,8 @@ from quadftc_ros.core.sim_session import SimSession
 from quadftc_ros.core.simulator import Simulator, validate_motor_loss
 from quadftc_ros.core.world import load_world
 from quadftc_ros.nodes import conversions as conv
-from quadftc_ros.nodes.common import (
-    LATCHED_QOS,
-    RELIABLE_QOS,
-    declare_parameters,
-    run_node,
-    step_input_qos,
-)
+from quadftc_ros.nodes.common import declare_parameters, run_node, step_input_qos
+from quadftc_ros.nodes.sim_outputs import SimOutputs
 from quadftc_ros.nodes.sim_params import (
     LIVE_PARAMETERS,
     SIM_PARAMETERS,
@@ -38,11 +30,6 @@ from quadftc_ros.nodes.sim_params import (
 )
 
 __all__ = ['SimNode', 'main']
-
-#: Images: reliable (lockstep runs must be reproducible) but only the 2 newest queued.
-CAMERA_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2,
-                        reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.VOLATILE)
 
 
 class SimNode(Node):
@@ -60,36 +47,18 @@ class SimNode(Node):
         simulator.set_motor_loss(self._initial_loss)
         self._session = SimSession(simulator, self._values['mode'],
                                    self._values['step_timeout'], self._values['paused'])
-        pub = self.create_publisher
-        self._pub_imu = pub(Imu, '/sim/imu', RELIABLE_QOS)
-        self._pub_position = pub(PointStamped, '/sim/position', RELIABLE_QOS)
-        self._pub_velocity = pub(Vector3Stamped, '/sim/velocity', RELIABLE_QOS)
-        self._pub_speeds = pub(JointState, '/sim/motor_speeds', RELIABLE_QOS)
-        self._pub_clock = pub(ClockMsg, '/clock', RELIABLE_QOS)
-        self._pub_truth = pub(Odometry, '/sim/ground_truth', RELIABLE_QOS)
-        self._pub_status = pub(DiagnosticArray, '/sim/status', RELIABLE_QOS)
-        self._pub_episode = pub(UInt32, '/sim/episode', LATCHED_QOS)
-        self._pub_image = pub(Image, '/sim/camera/image', CAMERA_QOS)
-        self._pub_info = pub(CameraInfo, '/sim/camera/camera_info', CAMERA_QOS)
+        self._out = SimOutputs(self)
         # Newest command only in realtime (fixed at start-up: a later mode change keeps it).
         self.create_subscription(JointState, '/control/motor_command', self._on_command,
                                  step_input_qos(self._values['mode'] == 'lockstep'))
         self.create_service(Trigger, '/sim/reset', self._on_reset)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._episode = 0
-        self._last_status_step = None
-        self._last_touchdown = None
-        self._last_loss: tuple[float, ...] | None = None
-        self._status_msg = None
-        self._camera_step = -1
-        self._outputs: list[tuple[Any, Any]] = []
-        self._step_published = False  # nothing goes out before the first step (paused start)
-        self._last_publish = 0.0
         self._timer = None
         self._pace_timer = None
         self._make_timers()
-        self._make_messages()
-        self._pub_episode.publish(UInt32(data=self._episode))
+        self._out.make_messages(self._session)
+        self._out.publish_episode(self._episode)
         if not self._session.paused:
             self._publish_step()
         # Started paused (the runner does so), step 0 goes out only at the release, when
@@ -117,85 +86,19 @@ class SimNode(Node):
                     f'lockstep: no motor command for step {self._session.step_index - 1} '
                     f'within {self._session.step_timeout:g} s; stepped with the last one')
             self._publish_step()
-        elif self._step_published and \
-                now - self._last_publish >= self._values['republish_period']:
+        elif self._out.step_published and \
+                now - self._out.last_publish >= self._values['republish_period']:
             # Still waiting: step k's outputs again (same stamp) for late joiners.
-            self._camera_if_due()
-            for publisher, msg in self._outputs:
-                publisher.publish(msg)
-            if self._status_msg is not None:
-                self._pub_status.publish(self._status_msg)
-            self._last_publish = now
+            self._out.republish(self._session, self._camera, self._values['seed'])
 
     def _publish_step(self) -> None:
-        sim = self._session.simulator
-        t, state, sample = sim.t, sim.state, sim.sensors()
-        msgs = self._messages
-        msgs.fill(t, sample, state.position, state.velocity, state.quaternion,
-                  state.angular_velocity, state.rotor_speeds)
-        outputs = [(self._pub_imu, msgs.imu), (self._pub_position, msgs.position),
-                   (self._pub_velocity, msgs.velocity), (self._pub_speeds, msgs.motor_speeds),
-                   (self._pub_clock, msgs.clock), (self._pub_truth, msgs.ground_truth)]
-        # Sensors first: the next step's critical path (sim -> ekf -> ...) starts with them.
-        for publisher, msg in outputs:
-            publisher.publish(msg)
-        self._outputs = outputs
-        self._step_published = True
-        period_steps = max(1, round(self._values['status_period'] / sim.output_period))
-        if self._last_status_step is None or sim.step_index - self._last_status_step >= \
-                period_steps or sim.touchdown is not self._last_touchdown or \
-                tuple(sim.motor_loss) != self._last_loss:
-            # Events (touchdown, a scheduled fault taking effect) go out at once.
-            self._publish_status()
-        self._camera_if_due()
-        self._last_publish = time.monotonic()
-        self._session.outputs_published(self._last_publish)
-
-    def _make_messages(self) -> None:
-        """Allocate the per-step messages (IMU covariances = the configured variances)."""
-        noise = self._session.simulator.config.noise
-        scale = 1.0 if noise.enabled else 0.0
-        self._messages = conv.SimOutputMessages(scale * noise.gyro_std**2,
-                                                scale * noise.accel_std**2,
-                                                scale * noise.attitude_std**2)
-
-    def _camera_if_due(self) -> None:
-        """The downward image of the true pose and its intrinsics, on camera steps.
-
-        Rendered only for subscribers (1-3 ms a frame), once per step; the per-frame seed
-        makes every image the same whoever subscribed when.
-        """
-        camera, sim = self._camera, self._session.simulator
-        if camera is None or self._camera_step == sim.step_index:
-            return
-        steps = max(1, round(camera.config.period / sim.output_period))
-        if round(sim.episode_time / sim.output_period) % steps or \
-                self._pub_image.get_subscription_count() + \
-                self._pub_info.get_subscription_count() == 0:
-            return
-        self._camera_step = sim.step_index
-        t, state = sim.t, sim.state
-        rng = np.random.default_rng([self._values['seed'], 2, self._session.step_index])
-        pixels = camera.render(state.position, state.quaternion, rng)
-        cfg = camera.config
-        messages = [(self._pub_image, conv.image_from_array(t, pixels, 'camera')),
-                    (self._pub_info, conv.camera_info_from_intrinsics(
-                        t, cfg.width, cfg.height, *cfg.intrinsics, 'camera'))]
-        for publisher, msg in messages:
-            publisher.publish(msg)
-        # Part of this step's outputs: republished with them while the sim waits.
-        self._outputs.extend(messages)
+        values = self._values
+        self._out.publish_step(self._session, self._camera, values['seed'],
+                               values['status_period'], self._episode)
+        self._session.outputs_published(self._out.last_publish)
 
     def _publish_status(self) -> None:
-        session, sim = self._session, self._session.simulator
-        level = DiagnosticStatus.WARN if session.degraded else DiagnosticStatus.OK
-        self._status_msg = conv.key_values_to_diagnostics(
-            sim.t, 'sim', ord(level), session.last_error or 'running',
-            {**session.status_values(), 'episode': self._episode})
-        self._pub_status.publish(self._status_msg)
-        self._last_status_step = sim.step_index
-        self._last_touchdown = sim.touchdown
-        self._last_loss = tuple(sim.motor_loss)
+        self._out.publish_status(self._session, self._episode)
 
     # --- services and parameters ----------------------------------------------------------------
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response):
@@ -216,10 +119,9 @@ class SimNode(Node):
         self.set_parameters([Parameter('motor_loss', value=self._initial_loss)])
         self._session.restart()
         self._episode += 1
-        self._pub_episode.publish(UInt32(data=self._episode))
-        self._last_status_step = None
-        self._camera_step = -1
-        self._make_messages()
+        self._out.publish_episode(self._episode)
+        self._out.restart()
+        self._out.make_messages(self._session)
         self._publish_step()
         response.success, response.message = True, f'episode {self._episode} at t={old.t:g} s'
         return response
@@ -252,7 +154,7 @@ class SimNode(Node):
         if 'paused' in changes:
             if changes['paused']:
                 session.paused = True
-            elif session.release() or not self._step_published:
+            elif session.release() or not self._out.step_published:
                 self._publish_step()
             else:
                 # The lockstep wait for this step starts at the release, not at the pause.

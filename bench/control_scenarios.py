@@ -142,6 +142,9 @@ def survival(log: ClosedLoopLog, touchdown, limit_deg: float = 30.0) -> dict:
         'max_alt_error_m': float(np.max(np.abs(log.sp_position[ok, 2] - log.position[ok, 2]))),
         'max_horizontal_error_m': float(np.max(np.linalg.norm(
             log.sp_position[ok, :2] - log.position[ok, :2], axis=1))),
+        # Sink rate when the vehicle comes within 5 cm of the ground (it may then hover
+        # there, without a touchdown, on a descent setpoint that ends at z = 0).
+        'arrival_speed_mps': float(-log.velocity[landed[0], 2]) if landed.size else math.nan,
         'touchdown_speed_mps': float(-touchdown.vertical_speed) if touchdown else math.nan,
         'touchdown_tilt_deg': float(math.degrees(touchdown.tilt)) if touchdown else math.nan,
     }

@@ -24,5 +24,16 @@
     torque_limit: [2.0, 2.0, 0.4]      # [N m]
     yaw_damping_time_constant: 1.0     # [s] spin damping when yaw is given up
     # Mixer (Eq 8/47): lost below this effectiveness; yaw given up below the other.
-    complete_loss_effectiveness: 0.05
+    complete_loss_effectiveness: 0.15  # ~85 % loss and more: switched off, three rotors
     yaw_giveup_effectiveness: 0.45     # "above ~50 %": margin for the FDI estimate error
+    # Three-rotor flight (core/complete_loss.py, docs/control.md "Complete loss"):
+    # reduced-attitude LQR on [p, q, h_x, h_y, tau_x, tau_y], gain-scheduled on the spin.
+    complete_loss_law: true
+    complete_loss_cone_deg: 10.0       # [deg] primary axis lean towards the opposite rotor
+    complete_loss_rotor_inertia: 6.8e-5   # [kg m^2] J_T (the law models the rotor gyro)
+    complete_loss_direction_weight: 400.0
+    complete_loss_rate_weight: 0.25
+    complete_loss_torque_weight: 4.0
+    complete_loss_design_discount: 3.0  # [1/s] lets the LQR leave the r = 0 invariant alone
+    complete_loss_torque_limit: 1.0     # [N m]
+    complete_loss_max_tilt_deg: 0.0     # spin axis held vertical (steering costs the lift)

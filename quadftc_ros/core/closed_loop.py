@@ -26,6 +26,8 @@ import yaml
 
 from quadftc_ros.core.airframe import Airframe, default_config_dir
 from quadftc_ros.core.attitude_control import AttitudeControlConfig, AttitudeController
+from quadftc_ros.core.complete_loss import (CompleteLossConfig, ThreeRotorController,
+                                            three_rotor_wrench)
 from quadftc_ros.core.frames import euler_from_quat, euler_rates_from_body_rates
 from quadftc_ros.core.mixer import Mixer, MixerConfig, with_yaw_policy
 from quadftc_ros.core.position_control import PositionControlConfig, PositionController
@@ -189,6 +191,8 @@ class ClosedLoop:
             complete_loss_effectiveness=float(rate_raw.get('complete_loss_effectiveness',
                                                            0.05)),
             yaw_giveup_effectiveness=float(rate_raw.get('yaw_giveup_effectiveness', 0.45))))
+        self.three_rotor = ThreeRotorController(CompleteLossConfig.from_dict(rate_raw),
+                                                airframe_nominal)
         self.estimator = estimator
         if fault_detector == 'oracle':
             fault_detector = OracleFaultDetector(self.sim)
@@ -212,8 +216,8 @@ class ClosedLoop:
     def reset(self) -> None:
         """Back to the initial state (sim reset, every core reset), log cleared."""
         self.sim.reset()
-        for core in (self.rate, self.attitude, self.position, self.estimator,
-                     self.fault_detector, self.supervisor):
+        for core in (self.rate, self.three_rotor, self.attitude, self.position,
+                     self.estimator, self.fault_detector, self.supervisor):
             if core is not None and hasattr(core, 'reset'):
                 core.reset()
         self._reset_pipeline()
@@ -254,12 +258,18 @@ class ClosedLoop:
         fdi_used = self._fdi_prev
         armed = self._setpoint.motors_armed and self._rate_sp.thrust > 0.0
         rate_sp = with_yaw_policy(self._rate_sp, self.mixer, fdi_used.effectiveness)
-        wrench = self.rate.update(t, est.body_rates, rate_sp)
+        wrench = three_rotor_wrench(t, rate_sp, est.euler, est.body_rates,
+                                    fdi_used.effectiveness, self.three_rotor,
+                                    self.mixer.config.complete_loss_effectiveness)
+        yaw_enabled = rate_sp.yaw_enabled and wrench is None
+        if wrench is None:
+            wrench = self.rate.update(t, est.body_rates, rate_sp)
         if not armed:
             wrench = Wrench(t=t, thrust=0.0, torque=np.zeros(3))
-        speeds = self.mixer.mix(wrench, fdi_used.effectiveness, yaw_enabled=rate_sp.yaw_enabled)
+        speeds = self.mixer.mix(wrench, fdi_used.effectiveness, yaw_enabled=yaw_enabled)
         achieved = self.mixer.last.achieved
         self.rate.notify_applied(achieved[1:])
+        self.three_rotor.notify_commanded(speeds, fdi_used.effectiveness)
         # Outer loops compute the next step's setpoints.
         rate_sp_next = self.attitude.update(t, est, self._att_sp)
         att_sp_next = self.position.update(t, est, self._setpoint)

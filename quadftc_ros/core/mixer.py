@@ -23,6 +23,7 @@ A motor whose effectiveness is below ``complete_loss_effectiveness`` is treated 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -229,8 +230,8 @@ def with_yaw_policy(sp: RateSetpoint, mixer: Mixer, effectiveness) -> RateSetpoi
     enabled = bool(sp.yaw_enabled) and mixer.yaw_allowed(eff)
     if enabled == sp.yaw_enabled:
         return sp
-    return RateSetpoint(t=sp.t, body_rates=np.asarray(sp.body_rates, dtype=float).copy(),
-                        thrust=sp.thrust, yaw_enabled=enabled)
+    return dataclasses.replace(sp, body_rates=np.asarray(sp.body_rates, dtype=float).copy(),
+                               yaw_enabled=enabled)
 
 
 def hover_speed(airframe: Airframe) -> float:

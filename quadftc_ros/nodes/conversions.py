@@ -56,6 +56,7 @@ __all__ = [
 NANOSECONDS_PER_SECOND = 1_000_000_000
 RATE_SETPOINT_NAMES = ('roll_rate', 'pitch_rate', 'yaw_rate', 'thrust', 'motors_armed',
                        'yaw_enabled')
+THRUST_DIRECTION_NAMES = ('thrust_dir_x', 'thrust_dir_y', 'thrust_dir_z')
 ATTITUDE_SETPOINT_NAMES = ('roll', 'pitch', 'yaw', 'thrust', 'motors_armed', 'yaw_enabled')
 SETPOINT_JOINTS = ('base_link', 'flags/motors_armed', 'flags/yaw_enabled')
 
@@ -319,9 +320,17 @@ def _setpoint_joint_state(t: float, frame_id: str, names, axes, thrust: float, a
 
 
 def rate_setpoint_to_msg(sp: RateSetpoint, armed: bool = True) -> JointState:
-    """RateSetpoint -> JointState (names roll_rate, pitch_rate, yaw_rate, thrust, flags)."""
-    return _setpoint_joint_state(sp.t, 'base_link', RATE_SETPOINT_NAMES, sp.body_rates,
-                                 sp.thrust, armed, sp.yaw_enabled)
+    """RateSetpoint -> JointState (names roll_rate, pitch_rate, yaw_rate, thrust, flags).
+
+    The wanted thrust direction [map], when set, rides along as three more names
+    ``thrust_dir_x/y/z`` (the three-rotor law steers by it, core/complete_loss.py).
+    """
+    msg = _setpoint_joint_state(sp.t, 'base_link', RATE_SETPOINT_NAMES, sp.body_rates,
+                                sp.thrust, armed, sp.yaw_enabled)
+    if sp.thrust_direction is not None:
+        msg.name = [*msg.name, *THRUST_DIRECTION_NAMES]
+        msg.position = [*msg.position, *(float(v) for v in sp.thrust_direction)]
+    return msg
 
 
 def rate_setpoint_from_msg(msg: JointState) -> tuple[RateSetpoint, bool]:
@@ -332,6 +341,12 @@ def rate_setpoint_from_msg(msg: JointState) -> tuple[RateSetpoint, bool]:
                                            table['yaw_rate']]),
                       thrust=float(table['thrust']),
                       yaw_enabled=bool(table.get('yaw_enabled', 1.0) > 0.5))
+    if all(name in table for name in THRUST_DIRECTION_NAMES):
+        direction = np.array([table[name] for name in THRUST_DIRECTION_NAMES], dtype=float)
+        if not np.all(np.isfinite(direction)) or np.linalg.norm(direction) < 1e-9:
+            raise MessageError(f'thrust direction must be a finite non-zero vector, '
+                               f'got {direction}')
+        sp.thrust_direction = direction / np.linalg.norm(direction)
     return sp, bool(table.get('motors_armed', 1.0) > 0.5)
 
 

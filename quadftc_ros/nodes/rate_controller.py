@@ -13,6 +13,8 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from sensor_msgs.msg import JointState
 
+from quadftc_ros.core.complete_loss import (CompleteLossConfig, ThreeRotorController,
+                                            three_rotor_wrench)
 from quadftc_ros.core.mixer import Mixer, MixerConfig, with_yaw_policy
 from quadftc_ros.core.rate_control import RATE_CONTROLLERS, make_rate_controller
 from quadftc_ros.core.types import EstimatedState, FaultEstimate, RateSetpoint, Wrench
@@ -39,7 +41,21 @@ PARAMETERS = (
     P('pid_derivative_cutoff_hz', 20.0, 'PID derivative filter cutoff [Hz]', 0.1, 1e3),
     P('torque_limit', [2.0, 2.0, 0.4], 'torque demand bound [N m]', 1e-6, 100.0, 3),
     P('yaw_damping_time_constant', 1.0, 'spin damping when yaw is given up [s]', 0.01, 100.0),
-    P('complete_loss_effectiveness', 0.05, 'below: motor treated as lost [-]', 1e-3, 0.99),
+    P('complete_loss_effectiveness', 0.15, 'below: motor treated as lost (switched off, '
+      'three-rotor law) [-]', 1e-3, 0.99),
+    P('complete_loss_law', True, 'fly a lost rotor with the three-rotor reduced-attitude '
+      'LQR (core/complete_loss.py); false: the ordinary cascade'),
+    P('complete_loss_cone_deg', 10.0, 'primary axis lean from body z [deg]', 0.0, 44.9),
+    P('complete_loss_rotor_inertia', 6.8e-5, 'rotor inertia J_T the law models [kg m^2]',
+      0.0, 1e-2),
+    P('complete_loss_direction_weight', 400.0, 'LQR weight on the direction error [-]',
+      1e-6, 1e9),
+    P('complete_loss_rate_weight', 0.25, 'LQR weight on the rate error [s^2]', 0.0, 1e9),
+    P('complete_loss_torque_weight', 4.0, 'LQR weight on the torque [1/(N m)^2]', 1e-6, 1e9),
+    P('complete_loss_design_discount', 3.0, 'LQR design discount sigma [1/s]', 0.0, 50.0),
+    P('complete_loss_torque_limit', 1.0, 'three-rotor torque bound [N m]', 1e-3, 100.0),
+    P('complete_loss_max_tilt_deg', 0.0, 'steering of the spin axis towards the position '
+      "loop's direction [deg] (0: held vertical)", 0.0, 59.9),
     P('yaw_giveup_effectiveness', 0.45, 'below: yaw control given up [-]', 0.0, 1.0),
 )
 
@@ -71,10 +87,13 @@ class RateControllerNode(LockstepControllerNode):
         self.mixer = Mixer(self.nominal, MixerConfig(
             complete_loss_effectiveness=float(self.params['complete_loss_effectiveness']),
             yaw_giveup_effectiveness=float(self.params['yaw_giveup_effectiveness'])))
+        self.three_rotor = ThreeRotorController(CompleteLossConfig.from_dict(self.params),
+                                                self.nominal)
 
     def reset_cores(self) -> None:
-        """Episode change: forget the adaptive state."""
+        """Episode change: forget the adaptive state and the rotor-speed model."""
         self.law.reset()
+        self.three_rotor.reset()
 
     def _on_rate_sp(self, msg: JointState) -> None:
         try:
@@ -100,12 +119,17 @@ class RateControllerNode(LockstepControllerNode):
         sp, armed = secondary.get('rate_setpoint') or (hover, True)
         fault = (secondary.get('fdi') if self.params['use_fdi'] else None) or FaultEstimate(t=t)
         sp = with_yaw_policy(sp, self.mixer, fault.effectiveness)
-        wrench = self.law.update(t, est.body_rates, sp)
+        wrench = three_rotor_wrench(t, sp, est.euler, est.body_rates, fault.effectiveness,
+                                    self.three_rotor, self.mixer.config.complete_loss_effectiveness)
+        yaw_enabled = sp.yaw_enabled and wrench is None
+        if wrench is None:
+            wrench = self.law.update(t, est.body_rates, sp)
         if not armed:
             wrench = Wrench(t=t, thrust=0.0, torque=np.zeros(3))
-        speeds = self.mixer.mix(wrench, fault.effectiveness, yaw_enabled=sp.yaw_enabled)
+        speeds = self.mixer.mix(wrench, fault.effectiveness, yaw_enabled=yaw_enabled)
         achieved = self.mixer.achieved_wrench(t)
         self.law.notify_applied(achieved.torque)
+        self.three_rotor.notify_commanded(speeds, fault.effectiveness)
         self.outputs.publish(self._pub_cmd, conv.joint_state_from_speeds(t, speeds))
         self.outputs.publish(self._pub_wrench, conv.wrench_to_msg(achieved))
 

@@ -95,6 +95,20 @@ def test_rate_and_attitude_setpoints_round_trip():
     assert not armed
 
 
+def test_rate_setpoint_carries_the_thrust_direction_and_rejects_a_bad_one():
+    rate = RateSetpoint(t=1.0, body_rates=np.zeros(3), thrust=15.7,
+                        thrust_direction=np.array([0.0, 0.6, 0.8]))
+    msg = conv.rate_setpoint_to_msg(rate)
+    back, _ = conv.rate_setpoint_from_msg(msg)
+    np.testing.assert_allclose(back.thrust_direction, [0.0, 0.6, 0.8])
+    plain, _ = conv.rate_setpoint_from_msg(
+        conv.rate_setpoint_to_msg(RateSetpoint(t=1.0, body_rates=np.zeros(3), thrust=1.0)))
+    assert plain.thrust_direction is None
+    msg.position[-1] = math.nan
+    with pytest.raises(conv.MessageError):
+        conv.rate_setpoint_from_msg(msg)
+
+
 def test_fault_status_carries_the_fixed_keys():
     fault = FaultEstimate(t=10.01)
     fault.effectiveness[1] = 0.6

@@ -179,6 +179,29 @@ def test_full_graph_with_fdi_recovers_a_fault(ros_graph, motor, loss):
 
 
 @pytest.mark.skipif(not _full_graph_available(), reason='ekf/fdi nodes not installed')
+def test_full_graph_flies_on_three_rotors_after_a_complete_loss(ros_graph):
+    """Motor 2 lost at 2 s: the FDI names it, the rate controller switches it off and the
+    three-rotor law keeps roll and pitch under 30 deg while the vehicle spins up."""
+    truth = ros_graph.collect('/sim/ground_truth', Odometry, DEEP_QOS)
+    commands = ros_graph.collect('/control/motor_command', JointState, DEEP_QOS)
+    _start_full_graph(ros_graph, {'initial_position': [0.0, 0.0, 4.0], 'fault_times': [2.0],
+                                  'fault_motors': [2], 'fault_losses': [1.0]},
+                      {'setpoint_source': 'waypoints', 'waypoints': [0.0, 0.0, 4.0]})
+    _run_until(ros_graph, truth, 5.0, timeout_s=240.0)
+    states = [state_from_odometry(m) for m in truth]
+    t = np.array([s[0] for s in states])
+    after = t >= 2.0
+    euler = np.array([euler_from_quat(s[3]) for s in states])
+    tilt = np.degrees(np.abs(euler[after, :2]).max())
+    spin = abs(float(states[-1][4][2]))
+    height = float(states[-1][1][2])
+    last_command = commands[-1].velocity
+    print(f'graph, motor 2 100 %: max tilt {tilt:.1f} deg, spin {spin:.1f} rad/s at 5 s, '
+          f'height {height:.2f} m, motor 2 command {last_command[1]:.0f} rad/s')
+    assert tilt < 30.0 and spin > 10.0 and height > 2.0 and last_command[1] == 0.0
+
+
+@pytest.mark.skipif(not _full_graph_available(), reason='ekf/fdi nodes not installed')
 def test_full_graph_tracks_waypoints_with_a_heading_rate(ros_graph):
     """Issue 4 nominal acceptance on the graph: position RMSE < 5 cm, heading error < 2 deg."""
     truth = ros_graph.collect('/sim/ground_truth', Odometry, DEEP_QOS)

@@ -26,8 +26,11 @@ import yaml
 
 from quadftc_ros.core.airframe import Airframe, default_config_dir
 from quadftc_ros.core.attitude_control import AttitudeControlConfig, AttitudeController
-from quadftc_ros.core.complete_loss import (CompleteLossConfig, ThreeRotorController,
-                                            three_rotor_wrench)
+from quadftc_ros.core.complete_loss import (
+    CompleteLossConfig,
+    ThreeRotorController,
+    three_rotor_wrench,
+)
 from quadftc_ros.core.frames import euler_from_quat, euler_rates_from_body_rates
 from quadftc_ros.core.mixer import Mixer, MixerConfig, with_yaw_policy
 from quadftc_ros.core.position_control import PositionControlConfig, PositionController

@@ -13,8 +13,11 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from sensor_msgs.msg import JointState
 
-from quadftc_ros.core.complete_loss import (CompleteLossConfig, ThreeRotorController,
-                                            three_rotor_wrench)
+from quadftc_ros.core.complete_loss import (
+    CompleteLossConfig,
+    ThreeRotorController,
+    three_rotor_wrench,
+)
 from quadftc_ros.core.mixer import Mixer, MixerConfig, with_yaw_policy
 from quadftc_ros.core.rate_control import RATE_CONTROLLERS, make_rate_controller
 from quadftc_ros.core.types import EstimatedState, FaultEstimate, RateSetpoint, Wrench
@@ -119,8 +122,9 @@ class RateControllerNode(LockstepControllerNode):
         sp, armed = secondary.get('rate_setpoint') or (hover, True)
         fault = (secondary.get('fdi') if self.params['use_fdi'] else None) or FaultEstimate(t=t)
         sp = with_yaw_policy(sp, self.mixer, fault.effectiveness)
+        lost_below = self.mixer.config.complete_loss_effectiveness
         wrench = three_rotor_wrench(t, sp, est.euler, est.body_rates, fault.effectiveness,
-                                    self.three_rotor, self.mixer.config.complete_loss_effectiveness)
+                                    self.three_rotor, lost_below)
         yaw_enabled = sp.yaw_enabled and wrench is None
         if wrench is None:
             wrench = self.law.update(t, est.body_rates, sp)

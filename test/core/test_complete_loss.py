@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from quadftc_ros.core.airframe import load_airframe
-from quadftc_ros.core.closed_loop import ClosedLoop
+from quadftc_ros.core.closed_loop import ClosedLoop, load_node_parameters
 from quadftc_ros.core.complete_loss import (
     ARM_DIRECTIONS,
     CompleteLossConfig,
@@ -39,7 +39,7 @@ def test_lost_motor_needs_exactly_one_rotor_below_the_threshold():
 
 @pytest.mark.parametrize('motor', range(4))
 def test_in_the_relaxed_hover_equilibrium_the_law_asks_for_the_balancing_torques(motor):
-    """h = n, coning rates r n_xy / n_z, delivered torque = equilibrium torque -> z = 0."""
+    """At h = n with the coning rates and the equilibrium torque delivered, z = 0."""
     law = ThreeRotorController(CompleteLossConfig(), NOMINAL)
     n = primary_axis(motor, 10.0)
     spin = 20.0 if motor in (1, 3) else -20.0          # the remaining rotors' reaction
@@ -75,9 +75,7 @@ def test_bad_settings_are_rejected():
 def _complete_loss_run(enabled: bool):
     """Hover at 4 m, motor 2 lost at 1 s, oracle FDI and ground truth; 3 s after it."""
     setpoint = Setpoint(t=0.0, position=np.array([0.0, 0.0, 4.0]))
-    raw = {'complete_loss_law': enabled}
-    from quadftc_ros.core.closed_loop import load_node_parameters
-    rate = {**load_node_parameters('rate_controller'), **raw}
+    rate = {**load_node_parameters('rate_controller'), 'complete_loss_law': enabled}
     loop = ClosedLoop(SimConfig(initial_position=(0.0, 0.0, 4.0),
                                 fault_schedule=[FaultEvent(1.0, 1, 1.0)]),
                       airframe_truth=TRUTH, airframe_nominal=NOMINAL, fault_detector='oracle',

@@ -18,8 +18,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from quadftc_ros.core.airframe import Airframe
-from quadftc_ros.core.frames import (body_rates_from_euler_rates, rotation_matrix_from_euler,
-                                     wrap_angle)
+from quadftc_ros.core.frames import (
+    body_rates_from_euler_rates,
+    rotation_matrix_from_euler,
+    wrap_angle,
+)
 from quadftc_ros.core.types import AttitudeSetpoint, EstimatedState, RateSetpoint, axis_vector
 
 __all__ = ['AttitudeControlConfig', 'AttitudeController']
@@ -117,6 +120,7 @@ class AttitudeController:
         self.last_error = error
         # The wanted body z direction [map] rides along for the three-rotor law
         # (core/complete_loss.py), which steers the spin axis by it.
-        direction = rotation_matrix_from_euler(*(float(a) for a in target))[:, 2]
+        direction = sp.thrust_direction if sp.thrust_direction is not None \
+            else rotation_matrix_from_euler(*(float(a) for a in target))[:, 2]
         return RateSetpoint(t=t + delay, body_rates=rates, thrust=float(sp.thrust),
                             yaw_enabled=sp.yaw_enabled, thrust_direction=direction)

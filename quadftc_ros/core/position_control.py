@@ -221,6 +221,9 @@ class PositionController:
             delivered = thrust / self._af.mass * self._thrust_axis(euler) \
                 - np.array([0.0, 0.0, self._af.gravity])
             self._accum = np.clip(delivered - ff, -cfg.accel_limit, cfg.accel_limit)
+        # The wanted thrust direction [map] itself, for a law that steers by it (the
+        # three-rotor law): roll/pitch above mean it only together with yaw_tilt.
+        direction = self._thrust_axis(euler)
         euler[2] = yaw_cmd
         # Roll/pitch-rate feed-forward: the rate of the attitude that the feed-forward
         # acceleration alone needs (the jerk of the setpoint, through Eq 41).
@@ -234,7 +237,7 @@ class PositionController:
         self._pe_prev, self._ve_prev = pe, ve
         return AttitudeSetpoint(t=t + delay, euler=euler, thrust=thrust,
                                 euler_rates_ff=np.array([*tilt_rate_ff, yaw_rate_ff]),
-                                yaw_enabled=sp.yaw_enabled)
+                                yaw_enabled=sp.yaw_enabled, thrust_direction=direction)
 
     @staticmethod
     def _thrust_axis(euler: np.ndarray) -> np.ndarray:

@@ -180,6 +180,9 @@ class AttitudeSetpoint:
     Attributes:
         t: sim time [s]; euler: (phi, theta, psi) [rad]; euler_rates_ff: [rad/s];
         thrust: u_z [N]; yaw_enabled: False when yaw is given up.
+        thrust_direction: the wanted body z direction [map, unit], or None (then it is
+            R(euler) e_z). The position loop sets it: its roll/pitch are decomposed on the
+            predicted actual heading, not on euler[2], so only it knows the direction.
 
     """
 
@@ -188,6 +191,7 @@ class AttitudeSetpoint:
     thrust: float
     euler_rates_ff: np.ndarray = _vec(3)
     yaw_enabled: bool = True
+    thrust_direction: np.ndarray | None = None
 
 
 @dataclass

@@ -341,13 +341,19 @@ def rate_setpoint_from_msg(msg: JointState) -> tuple[RateSetpoint, bool]:
                                            table['yaw_rate']]),
                       thrust=float(table['thrust']),
                       yaw_enabled=bool(table.get('yaw_enabled', 1.0) > 0.5))
-    if all(name in table for name in THRUST_DIRECTION_NAMES):
-        direction = np.array([table[name] for name in THRUST_DIRECTION_NAMES], dtype=float)
-        if not np.all(np.isfinite(direction)) or np.linalg.norm(direction) < 1e-9:
-            raise MessageError(f'thrust direction must be a finite non-zero vector, '
-                               f'got {direction}')
-        sp.thrust_direction = direction / np.linalg.norm(direction)
+    sp.thrust_direction = _thrust_direction(table)
     return sp, bool(table.get('motors_armed', 1.0) > 0.5)
+
+
+def _thrust_direction(table: dict[str, float]) -> np.ndarray | None:
+    """The optional thrust_dir_x/y/z entries as a unit vector [map], or None."""
+    if not all(name in table for name in THRUST_DIRECTION_NAMES):
+        return None
+    direction = np.array([table[name] for name in THRUST_DIRECTION_NAMES], dtype=float)
+    norm = float(np.linalg.norm(direction))
+    if not np.all(np.isfinite(direction)) or norm < 1e-9:
+        raise MessageError(f'thrust direction must be a finite non-zero vector, got {direction}')
+    return direction / norm
 
 
 def attitude_setpoint_to_msg(sp: AttitudeSetpoint, armed: bool = True) -> JointState:
@@ -356,6 +362,10 @@ def attitude_setpoint_to_msg(sp: AttitudeSetpoint, armed: bool = True) -> JointS
                                 armed, sp.yaw_enabled)
     msg.velocity = [float(sp.euler_rates_ff[0]), float(sp.euler_rates_ff[1]),
                     float(sp.euler_rates_ff[2]), 0.0, 0.0, 0.0]
+    if sp.thrust_direction is not None:
+        msg.name = [*msg.name, *THRUST_DIRECTION_NAMES]
+        msg.position = [*msg.position, *(float(v) for v in sp.thrust_direction)]
+        msg.velocity = [*msg.velocity, 0.0, 0.0, 0.0]
     return msg
 
 
@@ -370,7 +380,8 @@ def attitude_setpoint_from_msg(msg: JointState) -> tuple[AttitudeSetpoint, bool]
     sp = AttitudeSetpoint(t=time_from_stamp(msg.header.stamp),
                           euler=np.array([table['roll'], table['pitch'], table['yaw']]),
                           thrust=float(table['thrust']), euler_rates_ff=feed_forward,
-                          yaw_enabled=bool(table.get('yaw_enabled', 1.0) > 0.5))
+                          yaw_enabled=bool(table.get('yaw_enabled', 1.0) > 0.5),
+                          thrust_direction=_thrust_direction(table))
     return sp, bool(table.get('motors_armed', 1.0) > 0.5)
 
 

@@ -95,7 +95,7 @@ def test_rate_and_attitude_setpoints_round_trip():
     assert not armed
 
 
-def test_rate_setpoint_carries_the_thrust_direction_and_rejects_a_bad_one():
+def test_setpoints_carry_the_thrust_direction_and_reject_a_bad_one():
     rate = RateSetpoint(t=1.0, body_rates=np.zeros(3), thrust=15.7,
                         thrust_direction=np.array([0.0, 0.6, 0.8]))
     msg = conv.rate_setpoint_to_msg(rate)
@@ -107,6 +107,12 @@ def test_rate_setpoint_carries_the_thrust_direction_and_rejects_a_bad_one():
     msg.position[-1] = math.nan
     with pytest.raises(conv.MessageError):
         conv.rate_setpoint_from_msg(msg)
+    att = AttitudeSetpoint(t=1.0, euler=np.zeros(3), thrust=15.0,
+                           euler_rates_ff=np.array([0.0, 0.0, 0.05]),
+                           thrust_direction=np.array([0.6, 0.0, 0.8]))
+    back_att, _ = conv.attitude_setpoint_from_msg(conv.attitude_setpoint_to_msg(att))
+    np.testing.assert_allclose(back_att.thrust_direction, [0.6, 0.0, 0.8])
+    np.testing.assert_allclose(back_att.euler_rates_ff, [0.0, 0.0, 0.05])
 
 
 def test_fault_status_carries_the_fixed_keys():

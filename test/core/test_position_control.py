@@ -5,6 +5,7 @@ import math
 import numpy as np
 
 from quadftc_ros.core.airframe import load_airframe
+from quadftc_ros.core.frames import rotation_matrix_from_euler
 from quadftc_ros.core.position_control import (
     PositionControlConfig,
     PositionController,
@@ -96,3 +97,19 @@ def test_a_setpoint_jump_does_not_kick_the_feed_forward():
                     acceleration=np.array([3.0, 0.0, 0.0]))
     att = ctl.update(0.01, _est([0.0, 0.0, 2.0]), jump)
     assert np.all(np.abs(att.euler_rates_ff[:2]) <= cfg.tilt_rate_ff_limit + 1e-12)
+
+
+def test_thrust_direction_is_the_demanded_one_while_the_heading_differs_from_psi_d():
+    """The position loop sends the wanted direction itself.
+
+    Roll/pitch are decomposed on the vehicle's heading (spinning, yaw given up), so
+    R(euler) e_z with psi_d would point elsewhere.
+    """
+    ctl = PositionController(None, NOMINAL)
+    sp = Setpoint(t=0.0, position=np.array([1.0, 0.0, 2.0]), yaw=0.0)
+    out = ctl.update(0.0, _est((0.0, 0.0, 2.0), yaw=1.2), sp)
+    assert math.isclose(float(np.linalg.norm(out.thrust_direction)), 1.0, abs_tol=1e-12)
+    # The demand is towards +x only: the direction has no y component, whatever the heading.
+    assert out.thrust_direction[0] > 0.01 and abs(out.thrust_direction[1]) < 1e-9
+    naive = rotation_matrix_from_euler(*out.euler)[:, 2]
+    assert abs(naive[1]) > 0.01          # what the attitude setpoint's Euler angles alone say

@@ -36,4 +36,5 @@
     complete_loss_torque_weight: 4.0
     complete_loss_design_discount: 3.0  # [1/s] lets the LQR leave the r = 0 invariant alone
     complete_loss_torque_limit: 1.0     # [N m]
-    complete_loss_max_tilt_deg: 0.0     # spin axis held vertical (steering costs the lift)
+    complete_loss_max_tilt_deg: 5.0     # [deg] steering of the spin axis (costs lift)
+    complete_loss_steer_spin: [14.0, 19.0]  # [rad/s] steering ramps in over this spin

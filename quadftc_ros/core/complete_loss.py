@@ -58,8 +58,10 @@ class CompleteLossConfig:
             rotor opposite the lost one. It sets how much of the weight that rotor carries
             in the relaxed hover (docs/control.md); 0 = flight on the perpendicular pair.
         max_tilt_deg: the wanted direction d is tilted at most this much from vertical
-            [deg]; 0 holds the spin axis vertical.
-        steer_spin: (low, high) spin [rad/s] over which the allowed tilt ramps in.
+            [deg]; 0 holds the spin axis vertical. Each degree costs lift the vehicle
+            needs to arrest the sink after the loss (docs/control.md).
+        steer_spin: (low, high) spin [rad/s] over which the allowed tilt ramps in: no
+            steering while the vehicle spins up and arrests its sink.
         min_h_z: lower bound on h_z in the equilibrium rates [-].
         ts: sample time [s].
         rotor_inertia: J_T [kg m^2] of one rotor (the nominal airframe leaves the rotor
@@ -73,8 +75,8 @@ class CompleteLossConfig:
 
     enabled: bool = True
     cone_deg: float = 10.0
-    max_tilt_deg: float = 0.0
-    steer_spin: tuple = (8.0, 16.0)
+    max_tilt_deg: float = 5.0
+    steer_spin: tuple = (14.0, 19.0)
     min_h_z: float = 0.5
     ts: float = 0.01
     rotor_inertia: float = 6.8e-5
@@ -95,8 +97,10 @@ class CompleteLossConfig:
         for name, spec in cls.__dataclass_fields__.items():
             key = {'enabled': 'complete_loss_law', 'ts': 'ts'}.get(
                 name, f'complete_loss_{name}')
-            if key in raw and name != 'steer_spin':
-                values[name] = type(spec.default)(raw[key])
+            if key in raw:
+                kind = type(spec.default)
+                values[name] = tuple(float(v) for v in raw[key]) if kind is tuple \
+                    else kind(raw[key])
         cfg = cls(**values)
         cfg.validate()
         return cfg
@@ -107,7 +111,7 @@ class CompleteLossConfig:
             raise ValueError('complete_loss_cone_deg must be in [0, 45)')
         if not 0.0 <= self.max_tilt_deg < 60.0:
             raise ValueError('complete_loss_max_tilt_deg must be in [0, 60)')
-        if not 0.0 <= self.steer_spin[0] < self.steer_spin[1]:
+        if len(self.steer_spin) != 2 or not 0.0 <= self.steer_spin[0] < self.steer_spin[1]:
             raise ValueError('steer_spin must be 0 <= low < high')
         if not 0.0 < self.min_h_z <= 1.0:
             raise ValueError('min_h_z must be in (0, 1]')

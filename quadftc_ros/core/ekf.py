@@ -49,6 +49,8 @@ from quadftc_ros.core.frames import (
     body_rates_from_euler_rates,
     euler_from_quat,
     euler_rates_from_body_rates,
+    quat_from_euler,
+    quat_multiply,
     quat_normalize,
     rotation_matrix_from_euler,
     wrap_angle,
@@ -323,12 +325,19 @@ class Estimator:
         # Eq 2 without drag and gyroscopic terms (nominal): I w_dot = tau - w x I w, plus d.
         omega_dot = (wrench[1:] - np.cross(omega, inertia * omega)) / inertia + d
         omega_next = omega + dt * omega_dot
-        euler_next = euler + 0.5 * dt * (
-            euler_rates_from_body_rates(euler[0], euler[1], omega)
-            + euler_rates_from_body_rates(euler[0], euler[1], omega_next))
-        euler_next[0] = wrap_angle(float(euler_next[0]))
+        # The angles move by the rotation of the mean body rate over the step (exact for a
+        # rate that is constant in the body). Integrating the Euler rates instead, with
+        # W(phi, theta) frozen at the start of the step, errs by ~r dt |d(phi, theta)/dt|
+        # per step: nothing in hover, but a bias that hides the coning of a vehicle
+        # spinning at 20 rad/s on three rotors (docs/estimation.md).
+        turn = 0.5 * dt * (omega + omega_next)
+        angle = float(np.linalg.norm(turn))
+        half = 0.5 * angle
+        axis_part = turn * (math.sin(half) / angle if angle > 1e-12 else 0.5)
+        delta = np.array([math.cos(half), *axis_part])
+        attitude = quat_multiply(quat_from_euler(*(float(a) for a in euler)), delta)
+        euler_next = np.array(euler_from_quat(quat_normalize(attitude)))
         euler_next[1] = float(np.clip(euler_next[1], -_PITCH_LIMIT, _PITCH_LIMIT))
-        euler_next[2] = wrap_angle(float(euler_next[2]))
         euler_rates_next = euler_rates_from_body_rates(euler_next[0], euler_next[1],
                                                        omega_next)
         # Eq 1, vertical row: z_ddot = -g + (u_z/m) cos(theta) cos(phi) (+ d_z).

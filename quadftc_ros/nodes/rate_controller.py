@@ -57,8 +57,10 @@ PARAMETERS = (
     P('complete_loss_torque_weight', 4.0, 'LQR weight on the torque [1/(N m)^2]', 1e-6, 1e9),
     P('complete_loss_design_discount', 3.0, 'LQR design discount sigma [1/s]', 0.0, 50.0),
     P('complete_loss_torque_limit', 1.0, 'three-rotor torque bound [N m]', 1e-3, 100.0),
-    P('complete_loss_max_tilt_deg', 0.0, 'steering of the spin axis towards the position '
+    P('complete_loss_max_tilt_deg', 5.0, 'steering of the spin axis towards the position '
       "loop's direction [deg] (0: held vertical)", 0.0, 59.9),
+    P('complete_loss_steer_spin', [14.0, 19.0], 'spin [rad/s] over which steering ramps in',
+      0.0, 1e3, 2),
     P('yaw_giveup_effectiveness', 0.45, 'below: yaw control given up [-]', 0.0, 1.0),
 )
 

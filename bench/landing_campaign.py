@@ -199,10 +199,17 @@ def main(argv=None) -> int:
                         help='motors 1 and 2, losses 10 and 40 %%, the park only')
     parser.add_argument('--seed', type=int, default=5, help='seed of fault times and noise')
     parser.add_argument('--worlds', default='park,open_field', help='comma-separated worlds')
+    parser.add_argument('--losses', default=None,
+                        help='comma-separated losses (default 0.1-0.5; e.g. 0.6,0.7,0.8,0.9,1.0 '
+                             'for the large losses of issue 4, flown on three rotors from ~85 %%)')
     args = parser.parse_args(argv)
     worlds = ['park'] if args.quick else args.worlds.split(',')
     motors = (1, 2) if args.quick else (1, 2, 3, 4)
     losses = (0.1, 0.4) if args.quick else LOSSES
+    if args.losses:
+        losses = tuple(float(v) for v in args.losses.split(','))
+        if not all(0.0 < v <= 1.0 for v in losses):
+            parser.error('--losses must be in (0, 1]')
     rng = np.random.default_rng(args.seed)
     wall = time.monotonic()
     results = []

@@ -24,7 +24,7 @@
     torque_limit: [2.0, 2.0, 0.4]      # [N m]
     yaw_damping_time_constant: 1.0     # [s] spin damping when yaw is given up
     # Mixer (Eq 8/47): lost below this effectiveness; yaw given up below the other.
-    complete_loss_effectiveness: 0.15  # ~85 % loss and more: switched off, three rotors
+    complete_loss_effectiveness: 0.45  # loss above ~55 % (yaw given up): switched off, three rotors
     yaw_giveup_effectiveness: 0.45     # "above ~50 %": margin for the FDI estimate error
     # Three-rotor flight (core/complete_loss.py, docs/control.md "Complete loss"):
     # reduced-attitude LQR on [p, q, h_x, h_y, tau_x, tau_y], gain-scheduled on the spin.

@@ -44,7 +44,7 @@ PARAMETERS = (
     P('pid_derivative_cutoff_hz', 20.0, 'PID derivative filter cutoff [Hz]', 0.1, 1e3),
     P('torque_limit', [2.0, 2.0, 0.4], 'torque demand bound [N m]', 1e-6, 100.0, 3),
     P('yaw_damping_time_constant', 1.0, 'spin damping when yaw is given up [s]', 0.01, 100.0),
-    P('complete_loss_effectiveness', 0.15, 'below: motor treated as lost (switched off, '
+    P('complete_loss_effectiveness', 0.45, 'below: motor treated as lost (switched off, '
       'three-rotor law) [-]', 1e-3, 0.99),
     P('complete_loss_law', True, 'fly a lost rotor with the three-rotor reduced-attitude '
       'LQR (core/complete_loss.py); false: the ordinary cascade'),

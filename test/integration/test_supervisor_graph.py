@@ -138,3 +138,40 @@ def test_land_service_orders_an_emergency_landing(ros_graph):
     ros_graph.spin_until(lambda: any(m.data.startswith('EMERGENCY_LANDING') for m in modes),
                          timeout_s=300.0, what='EMERGENCY_LANDING')
     assert 'operator' in next(m.data for m in modes if m.data.startswith('EMERGENCY'))
+
+
+def test_complete_loss_mid_mission_lands_on_three_rotors_at_the_site(ros_graph):
+    """Motor 2 lost completely: the supervisor still lands at its site.
+
+    The rate controller flies on three rotors (spinning, yaw given up), roll/pitch under 30 deg.
+    """
+    modes = ros_graph.collect('/aela/mode', String, MODE_QOS)
+    truth = ros_graph.collect('/sim/ground_truth', Odometry, DEEP_QOS)
+    commands = ros_graph.collect('/control/motor_command', JointState, DEEP_QOS)
+    _start(ros_graph, {'fault_times': [3.0], 'fault_motors': [2], 'fault_losses': [1.0]})
+    ros_graph.spin_until(lambda: any(m.data.startswith('LANDED') for m in modes),
+                         timeout_s=900.0, what='LANDED on /aela/mode')
+    ros_graph.spin_for(1.0)
+    text = [m.data for m in modes]
+    print('\n'.join(text))
+    sequence = _modes(modes)
+    assert sequence[:2] == ['NOMINAL', 'FAULT_DETECTED'] and sequence[-2:] == [
+        'EMERGENCY_LANDING', 'LANDED'], text
+    landing = next(t for t in text if t.startswith('EMERGENCY_LANDING'))
+    match = re.search(r'site \((-?[\d.]+), (-?[\d.]+)\)', landing)
+    assert match, landing
+    site = np.array([float(match.group(1)), float(match.group(2))])
+    states = [state_from_odometry(m) for m in truth]
+    t = np.array([s[0] for s in states])
+    z = np.array([s[1][2] for s in states])
+    tilt = np.array([math.degrees(math.acos(max(-1.0, min(1.0, 1.0 - 2.0 * (q[1]**2 + q[2]**2)))))
+                     for q in (s[3] for s in states)])
+    airborne = (t > 3.0) & (z > 0.05)
+    spin = max(abs(float(s[4][2])) for s in states)
+    final = states[-1][1]
+    error = float(np.hypot(*(final[:2] - site)))
+    print(f'complete loss: max tilt {tilt[airborne].max():.1f} deg, max spin {spin:.1f} '
+          f'rad/s, touchdown {final[:2]}, site {site}, error {error:.3f} m')
+    assert tilt[airborne].max() < 30.0 and spin > 10.0
+    assert final[2] < 0.01 and error < 0.3
+    assert np.allclose(commands[-1].velocity, 0.0)

@@ -99,8 +99,17 @@ def test_motor_2_loss_of_40_percent_is_reported_on_fdi_status(ros_graph):
     result = _set(ros_graph, 'sim', 'motor_loss', [0.0, 0.4, 0.0, 0.0])
     assert result.successful, result.reason
     t_inject = _t(odom[-1])
-    ros_graph.spin_until(lambda: status and diagnostics_to_fault_estimate(status[-1]).detected[1]
-                         and _t(status[-1]) >= t_inject + 0.1, 60.0, 'motor_2 detected')
+    # Wait past the magnitude samples too (magnitude_samples = 2: the estimate is the larger
+    # of the detection sample and the next, then latched): a fault applied inside a step
+    # shows only part of its jump in the first sample.
+    def latched() -> bool:
+        if not status:
+            return False
+        estimate = diagnostics_to_fault_estimate(status[-1])
+        return bool(estimate.detected[1]) and _t(status[-1]) >= max(
+            t_inject + 0.1, estimate.detected_at[1] + 0.015)
+
+    ros_graph.spin_until(latched, 60.0, 'motor_2 detected and its magnitude latched')
     fault = diagnostics_to_fault_estimate(status[-1])
     print(f'injected at {t_inject:.2f} s, detected_at {fault.detected_at[1]:.2f} s, '
           f'effectiveness {fault.effectiveness}')

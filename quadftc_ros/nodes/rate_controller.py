@@ -86,14 +86,18 @@ class RateControllerNode(LockstepControllerNode):
         self.create_subscription(DiagnosticArray, '/fdi/status', self._on_fdi, self.input_qos)
 
     def make_cores(self) -> None:
-        """Build the rate law and mixer from the parameters (validated by the cores)."""
-        self.law = make_rate_controller(self.params['rate_controller'], self.params,
-                                        self.nominal)
-        self.mixer = Mixer(self.nominal, MixerConfig(
+        """Build the rate law, mixer and three-rotor law from the parameters.
+
+        All three are built before any is swapped in, so that a rejected change (a core
+        raises ValueError) leaves the running ones untouched.
+        """
+        law = make_rate_controller(self.params['rate_controller'], self.params, self.nominal)
+        mixer = Mixer(self.nominal, MixerConfig(
             complete_loss_effectiveness=float(self.params['complete_loss_effectiveness']),
             yaw_giveup_effectiveness=float(self.params['yaw_giveup_effectiveness'])))
-        self.three_rotor = ThreeRotorController(CompleteLossConfig.from_dict(self.params),
-                                                self.nominal)
+        three_rotor = ThreeRotorController(CompleteLossConfig.from_dict(self.params),
+                                           self.nominal)
+        self.law, self.mixer, self.three_rotor = law, mixer, three_rotor
 
     def reset_cores(self) -> None:
         """Episode change: forget the adaptive state and the rotor-speed model."""

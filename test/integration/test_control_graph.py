@@ -236,6 +236,10 @@ def test_controller_parameters_are_validated_through_the_parameter_service(ros_g
     assert not ok
     [(ok, _)] = ros_graph.set_parameters('rate_controller', {'rate_controller': 'pid'})
     assert ok
+    # The three-rotor law's settings are checked by its core: a reversed spin band is refused.
+    [(ok, reason)] = ros_graph.set_parameters('rate_controller',
+                                              {'complete_loss_steer_spin': [19.0, 14.0]})
+    assert not ok and 'steer_spin' in reason
     [(ok, reason)] = ros_graph.set_parameters('position_controller', {'tilt_max_deg': 95.0})
     assert not ok and 'tilt_max_deg' in reason
     [(ok, reason)] = ros_graph.set_parameters('position_controller',

@@ -180,8 +180,11 @@ def test_full_graph_with_fdi_recovers_a_fault(ros_graph, motor, loss):
 
 @pytest.mark.skipif(not _full_graph_available(), reason='ekf/fdi nodes not installed')
 def test_full_graph_flies_on_three_rotors_after_a_complete_loss(ros_graph):
-    """Motor 2 lost at 2 s: the FDI names it, the rate controller switches it off and the
-    three-rotor law keeps roll and pitch under 30 deg while the vehicle spins up."""
+    """Motor 2 lost at 2 s: roll and pitch stay under 30 deg on three rotors.
+
+    The FDI names the motor, the rate controller switches it off and the three-rotor law
+    flies the vehicle while it spins up.
+    """
     truth = ros_graph.collect('/sim/ground_truth', Odometry, DEEP_QOS)
     commands = ros_graph.collect('/control/motor_command', JointState, DEEP_QOS)
     _start_full_graph(ros_graph, {'initial_position': [0.0, 0.0, 4.0], 'fault_times': [2.0],

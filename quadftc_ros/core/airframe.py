@@ -51,6 +51,7 @@ class Airframe:
         motor_speed_max: Omega_max [rad/s].
         motor_speed_min: Omega_min [rad/s].
         body_radius: footprint radius for contact and landing clearance [m].
+
     """
 
     mass: float
@@ -75,7 +76,7 @@ class Airframe:
 
     @property
     def torque_to_thrust_ratio(self) -> float:
-        """k = d / b [m]: yaw reaction torque per newton of thrust."""
+        """Yaw reaction torque per newton of thrust, k = d / b [m]."""
         return self.drag_torque_coefficient / self.thrust_coefficient
 
     @property
@@ -90,7 +91,7 @@ class Airframe:
 
     @property
     def max_thrust_per_motor(self) -> float:
-        """b * Omega_max^2 [N]."""
+        """Largest thrust of one healthy rotor, b * Omega_max^2 [N]."""
         return self.thrust_coefficient * self.motor_speed_max**2
 
     @property

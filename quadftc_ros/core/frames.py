@@ -81,7 +81,7 @@ def quat_multiply(a, b) -> np.ndarray:
 
 
 def quat_normalize(q) -> np.ndarray:
-    """q / |q|; raises ValueError on a zero or non-finite quaternion."""
+    """Unit quaternion q / |q|; raises ValueError on a zero or non-finite quaternion."""
     q = np.asarray(q, dtype=float)
     norm = float(np.linalg.norm(q))
     if not math.isfinite(norm) or norm < 1e-12:

@@ -13,8 +13,8 @@ Pure Python: the node passes step indices (from stamps) and monotonic wall times
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 from collections.abc import Callable
+from dataclasses import dataclass, field
 from typing import Any
 
 __all__ = ['StepSync', 'ReadyStep']
@@ -29,6 +29,7 @@ class ReadyStep:
         primary: the primary message/sample of step k.
         secondary: input name -> the value used (None if none ever arrived).
         stale: names of secondaries that were not the expected step (timeout/newer primary).
+
     """
 
     step: int
@@ -54,6 +55,7 @@ class StepSync:
         source_present: name -> whether the stream has a producer (a discovery query in
             the node); None means every producer is assumed present.
         max_buffer: per-stream message buffer (older steps are dropped).
+
     """
 
     def __init__(self, offsets: dict[str, int], *, lockstep: bool = True,

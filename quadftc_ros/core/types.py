@@ -12,7 +12,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 __all__ = ['axis_vector', 'VehicleState', 'SensorSample', 'EstimatedState', 'Wrench',
-           'FaultEstimate', 'Setpoint', 'AttitudeSetpoint', 'RateSetpoint', 'MotorCommand', 'TouchdownReport']
+           'FaultEstimate', 'Setpoint', 'AttitudeSetpoint', 'RateSetpoint', 'MotorCommand',
+           'TouchdownReport']
 
 
 def axis_vector(values, what: str = '(roll, pitch, yaw)') -> np.ndarray:

@@ -29,10 +29,10 @@ from quadftc_ros.core.attitude_control import AttitudeControlConfig, AttitudeCon
 from quadftc_ros.core.complete_loss import (
     CompleteLossConfig,
     ThreeRotorController,
-    three_rotor_wrench,
+    rate_loop_and_mix,
 )
 from quadftc_ros.core.frames import euler_from_quat, euler_rates_from_body_rates
-from quadftc_ros.core.mixer import Mixer, MixerConfig, with_yaw_policy
+from quadftc_ros.core.mixer import Mixer, MixerConfig
 from quadftc_ros.core.position_control import PositionControlConfig, PositionController
 from quadftc_ros.core.rate_control import make_rate_controller
 from quadftc_ros.core.simulator import SimConfig, Simulator
@@ -260,19 +260,10 @@ class ClosedLoop:
         # Rate loop with fdi(k-1), then the mixer.
         fdi_used = self._fdi_prev
         armed = self._setpoint.motors_armed and self._rate_sp.thrust > 0.0
-        rate_sp = with_yaw_policy(self._rate_sp, self.mixer, fdi_used.effectiveness)
-        wrench = three_rotor_wrench(t, rate_sp, est.euler, est.body_rates,
-                                    fdi_used.effectiveness, self.three_rotor,
-                                    self.mixer.config.complete_loss_effectiveness)
-        yaw_enabled = rate_sp.yaw_enabled and wrench is None
-        if wrench is None:
-            wrench = self.rate.update(t, est.body_rates, rate_sp)
-        if not armed:
-            wrench = Wrench(t=t, thrust=0.0, torque=np.zeros(3))
-        speeds = self.mixer.mix(wrench, fdi_used.effectiveness, yaw_enabled=yaw_enabled)
+        wrench, speeds = rate_loop_and_mix(t, self._rate_sp, est.euler, est.body_rates,
+                                           fdi_used.effectiveness, armed, self.rate,
+                                           self.three_rotor, self.mixer)
         achieved = self.mixer.last.achieved
-        self.rate.notify_applied(achieved[1:])
-        self.three_rotor.notify_commanded(speeds, fdi_used.effectiveness)
         # Outer loops compute the next step's setpoints.
         rate_sp_next = self.attitude.update(t, est, self._att_sp)
         att_sp_next = self.position.update(t, est, self._setpoint)

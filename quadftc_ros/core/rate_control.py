@@ -229,8 +229,7 @@ class AdaptiveNdiRateController:
         e = x - self._x_m
         e_prev = self._e_prev
         x_m_next = self._a_m * self._x_m + (1.0 - self._a_m) * r           # Eq 29
-        world_fixed = not sp.yaw_enabled and not sp.reduced_attitude
-        if world_fixed:
+        if not sp.yaw_enabled:
             # Spinning with yaw given up: run the roll/pitch reference model and error
             # history in a non-rotating frame, i.e. carry body(k) vectors into body(k+1)
             # (rotated by -r Ts about z). A body-frame first-order model would lag a tilt
@@ -254,7 +253,7 @@ class AdaptiveNdiRateController:
         self._x_prev = x.copy()
         self._v_prev = self._v_from_torque(x, torque)
         self._lead = 0.0
-        if world_fixed:
+        if not sp.yaw_enabled:
             # Motor-lag lead in the spinning frame: a roll/pitch torque that is fixed in the
             # world turns at -r in the body, and the first-order rotor lag 1/(1 + s tau)
             # would deliver it late by atan(r tau); command U (1 - i r tau) instead.

@@ -204,8 +204,6 @@ class RateSetpoint:
         yaw_enabled: False when yaw is given up.
         thrust_direction: the wanted body z direction [map, unit] behind the command (the
             attitude setpoint's), or None; the three-rotor law steers by it.
-        reduced_attitude: True when the rates come from the three-rotor reduced-attitude
-            law (core/complete_loss.py): commands meant in the spinning body frame.
 
     """
 
@@ -214,7 +212,6 @@ class RateSetpoint:
     thrust: float
     yaw_enabled: bool = True
     thrust_direction: np.ndarray | None = None
-    reduced_attitude: bool = False
 
 
 @dataclass

@@ -308,29 +308,27 @@ def wrench_from_msg(msg: WrenchStamped) -> Wrench:
 # --- setpoints ------------------------------------------------------------------------------
 
 def _setpoint_joint_state(t: float, frame_id: str, names, axes, thrust: float, armed: bool,
-                          yaw_enabled: bool) -> JointState:
-    """The named-array layout both inner setpoints share: 3 axes, thrust, armed, yaw flag."""
+                          yaw_enabled: bool, direction=None) -> JointState:
+    """The named-array layout both inner setpoints share: 3 axes, thrust, armed, yaw flag.
+
+    The wanted thrust direction [map], when given, rides along as three more names
+    ``thrust_dir_x/y/z`` (the three-rotor law steers by it, core/complete_loss.py).
+    """
     msg = JointState()
     msg.header.stamp = stamp_from_time(t)
     msg.header.frame_id = frame_id
-    msg.name = list(names)
+    extra_names, extra = ((), []) if direction is None else \
+        (THRUST_DIRECTION_NAMES, [float(v) for v in direction])
+    msg.name = [*names, *extra_names]
     msg.position = [float(axes[0]), float(axes[1]), float(axes[2]), float(thrust),
-                    1.0 if armed else 0.0, 1.0 if yaw_enabled else 0.0]
+                    1.0 if armed else 0.0, 1.0 if yaw_enabled else 0.0, *extra]
     return msg
 
 
 def rate_setpoint_to_msg(sp: RateSetpoint, armed: bool = True) -> JointState:
-    """RateSetpoint -> JointState (names roll_rate, pitch_rate, yaw_rate, thrust, flags).
-
-    The wanted thrust direction [map], when set, rides along as three more names
-    ``thrust_dir_x/y/z`` (the three-rotor law steers by it, core/complete_loss.py).
-    """
-    msg = _setpoint_joint_state(sp.t, 'base_link', RATE_SETPOINT_NAMES, sp.body_rates,
-                                sp.thrust, armed, sp.yaw_enabled)
-    if sp.thrust_direction is not None:
-        msg.name = [*msg.name, *THRUST_DIRECTION_NAMES]
-        msg.position = [*msg.position, *(float(v) for v in sp.thrust_direction)]
-    return msg
+    """RateSetpoint -> JointState (names roll_rate, pitch_rate, yaw_rate, thrust, flags)."""
+    return _setpoint_joint_state(sp.t, 'base_link', RATE_SETPOINT_NAMES, sp.body_rates,
+                                 sp.thrust, armed, sp.yaw_enabled, sp.thrust_direction)
 
 
 def rate_setpoint_from_msg(msg: JointState) -> tuple[RateSetpoint, bool]:
@@ -359,13 +357,9 @@ def _thrust_direction(table: dict[str, float]) -> np.ndarray | None:
 def attitude_setpoint_to_msg(sp: AttitudeSetpoint, armed: bool = True) -> JointState:
     """AttitudeSetpoint -> JointState (names roll, pitch, yaw, thrust, flags; velocity = ff)."""
     msg = _setpoint_joint_state(sp.t, 'map', ATTITUDE_SETPOINT_NAMES, sp.euler, sp.thrust,
-                                armed, sp.yaw_enabled)
-    msg.velocity = [float(sp.euler_rates_ff[0]), float(sp.euler_rates_ff[1]),
-                    float(sp.euler_rates_ff[2]), 0.0, 0.0, 0.0]
-    if sp.thrust_direction is not None:
-        msg.name = [*msg.name, *THRUST_DIRECTION_NAMES]
-        msg.position = [*msg.position, *(float(v) for v in sp.thrust_direction)]
-        msg.velocity = [*msg.velocity, 0.0, 0.0, 0.0]
+                                armed, sp.yaw_enabled, sp.thrust_direction)
+    feed_forward = [float(v) for v in sp.euler_rates_ff]
+    msg.velocity = feed_forward + [0.0] * (len(msg.name) - len(feed_forward))
     return msg
 
 

@@ -16,11 +16,11 @@ from sensor_msgs.msg import JointState
 from quadftc_ros.core.complete_loss import (
     CompleteLossConfig,
     ThreeRotorController,
-    three_rotor_wrench,
+    rate_loop_and_mix,
 )
-from quadftc_ros.core.mixer import Mixer, MixerConfig, with_yaw_policy
+from quadftc_ros.core.mixer import Mixer, MixerConfig
 from quadftc_ros.core.rate_control import RATE_CONTROLLERS, make_rate_controller
-from quadftc_ros.core.types import EstimatedState, FaultEstimate, RateSetpoint, Wrench
+from quadftc_ros.core.types import EstimatedState, FaultEstimate, RateSetpoint
 from quadftc_ros.nodes import conversions as conv
 from quadftc_ros.nodes.common import RELIABLE_QOS, ParamSpec, run_node
 from quadftc_ros.nodes.control_common import LockstepControllerNode
@@ -127,19 +127,9 @@ class RateControllerNode(LockstepControllerNode):
         hover = RateSetpoint(t=t, body_rates=np.zeros(3), thrust=self.nominal.weight)
         sp, armed = secondary.get('rate_setpoint') or (hover, True)
         fault = (secondary.get('fdi') if self.params['use_fdi'] else None) or FaultEstimate(t=t)
-        sp = with_yaw_policy(sp, self.mixer, fault.effectiveness)
-        lost_below = self.mixer.config.complete_loss_effectiveness
-        wrench = three_rotor_wrench(t, sp, est.euler, est.body_rates, fault.effectiveness,
-                                    self.three_rotor, lost_below)
-        yaw_enabled = sp.yaw_enabled and wrench is None
-        if wrench is None:
-            wrench = self.law.update(t, est.body_rates, sp)
-        if not armed:
-            wrench = Wrench(t=t, thrust=0.0, torque=np.zeros(3))
-        speeds = self.mixer.mix(wrench, fault.effectiveness, yaw_enabled=yaw_enabled)
+        _, speeds = rate_loop_and_mix(t, sp, est.euler, est.body_rates, fault.effectiveness,
+                                      armed, self.law, self.three_rotor, self.mixer)
         achieved = self.mixer.achieved_wrench(t)
-        self.law.notify_applied(achieved.torque)
-        self.three_rotor.notify_commanded(speeds, fault.effectiveness)
         self.outputs.publish(self._pub_cmd, conv.joint_state_from_speeds(t, speeds))
         self.outputs.publish(self._pub_wrench, conv.wrench_to_msg(achieved))
 

@@ -61,25 +61,36 @@ def _modes(messages) -> list[str]:
     return seq
 
 
+def _wait_landed(ros_graph, modes) -> list[str]:
+    """Spin until LANDED is on /aela/mode (and 1 s more); the mode texts, printed."""
+    ros_graph.spin_until(lambda: any(m.data.startswith('LANDED') for m in modes),
+                         timeout_s=900.0, what='LANDED on /aela/mode')
+    ros_graph.spin_for(1.0)
+    text = [m.data for m in modes]
+    print('\n'.join(text))
+    return text
+
+
+def _landing_site(text: list[str]) -> np.ndarray:
+    """The site (x, y) [m] named in the EMERGENCY_LANDING reason."""
+    landing = next(t for t in text if t.startswith('EMERGENCY_LANDING'))
+    match = re.search(r'site \((-?[\d.]+), (-?[\d.]+)\)', landing)
+    assert match, landing
+    return np.array([float(match.group(1)), float(match.group(2))])
+
+
 def test_moderate_fault_mid_mission_lands_at_a_clear_site(ros_graph):
     modes = ros_graph.collect('/aela/mode', String, MODE_QOS)
     truth = ros_graph.collect('/sim/ground_truth', Odometry, DEEP_QOS)
     commands = ros_graph.collect('/control/motor_command', JointState, DEEP_QOS)
     markers = ros_graph.collect('/aela/markers', MarkerArray, DEEP_QOS)
     _start(ros_graph, {'fault_times': [3.0], 'fault_motors': [2], 'fault_losses': [0.4]})
-    ros_graph.spin_until(lambda: any(m.data.startswith('LANDED') for m in modes),
-                         timeout_s=900.0, what='LANDED on /aela/mode')
-    ros_graph.spin_for(1.0)
-    text = [m.data for m in modes]
-    print('\n'.join(text))
+    text = _wait_landed(ros_graph, modes)
     assert _modes(modes) == ['NOMINAL', 'FAULT_DETECTED', 'RECONFIGURED',
                              'EMERGENCY_LANDING', 'LANDED'], text
     assert 'motor 2' in next(t for t in text if t.startswith('FAULT_DETECTED')), text
     # The site, from the EMERGENCY_LANDING reason, is clear of every obstacle and person.
-    landing = next(t for t in text if t.startswith('EMERGENCY_LANDING'))
-    match = re.search(r'site \((-?[\d.]+), (-?[\d.]+)\)', landing)
-    assert match, landing
-    site = np.array([float(match.group(1)), float(match.group(2))])
+    site = _landing_site(text)
     world = load_world(WORLD)
     config = SupervisorConfig.from_dict(load_node_parameters('supervisor'),
                                         load_airframe(section='nominal'))
@@ -149,18 +160,11 @@ def test_complete_loss_mid_mission_lands_on_three_rotors_at_the_site(ros_graph):
     truth = ros_graph.collect('/sim/ground_truth', Odometry, DEEP_QOS)
     commands = ros_graph.collect('/control/motor_command', JointState, DEEP_QOS)
     _start(ros_graph, {'fault_times': [3.0], 'fault_motors': [2], 'fault_losses': [1.0]})
-    ros_graph.spin_until(lambda: any(m.data.startswith('LANDED') for m in modes),
-                         timeout_s=900.0, what='LANDED on /aela/mode')
-    ros_graph.spin_for(1.0)
-    text = [m.data for m in modes]
-    print('\n'.join(text))
+    text = _wait_landed(ros_graph, modes)
     sequence = _modes(modes)
     assert sequence[:2] == ['NOMINAL', 'FAULT_DETECTED'] and sequence[-2:] == [
         'EMERGENCY_LANDING', 'LANDED'], text
-    landing = next(t for t in text if t.startswith('EMERGENCY_LANDING'))
-    match = re.search(r'site \((-?[\d.]+), (-?[\d.]+)\)', landing)
-    assert match, landing
-    site = np.array([float(match.group(1)), float(match.group(2))])
+    site = _landing_site(text)
     states = [state_from_odometry(m) for m in truth]
     t = np.array([s[0] for s in states])
     z = np.array([s[1][2] for s in states])

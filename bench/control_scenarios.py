@@ -202,6 +202,10 @@ def main(argv=None) -> int:
     # the part of the error the fault caused (each loop's own tracking error removed).
     clean = {name: run(rate_controller=name, duration=duration)
              for name in ('adaptive_ndi', 'pid')}
+    # The same window of the fault-free runs: what each loop's error is when the fault
+    # costs nothing. PID RMSE / this adaptive figure is the ratio a perfect fault response
+    # of the adaptive loop would reach (its ceiling with these outer loops and sensors).
+    fault_free = {name: metrics(clean[name])['post_fault_pos_rmse_m'] for name in clean}
     for fdi, tag in ((True, ''), (False, '_no_fdi')):
         for loss in (0.3, 0.4, 0.5):
             logs = {name: run(motor=1, loss=loss, fdi=fdi, rate_controller=name,
@@ -216,6 +220,9 @@ def main(argv=None) -> int:
                 'adaptive_fault_deviation_rms_m': dev['adaptive_ndi'],
                 'pid_fault_deviation_rms_m': dev['pid'],
                 'deviation_ratio': dev['pid'] / dev['adaptive_ndi'],
+                'adaptive_fault_free_rmse_m': fault_free['adaptive_ndi'],
+                'pid_fault_free_rmse_m': fault_free['pid'],
+                'ratio_ceiling': pid['post_fault_pos_rmse_m'] / fault_free['adaptive_ndi'],
                 'adaptive_max_tilt_deg': ada['max_tilt_deg'],
                 'pid_max_tilt_deg': pid['max_tilt_deg'],
                 'pid_recovery_s': pid['recovery_s'], 'adaptive_recovery_s': ada['recovery_s']}
@@ -240,6 +247,7 @@ def main(argv=None) -> int:
         'adaptive_vs_pid_rmse_ratio_30pct': fig11['30pct']['ratio'],
         'adaptive_vs_pid_rmse_ratio_30pct_no_fdi': fig11['30pct_no_fdi']['ratio'],
         'adaptive_vs_pid_fault_deviation_ratio_30pct': fig11['30pct']['deviation_ratio'],
+        'adaptive_vs_pid_rmse_ratio_30pct_ceiling': fig11['30pct']['ratio_ceiling'],
         'wall_s': time.monotonic() - wall,
         'scenarios': scenarios,
     }

@@ -117,20 +117,37 @@ def last_airborne(log, ground_z: float) -> tuple[float, float]:
     return float(np.max(np.abs(log.velocity[rows, 2]))), float(np.max(tilt))
 
 
-def path_violations(world, positions: np.ndarray, radius: float) -> int:
-    """Samples of the flown path inside an obstacle's (or person's) protected volume."""
-    count = 0
+def path_violation_details(world, positions: np.ndarray, radius: float,
+                           modes: list[str] | None = None) -> list[dict]:
+    """Per shape entered: samples inside, first row, deepest horizontal intrusion [m].
+
+    The protected volume is the footprint grown by ``radius`` up to the top + ``radius``
+    (people: grown by ``radius`` + PERSON_STANDOFF, up to PERSON_PATH_HEIGHT). Each entry
+    also gives the truth position and the supervisor's mode at the deepest sample.
+    """
+    details = []
     x, y, z = positions[:, 0], positions[:, 1], positions[:, 2]
     for shape in world.shapes:
         distance = shape.signed_distance(x, y)
         if shape.category == 'person':
-            bad = (distance < radius + PERSON_STANDOFF) & (z < world.ground_z
-                                                           + PERSON_PATH_HEIGHT)
+            grown = radius + PERSON_STANDOFF
+            bad = (distance < grown) & (z < world.ground_z + PERSON_PATH_HEIGHT)
         else:
+            grown = radius
             bad = (distance < radius) & (z < world.ground_z + shape.height + radius)
         # The vehicle resting on the ground after touchdown is judged by the touchdown check.
-        count += int(np.count_nonzero(bad & (z > world.ground_z + 0.05)))
-    return count
+        bad &= z > world.ground_z + 0.05
+        rows = np.flatnonzero(bad)
+        if not rows.size:
+            continue
+        deepest = int(rows[np.argmin(distance[rows])])
+        details.append({
+            'shape': shape.category, 'height_m': round(float(shape.height), 2),
+            'samples': int(rows.size), 'first_row': int(rows[0]),
+            'intrusion_m': round(float(grown - distance[deepest]), 3),
+            'at': [round(float(v), 2) for v in positions[deepest]],
+            'mode': modes[deepest] if modes is not None else None})
+    return details
 
 
 def run_one(world_name: str, motor: int, loss: float, t_fault: float, seed: int) -> dict:
@@ -183,7 +200,12 @@ def run_one(world_name: str, motor: int, loss: float, t_fault: float, seed: int)
     else:
         violation = False
     result['touchdown_violation'] = bool(violation)
-    result['path_violations'] = path_violations(world, log.position, radius)
+    details = path_violation_details(world, log.position, radius, log.mode)
+    result['path_violations'] = sum(v['samples'] for v in details)
+    if details:
+        for v in details:
+            v['t_s'] = round(float(log.t[v.pop('first_row')]), 2)
+        result['path_violation_details'] = details
     detected = [t for t, m, _ in supervisor.transitions if m == 'FAULT_DETECTED']
     result['detected_after_s'] = round(detected[0] - t_fault, 3) if detected else None
     # What the FDI identified (the supervisor's limits come from it).

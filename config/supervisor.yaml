@@ -24,6 +24,11 @@
     health_timeout: 0.2                # [s sim] missing odom / controller output -> FAILSAFE
     health_wall_timeout: 0.2           # [s wall] ... and silent this long (0 = sim time only)
     failsafe_descent_rate: 0.5         # [m/s]
+    # --- plan clock: wait for a vehicle that falls behind its plan (three rotors drift)
+    plan_slow_error: 0.5               # [m] horizontally behind the plan: it slows down
+    plan_stop_error: 1.5               # [m] ... and stops here until the vehicle is back
+    plan_wait_max: 60.0                # [s] plan time lost at most per plan, then it runs on
+    plan_rate_time: 0.5                # [s] the clock's rate changes by 1 in this time
     world: open_field                  # config/worlds/NAME.yaml: only its ground height is used
     use_fdi: true                      # false: /fdi/status ignored (no fault response)
     # --- mission (the scenario runner sets mission.*); take-off to the first height

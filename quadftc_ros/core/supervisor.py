@@ -81,6 +81,14 @@ class SupervisorConfig:
         health_wall_timeout: ... and silent this long in wall time [s] (0 = sim time only):
             tells a dead node from one lagging behind a busy machine.
         failsafe_descent_rate: vertical speed of the failsafe descent [m/s].
+        plan_slow_error, plan_stop_error: the plan's clock slows down once the vehicle is
+            this far behind it horizontally [m] and stops at the second distance, so that a
+            vehicle that cannot follow (three rotors, 5 deg of steering) is waited for
+            instead of being led down far from where the plan assumes it is.
+        plan_wait_max: at most this much plan time is lost per plan [s]; then the plan runs
+            on at full rate (reported).
+        plan_rate_time: the clock's rate changes by at most 1 in this time [s] (smooth
+            feed-forward).
         waypoints: mission, N x 3 [m, map]; flown in order within the limits.
         cruise_speed: horizontal speed of the mission legs [m/s] (capped by the limits).
         mission_yaw: heading at the mission start [rad]; heading_rate: constant heading
@@ -109,6 +117,10 @@ class SupervisorConfig:
     health_timeout: float = 0.2
     health_wall_timeout: float = 0.2
     failsafe_descent_rate: float = 0.5
+    plan_slow_error: float = 0.5
+    plan_stop_error: float = 1.5
+    plan_wait_max: float = 60.0
+    plan_rate_time: float = 0.5
     waypoints: tuple[tuple[float, float, float], ...] = ((0.0, 0.0, 8.0),)
     cruise_speed: float = 2.0
     mission_yaw: float = 0.0
@@ -157,6 +169,7 @@ class SupervisorConfig:
                'max_faulty_motors', 'settle_rate', 'settle_speed', 'settle_time_min',
                'settle_time_max', 'low_altitude', 'immediate_radius', 'site_wait',
                'health_timeout', 'health_wall_timeout', 'failsafe_descent_rate',
+               'plan_slow_error', 'plan_stop_error', 'plan_wait_max', 'plan_rate_time',
                'mission_yaw', 'mission_end', 'cruise_speed', 'heading_rate',
                'takeoff_height', 'ground_z', 'rest_height'}
         limit_keys = {'speed_xy', 'climb_rate', 'descent_rate', 'accel_xy', 'accel_up',
@@ -243,6 +256,10 @@ class SupervisorConfig:
                 raise ValueError(f'{name} must be > 0')
         if self.settle_time_max < self.settle_time_min:
             raise ValueError('settle_time_max must be >= settle_time_min')
+        if not 0.0 < self.plan_slow_error < self.plan_stop_error:
+            raise ValueError('need 0 < plan_slow_error < plan_stop_error')
+        if not (self.plan_wait_max >= 0.0 and self.plan_rate_time > 0.0):
+            raise ValueError('need plan_wait_max >= 0 and plan_rate_time > 0')
         self.landing_site.validate()
 
 
@@ -368,6 +385,8 @@ class Supervisor:
         events: [(t, text)] other decisions (site changes, replans) for the log.
         chosen_site: the committed landing point [m, map] or None.
         trajectory: the active plan; limits: the limits it was planned with.
+        plan_clock: the plan time [s] of the latest step; it runs slower than sim time
+            while the vehicle is behind the plan (``plan_rate`` in [0, 1]).
 
     """
 
@@ -394,7 +413,9 @@ class Supervisor:
         self.touchdown = TouchdownDetector(cfg.touchdown, ground_z=cfg.ground_z,
                                            rest_height=cfg.rest_height)
         self.limits: FlightLimits = flight_limits(self.airframe, np.ones(4), cfg.limits)
-        self.trajectory: Trajectory | None = None
+        self.plan_rate = 1.0
+        self._plan_waiting_since: float | None = None
+        self.trajectory = None
         self.chosen_site: np.ndarray | None = None
         self.phase = 'ground'
         self.yaw_enabled = True
@@ -412,6 +433,60 @@ class Supervisor:
         self._touch_position: np.ndarray | None = None
         self._watch_site_enabled = False
         self._yaw_t0: float | None = None
+
+    @property
+    def trajectory(self) -> Trajectory | None:
+        """The active plan (None before the start)."""
+        return self._trajectory
+
+    @trajectory.setter
+    def trajectory(self, plan: Trajectory | None) -> None:
+        # Every new plan starts at the step it was made in, with its own wait budget.
+        self._trajectory = plan
+        self.plan_clock = plan.t_start if plan is not None else None
+        self._plan_wait_lost = 0.0
+
+    def _advance_plan_clock(self, t: float, est: EstimatedState) -> None:
+        """Move the plan's clock on by one step, slower while the vehicle lags behind.
+
+        The rate falls linearly from 1 at ``plan_slow_error`` to 0 at ``plan_stop_error``
+        of horizontal distance between the estimate and the plan's point, changing by at
+        most ts / plan_rate_time per step; feed-forward velocity and acceleration are
+        scaled with it (``_setpoint``). Not in FAILSAFE (the estimate may be gone).
+        """
+        cfg = self.config
+        plan = self._trajectory
+        if plan is None or self.plan_clock is None:
+            return
+        if self.mode == FAILSAFE:
+            self._failsafe_clock(t)
+            return
+        target = 1.0
+        if self._plan_wait_lost < cfg.plan_wait_max:
+            behind = float(np.hypot(*(plan.sample(self.plan_clock)[0][:2]
+                                      - est.position[:2])))
+            target = float(np.clip((cfg.plan_stop_error - behind)
+                                   / (cfg.plan_stop_error - cfg.plan_slow_error), 0.0, 1.0))
+            if target < 1.0 and self._plan_waiting_since is None:
+                self._plan_waiting_since = t
+                self.events.append((t, f'plan waits: vehicle {behind:.1f} m behind it'))
+        step = cfg.ts / cfg.plan_rate_time
+        self.plan_rate = float(np.clip(target, self.plan_rate - step, self.plan_rate + step))
+        self._plan_wait_lost += cfg.ts * (1.0 - self.plan_rate)
+        if self._plan_waiting_since is not None and self.plan_rate >= 1.0:
+            self.events.append((t, f'plan resumes after {t - self._plan_waiting_since:.1f} s'))
+            self._plan_waiting_since = None
+        if self._plan_wait_lost >= cfg.plan_wait_max > 0.0 and target < 1.0:
+            self.events.append((t, f'plan wait limit {cfg.plan_wait_max:.0f} s reached: '
+                                'running on'))
+        self.plan_clock += cfg.ts * self.plan_rate
+
+    def _failsafe_clock(self, t: float) -> None:
+        """In FAILSAFE the plan runs on sim time (it may be driven by /clock alone)."""
+        self.plan_rate = 1.0
+        self._plan_waiting_since = None
+        if self._trajectory is not None:
+            self.plan_clock = max(t, self._trajectory.t_start)
 
     def _set_mode(self, t: float, mode: str, reason: str) -> None:
         if mode == self.mode and reason == self.mode_reason:
@@ -543,6 +618,8 @@ class Supervisor:
             self._process_image(t, est, image, camera)
         if not self._started:
             self._start(t, est)
+        else:
+            self._advance_plan_clock(t, est)
         if self.mode == FAILSAFE:
             self._check_touchdown(t, est, 'touchdown after failsafe descent')
         elif self.mode != LANDED:
@@ -563,6 +640,7 @@ class Supervisor:
             if problem is None:
                 return None
             return self._failsafe(t, problem)
+        self._failsafe_clock(t)
         return self._setpoint(t + self.config.ts, self._last_good)
 
     # ----------------------------------------------------------------- mode logic
@@ -584,7 +662,7 @@ class Supervisor:
 
     def _advance_mission(self, t: float, est: EstimatedState) -> None:
         traj = self.trajectory
-        if traj is None or t < traj.t_end:
+        if traj is None or self.plan_clock < traj.t_end:
             return
         wp = np.asarray(self.config.waypoints, dtype=float)
         if self.phase == 'takeoff':
@@ -769,7 +847,7 @@ class Supervisor:
     def _check_touchdown(self, t: float, est: EstimatedState, reason: str) -> None:
         if self.trajectory is None:
             return
-        z_sp = self.trajectory.sample(t)[0][2]
+        z_sp = self.trajectory.sample(self.plan_clock)[0][2]
         if self.touchdown.update(t, est.position[2], est.velocity[2], z_sp):
             self._touch_position = est.position.copy()
             self.phase = 'ground'
@@ -789,6 +867,7 @@ class Supervisor:
                 self.phase = 'landing'
         elif self.mode == FAILSAFE and problem not in self.mode_reason:
             self.events.append((t, f'failsafe: also {problem}'))
+        self._failsafe_clock(t)
         return self._setpoint(t + self.config.ts, self._last_good)
 
     # ----------------------------------------------------------------- output
@@ -801,7 +880,10 @@ class Supervisor:
         if self.trajectory is None:
             pos = est.position.copy() if est is not None else np.zeros(3)
             return Setpoint(t_next, pos, yaw=self.yaw, yaw_enabled=self.yaw_enabled)
-        p, v, a = self.trajectory.sample(t_next)
+        # The next step's point on the plan's clock (t_next - ts is this step's clock).
+        rate = self.plan_rate
+        p, v, a = self.trajectory.sample(self.plan_clock + self.config.ts * rate)
+        v, a = v * rate, a * rate * rate
         self._last_cmd = (p, v, a)
         yaw, yaw_rate = self.yaw, 0.0
         if self._yaw_t0 is not None and self.config.heading_rate != 0.0:

@@ -96,6 +96,7 @@ class SupervisorNode(Node):
         self.camera = None
         self.frame: tuple[float, np.ndarray] | None = None
         self.published = 0
+        self.logged_events = 0
         self.started = False
         self.outputs = StepOutputs()  # republish cascade (nodes/common.StepOutputs)
         self.next_markers = -math.inf
@@ -216,6 +217,10 @@ class SupervisorNode(Node):
             self.pub_mode.publish(conv.mode_to_msg(f'{mode}: {reason}'))
             self.get_logger().info(f'[t={t:.2f}] {mode}: {reason}')
         self.published = len(self.core.transitions)
+        # Decisions that are not mode changes (site moves, the plan waiting): log only.
+        for t, text in self.core.events[self.logged_events:]:
+            self.get_logger().info(f'[t={t:.2f}] {text}')
+        self.logged_events = len(self.core.events)
 
 
 def main(args=None) -> int:

@@ -40,6 +40,12 @@ SUPERVISOR_PARAMETERS = (
     S('health_wall_timeout', 0.2, '... and silent this long in wall time [s] (0 = sim time '
       'only): a node lagging behind a busy machine still sends', 0.0, 60.0),
     S('failsafe_descent_rate', 0.5, 'vertical speed of the failsafe descent [m/s]', 0.05, 5.0),
+    S('plan_slow_error', 0.5, 'the plan slows down once the vehicle is this far behind it '
+      '(horizontal) [m]', 0.01, 100.0),
+    S('plan_stop_error', 1.5, '... and waits for it at this distance [m]', 0.02, 100.0),
+    S('plan_wait_max', 60.0, 'plan time lost waiting at most, per plan [s]', 0.0, 3600.0),
+    S('plan_rate_time', 0.5, "the plan clock's rate changes by 1 in at least this [s]",
+      0.01, 60.0),
     # Mission.
     S('world', 'open_field', 'world name or path (config/worlds): its ground height is used'),
     S('use_fdi', True, 'respond to /fdi/status (false: fly the mission whatever happens)'),

@@ -366,3 +366,68 @@ def test_an_estimate_just_below_the_minor_threshold_lands():
         'reconfigure_land')
     fault = fault_at(0.0, {2: 0.07})(0.0)
     assert decide(CONFIG, fault, height=8.0, speed=1.0, phase='cruise').action == 'continue'
+
+
+def fly_drifting(sup, t_end, t_fault, drift_s=3.0, drift_speed=2.0, follow_speed=0.25):
+    """A vehicle that cannot follow after a large loss: it drifts on at ``drift_speed`` in +x
+    for ``drift_s``, then moves towards the setpoint at most ``follow_speed`` [m/s]
+    horizontally (vertical tracking stays perfect). Returns [(t, position, setpoint)]."""
+    pos, vel = np.array([0.0, 0.0, 8.0]), np.zeros(3)
+    fdi = fault_at(t_fault, {4: 0.9})
+    rows = []
+    for k in range(int(round(t_end / TS))):
+        t = k * TS
+        est = EstimatedState(t, pos.copy(), vel.copy(), np.zeros(3), np.zeros(3), np.zeros(3))
+        sp = sup.update(est, fdi(t))
+        rows.append((t, pos.copy(), sp.position.copy()))
+        new = sp.position.copy()
+        if t >= t_fault:
+            if t < t_fault + drift_s:
+                new[:2] = pos[:2] + np.array([drift_speed * TS, 0.0])
+            else:
+                step = sp.position[:2] - pos[:2]
+                dist = float(np.hypot(*step))
+                new[:2] = pos[:2] + (step * min(1.0, follow_speed * TS / dist) if dist > 0
+                                     else 0.0)
+        new[2] = max(new[2], 0.0)
+        vel = (new - pos) / TS
+        pos = new
+    return rows
+
+
+def test_the_landing_plan_waits_for_a_vehicle_that_falls_behind():
+    # Three-rotor flight after a 90 % loss: the vehicle drifts 6 m past the point where
+    # the plan stops it and comes back slowly. The plan must not lead it down while it is
+    # far from the site (that is how it flew low over people and into a tree crown in the
+    # large-loss campaign); with the wait switched off it does.
+    sup = Supervisor(CONFIG, AIRFRAME)
+    rows = fly_drifting(sup, 70.0, t_fault=5.0)
+    assert sup.mode == LANDED
+    site = sup.chosen_site
+    far = [(t, p) for t, p, _ in rows if t > 5.0 and np.hypot(*(p[:2] - site[:2])) > 2.0]
+    assert far, 'the test vehicle must drift away'
+    assert min(p[2] for _, p in far) >= 8.0 - 0.3   # transit height kept while far
+    assert np.hypot(*(rows[-1][1][:2] - site[:2])) < 0.3
+    assert any('plan waits' in e for _, e in sup.events)
+    assert any('plan resumes' in e for _, e in sup.events)
+
+    blind = Supervisor(replace(CONFIG, plan_wait_max=0.0), AIRFRAME)
+    rows = fly_drifting(blind, 70.0, t_fault=5.0)
+    site = blind.chosen_site
+    far = [p for t, p, _ in rows if t > 5.0 and np.hypot(*(p[:2] - site[:2])) > 2.0]
+    assert min(p[2] for p in far) < 4.0
+
+
+def test_the_plan_clock_is_sim_time_when_the_vehicle_follows():
+    sup = Supervisor(CONFIG, AIRFRAME)
+    fly(sup, 12.0)
+    assert sup.plan_rate == 1.0
+    assert sup.plan_clock == pytest.approx(12.0 - TS, abs=1e-9)
+    assert not any('plan waits' in e for _, e in sup.events)
+
+
+def test_plan_wait_settings_are_validated():
+    for bad in (dict(plan_slow_error=1.5, plan_stop_error=1.0), dict(plan_slow_error=0.0),
+                dict(plan_wait_max=-1.0), dict(plan_rate_time=0.0)):
+        with pytest.raises(ValueError):
+            replace(CONFIG, **bad).validate()

@@ -12,6 +12,11 @@ Pure numpy on a `series.Run`. Definitions (docs/recording.md repeats them):
 - attitude excursion [deg]: largest |roll| or |pitch| change from its mean over the second
   before the fault, within the after-window; yaw error: largest |psi - psi_setpoint|;
 - altitude loss [m]: z at the fault minus the lowest z in the after-window;
+- flight after the fault, from the fault to the touchdown (or the end), not cut at the
+  landing decision (a large loss lands at once, and its flight is what matters): max tilt
+  [deg] of body z from the vertical, max |r| [rad/s] (a vehicle that gave up yaw spins),
+  max sink below the setpoint [m] (z_sp - z) and max horizontal distance from the setpoint
+  [m] (drift);
 - rate jump [deg/s]: the one-sample change of the true body rates (p, q, r) across the
   fault step, the quantity of the paper's Table 2 and Figs 9-10;
 - detection delay: FDI ``detected_at`` of the identified motor minus the fault time [s]
@@ -171,11 +176,41 @@ def compute_metrics(run: Run, *, window_s: float = 10.0) -> dict[str, object]:
     out['altitude_loss_m'] = (float(z.values[0, 2] - z.values[:, 2].min())
                               if has_fault and len(z) else NAN)
     out['rate_jump_dps'] = _rate_jump(run.body_rates, t_f) if has_fault else [NAN] * 3
+    out.update(_flight_after_fault(run, t_f, t_end) if has_fault else {
+        key: NAN for key in FLIGHT_KEYS})
     out.update(_identification(run, truth, ts))
     out.update(_landing(run))
     out['lockstep_timeouts'] = run.timeouts
     out['sim_steps'] = run.sim_step
     out['modes'] = _mode_changes(run)
+    return out
+
+
+FLIGHT_KEYS = ('max_tilt_after_fault_deg', 'max_spin_rate_radps', 'max_sink_below_setpoint_m',
+               'max_horizontal_error_m')
+
+
+def _flight_after_fault(run: Run, t_f: float, t_end: float) -> dict[str, float]:
+    """Tilt, spin, sink and drift from the fault to the touchdown (or the end)."""
+    touchdown = run.touchdown['t'] if run.touchdown is not None else math.nan
+    end = touchdown if math.isfinite(touchdown) and touchdown > t_f else t_end
+    out = dict.fromkeys(FLIGHT_KEYS, NAN)
+    euler = run.euler.window(t_f, end)
+    if len(euler):
+        roll, pitch = euler.values[:, 0], euler.values[:, 1]
+        tilt = np.arccos(np.clip(np.cos(roll) * np.cos(pitch), -1.0, 1.0))
+        out['max_tilt_after_fault_deg'] = float(np.degrees(tilt.max()))
+    rates = run.body_rates.window(t_f, end)
+    if len(rates):
+        out['max_spin_rate_radps'] = float(np.abs(rates.values[:, 2]).max())
+    truth = run.position.window(t_f, end)
+    if len(truth) and len(run.setpoint):
+        setpoint = _at_stamps(run.setpoint, truth.t)[:, :3]
+        sink = setpoint[:, 2] - truth.values[:, 2]
+        drift = np.hypot(*(truth.values[:, :2] - setpoint[:, :2]).T)
+        if np.any(np.isfinite(sink)):
+            out['max_sink_below_setpoint_m'] = float(max(np.nanmax(sink), 0.0))
+            out['max_horizontal_error_m'] = float(np.nanmax(drift))
     return out
 
 

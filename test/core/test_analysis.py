@@ -136,6 +136,13 @@ def test_metrics_match_the_constructed_run(run_bag):
     np.testing.assert_allclose(m['rate_jump_dps'], [10.0, 0.0, 0.0], atol=1e-9)
     np.testing.assert_allclose(m['attitude_excursion_deg'], 99 * TS * 10.0, atol=1e-6)
     np.testing.assert_allclose(m['altitude_loss_m'], 0.05, atol=1e-9)
+    # From the fault to the touchdown at the last sample: the roll ramp's end, no spin, the
+    # truth on the setpoint's height and 0.2 m beside it.
+    np.testing.assert_allclose(m['max_tilt_after_fault_deg'], (N - 2 - K_FAULT) * TS * 10.0,
+                               atol=1e-6)
+    np.testing.assert_allclose(m['max_spin_rate_radps'], 0.0, atol=1e-12)
+    np.testing.assert_allclose(m['max_sink_below_setpoint_m'], 0.0, atol=1e-9)
+    np.testing.assert_allclose(m['max_horizontal_error_m'], 0.2, atol=1e-9)
     assert m['identified_motor'] == 2 and m['identified_correctly']
     np.testing.assert_allclose(m['identified_loss'], 0.39, atol=1e-12)
     np.testing.assert_allclose(m['detection_delay_s'], 0.01, atol=1e-9)

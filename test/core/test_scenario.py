@@ -2,14 +2,22 @@
 
 import pytest
 
+from quadftc_ros.core.airframe import default_config_dir
 from quadftc_ros.runner.scenario import ScenarioError, _build, load_scenario
 
 FIXED_NAMES = ['fig7_motor2_no_fdi', 'fig9_motor2_40', 'fig10_motor1', 'fig11_pid_vs_adaptive',
                'emergency_landing']
+#: Every scenario shipped (the fixed names and the others, e.g. complete_loss).
+ALL_NAMES = sorted(p.stem for p in (default_config_dir() / 'scenarios').glob('*.yaml'))
 
 
-@pytest.mark.parametrize('name', FIXED_NAMES)
-def test_every_fixed_scenario_loads_and_expands(name):
+def test_the_fixed_names_are_shipped():
+    assert set(FIXED_NAMES) <= set(ALL_NAMES)
+    assert 'complete_loss' in ALL_NAMES
+
+
+@pytest.mark.parametrize('name', ALL_NAMES)
+def test_every_scenario_loads_and_expands(name):
     runs = load_scenario(name).expand()
     assert runs and all(run.duration_s > 0 for run in runs)
     for run in runs:

@@ -135,9 +135,11 @@ def test_motor_2_loss_of_40_percent_is_reported_on_fdi_status(ros_graph):
     assert later.effectiveness[1] == fault.effectiveness[1]
 
     # /fdi/clear un-latches; the loss is still there, so it is detected again, later.
+    # Count from before the call: the un-latched status can arrive before the response does,
+    # and the loss may be detected again within a few steps.
+    n = len(status)
     response = ros_graph.call(Trigger, '/fdi/clear')
     assert response.success
-    n = len(status)
     ros_graph.spin_until(lambda: len(status) > n + 30, 30.0, 'status after clear')
     after = [diagnostics_to_fault_estimate(m) for m in status[n:]]
     assert any(not f.detected[1] for f in after)

@@ -55,7 +55,14 @@ MISSIONS = {
     'park': [0.0, 0.0, 8.0, 12.0, 0.0, 8.0, 12.0, 12.0, 8.0, 0.0, 12.0, 8.0],
     # Over the oak, past the walker and back, high enough for the oak (8 m).
     'open_field': [0.0, 0.0, 9.0, 10.0, 8.0, 9.0, -6.0, 3.0, 9.0, 0.0, 0.0, 9.0],
+    # Up the street past the parked cars and people, over house 1 (7 m) and back down the
+    # east side: little free ground, small gaps between obstacles (not part of the default
+    # worlds: --worlds village).
+    'village': [0.0, -7.0, 10.0, 0.0, 10.0, 10.0, 12.0, 10.0, 10.0, 12.0, -2.0, 10.0,
+                0.0, -7.0, 10.0],
 }
+#: Take-off point per world [m, map] (clear ground around it); (0, 0) where not listed.
+TAKEOFF = {'village': (0.0, -7.0)}
 LOSSES = (0.1, 0.2, 0.3, 0.4, 0.5)
 FAULT_WINDOW = (9.0, 32.0)  # [s] after take-off, during the legs
 MAX_DURATION = 150.0  # [s] sim
@@ -158,7 +165,8 @@ def run_one(world_name: str, motor: int, loss: float, t_fault: float, seed: int)
     raw['mission.waypoints'] = MISSIONS[world_name]
     config = SupervisorConfig.from_dict(raw, NOMINAL)
     supervisor = Supervisor(config, NOMINAL, world)
-    sim_cfg = SimConfig(initial_position=(0.0, 0.0, world.ground_z), seed=seed,
+    x0, y0 = TAKEOFF.get(world_name, (0.0, 0.0))
+    sim_cfg = SimConfig(initial_position=(x0, y0, world.ground_z), seed=seed,
                         ground_height=world.ground_z,
                         fault_schedule=[FaultEvent(t_fault, motor - 1, loss)])
     estimator = Estimator(load_ekf_config(config_dir / 'ekf.yaml'), NOMINAL)

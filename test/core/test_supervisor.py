@@ -369,9 +369,12 @@ def test_an_estimate_just_below_the_minor_threshold_lands():
 
 
 def fly_drifting(sup, t_end, t_fault, drift_s=3.0, drift_speed=2.0, follow_speed=0.25):
-    """A vehicle that cannot follow after a large loss: it drifts on at ``drift_speed`` in +x
-    for ``drift_s``, then moves towards the setpoint at most ``follow_speed`` [m/s]
-    horizontally (vertical tracking stays perfect). Returns [(t, position, setpoint)]."""
+    """A vehicle that cannot follow after a large loss (90 % on motor 4 at ``t_fault``).
+
+    It drifts on at ``drift_speed`` [m/s] in +x for ``drift_s`` [s], then moves towards the
+    setpoint at most ``follow_speed`` [m/s] horizontally; vertical tracking stays perfect.
+    Returns [(t, position, setpoint position)].
+    """
     pos, vel = np.array([0.0, 0.0, 8.0]), np.zeros(3)
     fdi = fault_at(t_fault, {4: 0.9})
     rows = []

@@ -15,6 +15,7 @@ import signal
 
 import numpy as np
 from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import Log
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -159,6 +160,7 @@ def test_complete_loss_mid_mission_lands_on_three_rotors_at_the_site(ros_graph):
     modes = ros_graph.collect('/aela/mode', String, MODE_QOS)
     truth = ros_graph.collect('/sim/ground_truth', Odometry, DEEP_QOS)
     commands = ros_graph.collect('/control/motor_command', JointState, DEEP_QOS)
+    logs = ros_graph.collect('/rosout', Log, DEEP_QOS)
     _start(ros_graph, {'fault_times': [3.0], 'fault_motors': [2], 'fault_losses': [1.0]})
     text = _wait_landed(ros_graph, modes)
     sequence = _modes(modes)
@@ -179,3 +181,7 @@ def test_complete_loss_mid_mission_lands_on_three_rotors_at_the_site(ros_graph):
     assert tilt[airborne].max() < 30.0 and spin > 10.0
     assert final[2] < 0.01 and error < 0.3
     assert np.allclose(commands[-1].velocity, 0.0)
+    # The drifting vehicle was waited for (plan clock), and the node said so on /rosout.
+    said = [m.msg for m in logs if m.name == 'supervisor']
+    assert any('plan waits' in text for text in said), said[-5:]
+    assert any('plan resumes' in text for text in said), said[-5:]

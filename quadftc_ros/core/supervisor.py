@@ -462,7 +462,8 @@ class Supervisor:
             self._failsafe_clock(t)
             return
         target = 1.0
-        if self._plan_wait_lost < cfg.plan_wait_max:
+        may_wait = self._plan_wait_lost < cfg.plan_wait_max
+        if may_wait:
             behind = float(np.hypot(*(plan.sample(self.plan_clock)[0][:2]
                                       - est.position[:2])))
             target = float(np.clip((cfg.plan_stop_error - behind)
@@ -476,7 +477,8 @@ class Supervisor:
         if self._plan_waiting_since is not None and self.plan_rate >= 1.0:
             self.events.append((t, f'plan resumes after {t - self._plan_waiting_since:.1f} s'))
             self._plan_waiting_since = None
-        if self._plan_wait_lost >= cfg.plan_wait_max > 0.0 and target < 1.0:
+        if may_wait and self._plan_wait_lost >= cfg.plan_wait_max:
+            # Said once: from now on this plan runs on at full rate.
             self.events.append((t, f'plan wait limit {cfg.plan_wait_max:.0f} s reached: '
                                 'running on'))
         self.plan_clock += cfg.ts * self.plan_rate

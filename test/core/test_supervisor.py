@@ -421,6 +421,18 @@ def test_the_landing_plan_waits_for_a_vehicle_that_falls_behind():
     assert min(p[2] for p in far) < 4.0
 
 
+def test_the_plan_stops_waiting_after_plan_wait_max_and_says_so_once():
+    sup = Supervisor(replace(CONFIG, plan_wait_max=3.0), AIRFRAME)
+    rows = fly_drifting(sup, 40.0, t_fault=5.0)
+    said = [e for _, e in sup.events if 'wait limit' in e]
+    assert said == ['plan wait limit 3 s reached: running on']
+    # Once 3 s of plan time are lost the plan runs on: the vehicle is led down while still
+    # far from the site, as with no waiting at all (the budget is a bound, not a fix).
+    site = sup.chosen_site
+    far = [p for t, p, _ in rows if t > 5.0 and np.hypot(*(p[:2] - site[:2])) > 2.0]
+    assert min(p[2] for p in far) < 6.0
+
+
 def test_the_plan_clock_is_sim_time_when_the_vehicle_follows():
     sup = Supervisor(CONFIG, AIRFRAME)
     fly(sup, 12.0)

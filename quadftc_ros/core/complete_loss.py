@@ -37,6 +37,7 @@ from scipy.linalg import expm, solve_discrete_are
 from quadftc_ros.core.airframe import Airframe
 from quadftc_ros.core.frames import rotation_matrix_from_euler
 from quadftc_ros.core.mixer import Mixer, with_yaw_policy
+from quadftc_ros.core.motors import lag_response
 from quadftc_ros.core.rotors import allocation_matrix
 from quadftc_ros.core.types import RateSetpoint, Wrench
 
@@ -170,21 +171,19 @@ class ThreeRotorController:
         self._af = airframe_nominal
         self._inertia = np.asarray(airframe_nominal.inertia, dtype=float)
         self._alloc = allocation_matrix(airframe_nominal)
-        self._lag = 1.0 / airframe_nominal.motor_bandwidth
+        self._bandwidth = airframe_nominal.motor_bandwidth  # w0 of the rotor lag [rad/s]
         self._gains: dict[tuple, np.ndarray] = {}
         self.reset()
 
     def reset(self) -> None:
         """Forget the rotor-speed model (speeds at hover)."""
-        hover = math.sqrt(self._af.hover_thrust_per_motor / self._af.thrust_coefficient)
-        self._speeds = np.full(4, hover)
+        self._speeds = np.full(4, self._af.hover_speed)
         self._effectiveness = np.ones(4)
 
     def notify_commanded(self, speeds, effectiveness) -> None:
         """Advance the rotor-lag model by one sample with the commanded speeds [rad/s]."""
-        decay = math.exp(-self.config.ts / self._lag)
-        target = np.asarray(speeds, dtype=float)
-        self._speeds = target + (self._speeds - target) * decay
+        self._speeds = lag_response(self._speeds, np.asarray(speeds, dtype=float),
+                                    self.config.ts, self._bandwidth)
         self._effectiveness = np.asarray(effectiveness, dtype=float).copy()
 
     def delivered_torque(self) -> np.ndarray:
@@ -213,7 +212,7 @@ class ThreeRotorController:
         cfg = self.config
         ixx, iyy, _ = self._inertia
         alpha, beta = self._coefficients(r, omega_sum)
-        lag = 1.0 / self._lag
+        lag = self._bandwidth
         a = np.zeros((6, 6))
         a[0, 1] = alpha
         a[0, 4] = 1.0 / ixx

@@ -42,6 +42,8 @@ def motor_targets(commands: Sequence[float], gain: float, speed_min: float,
 def lag_response(initial: float, target: float, elapsed: float, bandwidth: float) -> float:
     """Exact first-order lag: Omega(t) = c + (Omega0 - c) exp(-w0 t) [rad/s].
 
+    ``initial`` and ``target`` may also be numpy arrays (all rotors at once, element-wise).
+
     Args:
         initial: Omega0 [rad/s].
         target: c [rad/s].

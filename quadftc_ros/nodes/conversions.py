@@ -338,8 +338,8 @@ def rate_setpoint_from_msg(msg: JointState) -> tuple[RateSetpoint, bool]:
                       body_rates=np.array([table['roll_rate'], table['pitch_rate'],
                                            table['yaw_rate']]),
                       thrust=float(table['thrust']),
-                      yaw_enabled=bool(table.get('yaw_enabled', 1.0) > 0.5))
-    sp.thrust_direction = _thrust_direction(table)
+                      yaw_enabled=bool(table.get('yaw_enabled', 1.0) > 0.5),
+                      thrust_direction=_thrust_direction(table))
     return sp, bool(table.get('motors_armed', 1.0) > 0.5)
 
 

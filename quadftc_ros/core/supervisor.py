@@ -395,6 +395,10 @@ class Supervisor:
         ground_z = getattr(world, 'ground_z', None)
         if ground_z is not None:
             config = replace(config, ground_z=float(ground_z))
+        # One ground plane for everything: the site detector projects the camera's rays
+        # onto it and checks its minimum altitude above it.
+        config = replace(config, landing_site=replace(config.landing_site,
+                                                      ground_z=config.ground_z))
         self.config = config
         self.airframe = airframe
         self.detector = LandingSiteDetector(config.landing_site)

@@ -472,6 +472,19 @@ def fault_estimate_to_diagnostics(fault: FaultEstimate,
     return msg
 
 
+def _finite_value(values: dict[str, str], key: str, status_name: str,
+                  default: str | None = None) -> float:
+    """A KeyValue's value as a finite float, or MessageError naming the status and key."""
+    text = values.get(key, default)
+    try:
+        value = float(text)
+    except (TypeError, ValueError) as error:
+        raise MessageError(f'bad {key} for {status_name}: {text!r}') from error
+    if not math.isfinite(value):
+        raise MessageError(f'non-finite {key} for {status_name}')
+    return value
+
+
 def diagnostics_to_fault_estimate(msg: DiagnosticArray) -> FaultEstimate:
     """/fdi/status -> FaultEstimate (statuses matched by name; unknown names ignored)."""
     fault = FaultEstimate(t=time_from_stamp(msg.header.stamp))
@@ -481,16 +494,11 @@ def diagnostics_to_fault_estimate(msg: DiagnosticArray) -> FaultEstimate:
             continue
         index = MOTOR_NAMES.index(status.name)
         values = {kv.key: kv.value for kv in status.values}
-        try:
-            effectiveness = float(values.get('effectiveness', '1.0'))
-        except ValueError as error:
-            raise MessageError(f'bad effectiveness for {status.name}: {error}') from error
-        if not math.isfinite(effectiveness):
-            raise MessageError(f'non-finite effectiveness for {status.name}')
+        effectiveness = _finite_value(values, 'effectiveness', status.name, default='1.0')
         fault.effectiveness[index] = min(1.0, max(0.0, effectiveness))
         fault.detected[index] = status.level != DiagnosticStatus.OK
         if 'detected_at' in values:
-            fault.detected_at[index] = float(values['detected_at'])
+            fault.detected_at[index] = _finite_value(values, 'detected_at', status.name)
         found += 1
     if found != len(MOTOR_NAMES):
         raise MessageError(f'/fdi/status carries {found} of {len(MOTOR_NAMES)} motors')

@@ -131,6 +131,22 @@ def test_fault_status_carries_the_fixed_keys():
     assert list(back.detected) == [False, True, False, False]
 
 
+@pytest.mark.parametrize(('key', 'text'), [('effectiveness', 'x'), ('effectiveness', 'nan'),
+                                           ('detected_at', 'soon'), ('detected_at', 'inf')])
+def test_a_bad_fault_status_value_is_a_message_error_naming_it(key, text):
+    # Nodes catch MessageError and drop the message; any other exception would escape the
+    # subscription callback.
+    fault = FaultEstimate(t=10.01)
+    fault.detected[1] = True
+    fault.detected_at[1] = 10.01
+    msg = conv.fault_estimate_to_diagnostics(fault)
+    for kv in msg.status[1].values:
+        if kv.key == key:
+            kv.value = text
+    with pytest.raises(conv.MessageError, match=f'{key} for motor_2'):
+        conv.diagnostics_to_fault_estimate(msg)
+
+
 def test_wrench_round_trip():
     wrench = Wrench(t=0.2, thrust=15.7, torque=np.array([0.01, -0.02, 0.003]))
     back = conv.wrench_from_msg(conv.wrench_to_msg(wrench))

@@ -8,6 +8,7 @@ renderer with known obstacles.
 from __future__ import annotations
 
 from dataclasses import replace
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -40,13 +41,13 @@ CONFIG = SupervisorConfig(waypoints=((0.0, 0.0, 8.0), (20.0, 0.0, 8.0)),
                                                grid_cells_max=120))
 
 
-def render(shapes, position, euler, background=GROUND):
-    """Flat-world camera: discs (x, y, r, value) painted on the ground plane z = 0."""
+def render(shapes, position, euler, background=GROUND, ground_z=0.0):
+    """Flat-world camera: discs (x, y, r, value) painted on the ground plane z = ground_z."""
     r_map_cam = rotation_matrix_from_euler(*euler) @ CAMERA.body_from_camera
     v, u = np.mgrid[0:CAMERA.height, 0:CAMERA.width].astype(float)
     rays = np.stack([(u - CAMERA.cx) / CAMERA.fx, (v - CAMERA.cy) / CAMERA.fy,
                      np.ones_like(u)], axis=-1) @ r_map_cam.T
-    s = -position[2] / rays[..., 2]
+    s = (ground_z - position[2]) / rays[..., 2]
     gx, gy = position[0] + s * rays[..., 0], position[1] + s * rays[..., 1]
     image = np.full(u.shape, background, dtype=np.uint8)
     for cx, cy, r, value in shapes:
@@ -72,24 +73,23 @@ def healthy(t):
 
 
 def fly(sup, t_end, fdi=healthy, shapes=(), start=(0.0, 0.0, 8.0), background=GROUND,
-        health=None, hook=None, image_every=20):
-    """Closed loop with perfect tracking; returns the setpoints."""
+        health=None, hook=None, image_every=20, ground_z=0.0):
+    """Closed loop with perfect tracking (the ground at ``ground_z`` stops it)."""
     pos = np.array(start, dtype=float)
     vel = np.zeros(3)
     out = []
     for k in range(int(round(t_end / TS))):
         t = k * TS
         est = EstimatedState(t, pos.copy(), vel.copy(), np.zeros(3), np.zeros(3), np.zeros(3))
-        image = render(shapes, pos, (0, 0, 0), background) if (
-            k % image_every == 0 and pos[2] > 1.0) else None
+        image = render(shapes, pos, (0, 0, 0), background, ground_z) if (
+            k % image_every == 0 and pos[2] > ground_z + 1.0) else None
         if hook is not None:
             hook(sup, t)
         sp = sup.update(est, fdi(t), image=image, camera=CAMERA if image is not None else None,
                         health=health(t) if health else None)
         out.append(sp)
         new = sp.position.copy()
-        if new[2] <= 0.0:
-            new[2] = 0.0
+        new[2] = max(new[2], ground_z)
         vel = (new - pos) / TS
         pos = new
     return out
@@ -134,6 +134,30 @@ def test_site_is_chosen_away_from_an_obstacle_under_the_vehicle():
     site = sup.chosen_site
     clearance = np.hypot(site[0] - 4.5, site[1]) - 2.0
     assert clearance >= CONFIG.landing_site.required_clearance - 0.1
+
+
+def test_on_raised_ground_the_site_detector_projects_onto_that_ground():
+    # Ground 5 m up (a plateau world): the camera's rays must be cut with z = 5, or every
+    # image is read 13/8 too large and the obstacle's edge lands in the wrong place.
+    ground = 5.0
+    config = replace(CONFIG, waypoints=((0.0, 0.0, ground + 8.0), (20.0, 0.0, ground + 8.0)))
+    sup = Supervisor(config, AIRFRAME, SimpleNamespace(ground_z=ground))
+    # One frame from 8 m above that ground: a point 2.5 m off the nadir inside a 3 m disc is
+    # seen as ground, one 3.5 m off as obstacle (read with z = 0, 2.5 m would map to 4.1 m).
+    position = np.array([0.0, 0.0, ground + 8.0])
+    frame = sup.detector.analyse(render([(0.0, 0.0, 3.0, GROUND)], position, (0, 0, 0),
+                                        OBSTACLE, ground), CAMERA, position, np.zeros(3))
+    assert frame.observed_class((2.5, 0.0)) == frame.observed_class((0.0, 0.0))
+    assert frame.observed_class((3.5, 0.0)) != frame.observed_class((0.0, 0.0))
+    # Obstacles everywhere but a 1.6 m clearing ahead of where the vehicle brakes.
+    clearing = (7.0, 0.0, 1.6)
+    fly(sup, 60.0, fdi=fault_at(4.0, {2: 0.4}), shapes=[(*clearing, GROUND)],
+        background=OBSTACLE, start=(0.0, 0.0, ground + 8.0), ground_z=ground)
+    assert sup.mode == LANDED
+    site = sup.chosen_site
+    assert site[2] == pytest.approx(ground)
+    clearance = clearing[2] - np.hypot(site[0] - clearing[0], site[1] - clearing[1])
+    assert clearance >= config.landing_site.required_clearance - 0.1
 
 
 def test_minor_fault_continues_the_mission():

@@ -190,10 +190,7 @@ class ClosedLoop:
                                            airframe_nominal)
         self.position = PositionController(PositionControlConfig.from_dict(pos_raw),
                                            airframe_nominal)
-        self.mixer = Mixer(airframe_nominal, mixer_config or MixerConfig(
-            complete_loss_effectiveness=float(rate_raw.get('complete_loss_effectiveness',
-                                                           0.45)),
-            yaw_giveup_effectiveness=float(rate_raw.get('yaw_giveup_effectiveness', 0.45))))
+        self.mixer = Mixer(airframe_nominal, mixer_config or MixerConfig.from_dict(rate_raw))
         self.three_rotor = ThreeRotorController(CompleteLossConfig.from_dict(rate_raw),
                                                 airframe_nominal)
         self.estimator = estimator

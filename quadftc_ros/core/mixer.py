@@ -53,9 +53,19 @@ class MixerConfig:
 
     """
 
-    complete_loss_effectiveness: float = 0.05
-    yaw_giveup_effectiveness: float = 0.5
+    complete_loss_effectiveness: float = 0.45
+    yaw_giveup_effectiveness: float = 0.45
     thrust_margin: float = 0.0
+
+    @classmethod
+    def from_dict(cls, raw: dict) -> MixerConfig:
+        """From the rate controller's flat parameters (config/rate_controller.yaml)."""
+        cfg = cls(complete_loss_effectiveness=float(raw.get('complete_loss_effectiveness',
+                                                            cls.complete_loss_effectiveness)),
+                  yaw_giveup_effectiveness=float(raw.get('yaw_giveup_effectiveness',
+                                                         cls.yaw_giveup_effectiveness)))
+        cfg.validate()
+        return cfg
 
     def validate(self) -> None:
         """Raise ValueError on a value outside its range."""

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from quadftc_ros.core.airframe import Airframe
-from quadftc_ros.core.types import RateSetpoint, Wrench, axis_vector
+from quadftc_ros.core.types import RateSetpoint, Wrench, axis_vector, is_positive
 
 __all__ = ['PidRateConfig', 'PidRateController']
 
@@ -70,7 +70,8 @@ class PidRateConfig:
         if np.any(axis_vector(self.integrator_limit) <= 0.0) or \
                 np.any(axis_vector(self.torque_limit) <= 0):
             raise ValueError('limits must be > 0')
-        if self.derivative_cutoff_hz <= 0.0 or self.yaw_damping_time_constant <= 0.0:
+        if not (is_positive(self.derivative_cutoff_hz)
+                and is_positive(self.yaw_damping_time_constant)):
             raise ValueError('derivative_cutoff_hz and yaw_damping_time_constant must be > 0')
 
 

@@ -26,8 +26,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from quadftc_ros.core.airframe import Airframe
-from quadftc_ros.core.frames import wrap_angle
-from quadftc_ros.core.types import AttitudeSetpoint, EstimatedState, Setpoint, axis_vector
+from quadftc_ros.core.frames import rotation_matrix_from_euler, wrap_angle
+from quadftc_ros.core.types import (
+    AttitudeSetpoint,
+    EstimatedState,
+    Setpoint,
+    axis_vector,
+    is_non_negative,
+    is_positive,
+)
 
 __all__ = ['PositionControlConfig', 'PositionController', 'WaypointReference']
 
@@ -57,9 +64,9 @@ class PositionControlConfig:
     """
 
     ts: float = 0.01
-    kp: np.ndarray = field(default_factory=lambda: np.array([2.2, 2.2, 4.0]))
-    ki: np.ndarray = field(default_factory=lambda: np.array([0.6, 0.6, 1.5]))
-    kd: np.ndarray = field(default_factory=lambda: np.array([2.6, 2.6, 3.5]))
+    kp: np.ndarray = field(default_factory=lambda: np.array([3.0, 3.0, 6.75]))
+    ki: np.ndarray = field(default_factory=lambda: np.array([1.0, 1.0, 3.4]))
+    kd: np.ndarray = field(default_factory=lambda: np.array([3.0, 3.0, 4.5]))
     accel_limit: np.ndarray = field(default_factory=lambda: np.array([4.0, 4.0, 4.0]))
     tilt_max: float = math.radians(30.0)
     thrust_min_ratio: float = 0.3
@@ -72,18 +79,21 @@ class PositionControlConfig:
     @classmethod
     def from_dict(cls, raw: dict) -> PositionControlConfig:
         """Build from a flat dict of YAML parameter names (config/position_controller.yaml)."""
-        cfg = cls(ts=float(raw.get('ts', 0.01)),
-                  kp=_vec3(raw.get('kp', [2.2, 2.2, 4.0])),
-                  ki=_vec3(raw.get('ki', [0.6, 0.6, 1.5])),
-                  kd=_vec3(raw.get('kd', [2.6, 2.6, 3.5])),
-                  accel_limit=_vec3(raw.get('accel_limit', [4.0, 4.0, 4.0])),
-                  tilt_max=math.radians(float(raw.get('tilt_max_deg', 30.0))),
-                  thrust_min_ratio=float(raw.get('thrust_min_ratio', 0.3)),
-                  thrust_max_ratio=float(raw.get('thrust_max_ratio', 1.9)),
-                  delay_steps=int(raw.get('delay_steps', 2)),
-                  yaw_rate_limit=float(raw.get('yaw_rate_limit', 1.5)),
-                  jerk_limit=float(raw.get('jerk_limit', 10.0)),
-                  tilt_rate_ff_limit=float(raw.get('tilt_rate_ff_limit', 1.0)))
+        d = cls()  # a missing key keeps the default
+        cfg = cls(ts=float(raw.get('ts', d.ts)),
+                  kp=_vec3(raw.get('kp', d.kp)),
+                  ki=_vec3(raw.get('ki', d.ki)),
+                  kd=_vec3(raw.get('kd', d.kd)),
+                  accel_limit=_vec3(raw.get('accel_limit', d.accel_limit)),
+                  tilt_max=math.radians(float(raw.get('tilt_max_deg',
+                                                      math.degrees(d.tilt_max)))),
+                  thrust_min_ratio=float(raw.get('thrust_min_ratio', d.thrust_min_ratio)),
+                  thrust_max_ratio=float(raw.get('thrust_max_ratio', d.thrust_max_ratio)),
+                  delay_steps=int(raw.get('delay_steps', d.delay_steps)),
+                  yaw_rate_limit=float(raw.get('yaw_rate_limit', d.yaw_rate_limit)),
+                  jerk_limit=float(raw.get('jerk_limit', d.jerk_limit)),
+                  tilt_rate_ff_limit=float(raw.get('tilt_rate_ff_limit',
+                                                   d.tilt_rate_ff_limit)))
         cfg.validate()
         return cfg
 
@@ -100,10 +110,10 @@ class PositionControlConfig:
             raise ValueError('tilt_max must be in (0, 80) deg')
         if not 0.0 < self.thrust_min_ratio < 1.0 < self.thrust_max_ratio:
             raise ValueError('need 0 < thrust_min_ratio < 1 < thrust_max_ratio')
-        if not 0 <= self.delay_steps <= 10 or self.yaw_rate_limit <= 0.0:
+        if not 0 <= self.delay_steps <= 10 or not is_positive(self.yaw_rate_limit):
             raise ValueError('delay_steps in [0, 10] and yaw_rate_limit > 0 required')
-        if self.jerk_limit < 0.0 or self.tilt_rate_ff_limit < 0.0:
-            raise ValueError('jerk_limit and tilt_rate_ff_limit must be >= 0')
+        if not (is_non_negative(self.jerk_limit) and is_non_negative(self.tilt_rate_ff_limit)):
+            raise ValueError('jerk_limit and tilt_rate_ff_limit must be finite and >= 0')
 
 
 class PositionController:
@@ -216,14 +226,13 @@ class PositionController:
         else:
             yaw_cmd, yaw_rate_ff = yaw_tilt, 0.0
         euler, thrust, clipped = self.attitude_from_acceleration(demand, yaw_tilt)
+        # The wanted thrust direction [map] (body z of that attitude), also for a law that
+        # steers by it (the three-rotor law): roll/pitch mean it only together with yaw_tilt.
+        direction = rotation_matrix_from_euler(*euler)[:, 2]
         if clipped:
             # Back-calculation: hold the accumulator at what was delivered.
-            delivered = thrust / self._af.mass * self._thrust_axis(euler) \
-                - np.array([0.0, 0.0, self._af.gravity])
+            delivered = thrust / self._af.mass * direction - np.array([0.0, 0.0, self._af.gravity])
             self._accum = np.clip(delivered - ff, -cfg.accel_limit, cfg.accel_limit)
-        # The wanted thrust direction [map] itself, for a law that steers by it (the
-        # three-rotor law): roll/pitch above mean it only together with yaw_tilt.
-        direction = self._thrust_axis(euler)
         euler[2] = yaw_cmd
         # Roll/pitch-rate feed-forward: the rate of the attitude that the feed-forward
         # acceleration alone needs (the jerk of the setpoint, through Eq 41).
@@ -238,15 +247,6 @@ class PositionController:
         return AttitudeSetpoint(t=t + delay, euler=euler, thrust=thrust,
                                 euler_rates_ff=np.array([*tilt_rate_ff, yaw_rate_ff]),
                                 yaw_enabled=sp.yaw_enabled, thrust_direction=direction)
-
-    @staticmethod
-    def _thrust_axis(euler: np.ndarray) -> np.ndarray:
-        """Body z axis in map for ZYX Euler angles [rad] (column 3 of R)."""
-        roll, pitch, yaw = euler
-        cr, sr = math.cos(roll), math.sin(roll)
-        cp, sp_ = math.cos(pitch), math.sin(pitch)
-        cy, sy = math.cos(yaw), math.sin(yaw)
-        return np.array([cy * sp_ * cr + sy * sr, sy * sp_ * cr - cy * sr, cp * cr])
 
 
 class WaypointReference:

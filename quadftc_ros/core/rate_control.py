@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from quadftc_ros.core.airframe import Airframe
-from quadftc_ros.core.types import RateSetpoint, Wrench, axis_vector
+from quadftc_ros.core.types import RateSetpoint, Wrench, axis_vector, is_positive
 
 __all__ = ['AdaptiveNdiConfig', 'AdaptiveNdiRateController', 'nominal_rate_drift',
            'spr_margin', 'RATE_CONTROLLERS', 'make_rate_controller']
@@ -140,9 +140,9 @@ class AdaptiveNdiConfig:
             raise ValueError('k_m must be in (-1, 1)')
         if not 0.0 < self.delta_filter <= 1.0:
             raise ValueError('delta_filter must be in (0, 1]')
-        if self.delta_limit <= 0.0 or np.any(axis_vector(self.torque_limit) <= 0.0):
+        if not is_positive(self.delta_limit) or np.any(axis_vector(self.torque_limit) <= 0.0):
             raise ValueError('delta_limit and torque_limit must be > 0')
-        if self.yaw_damping_time_constant <= 0.0:
+        if not is_positive(self.yaw_damping_time_constant):
             raise ValueError('yaw_damping_time_constant must be > 0')
 
 

@@ -7,13 +7,14 @@ step index k = round(t / Ts) is what identifies a sample.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ['axis_vector', 'VehicleState', 'SensorSample', 'EstimatedState', 'Wrench',
-           'FaultEstimate', 'Setpoint', 'AttitudeSetpoint', 'RateSetpoint', 'MotorCommand',
-           'TouchdownReport']
+__all__ = ['axis_vector', 'is_positive', 'is_non_negative', 'VehicleState', 'SensorSample',
+           'EstimatedState', 'Wrench', 'FaultEstimate', 'Setpoint', 'AttitudeSetpoint',
+           'RateSetpoint', 'MotorCommand', 'TouchdownReport']
 
 
 def axis_vector(values, what: str = '(roll, pitch, yaw)') -> np.ndarray:
@@ -29,6 +30,16 @@ def axis_vector(values, what: str = '(roll, pitch, yaw)') -> np.ndarray:
     if arr.shape != (3,) or not np.all(np.isfinite(arr)):
         raise ValueError(f'expected 3 finite values {what}, got {values}')
     return arr
+
+
+def is_positive(value) -> bool:
+    """True for a finite number > 0 (NaN fails every comparison, so test finiteness first)."""
+    return math.isfinite(value) and value > 0.0
+
+
+def is_non_negative(value) -> bool:
+    """True for a finite number >= 0."""
+    return math.isfinite(value) and value >= 0.0
 
 
 def _vec(n: int):

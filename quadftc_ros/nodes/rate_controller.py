@@ -92,9 +92,7 @@ class RateControllerNode(LockstepControllerNode):
         raises ValueError) leaves the running ones untouched.
         """
         law = make_rate_controller(self.params['rate_controller'], self.params, self.nominal)
-        mixer = Mixer(self.nominal, MixerConfig(
-            complete_loss_effectiveness=float(self.params['complete_loss_effectiveness']),
-            yaw_giveup_effectiveness=float(self.params['yaw_giveup_effectiveness'])))
+        mixer = Mixer(self.nominal, MixerConfig.from_dict(self.params))
         three_rotor = ThreeRotorController(CompleteLossConfig.from_dict(self.params),
                                            self.nominal)
         self.law, self.mixer, self.three_rotor = law, mixer, three_rotor

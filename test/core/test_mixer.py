@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from quadftc_ros.core.airframe import load_airframe
-from quadftc_ros.core.mixer import Mixer
+from quadftc_ros.core.closed_loop import load_node_parameters
+from quadftc_ros.core.mixer import Mixer, MixerConfig
 from quadftc_ros.core.rotors import wrench_from_thrusts
 from quadftc_ros.core.types import Wrench
 
@@ -101,3 +102,11 @@ def test_an_infeasible_roll_demand_does_not_cost_pitch():
     np.testing.assert_allclose(got[2], demand[2], rtol=1e-9)     # pitch in full
     np.testing.assert_allclose(got[1], 0.0, atol=1e-12)         # roll: the closest feasible
     np.testing.assert_allclose(got[0], demand[0], rtol=1e-9)
+
+
+def test_the_default_thresholds_are_the_shipped_ones():
+    # Mixer(airframe) without a config (these tests) mixes with the thresholds that fly.
+    shipped = MixerConfig.from_dict(load_node_parameters('rate_controller'))
+    assert MixerConfig() == shipped
+    with pytest.raises(ValueError):
+        MixerConfig.from_dict({'complete_loss_effectiveness': 1.5})

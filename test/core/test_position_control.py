@@ -3,8 +3,10 @@
 import math
 
 import numpy as np
+import pytest
 
 from quadftc_ros.core.airframe import load_airframe
+from quadftc_ros.core.closed_loop import load_node_parameters
 from quadftc_ros.core.frames import rotation_matrix_from_euler
 from quadftc_ros.core.position_control import (
     PositionControlConfig,
@@ -41,7 +43,7 @@ def test_eq41_for_any_heading_points_the_thrust_along_the_demand():
     accel = np.array([1.0, 0.5, -0.3])
     for yaw in (0.3, 1.9, -2.5):
         euler, thrust, _ = ctl.attitude_from_acceleration(accel, yaw)
-        axis = ctl._thrust_axis(euler)
+        axis = rotation_matrix_from_euler(*euler)[:, 2]
         np.testing.assert_allclose(thrust / NOMINAL.mass * axis, accel + [0, 0, G], atol=1e-12)
 
 
@@ -113,3 +115,17 @@ def test_thrust_direction_is_the_demanded_one_while_the_heading_differs_from_psi
     assert out.thrust_direction[0] > 0.01 and abs(out.thrust_direction[1]) < 1e-9
     naive = rotation_matrix_from_euler(*out.euler)[:, 2]
     assert abs(naive[1]) > 0.01          # what the attitude setpoint's Euler angles alone say
+
+
+def test_a_nan_limit_is_rejected():
+    for key in ('yaw_rate_limit', 'jerk_limit', 'tilt_rate_ff_limit'):
+        with pytest.raises(ValueError, match=key):
+            PositionControlConfig.from_dict({key: math.nan})
+
+
+def test_the_core_defaults_are_the_shipped_gains():
+    # A PositionController built without a config flies what the node flies.
+    shipped = PositionControlConfig.from_dict(load_node_parameters('position_controller'))
+    default = PositionControlConfig()
+    for name in ('kp', 'ki', 'kd', 'accel_limit'):
+        np.testing.assert_array_equal(getattr(default, name), getattr(shipped, name))

@@ -161,3 +161,14 @@ def test_yaw_given_up_tracks_a_world_fixed_tilt_rate_while_spinning():
     assert spinning_frame.max() < 0.05
     # ... and stays stable (no slow divergence) up to the spin of a 100 % loss.
     assert _spinning_run(yaw_enabled=False, spin=25.0)[settled].max() < 0.15
+
+
+@pytest.mark.parametrize(('config_class', 'key'), [
+    (AdaptiveNdiConfig, 'ndi_delta_limit'), (AdaptiveNdiConfig, 'yaw_damping_time_constant'),
+    (PidRateConfig, 'pid_derivative_cutoff_hz'), (PidRateConfig, 'yaw_damping_time_constant')])
+def test_a_nan_setting_is_rejected(config_class, key):
+    # NaN passes any "<= 0" check; it must not reach the loop (it would make every torque NaN).
+    raw = load_node_parameters('rate_controller')
+    raw[key] = float('nan')
+    with pytest.raises(ValueError):
+        config_class.from_dict(raw)

@@ -55,6 +55,7 @@ from quadftc_ros.core.frames import (
     rotation_matrix_from_euler,
     wrap_angle,
 )
+from quadftc_ros.core.motors import lag_mean_square
 from quadftc_ros.core.rotors import allocation_matrix
 from quadftc_ros.core.types import EstimatedState, SensorSample
 
@@ -301,19 +302,16 @@ class Estimator:
         Between two samples a motor follows the first-order lag of Eq 5 towards a constant
         target: Omega(s) = c + g exp(-w0 s), with g and c fixed by the two measured speeds.
         The exact mean of b Omega^2 over the step is then b (c^2 + 2 c g m1 + g^2 m2) with
-        m1, m2 the means of exp(-w0 s) and exp(-2 w0 s). This removes most of the model
-        error a zero-order hold of the speeds would leave while the motors accelerate.
+        m1, m2 the means of exp(-w0 s) and exp(-2 w0 s) (motors.lag_mean_square). This
+        removes most of the model error a zero-order hold of the speeds would leave while
+        the motors accelerate.
         """
         b = self._airframe.thrust_coefficient
+        bandwidth = self._airframe.motor_bandwidth
         speed_a = np.sqrt(np.maximum(self._thrusts, 0.0) / b)
         speed_b = np.sqrt(np.maximum(thrusts, 0.0) / b)
-        a = self._airframe.motor_bandwidth * dt
-        alpha = math.exp(-a)
-        gap = (speed_a - speed_b) / (1.0 - alpha)
-        target = speed_a - gap
-        m1 = (1.0 - alpha) / a
-        m2 = (1.0 - alpha * alpha) / (2.0 * a)
-        return b * (target * target + 2.0 * target * gap * m1 + gap * gap * m2)
+        gap = (speed_a - speed_b) / (1.0 - math.exp(-bandwidth * dt))
+        return b * lag_mean_square(speed_a - gap, gap, dt, bandwidth)
 
     def _predict_attitude(self, dt: float, wrench: np.ndarray) -> None:
         """Eq 43 with the nonlinear model (Eq 1 z-row, Eq 2 nominal, Euler kinematics)."""

@@ -38,6 +38,7 @@ import numpy as np
 import yaml
 
 from quadftc_ros.core.airframe import Airframe
+from quadftc_ros.core.motors import lag_mean_square
 from quadftc_ros.core.rotors import thrusts_from_wrench, wrench_from_thrusts
 from quadftc_ros.core.types import EstimatedState, FaultEstimate, Wrench
 
@@ -194,14 +195,10 @@ class FaultDetector:
         target = self._command_speeds(wrench)
         if self._speed_act is None:
             self._speed_act = target.copy()
-        a = self._airframe.motor_bandwidth * dt
-        alpha = math.exp(-a)
+        bandwidth = self._airframe.motor_bandwidth
         gap = self._speed_act - target
-        m1 = (1.0 - alpha) / a
-        m2 = (1.0 - alpha * alpha) / (2.0 * a)
-        mean = self._airframe.thrust_coefficient * (
-            target * target + 2.0 * target * gap * m1 + gap * gap * m2)
-        return mean, target + gap * alpha
+        mean = self._airframe.thrust_coefficient * lag_mean_square(target, gap, dt, bandwidth)
+        return mean, target + gap * math.exp(-bandwidth * dt)
 
     def update(self, est: EstimatedState, previous_wrench: Wrench | None) -> FaultEstimate:
         """One detection step at est.t [s].

@@ -56,6 +56,32 @@ def lag_response(initial: float, target: float, elapsed: float, bandwidth: float
     return target + (initial - target) * math.exp(-bandwidth * elapsed)
 
 
+def lag_mean_square(target, gap, elapsed: float, bandwidth: float):
+    """Exact mean of Omega(s)^2 over s in [0, elapsed] for Omega(s) = c + g exp(-w0 s).
+
+    The mean rotor thrust over a step is b times this (Eq 6 through the lag of Eq 5):
+    c^2 + 2 c g m1 + g^2 m2, with m1, m2 the means of exp(-w0 s) and exp(-2 w0 s).
+    Element-wise for arrays (all rotors at once).
+
+    Args:
+        target: c, the speed the lag runs towards [rad/s].
+        gap: g = Omega(0) - c [rad/s].
+        elapsed: the interval, > 0 [s].
+        bandwidth: w0 [rad/s].
+
+    Returns:
+        the mean of Omega^2 [rad^2/s^2].
+
+    """
+    if not elapsed > 0.0:
+        raise ValueError(f'elapsed time must be > 0, got {elapsed}')
+    a = bandwidth * elapsed
+    alpha = math.exp(-a)
+    m1 = (1.0 - alpha) / a
+    m2 = (1.0 - alpha * alpha) / (2.0 * a)
+    return target * target + 2.0 * target * gap * m1 + gap * gap * m2
+
+
 def stage_decay_factors(bandwidth: float, substep: float, substeps: int) -> list[float]:
     """exp(-w0 m h/2) for m = 0 .. 2 N: the lag's decay at every RK4 stage time of a period.
 

@@ -14,7 +14,12 @@ from quadftc_ros.core.dynamics import (
     rk4_step,
     rotor_inputs,
 )
-from quadftc_ros.core.motors import lag_response, motor_targets, stage_decay_factors
+from quadftc_ros.core.motors import (
+    lag_mean_square,
+    lag_response,
+    motor_targets,
+    stage_decay_factors,
+)
 
 AIRFRAME = load_airframe()
 PARAMS = params_from_airframe(AIRFRAME)
@@ -173,3 +178,16 @@ def test_stage_decay_factors_are_exponentials_at_half_substeps():
     factors = stage_decay_factors(30.0, 1e-3, 10)
     assert len(factors) == 21
     np.testing.assert_allclose(factors, np.exp(-30.0 * 0.5e-3 * np.arange(21)), rtol=1e-14)
+
+
+def test_lag_mean_square_is_the_mean_of_the_squared_lag_response():
+    # The EKF and the FDI take a step's mean rotor thrust from it: b * mean(Omega^2).
+    initial, target = np.array([300.0, 420.0]), np.array([410.0, 250.0])
+    dt, bandwidth = 0.01, 30.0
+    s = np.linspace(0.0, dt, 20001)
+    omega = target[:, None] + (initial - target)[:, None] * np.exp(-bandwidth * s)
+    numeric = np.trapezoid(omega**2, s, axis=1) / dt
+    exact = lag_mean_square(target, initial - target, dt, bandwidth)
+    np.testing.assert_allclose(exact, numeric, rtol=1e-9)
+    with pytest.raises(ValueError):
+        lag_mean_square(target, initial - target, 0.0, bandwidth)

@@ -37,9 +37,13 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from quadftc_ros.core.airframe import default_config_dir, load_airframe  # noqa: E402
+from quadftc_ros.core.airframe import (  # noqa: E402
+    default_config_dir,
+    load_airframe,
+    load_node_parameters,
+)
 from quadftc_ros.core.camera import CameraConfig, DownwardCamera  # noqa: E402
-from quadftc_ros.core.closed_loop import ClosedLoop, load_node_parameters  # noqa: E402
+from quadftc_ros.core.closed_loop import ClosedLoop  # noqa: E402
 from quadftc_ros.core.ekf import Estimator, load_ekf_config  # noqa: E402
 from quadftc_ros.core.fdi import FaultDetector, load_fdi_config  # noqa: E402
 from quadftc_ros.core.landing_site import CameraModel  # noqa: E402

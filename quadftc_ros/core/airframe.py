@@ -13,7 +13,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-__all__ = ['Airframe', 'load_airframe', 'default_config_dir', 'RPM_PER_RADPS']
+__all__ = ['Airframe', 'load_airframe', 'default_config_dir', 'load_node_parameters',
+           'RPM_PER_RADPS']
 
 #: 1 rad/s expressed in rpm.
 RPM_PER_RADPS = 60.0 / (2.0 * math.pi)
@@ -30,6 +31,25 @@ def default_config_dir() -> Path:
     except Exception:  # noqa: BLE001 - no ament index (plain checkout): fall back below
         pass
     return Path(__file__).resolve().parents[2] / 'config'
+
+
+def load_node_parameters(node: str, path: str | Path | None = None) -> dict:
+    """The ``ros__parameters`` of ``/<node>`` in config/<node>.yaml (or ``path``), flat dict.
+
+    The same file the node loads with ``--params-file``, so a headless run and the graph
+    read one set of values.
+
+    Raises:
+        ValueError: the file has no ``/<node>`` (or ``<node>`` or ``/**``) section.
+
+    """
+    path = Path(path) if path else default_config_dir() / f'{node}.yaml'
+    with open(path, encoding='utf-8') as stream:
+        raw = yaml.safe_load(stream) or {}
+    for key in (f'/{node}', node, '/**'):
+        if key in raw:
+            return dict(raw[key].get('ros__parameters', {}))
+    raise ValueError(f'{path} has no /{node}: ros__parameters section')
 
 
 @dataclass(frozen=True)

@@ -19,12 +19,10 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
-import yaml
 
-from quadftc_ros.core.airframe import Airframe, default_config_dir
+from quadftc_ros.core.airframe import Airframe, load_node_parameters
 from quadftc_ros.core.attitude_control import AttitudeControlConfig, AttitudeController
 from quadftc_ros.core.complete_loss import (
     CompleteLossConfig,
@@ -46,19 +44,7 @@ from quadftc_ros.core.types import (
     Wrench,
 )
 
-__all__ = ['ClosedLoop', 'ClosedLoopLog', 'OracleFaultDetector', 'load_node_parameters',
-           'estimate_from_truth', 'rms']
-
-
-def load_node_parameters(node: str, path: str | Path | None = None) -> dict:
-    """The ``ros__parameters`` of ``/<node>`` in config/<node>.yaml (or ``path``), flat dict."""
-    path = Path(path) if path else default_config_dir() / f'{node}.yaml'
-    with open(path, encoding='utf-8') as stream:
-        raw = yaml.safe_load(stream) or {}
-    for key in (f'/{node}', node, '/**'):
-        if key in raw:
-            return dict(raw[key].get('ros__parameters', {}))
-    raise ValueError(f'{path} has no /{node}: ros__parameters section')
+__all__ = ['ClosedLoop', 'ClosedLoopLog', 'OracleFaultDetector', 'estimate_from_truth', 'rms']
 
 
 def estimate_from_truth(t: float, state: VehicleState) -> EstimatedState:

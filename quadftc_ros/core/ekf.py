@@ -41,10 +41,9 @@ from dataclasses import dataclass, fields
 from pathlib import Path
 
 import numpy as np
-import yaml
 from filterpy.kalman import ExtendedKalmanFilter, KalmanFilter
 
-from quadftc_ros.core.airframe import Airframe
+from quadftc_ros.core.airframe import Airframe, load_node_parameters
 from quadftc_ros.core.frames import (
     body_rates_from_euler_rates,
     euler_from_quat,
@@ -85,7 +84,6 @@ class EkfConfig:
     """Noise model and limits of the estimator (config/ekf.yaml, docs/estimation.md).
 
     Attributes:
-        period: nominal output step Ts [s] (the filter uses the stamp differences).
         max_dt: a gap longer than this [s] is predicted across but flagged stale.
         gyro_std: gyro noise sigma [rad/s] (R).
         attitude_std: AHRS roll/pitch noise sigma [rad] (R).
@@ -108,7 +106,6 @@ class EkfConfig:
 
     """
 
-    period: float = 0.01
     max_dt: float = 0.1
     gyro_std: float = 0.003
     attitude_std: float = 0.005
@@ -149,13 +146,13 @@ class EkfConfig:
                       for key, v in raw.items()})
 
 
-def load_ekf_config(path: str | Path) -> EkfConfig:
-    """Read the ``/ekf: ros__parameters:`` section of config/ekf.yaml (or a flat mapping)."""
-    with open(path, encoding='utf-8') as stream:
-        raw = yaml.safe_load(stream)
-    section = raw.get('/ekf', raw.get('ekf', raw))
-    params = section.get('ros__parameters', section)
+def load_ekf_config(path: str | Path | None = None) -> EkfConfig:
+    """EkfConfig from the ``/ekf: ros__parameters:`` section of config/ekf.yaml (or ``path``).
+
+    The node's own keys (topics, timeouts) are ignored.
+    """
     names = {item.name for item in fields(EkfConfig)}
+    params = load_node_parameters('ekf', path)
     return EkfConfig.from_dict({k: v for k, v in params.items() if k in names})
 
 
@@ -429,8 +426,7 @@ class Estimator:
         z[7] = float(np.asarray(sample.velocity, dtype=float)[2])
         return z
 
-    def _onset_inflation(self, z: np.ndarray, rows: np.ndarray, H: np.ndarray,
-                         R: np.ndarray) -> None:
+    def _onset_inflation(self, z: np.ndarray, rows: np.ndarray, H: np.ndarray) -> None:
         """Torque-onset gate: inflate d on axes whose gyro innovation is too large."""
         cfg = self._config
         P = self._att.P
@@ -530,7 +526,7 @@ class Estimator:
             r_diag = np.array([cfg.attitude_std, cfg.attitude_std, cfg.yaw_std,
                                cfg.gyro_std, cfg.gyro_std, cfg.gyro_std,
                                cfg.altimeter_std, cfg.vertical_velocity_std])**2
-            self._onset_inflation(z, rows, H_full, np.diag(r_diag))
+            self._onset_inflation(z, rows, H_full)
             index = np.flatnonzero(rows)
             angle_rows = [int(np.searchsorted(index, i)) for i in (0, 2) if rows[i]]
             self._att.update(

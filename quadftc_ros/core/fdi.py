@@ -35,9 +35,8 @@ from dataclasses import dataclass, fields
 from pathlib import Path
 
 import numpy as np
-import yaml
 
-from quadftc_ros.core.airframe import Airframe
+from quadftc_ros.core.airframe import Airframe, load_node_parameters
 from quadftc_ros.core.motors import lag_mean_square
 from quadftc_ros.core.rotors import thrusts_from_wrench, wrench_from_thrusts
 from quadftc_ros.core.types import EstimatedState, FaultEstimate, Wrench
@@ -92,6 +91,20 @@ class FdiConfig:
             raise ValueError('FdiConfig settle_samples must be an integer >= 0')
 
     @classmethod
+    def from_node_parameters(cls, params: dict) -> FdiConfig:
+        """From the fdi node's parameters (config/fdi.yaml).
+
+        ``ts`` is the period, the thresholds are in deg/s, and the node's own keys (topics,
+        timeouts) are ignored.
+        """
+        names = {item.name for item in fields(cls)}
+        values = {k: v for k, v in params.items()
+                  if k in names or k.endswith('_threshold_dps')}
+        if 'ts' in params:
+            values['period'] = params['ts']
+        return cls.from_dict(values)
+
+    @classmethod
     def from_dict(cls, raw: dict) -> FdiConfig:
         """Build from a mapping; thresholds may be given in deg/s as ``*_threshold_dps``."""
         values = {}
@@ -107,15 +120,9 @@ class FdiConfig:
         return cls(**values)
 
 
-def load_fdi_config(path: str | Path) -> FdiConfig:
-    """Read the ``/fdi: ros__parameters:`` section of config/fdi.yaml (FdiConfig keys)."""
-    with open(path, encoding='utf-8') as stream:
-        raw = yaml.safe_load(stream)
-    section = raw.get('/fdi', raw.get('fdi', raw))
-    params = section.get('ros__parameters', section)
-    names = {item.name for item in fields(FdiConfig)}
-    keep = {k: v for k, v in params.items() if k in names or k.endswith('_threshold_dps')}
-    return FdiConfig.from_dict(keep)
+def load_fdi_config(path: str | Path | None = None) -> FdiConfig:
+    """FdiConfig from the ``/fdi: ros__parameters:`` section of config/fdi.yaml (or ``path``)."""
+    return FdiConfig.from_node_parameters(load_node_parameters('fdi', path))
 
 
 class FaultDetector:

@@ -42,7 +42,9 @@ PARAMETERS = (
       read_only=True),
     P('input_timeout', 0.5, 'wall time before computing with stale inputs [s]', 0.01, 60.0,
       read_only=True),
-    P('period', _DEFAULTS.period, 'nominal sensor step Ts [s]', 1e-4, 1.0),
+    # Numbers the steps of the stamps (lockstep): fixed for the node's life, like the
+    # controllers' ts; the filter itself uses the stamp differences.
+    P('period', 0.01, 'nominal sensor step Ts [s]', 1e-4, 1.0, read_only=True),
     P('max_dt', _DEFAULTS.max_dt, 'longer sample gaps are counted stale [s]', 1e-3, 10.0),
     P('gyro_std', _DEFAULTS.gyro_std, 'R: gyro noise sigma [rad/s]', 1e-6, 1.0),
     P('attitude_std', _DEFAULTS.attitude_std, 'R: AHRS roll/pitch sigma [rad]', 1e-6, 1.0),

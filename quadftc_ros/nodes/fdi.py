@@ -62,13 +62,7 @@ class FdiNode(LockstepControllerNode):
         self._detected_before = 0
 
     def _config(self) -> FdiConfig:
-        p = self.params
-        return FdiConfig.from_dict({
-            'period': p['ts'], 'p_threshold_dps': p['p_threshold_dps'],
-            'q_threshold_dps': p['q_threshold_dps'],
-            'command_change_gain': p['command_change_gain'],
-            'magnitude_samples': p['magnitude_samples'], 'min_thrust': p['min_thrust'],
-            'settle_samples': p['settle_samples']})
+        return FdiConfig.from_node_parameters(self.params)
 
     def make_cores(self) -> None:
         """Build the detector, or swap its settings on a live change (keeps detections)."""

@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from quadftc_ros.core.airframe import load_airframe
-from quadftc_ros.core.closed_loop import ClosedLoop, load_node_parameters
+from quadftc_ros.core.airframe import load_airframe, load_node_parameters
+from quadftc_ros.core.closed_loop import ClosedLoop
 from quadftc_ros.core.complete_loss import (
     ARM_DIRECTIONS,
     CompleteLossConfig,

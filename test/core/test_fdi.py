@@ -53,6 +53,16 @@ def test_config_file_loads_the_papers_2_deg_per_s_thresholds():
         FdiConfig.from_dict({'no_such_key': 1.0})
 
 
+def test_the_node_parameters_map_ts_to_the_period_and_skip_the_node_keys(tmp_path):
+    # The headless loader and the node read the same keys: ts is the FDI's period.
+    path = tmp_path / 'fdi.yaml'
+    path.write_text('/fdi:\n  ros__parameters:\n    ts: 0.02\n    odom_topic: /x\n'
+                    '    p_threshold_dps: 3.0\n')
+    cfg = load_fdi_config(path)
+    assert cfg.period == 0.02
+    assert cfg.p_threshold == pytest.approx(math.radians(3.0))
+
+
 def test_commanded_rate_change_leaves_no_residual():
     """Rates that follow the commanded torque (through the motor lag) are not a fault."""
     detector = FaultDetector(CONFIG, NOMINAL)

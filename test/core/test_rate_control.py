@@ -3,8 +3,7 @@
 import numpy as np
 import pytest
 
-from quadftc_ros.core.airframe import load_airframe
-from quadftc_ros.core.closed_loop import load_node_parameters
+from quadftc_ros.core.airframe import load_airframe, load_node_parameters
 from quadftc_ros.core.pid_rate_control import PidRateConfig, PidRateController
 from quadftc_ros.core.rate_control import (
     AdaptiveNdiConfig,

@@ -93,6 +93,8 @@ def test_motor_2_loss_of_40_percent_is_reported_on_fdi_status(ros_graph):
 
     # Invalid tuning is refused with a reason by both nodes, valid tuning is taken live.
     assert not _set(ros_graph, 'ekf', 'gyro_std', -1.0).successful
+    # The step numbering of the stamps is fixed for the node's life (read-only).
+    assert not _set(ros_graph, 'ekf', 'period', 0.02).successful
     assert not _set(ros_graph, 'fdi', 'p_threshold_dps', 0.0).successful
     assert _set(ros_graph, 'fdi', 'q_threshold_dps', 2.0).successful
     # The standard parameter service, as `ros2 param set /sim motor_loss ...` calls it.

@@ -23,8 +23,7 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import Marker, MarkerArray
 
-from quadftc_ros.core.airframe import load_airframe
-from quadftc_ros.core.closed_loop import load_node_parameters
+from quadftc_ros.core.airframe import load_airframe, load_node_parameters
 from quadftc_ros.core.supervisor import SupervisorConfig
 from quadftc_ros.core.world import load_world
 from quadftc_ros.nodes.conversions import state_from_odometry, time_from_stamp

@@ -10,7 +10,6 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
 import yaml
 
 __all__ = ['Airframe', 'load_airframe', 'default_config_dir', 'load_node_parameters',
@@ -113,11 +112,6 @@ class Airframe:
     def max_thrust_per_motor(self) -> float:
         """Largest thrust of one healthy rotor, b * Omega_max^2 [N]."""
         return self.thrust_coefficient * self.motor_speed_max**2
-
-    @property
-    def inertia_matrix(self) -> np.ndarray:
-        """diag(Ixx, Iyy, Izz) [kg m^2]."""
-        return np.diag(self.inertia)
 
     @classmethod
     def from_dict(cls, raw: dict) -> Airframe:

@@ -217,11 +217,6 @@ class Estimator:
         return self._att.P.copy()
 
     @property
-    def horizontal_state(self) -> np.ndarray:
-        """The 6-vector x_h (order HORIZONTAL_STATE_NAMES)."""
-        return self._hor.x[:, 0].copy()
-
-    @property
     def horizontal_covariance(self) -> np.ndarray:
         """6x6 covariance of x_h."""
         return self._hor.P.copy()

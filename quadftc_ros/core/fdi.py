@@ -157,11 +157,6 @@ class FaultDetector:
         """Residual r(k) of the last update [rad/s per sample, body FLU] (NaN if none)."""
         return self._residual.copy()
 
-    @property
-    def last_threshold(self) -> np.ndarray:
-        """Thresholds (p, q) used at the last update [rad/s per sample]."""
-        return self._threshold.copy()
-
     def reset(self) -> None:
         """New episode: forget the history and every detection."""
         self._prev_t: float | None = None

@@ -24,7 +24,6 @@ A motor whose effectiveness is below ``complete_loss_effectiveness`` is treated 
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -116,11 +115,6 @@ class Mixer:
         self._t_min = airframe_nominal.thrust_coefficient * airframe_nominal.motor_speed_min**2
         self._t_max = airframe_nominal.max_thrust_per_motor
         self.last: MixResult | None = None
-
-    @property
-    def thrust_limits(self) -> tuple[float, float]:
-        """(T_min, T_max) per healthy rotor [N]."""
-        return self._t_min, self._t_max
 
     def yaw_allowed(self, effectiveness: np.ndarray) -> bool:
         """False when some motor has lost more than the yaw give-up threshold."""
@@ -244,6 +238,3 @@ def with_yaw_policy(sp: RateSetpoint, mixer: Mixer, effectiveness) -> RateSetpoi
                                yaw_enabled=enabled)
 
 
-def hover_speed(airframe: Airframe) -> float:
-    """Omega_hover [rad/s] (convenience for trim outputs)."""
-    return math.sqrt(airframe.hover_thrust_per_motor / airframe.thrust_coefficient)

@@ -173,7 +173,6 @@ class AdaptiveNdiRateController:
         self._delta_hat = np.zeros(3)
         self._last_torque = np.zeros(3)
         self._lead = 0.0
-        self._t_prev: float | None = None
 
     @property
     def delta_hat(self) -> np.ndarray:
@@ -263,7 +262,6 @@ class AdaptiveNdiRateController:
         self._e_prev = e
         self._x_m = x_m_next
         self._last_torque = torque.copy()
-        self._t_prev = t
         return Wrench(t=t, thrust=float(sp.thrust), torque=torque)
 
 

@@ -82,11 +82,6 @@ class StepSync:
         self.stale_count = 0
         self.duplicate_count = 0
 
-    @property
-    def last_fired(self) -> int | None:
-        """Step index of the last primary that fired, or None."""
-        return self._last_fired
-
     def push_secondary(self, name: str, step: int, value: Any) -> None:
         """Store a secondary input stamped ``step``."""
         if name not in self._secondary:
@@ -161,9 +156,3 @@ class StepSync:
             else:
                 break
         return ready
-
-    def next_deadline(self) -> float | None:
-        """Wall time at which the oldest pending step times out, or None."""
-        if not self._pending:
-            return None
-        return min(arrived for _, arrived in self._pending.values()) + self._timeout_s

@@ -328,13 +328,6 @@ class Trajectory:
         """End of the last segment [s] (the tail goes on after it)."""
         return self.segments[-1].t_end
 
-    def phase_at(self, t: float) -> str:
-        """Phase label at time t ('tail' after the last segment)."""
-        for seg in self.segments:
-            if t < seg.t_end:
-                return seg.phase
-        return 'tail'
-
     def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(position, velocity, acceleration) at time t [s] (clamped before the start)."""
         if t >= self.t_end:

@@ -43,7 +43,7 @@ from quadftc_ros.core.types import (
 )
 
 __all__ = [
-    'stamp_from_time', 'time_from_stamp', 'step_from_time', 'step_from_stamp',
+    'stamp_from_time', 'time_from_stamp', 'step_from_stamp',
     'joint_state_from_speeds', 'speeds_from_joint_state', 'odometry_from_state',
     'state_from_odometry', 'estimated_state_to_odometry', 'odometry_to_estimated_state',
     'imu_from_sample', 'point_stamped', 'vector3_stamped', 'sensor_sample_from_msgs',
@@ -82,11 +82,6 @@ def time_from_stamp(stamp: Time) -> float:
 def stamp_nanoseconds(stamp: Time) -> int:
     """builtin_interfaces/Time -> integer nanoseconds."""
     return stamp.sec * NANOSECONDS_PER_SECOND + stamp.nanosec
-
-
-def step_from_time(t: float, period: float) -> int:
-    """Sim time [s] -> lockstep step index k = round(t / Ts)."""
-    return int(round(t / period))
 
 
 def step_from_stamp(stamp: Time, period: float) -> int:

@@ -82,10 +82,6 @@ class ProcessGroup:
             if code is not None and name not in self.expected_exit:
                 raise NodeCrashedError(name, code, process.log_tail())
 
-    def pids(self) -> list[int]:
-        """PIDs of the processes still alive."""
-        return [p.popen.pid for p in self.processes.values() if p.popen.poll() is None]
-
     def cpu_seconds(self) -> dict[str, float]:
         """User + system CPU seconds used so far by each live node process (Linux /proc)."""
         ticks = os.sysconf('SC_CLK_TCK')

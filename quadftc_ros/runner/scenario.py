@@ -17,6 +17,8 @@ from typing import Any
 import yaml
 
 from quadftc_ros.core.airframe import default_config_dir
+from quadftc_ros.core.rate_control import RATE_CONTROLLERS
+from quadftc_ros.core.sim_session import MODES
 
 __all__ = ['FaultSpec', 'Scenario', 'load_scenario', 'scenario_path', 'ScenarioError',
            'GRAPH_NODES']
@@ -24,8 +26,7 @@ __all__ = ['FaultSpec', 'Scenario', 'load_scenario', 'scenario_path', 'ScenarioE
 #: Every node of the graph, in start order (the simulator last: it drives the clock).
 GRAPH_NODES = ('recorder', 'ekf', 'fdi', 'rate_controller', 'attitude_controller',
                'position_controller', 'supervisor', 'sim')
-RATE_LOOPS = ('adaptive_ndi', 'pid')
-MODES = ('lockstep', 'realtime')
+RATE_LOOPS = tuple(RATE_CONTROLLERS)
 
 
 class ScenarioError(ValueError):

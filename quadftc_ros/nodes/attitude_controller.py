@@ -50,12 +50,8 @@ class AttitudeControllerNode(LockstepControllerNode):
         self.loop.reset()
 
     def _on_sp(self, msg: JointState) -> None:
-        try:
-            value = conv.attitude_setpoint_from_msg(msg)
-        except conv.MessageError as error:
-            self.get_logger().warning(f'dropping attitude setpoint: {error}')
-            return
-        self.push_secondary('attitude_setpoint', msg.header.stamp, value)
+        self.push_message('attitude_setpoint', msg, conv.attitude_setpoint_from_msg,
+                          'attitude setpoint')
 
     def compute(self, step: int, est: EstimatedState, secondary: dict[str, Any],
                 first: bool) -> None:

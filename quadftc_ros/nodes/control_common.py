@@ -10,6 +10,7 @@ computation is never paced by a timer. /sim/episode resets the cores and the ali
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from typing import Any
 
 from nav_msgs.msg import Odometry
@@ -106,6 +107,21 @@ class LockstepControllerNode(Node):
     def time_of(self, step: int) -> float:
         """Sim time of step k [s]."""
         return step * float(self.params['ts'])
+
+    def push_message(self, name: str, msg, convert: Callable[[Any], Any], what: str,
+                     before_first=None) -> None:
+        """Convert ``msg`` and store it as secondary input ``name`` at its header stamp.
+
+        A message that does not convert (conv.MessageError: NaN, wrong names or sizes) is
+        dropped with a warning naming ``what``; the step then waits for a good one or times
+        out as for a lost message.
+        """
+        try:
+            value = convert(msg)
+        except conv.MessageError as error:
+            self.get_logger().warning(f'dropping {what}: {error}')
+            return
+        self.push_secondary(name, msg.header.stamp, value, before_first)
 
     def push_secondary(self, name: str, stamp, value: Any, before_first=None) -> None:
         """Store a secondary input stamped ``stamp``.

@@ -114,6 +114,13 @@ def _covariance36(matrix) -> list[float]:
     return [float(v) for v in matrix.ravel()]
 
 
+def _require_finite(what: str, *values) -> None:
+    """MessageError unless every number in ``values`` (scalars or arrays) is finite."""
+    for value in values:
+        if not np.all(np.isfinite(np.asarray(value, dtype=float))):
+            raise MessageError(f'non-finite {what}: {value}')
+
+
 def _named_values(msg: JointState, field_name: str, names) -> dict[str, float]:
     values = getattr(msg, field_name)
     if len(values) != len(msg.name):
@@ -295,9 +302,10 @@ def wrench_to_msg(wrench: Wrench, frame_id: str = 'base_link') -> WrenchStamped:
 
 
 def wrench_from_msg(msg: WrenchStamped) -> Wrench:
-    """WrenchStamped -> Wrench."""
-    return Wrench(t=time_from_stamp(msg.header.stamp), thrust=float(msg.wrench.force.z),
-                  torque=_array3(msg.wrench.torque))
+    """WrenchStamped -> Wrench; MessageError on a NaN/inf."""
+    thrust, torque = float(msg.wrench.force.z), _array3(msg.wrench.torque)
+    _require_finite('wrench', thrust, torque)
+    return Wrench(t=time_from_stamp(msg.header.stamp), thrust=thrust, torque=torque)
 
 
 # --- setpoints ------------------------------------------------------------------------------
@@ -327,8 +335,9 @@ def rate_setpoint_to_msg(sp: RateSetpoint, armed: bool = True) -> JointState:
 
 
 def rate_setpoint_from_msg(msg: JointState) -> tuple[RateSetpoint, bool]:
-    """JointState -> (RateSetpoint, motors_armed)."""
+    """JointState -> (RateSetpoint, motors_armed); MessageError on a NaN/inf."""
     table = _named_values(msg, 'position', RATE_SETPOINT_NAMES[:4])
+    _require_finite('rate setpoint', [table[name] for name in RATE_SETPOINT_NAMES[:4]])
     sp = RateSetpoint(t=time_from_stamp(msg.header.stamp),
                       body_rates=np.array([table['roll_rate'], table['pitch_rate'],
                                            table['yaw_rate']]),
@@ -359,13 +368,15 @@ def attitude_setpoint_to_msg(sp: AttitudeSetpoint, armed: bool = True) -> JointS
 
 
 def attitude_setpoint_from_msg(msg: JointState) -> tuple[AttitudeSetpoint, bool]:
-    """JointState -> (AttitudeSetpoint, motors_armed)."""
+    """JointState -> (AttitudeSetpoint, motors_armed); MessageError on a NaN/inf."""
     table = _named_values(msg, 'position', ATTITUDE_SETPOINT_NAMES[:4])
     feed_forward = np.zeros(3)
     if len(msg.velocity) == len(msg.name):
         rates = dict(zip(msg.name, msg.velocity, strict=True))
         feed_forward = np.array([rates.get('roll', 0.0), rates.get('pitch', 0.0),
                                  rates.get('yaw', 0.0)])
+    _require_finite('attitude setpoint',
+                    [table[name] for name in ATTITUDE_SETPOINT_NAMES[:4]], feed_forward)
     sp = AttitudeSetpoint(t=time_from_stamp(msg.header.stamp),
                           euler=np.array([table['roll'], table['pitch'], table['yaw']]),
                           thrust=float(table['thrust']), euler_rates_ff=feed_forward,
@@ -423,10 +434,11 @@ def trajectory_to_setpoint(msg: MultiDOFJointTrajectory) -> Setpoint:
     position = _array3(pose.translation)
     if not np.all(np.isfinite(position)):
         raise MessageError(f'non-finite setpoint position {position}')
+    linear, accel, yaw_rate = _array3(velocity.linear), _array3(acceleration.linear), \
+        float(velocity.angular.z)
+    _require_finite('setpoint velocity, acceleration or heading', linear, accel, yaw, yaw_rate)
     return Setpoint(t=time_from_stamp(msg.header.stamp), position=position,
-                    velocity=_array3(velocity.linear),
-                    acceleration=_array3(acceleration.linear), yaw=yaw,
-                    yaw_rate=float(velocity.angular.z),
+                    velocity=linear, acceleration=accel, yaw=yaw, yaw_rate=yaw_rate,
                     motors_armed=flags.get('flags/motors_armed', True),
                     yaw_enabled=flags.get('flags/yaw_enabled', True))
 

@@ -78,12 +78,8 @@ class FdiNode(LockstepControllerNode):
         self._detected_before = 0
 
     def _on_wrench(self, msg: WrenchStamped) -> None:
-        try:
-            value = conv.wrench_from_msg(msg)
-        except conv.MessageError as error:
-            self.get_logger().warning(f'dropping wrench: {error}')
-            return
-        self.push_secondary('wrench', msg.header.stamp, value, before_first=_NO_WRENCH)
+        self.push_message('wrench', msg, conv.wrench_from_msg, 'wrench',
+                          before_first=_NO_WRENCH)
 
     def _on_clear(self, request: Trigger.Request, response: Trigger.Response):
         self.detector.clear()

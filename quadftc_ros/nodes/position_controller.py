@@ -81,12 +81,7 @@ class PositionControllerNode(LockstepControllerNode):
     def _on_sp(self, msg: MultiDOFJointTrajectory) -> None:
         if self.params['setpoint_source'] != 'topic':
             return
-        try:
-            value = conv.trajectory_to_setpoint(msg)
-        except conv.MessageError as error:
-            self.get_logger().warning(f'dropping setpoint: {error}')
-            return
-        self.push_secondary('setpoint', msg.header.stamp, value)
+        self.push_message('setpoint', msg, conv.trajectory_to_setpoint, 'setpoint')
 
     def compute(self, step: int, est: EstimatedState, secondary: dict[str, Any],
                 first: bool) -> None:

@@ -103,20 +103,11 @@ class RateControllerNode(LockstepControllerNode):
         self.three_rotor.reset()
 
     def _on_rate_sp(self, msg: JointState) -> None:
-        try:
-            value = conv.rate_setpoint_from_msg(msg)
-        except conv.MessageError as error:
-            self.get_logger().warning(f'dropping rate setpoint: {error}')
-            return
-        self.push_secondary('rate_setpoint', msg.header.stamp, value)
+        self.push_message('rate_setpoint', msg, conv.rate_setpoint_from_msg, 'rate setpoint')
 
     def _on_fdi(self, msg: DiagnosticArray) -> None:
-        try:
-            value = conv.diagnostics_to_fault_estimate(msg)
-        except conv.MessageError as error:
-            self.get_logger().warning(f'dropping fdi status: {error}')
-            return
-        self.push_secondary('fdi', msg.header.stamp, value, before_first=FaultEstimate(t=0.0))
+        self.push_message('fdi', msg, conv.diagnostics_to_fault_estimate, 'fdi status',
+                          before_first=FaultEstimate(t=0.0))
 
     def compute(self, step: int, est: EstimatedState, secondary: dict[str, Any],
                 first: bool) -> None:

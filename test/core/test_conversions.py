@@ -152,3 +152,21 @@ def test_wrench_round_trip():
     back = conv.wrench_from_msg(conv.wrench_to_msg(wrench))
     assert back.thrust == 15.7
     np.testing.assert_allclose(back.torque, wrench.torque)
+
+
+def test_nan_in_any_setpoint_or_wrench_is_a_message_error():
+    # The nodes drop such a message with a warning instead of feeding NaN to their cores.
+    nan = math.nan
+    rate = conv.rate_setpoint_to_msg(RateSetpoint(t=0.0, body_rates=np.array([nan, 0, 0]),
+                                                  thrust=15.7))
+    attitude = conv.attitude_setpoint_to_msg(AttitudeSetpoint(
+        t=0.0, euler=np.zeros(3), thrust=15.7, euler_rates_ff=np.array([0.0, nan, 0.0])))
+    wrench = conv.wrench_to_msg(Wrench(t=0.0, thrust=nan, torque=np.zeros(3)))
+    trajectory = conv.setpoint_to_trajectory(Setpoint(
+        t=0.0, position=np.zeros(3), velocity=np.array([0.0, nan, 0.0])))
+    for msg, convert in ((rate, conv.rate_setpoint_from_msg),
+                         (attitude, conv.attitude_setpoint_from_msg),
+                         (wrench, conv.wrench_from_msg),
+                         (trajectory, conv.trajectory_to_setpoint)):
+        with pytest.raises(conv.MessageError, match='non-finite'):
+            convert(msg)

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import Log
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
@@ -22,8 +23,10 @@ from quadftc_ros.core.fdi import FaultDetector, load_fdi_config
 from quadftc_ros.core.frames import euler_from_quat
 from quadftc_ros.core.position_control import WaypointReference
 from quadftc_ros.core.simulator import FaultEvent, SimConfig
+from quadftc_ros.core.types import RateSetpoint
 from quadftc_ros.nodes.conversions import (
     diagnostics_to_key_values,
+    rate_setpoint_to_msg,
     stamp_nanoseconds,
     state_from_odometry,
 )
@@ -248,6 +251,18 @@ def test_controller_parameters_are_validated_through_the_parameter_service(ros_g
     [(ok, reason)] = ros_graph.set_parameters('position_controller',
                                               {'waypoints': [0.0, 1.0]})
     assert not ok and 'triples' in reason
+    # A NaN setpoint is dropped with a warning naming it; the node stays up.
+    logs = ros_graph.collect('/rosout', Log, DEEP_QOS)
+    bad = rate_setpoint_to_msg(RateSetpoint(t=0.0, body_rates=np.array([math.nan, 0.0, 0.0]),
+                                            thrust=15.7))
+    publisher = ros_graph.publisher('/control/rate_setpoint', JointState)
+    ros_graph.spin_until(lambda: publisher.get_subscription_count() > 0, 10.0,
+                         'the rate controller to subscribe')
+    publisher.publish(bad)
+    ros_graph.spin_until(lambda: any('dropping rate setpoint' in m.msg for m in logs), 10.0,
+                         'the rate controller to drop the NaN setpoint')
+    [(ok, _)] = ros_graph.set_parameters('rate_controller', {'rate_controller': 'adaptive_ndi'})
+    assert ok
 
 
 def test_controllers_started_after_the_ekf_computed_step_0_join_through_the_cascade(ros_graph):

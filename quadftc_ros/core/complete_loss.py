@@ -356,12 +356,18 @@ def rate_loop_and_mix(t: float, sp: RateSetpoint, euler, body_rates, effectivene
     sp = with_yaw_policy(sp, mixer, effectiveness)
     wrench = three_rotor_wrench(t, sp, euler, body_rates, effectiveness, three_rotor,
                                 mixer.config.complete_loss_effectiveness)
-    yaw_enabled = sp.yaw_enabled and wrench is None
-    if wrench is None:
+    law_flies = wrench is None
+    yaw_enabled = sp.yaw_enabled and law_flies
+    if law_flies:
         wrench = law.update(t, body_rates, sp)
     if not armed:
         wrench = Wrench(t=t, thrust=0.0, torque=np.zeros(3))
     speeds = mixer.mix(wrench, effectiveness, yaw_enabled=yaw_enabled)
-    law.notify_applied(mixer.last.achieved[1:])
+    if law_flies:
+        law.notify_applied(mixer.last.achieved[1:])
+    else:
+        # Its reference model, error history and Delta estimate would be stale if the rotor
+        # came back (/fdi/clear): it then starts again from the measured rates.
+        law.reset()
     three_rotor.notify_commanded(speeds, effectiveness)
     return wrench, speeds

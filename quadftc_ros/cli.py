@@ -3,11 +3,23 @@
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 from pathlib import Path
 
 __all__ = ['main']
+
+
+def _duration(text: str) -> float:
+    """--duration: a finite number of seconds > 0 (argparse type)."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value > 0.0):
+        raise argparse.ArgumentTypeError(f'must be a number of seconds > 0, got {text!r}')
+    return value
 
 
 def _cmd_list(args: argparse.Namespace) -> int:
@@ -48,17 +60,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
     except ScenarioError as error:
         print(f'quadftc run: {error}', file=sys.stderr)
         return 2
-    if args.mode:
-        scenario.mode = args.mode
-    if args.no_faults:
-        scenario = scenario.without_faults()
     runs = scenario.expand()
     if args.no_faults:
         runs = [run.without_faults() for run in runs]
     if args.mode:
         for run in runs:
             run.mode = args.mode
-    if args.duration:
+    if args.duration is not None:
         for run in runs:
             run.duration_s = args.duration
     exit_code = 0
@@ -146,7 +154,7 @@ def main(argv: list[str] | None = None) -> int:
     run.add_argument('--domain-id', type=int, help='ROS_DOMAIN_ID (default: a free one)')
     run.add_argument('--no-faults', action='store_true',
                      help='remove the fault schedule (inject live with `quadftc fault`)')
-    run.add_argument('--duration', type=float, help='override the duration [s]')
+    run.add_argument('--duration', type=_duration, help='override the duration [s, > 0]')
     run.add_argument('--log-dir', help='where node logs go (default a temp dir)')
     run.add_argument('--quiet', action='store_true', help='no progress line')
     sub.add_parser('list', help='list the scenarios')

@@ -68,3 +68,13 @@ def test_bad_scenarios_are_rejected_with_a_reason(raw, message):
 def test_unknown_scenario_lists_the_known_ones():
     with pytest.raises(ScenarioError, match='emergency_landing'):
         load_scenario('no_such_scenario')
+
+
+@pytest.mark.parametrize('text', ['-1', '0', 'nan', 'inf', 'soon'])
+def test_run_refuses_a_duration_that_is_not_a_positive_number(text, capsys):
+    from quadftc_ros import cli
+
+    with pytest.raises(SystemExit) as stop:
+        cli.main(['run', 'hover_fault', '--duration', text])
+    assert stop.value.code == 2
+    assert 'seconds > 0' in capsys.readouterr().err

@@ -17,7 +17,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import CameraInfo, Image, JointState
 from std_msgs.msg import String, UInt32
@@ -41,11 +41,6 @@ from quadftc_ros.nodes.common import (
 )
 from quadftc_ros.nodes.supervisor_params import STARTUP_ONLY, SUPERVISOR_PARAMETERS
 
-#: Transient local like LATCHED_QOS, but keeps the last transitions so that two in one step
-#: (FAULT_DETECTED -> EMERGENCY_LANDING) both reach a reader; depth-1 readers still match.
-MODE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                      reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 SMALL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2,
                        reliability=ReliabilityPolicy.RELIABLE)
 WATCHED_TOPICS = {'rate_setpoint': '/control/rate_setpoint',
@@ -67,7 +62,11 @@ class SupervisorNode(Node):
         self._build()
         self.pub_sp = self.create_publisher(MultiDOFJointTrajectory, '/aela/setpoint',
                                             RELIABLE_QOS)
-        self.pub_mode = self.create_publisher(String, '/aela/mode', MODE_QOS)
+        # Latched with depth 1, as a ROS 2 user expects of a state topic: a late joiner
+        # (`ros2 topic echo --once /aela/mode`) gets the current mode, not the oldest kept
+        # transition. Matched readers still get every transition (two in one step are two
+        # writes, delivered as they are written); the full history is also on /rosout.
+        self.pub_mode = self.create_publisher(String, '/aela/mode', LATCHED_QOS)
         self.pub_markers = self.create_publisher(MarkerArray, '/aela/markers', SMALL_QOS)
         qos = step_input_qos(bool(self.params['lockstep']))  # fixed at start-up
         self.create_subscription(Odometry, '/ekf/odom', self._on_odom, qos)

@@ -108,6 +108,12 @@ def test_moderate_fault_mid_mission_lands_at_a_clear_site(ros_graph):
     shown = [m.markers[0] for m in markers if m.markers and m.markers[0].action == Marker.ADD]
     assert shown and np.hypot(shown[-1].pose.position.x - site[0],
                               shown[-1].pose.position.y - site[1]) < 0.05
+    # /aela/mode is latched with depth 1: a reader that joins now (`ros2 topic echo --once`)
+    # gets the current mode only, however deep its own history.
+    late = ros_graph.collect('/aela/mode', String, MODE_QOS)
+    ros_graph.spin_until(lambda: late, 10.0, 'the latched mode')
+    ros_graph.spin_for(0.5)
+    assert [m.data.split(':')[0] for m in late] == ['LANDED']
 
 
 def test_killing_the_ekf_gives_failsafe_within_0_2_s_of_sim_time(ros_graph):

@@ -3,9 +3,11 @@
 Pure numpy on a `series.Run`. Definitions (docs/recording.md repeats them):
 
 - fault truth: the sim's scheduled faults (``fault_times/motors/losses`` parameters seen in
-  /parameter_events), else the first motor_loss parameter change, else the /sim/status
-  bracket (last status without, first with a loss, 10 Hz) refined to the step where the
-  true body rates change slope; motor = the one with the largest loss;
+  /parameter_events, exact), else the /sim/status bracket (last status without, first with
+  a loss, 10 Hz) refined to the step where the true body rates change slope (a live
+  injection through the parameter service takes effect at the next physics step), else
+  the log time of the first motor_loss parameter change; motor = the one with the largest
+  loss;
 - tracking RMSE [m]: 3-D distance between the true position and the setpoint of the same
   stamp, over ``window`` seconds before the fault and after it (the after-window ends
   early when the supervisor starts an emergency landing);
@@ -59,11 +61,6 @@ def fault_truth(run: Run) -> FaultTruth:
             strict=False) if float(t) >= 0.0 and float(f) > 0.0)
         if entries:
             return FaultTruth(*entries[0])
-    for t, node, name, value in sorted(run.fault_parameters, key=lambda e: e[0]):
-        if node.endswith('sim') and name == 'motor_loss' and value is not None:
-            losses = np.asarray(value, dtype=float)
-            if losses.shape == (4,) and np.any(losses > 0.0):
-                return FaultTruth(t, int(np.argmax(losses)) + 1, float(losses.max()))
     applied = run.applied_loss
     hits = np.flatnonzero(np.any(applied.values > 0.0, axis=1)) if len(applied) else []
     if len(hits):
@@ -73,16 +70,24 @@ def fault_truth(run: Run) -> FaultTruth:
         t_before = float(applied.t[first - 1]) if first > 0 else -math.inf
         return FaultTruth(_refine_fault_time(run, t_before, t_after),
                           int(np.argmax(losses)) + 1, float(losses.max()))
+    for t, node, name, value in sorted(run.fault_parameters, key=lambda e: e[0]):
+        if node.endswith('sim') and name == 'motor_loss' and value is not None:
+            losses = np.asarray(value, dtype=float)
+            if losses.shape == (4,) and np.any(losses > 0.0):
+                return FaultTruth(t, int(np.argmax(losses)) + 1, float(losses.max()))
     return FaultTruth(NAN, 0, 0.0)
 
 
 def _refine_fault_time(run: Run, t_before: float, t_after: float) -> float:
-    """Fault time inside the /sim/status bracket (t_before, t_after] (10 Hz status).
+    """Fault time from the /sim/status bracket (t_before: last without a loss, t_after: first).
 
+    /sim/status goes out at 10 Hz and at once when the loss changes.
     A thrust loss acts at once (no motor lag), so the true body rates change slope at the
     fault: the fault acted during the step that ends at the sample k with the largest
-    one-sample change of angular acceleration, i.e. t_f = t_(k-1). Without truth rates the
-    bracket's end is returned.
+    one-sample change of angular acceleration, i.e. t_f = t_(k-1). That sample k may be one
+    step after t_after: a scheduled loss is announced with the first output it shaped, but a
+    live one (the parameter service) with the step at which it was set, before the step it
+    acts in. Without truth rates the bracket's end is returned.
     """
     rates = run.body_rates
     if len(rates) < 4:
@@ -90,7 +95,7 @@ def _refine_fault_time(run: Run, t_before: float, t_after: float) -> float:
     accel = np.diff(rates.values, axis=0)              # rate change over each step
     jerk = np.linalg.norm(np.diff(accel, axis=0), axis=1)  # change of that change
     t_end = rates.t[2:]                                 # sample that ends the 2nd step
-    inside = (t_end > t_before) & (t_end <= t_after + 1e-9)
+    inside = (t_end > t_before) & (t_end <= t_after + _step(run) + 1e-9)
     if not np.any(inside):
         return t_after
     k = int(np.flatnonzero(inside)[np.argmax(jerk[inside])])

@@ -69,7 +69,9 @@ class Run:
         touchdown: {t, speed, tilt} from /sim/status, or None.
         modes: (t [s], text) of every /aela/mode message.
         fault_parameters: (t [s], node, name, value) of motor_loss / fault_* parameter
-            events (the injections), from /parameter_events.
+            events (the injections), from /parameter_events; t is the bag's log time (the
+            recorder's clock, sim time in a graph run), not the event's stamp: the sim is the
+            clock source and stamps its own events with the system clock.
 
     """
 
@@ -238,9 +240,8 @@ def _absorb(run: Run, rows: _Collector, topic: str, msg, log_time: float) -> Non
     elif topic == '/aela/mode':
         run.modes.append((log_time, str(msg.data)))
     elif topic == '/parameter_events':
-        t = msg.stamp.sec + msg.stamp.nanosec * 1e-9
         for group in (msg.new_parameters, msg.changed_parameters):
             for param in group:
                 if param.name == 'motor_loss' or param.name.startswith('fault_'):
-                    run.fault_parameters.append((t, msg.node, param.name,
+                    run.fault_parameters.append((log_time, msg.node, param.name,
                                                  _parameter_value(param.value)))

@@ -23,6 +23,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bag_tools import diagnostic_values, read_topics, stamp_s  # noqa: E402
 from process_audit import processes_on_domain  # noqa: E402
 
+from quadftc_ros.analysis.metrics import compute_metrics  # noqa: E402
+from quadftc_ros.analysis.series import load_run  # noqa: E402
 from quadftc_ros.core.frames import euler_from_quat  # noqa: E402
 from quadftc_ros.runner.environment import isolated_domain  # noqa: E402
 from quadftc_ros.runner.graph import run_scenario  # noqa: E402
@@ -139,6 +141,14 @@ def test_live_fault_injection_through_the_parameter_service(tmp_path):
     assert list(flagged) == ['motor_2']
     modes = [m.data.split(':')[0] for m in topics['/aela/mode']]
     assert modes[-1] == 'LANDED', modes
+    # The analysis times the live fault in sim time (the sim stamps its parameter events
+    # with the system clock) at the step it acted in: identified one sample later, with
+    # the one-sample rate jump of a 40 % loss on motor 2 (about 10 deg/s in roll).
+    metrics = compute_metrics(load_run(bag))
+    assert 0.0 < metrics['fault_t_s'] < 60.0, metrics['fault_t_s']
+    assert (metrics['fault_motor'], metrics['fault_loss']) == (2, 0.4)
+    assert metrics['detection_delay_steps'] == 1, metrics['detection_delay_s']
+    assert abs(metrics['rate_jump_dps'][0]) > 7.0, metrics['rate_jump_dps']
 
 
 def test_invalid_live_fault_is_rejected_with_a_reason(ros_graph):

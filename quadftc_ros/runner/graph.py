@@ -123,9 +123,9 @@ def run_scenario(scenario: Scenario, *, bag: Path | None, domain: int | None = N
     try:
         with isolated_domain(domain) as domain_id:
             env = graph_environment(domain_id)
-            if not quiet:
-                print(f'   ROS_DOMAIN_ID={domain_id} (inject faults with: '
-                      f'ROS_DOMAIN_ID={domain_id} quadftc fault --motor N --loss F)', flush=True)
+            # Even when quiet: it is what a live injection from another shell needs.
+            print(f'   ROS_DOMAIN_ID={domain_id} (inject faults with: '
+                  f'ROS_DOMAIN_ID={domain_id} quadftc fault --motor N --loss F)', flush=True)
             # The runner's own node joins the same private domain.
             os.environ.update({k: env[k] for k in ('ROS_DOMAIN_ID',
                                                    'ROS_AUTOMATIC_DISCOVERY_RANGE',

@@ -24,7 +24,7 @@ __all__ = ['Run', 'load_run', 'Series']
 #: Topics the analysis reads (the rest of the bag is ignored).
 TOPICS = ('/sim/ground_truth', '/aela/setpoint', '/fdi/status', '/sim/status',
           '/control/motor_command', '/control/wrench', '/sim/motor_speeds', '/aela/mode',
-          '/parameter_events', '/ekf/odom')
+          '/parameter_events', '/ekf/odom', '/clock')
 MOTORS = ('motor_1', 'motor_2', 'motor_3', 'motor_4')
 
 
@@ -67,11 +67,11 @@ class Run:
         applied_loss: per motor, from /sim/status (the truth the sim applied).
         timeouts: lockstep timeouts counted by the sim (latest /sim/status).
         touchdown: {t, speed, tilt} from /sim/status, or None.
-        modes: (t [s], text) of every /aela/mode message.
+        modes: (t [s], text) of every /aela/mode message (its log time in sim time).
         fault_parameters: (t [s], node, name, value) of motor_loss / fault_* parameter
-            events (the injections), from /parameter_events; t is the bag's log time (the
-            recorder's clock, sim time in a graph run), not the event's stamp: the sim is the
-            clock source and stamps its own events with the system clock.
+            events (the injections), from /parameter_events; t is the bag's log time in sim
+            time, not the event's stamp: the sim is the clock source and stamps its own
+            events with the system clock.
 
     """
 
@@ -179,13 +179,28 @@ def load_run(path: str | os.PathLike) -> Run:
     run.motor_commands = rows.series('commands', 4)
     run.estimated_loss = rows.series('est_loss', 4)
     run.applied_loss = rows.series('applied', 4)
-    run.modes.sort(key=lambda m: m[0])
+    # Unstamped messages are timed by their log time, which is the recorder's clock: sim
+    # time in a graph run, but the system clock for a recorder started without
+    # use_sim_time (as rosbag2 records). /clock maps either onto sim time.
+    to_sim = _log_to_sim_time(rows.series('clock', 1))
+    run.modes = sorted(((to_sim(t), text) for t, text in run.modes), key=lambda m: m[0])
+    run.fault_parameters = [(to_sim(t), *rest) for t, *rest in run.fault_parameters]
     run.complete = reader.complete
     return run
 
 
+def _log_to_sim_time(clock: Series):
+    """Log time [s] -> sim time [s] from the (log time, /clock) pairs; identity without."""
+    if len(clock) < 2:
+        return lambda t: t
+    log_t, sim_t = clock.t, clock.values[:, 0]
+    return lambda t: float(np.interp(t, log_t, sim_t))
+
+
 def _absorb(run: Run, rows: _Collector, topic: str, msg, log_time: float) -> None:
-    if topic == '/sim/ground_truth':
+    if topic == '/clock':
+        rows.add('clock', log_time, (msg.clock.sec + msg.clock.nanosec * 1e-9,))
+    elif topic == '/sim/ground_truth':
         t = _stamp(msg.header)
         p, q = msg.pose.pose.position, msg.pose.pose.orientation
         rows.add('position', t, (p.x, p.y, p.z))

@@ -171,3 +171,43 @@ def test_analyze_prints_table_and_json_and_writes_every_figure(run_bag, tmp_path
 def test_analyze_rejects_a_missing_bag(tmp_path, capsys):
     assert main([str(tmp_path / 'missing.mcap')]) == 2
     assert 'cannot read' in capsys.readouterr().err
+
+
+def test_a_wall_clock_recorder_is_mapped_onto_sim_time_through_clock(tmp_path):
+    # A recorder started by hand without use_sim_time logs in system time (as rosbag2
+    # does), and the sim stamps its parameter events with the system clock too: the
+    # unstamped mode and the injection must still come out in sim time.
+    wall = 1.8e9                      # [s] system time at sim time 0
+    rate = 0.8                        # the graph runs at 0.8x real time
+    path = tmp_path / 'wall.mcap'
+    q = [qos_profile()]
+    with BagWriter(path) as bag:
+        clock = bag.add_topic('/clock', 'rosgraph_msgs/msg/Clock', q)
+        mode = bag.add_topic('/aela/mode', 'std_msgs/msg/String', q)
+        events = bag.add_topic('/parameter_events', 'rcl_interfaces/msg/ParameterEvent', q)
+        for k in range(300):
+            t = k * TS
+            sec, nsec = divmod(round(t * 1e9), 10**9)
+            msg = T['rosgraph_msgs/msg/Clock'](clock=T['builtin_interfaces/msg/Time'](
+                sec=sec, nanosec=nsec))
+            bag.write(clock, round((wall + t / rate) * 1e9),
+                      _ser(msg, 'rosgraph_msgs/msg/Clock'))
+        bag.write(mode, round((wall + 1.0 / rate) * 1e9), _string('FAULT_DETECTED: motor 2'))
+        value = T['rcl_interfaces/msg/ParameterValue'](
+            type=8, bool_value=False, integer_value=0, double_value=0.0, string_value='',
+            byte_array_value=np.array([], dtype=np.uint8),
+            bool_array_value=np.array([], dtype=bool),
+            integer_array_value=np.array([], dtype=np.int64),
+            double_array_value=np.array([0.0, 0.4, 0.0, 0.0]), string_array_value=[])
+        event = T['rcl_interfaces/msg/ParameterEvent'](
+            stamp=T['builtin_interfaces/msg/Time'](sec=int(wall), nanosec=0), node='/sim',
+            new_parameters=[], changed_parameters=[T['rcl_interfaces/msg/Parameter'](
+                name='motor_loss', value=value)], deleted_parameters=[])
+        bag.write(events, round((wall + 0.99 / rate) * 1e9),
+                  _ser(event, 'rcl_interfaces/msg/ParameterEvent'))
+    run = load_run(path)
+    assert run.modes[0][0] == pytest.approx(1.0, abs=1e-6)
+    assert run.fault_parameters[0][0] == pytest.approx(0.99, abs=1e-6)
+    truth = compute_metrics(run)
+    assert truth['fault_t_s'] == pytest.approx(0.99, abs=1e-6)
+    assert (truth['fault_motor'], truth['fault_loss']) == (2, 0.4)

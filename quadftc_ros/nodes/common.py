@@ -232,8 +232,10 @@ def run_node(node_factory: Callable[[], Node], args: Sequence[str] | None = None
             makes it a parameter); default from QUADFTC_EXECUTOR, else 'events'.
 
     SIGINT and SIGTERM end the spin cleanly (the events executor does not return on rclpy's
-    own signal handling, so they set a flag checked every 0.2 s). A node that fails to
-    construct (e.g. an invalid parameter) prints the reason and exits 2.
+    own signal handling, so they set a flag checked every 0.2 s). A node whose work has an
+    end (replay) sets the result of its ``done`` Future, the exit code; raising SystemExit
+    in a callback instead would be logged by the executor as a fatal exception. A node that
+    fails to construct (e.g. an invalid parameter) prints the reason and exits 2.
 
     """
     default = os.environ.get('QUADFTC_EXECUTOR', 'events')
@@ -253,7 +255,9 @@ def run_node(node_factory: Callable[[], Node], args: Sequence[str] | None = None
             choice = executor(node)
         spinner = EventsExecutor() if choice == 'events' else SingleThreadedExecutor()
         spinner.add_node(node)
-        never = Future()
+        done = getattr(node, 'done', None)
+        if not isinstance(done, Future):
+            done = Future()  # runs until a signal or an external shutdown
         profile_dir = os.environ.get('QUADFTC_PROFILE_DIR')
         profiler = None
         if profile_dir:
@@ -262,8 +266,10 @@ def run_node(node_factory: Callable[[], Node], args: Sequence[str] | None = None
 
             profiler = cProfile.Profile()
             profiler.enable()
-        while not stop and rclpy.ok():
-            spinner.spin_until_future_complete(never, timeout_sec=0.2)
+        while not stop and rclpy.ok() and not done.done():
+            spinner.spin_until_future_complete(done, timeout_sec=0.2)
+        if done.done():
+            code = int(done.result() or 0)
         if profiler is not None:
             profiler.disable()
             os.makedirs(profile_dir, exist_ok=True)

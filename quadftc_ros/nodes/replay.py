@@ -18,6 +18,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy
+from rclpy.task import Future
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from quadftc_ros.bag import BagReadError
@@ -57,6 +58,8 @@ class Replay(Node):
 
     def __init__(self) -> None:
         super().__init__('replay')
+        #: Result = exit code once the bag is played out (run_node stops spinning).
+        self.done = Future()
         self._p = p = declare_parameters(self, PARAMS)
         clean = [t for t in p['exclude_topics'] if t]
         try:
@@ -152,15 +155,12 @@ class Replay(Node):
         print(f'[replay] done {json.dumps(report)}', file=sys.stderr, flush=True)
         self._timer.cancel()
         if self._p['exit_when_done']:
-            raise SystemExit(0)
+            self.done.set_result(0)
 
 
 def main(args: list[str] | None = None) -> int:
     """``ros2 run quadftc_ros replay``."""
-    try:
-        return run_node(Replay, args)
-    except SystemExit as done:
-        return int(done.code or 0)
+    return run_node(Replay, args)
 
 
 if __name__ == '__main__':

@@ -83,6 +83,8 @@ def test_replayed_bag_rerecords_identically_with_generated_clock(ros_graph, tmp_
             clocks.append(stamp_ns(message.type_name, message.data))
     assert ks == list(range(steps))  # every message, in stamp order
     assert clocks == [k * STEP_NS for k in range(steps)]  # /clock generated from the stamps
+    # The node's work has an end: it says so and exits 0 without a fatal callback error.
+    assert 'FATAL' not in log and 'Traceback' not in log, log
     report = log.split('[replay] done ', 1)[1].splitlines()[0]
     speed = json.loads(report)['speed']
     if rate > 0:

@@ -1,20 +1,8 @@
-"""Integration-test fixtures: real node processes over DDS on an isolated domain."""
+"""Integration-test fixtures: the package's own (quadftc_ros.testing), as a user gets them."""
 
 import sys
 from pathlib import Path
 
-import pytest
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # bag_tools, process_audit
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-from graph_fixture import RosGraph  # noqa: E402
-
-
-@pytest.fixture
-def ros_graph(tmp_path):
-    """A RosGraph whose processes are all stopped at teardown, pass or fail."""
-    graph = RosGraph(tmp_path)
-    try:
-        yield graph
-    finally:
-        graph.close()
+from quadftc_ros.testing import ros_graph  # noqa: E402, F401

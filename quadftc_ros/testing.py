@@ -1,14 +1,23 @@
-"""A graph of real node processes on an isolated DDS domain, for plain-pytest integration tests.
+"""Plain-pytest integration testing: real node processes on an isolated DDS domain.
 
-Usage (see conftest.py's ``ros_graph`` fixture)::
+No launch_testing: a test starts the graph's executables as OS processes (each with its
+config/<node>.yaml and the test's parameters on top), talks to them over DDS from an
+in-test rclpy node, and everything is stopped at teardown, pass or fail. Each graph gets
+its own ROS_DOMAIN_ID (domain_coordinator) and loopback-only discovery.
 
-    def test_x(ros_graph):
-        ros_graph.start('sim', {'mode': 'lockstep'})
-        ros_graph.wait_for_nodes(['sim'])
+In your own project (a ``conftest.py``)::
+
+    from quadftc_ros.testing import ros_graph  # noqa: F401  (the fixture)
+
+    def test_the_sim_publishes_the_clock(ros_graph):
         clock = ros_graph.collect('/clock', Clock)
-        ros_graph.spin_until(lambda: clock, timeout_s=10)
+        ros_graph.start('sim', {'mode': 'lockstep', 'paused': True})
+        ros_graph.wait_for_nodes(['sim'])
+        ros_graph.release_sim()
+        ros_graph.spin_until(lambda: clock, timeout_s=10, what='/clock')
 
-Everything started is stopped at teardown, even when the test fails.
+``RosGraph.start_command`` runs a node of your own (any command line) in the same domain,
+so it can be tested against the simulator and the controllers.
 """
 
 from __future__ import annotations
@@ -19,6 +28,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import pytest
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
@@ -31,7 +41,7 @@ from quadftc_ros.runner.graph import CHAIN_CONNECTIONS, node_command, write_para
 from quadftc_ros.runner.monitor import get_remote_parameters, set_remote_parameters
 from quadftc_ros.runner.processes import NodeProcess, ProcessGroup
 
-__all__ = ['RosGraph']
+__all__ = ['RosGraph', 'ros_graph']
 
 
 class RosGraph:
@@ -68,6 +78,14 @@ class RosGraph:
         if not use_config:
             command = [c for c in command if not c.endswith(f'/config/{name}.yaml')]
         return self.group.start(name, command)
+
+    def start_command(self, name: str, command: list[str]) -> NodeProcess:
+        """Start any command line (a node of your own) as ``name`` in this graph's domain.
+
+        It inherits the graph's environment (ROS_DOMAIN_ID, loopback discovery); its
+        output goes to the graph's log directory and it is stopped at teardown.
+        """
+        return self.group.start(name, list(command))
 
     def spin_until(self, predicate: Callable[[], Any], timeout_s: float = 10.0,
                    what: str = 'condition') -> Any:
@@ -150,3 +168,13 @@ class RosGraph:
             return future.result()
         finally:
             self.node.destroy_client(client)
+
+
+@pytest.fixture
+def ros_graph(tmp_path):
+    """A RosGraph whose processes are all stopped at teardown, pass or fail."""
+    graph = RosGraph(tmp_path)
+    try:
+        yield graph
+    finally:
+        graph.close()

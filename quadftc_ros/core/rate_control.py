@@ -111,16 +111,18 @@ class AdaptiveNdiConfig:
     @classmethod
     def from_dict(cls, raw: dict) -> AdaptiveNdiConfig:
         """Build from a flat dict of the YAML parameter names (see config/rate_controller.yaml)."""
+        d = cls()  # a missing key keeps the default
         cfg = cls(
-            ts=float(raw.get('ts', 0.01)),
+            ts=float(raw.get('ts', d.ts)),
             reference_time_constant=axis_vector(raw.get('ndi_reference_time_constant',
-                                                  [0.1, 0.1, 0.15])),
-            c2_poles=tuple(float(v) for v in raw.get('ndi_c2_poles', [0.86, 0.3])),
-            k_m=float(raw.get('ndi_k_m', 0.0)),
-            delta_filter=float(raw.get('ndi_delta_filter', 0.3)),
-            delta_limit=float(raw.get('ndi_delta_limit', 2.0)),
-            torque_limit=axis_vector(raw.get('torque_limit', [2.0, 2.0, 0.4])),
-            yaw_damping_time_constant=float(raw.get('yaw_damping_time_constant', 1.0)),
+                                                        d.reference_time_constant)),
+            c2_poles=tuple(float(v) for v in raw.get('ndi_c2_poles', d.c2_poles)),
+            k_m=float(raw.get('ndi_k_m', d.k_m)),
+            delta_filter=float(raw.get('ndi_delta_filter', d.delta_filter)),
+            delta_limit=float(raw.get('ndi_delta_limit', d.delta_limit)),
+            torque_limit=axis_vector(raw.get('torque_limit', d.torque_limit)),
+            yaw_damping_time_constant=float(raw.get('yaw_damping_time_constant',
+                                                    d.yaw_damping_time_constant)),
         )
         cfg.validate()
         return cfg

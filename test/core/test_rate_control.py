@@ -171,3 +171,13 @@ def test_a_nan_setting_is_rejected(config_class, key):
     raw[key] = float('nan')
     with pytest.raises(ValueError):
         config_class.from_dict(raw)
+
+
+def test_the_core_defaults_are_the_shipped_gains():
+    # An AdaptiveNdiRateController built without a config flies what the node flies.
+    shipped = AdaptiveNdiConfig.from_dict(load_node_parameters('rate_controller'))
+    default = AdaptiveNdiConfig()
+    np.testing.assert_array_equal(default.reference_time_constant,
+                                  shipped.reference_time_constant)
+    assert (default.c2_poles, default.delta_filter, default.k_m) == (
+        shipped.c2_poles, shipped.delta_filter, shipped.k_m)

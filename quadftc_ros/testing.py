@@ -23,6 +23,7 @@ so it can be tested against the simulator and the controllers.
 from __future__ import annotations
 
 import contextlib
+import os
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -42,6 +43,10 @@ from quadftc_ros.runner.monitor import get_remote_parameters, set_remote_paramet
 from quadftc_ros.runner.processes import NodeProcess, ProcessGroup
 
 __all__ = ['RosGraph', 'ros_graph']
+
+# The in-test nodes (RosGraph's probe, a test's own) discover on loopback too, as the graph's
+# processes do (graph_environment), unless the environment names another range.
+os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
 
 class RosGraph:

@@ -17,6 +17,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
@@ -111,6 +116,28 @@ def test_scenario1_recovers_then_lands(scenario1_bag):
     assert z[-1] < 0.05, 'not on the ground at the end'
 
 
+def _wait_for_sim_time(domain: int, t_s: float, timeout_s: float) -> None:
+    """Block until /clock on ``domain`` reaches ``t_s`` [s sim] (a probe node of its own)."""
+    context = Context()
+    rclpy.init(context=context, domain_id=domain)
+    try:
+        node = Node('clock_probe', context=context)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        latest = [0.0]
+        node.create_subscription(
+            Clock, '/clock',
+            lambda m: latest.__setitem__(0, m.clock.sec + m.clock.nanosec * 1e-9), 10)
+        deadline = time.monotonic() + timeout_s
+        while latest[0] < t_s:
+            assert time.monotonic() < deadline, f'sim time never reached {t_s} s'
+            executor.spin_once(timeout_sec=0.1)
+        executor.shutdown()
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
 def test_live_fault_injection_through_the_parameter_service(tmp_path):
     bag = tmp_path / 'live.mcap'
     with isolated_domain() as domain:
@@ -119,11 +146,12 @@ def test_live_fault_injection_through_the_parameter_service(tmp_path):
              '--domain-id', str(domain), '--quiet', '--log-dir', str(tmp_path / 'logs')],
             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         try:
-            # Inject once the mission is under way (the mode topic says NOMINAL).
-            deadline = time.monotonic() + 120.0
+            # Inject once the mission is under way: after 5 s of sim time (airborne; the
+            # FDI is armed), not while the sim still waits at step 0 for its release.
+            _wait_for_sim_time(domain, 5.0, timeout_s=120.0)
+            deadline = time.monotonic() + 60.0
             injected = None
             while injected is None and time.monotonic() < deadline:
-                time.sleep(2.0)
                 attempt = subprocess.run(
                     [QUADFTC, 'fault', '--motor', '2', '--loss', '0.4', '--domain-id',
                      str(domain), '--timeout', '2'], capture_output=True, text=True)

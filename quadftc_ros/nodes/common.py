@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import ctypes
 import math
 import os
 import signal
@@ -219,6 +220,25 @@ def declare_parameters(node: Node, specs: Sequence[ParamSpec],
     return values
 
 
+def terminate_with_parent() -> None:
+    """SIGTERM this process when the runner or test that started it dies (Linux).
+
+    The starter names itself in QUADFTC_PARENT_PID (runner/processes.py); without it (a
+    node started by hand or by ros2 run) nothing changes. Called once the SIGTERM handler
+    is in place, so that the signal stops the spin cleanly.
+    """
+    parent = os.environ.get('QUADFTC_PARENT_PID', '')
+    if not parent.isdigit():
+        return
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):  # not Linux/glibc: the orderly stop only
+        return
+    if os.getppid() != int(parent):  # it died before the request took effect
+        os.kill(os.getpid(), signal.SIGTERM)
+
+
 def run_node(node_factory: Callable[[], Node], args: Sequence[str] | None = None,
              executor: str | Callable[[Node], str] | None = None) -> int:
     """The Jazzy ``main``: init -> spin -> destroy_node -> shutdown; returns an exit code.
@@ -247,6 +267,7 @@ def run_node(node_factory: Callable[[], Node], args: Sequence[str] | None = None
     stop: list[int] = []
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda signum, _frame: stop.append(signum))
+    terminate_with_parent()  # after the handlers: its SIGTERM then stops the spin cleanly
     node = None
     code = 0
     try:

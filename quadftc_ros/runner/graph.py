@@ -115,8 +115,10 @@ def run_scenario(scenario: Scenario, *, bag: Path | None, domain: int | None = N
     def _on_sigint(signum, frame):  # noqa: ARG001
         interrupted['flag'] = True
 
-    previous_int = signal.signal(signal.SIGINT, _on_sigint)
-    previous_term = signal.signal(signal.SIGTERM, _on_sigint)
+    # Ctrl-C, kill, and the terminal closing (SIGHUP: the children run in sessions of
+    # their own and would not get it) all end the run in order.
+    previous = {sig: signal.signal(sig, _on_sigint)
+                for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
     start_wall = time.monotonic()
     saved_environment = dict(os.environ)
     result = RunResult(scenario.label, bag, 1, 'not started', 0.0, 0.0, log_dir=log_dir)
@@ -180,8 +182,8 @@ def run_scenario(scenario: Scenario, *, bag: Path | None, domain: int | None = N
     finally:
         os.environ.clear()
         os.environ.update(saved_environment)
-        signal.signal(signal.SIGINT, previous_int)
-        signal.signal(signal.SIGTERM, previous_term)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
         result.wall_time_s = time.monotonic() - start_wall
     if interrupted['flag'] and result.reason not in ('completed', 'landed'):
         result.reason = 'interrupted (Ctrl-C)'

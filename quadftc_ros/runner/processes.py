@@ -2,7 +2,10 @@
 
 Each child runs in its own session (process group) so that a Ctrl-C on the terminal reaches
 only the runner, which then stops the children in order: SIGINT (rclpy shuts down cleanly,
-the recorder closes its file), then SIGTERM, then SIGKILL for anything still alive.
+the recorder closes its file), then SIGTERM, then SIGKILL for anything still alive. The
+children learn the starter's pid (``QUADFTC_PARENT_PID``) and the project's nodes ask Linux
+for a SIGTERM when it dies without stopping them (SIGKILL, a crash; nodes/common.run_node),
+so no node outlives its runner or test.
 """
 
 from __future__ import annotations
@@ -14,7 +17,10 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-__all__ = ['NodeProcess', 'ProcessGroup', 'NodeCrashedError']
+__all__ = ['NodeProcess', 'ProcessGroup', 'NodeCrashedError', 'PARENT_PID_VARIABLE']
+
+#: Environment variable naming the pid of the process that started a node.
+PARENT_PID_VARIABLE = 'QUADFTC_PARENT_PID'
 
 
 class NodeCrashedError(RuntimeError):
@@ -66,11 +72,13 @@ class ProcessGroup:
         if name in self.processes and self.processes[name].popen.poll() is None:
             raise RuntimeError(f'node {name!r} is already running')
         log_path = self.log_dir / f'{name}.log'
-        log_file = open(log_path, 'wb')  # noqa: SIM115 - handed to the child
-        popen = subprocess.Popen(command, env=self.env, stdout=log_file,
-                                 stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                 start_new_session=True)
-        log_file.close()
+        env = {**self.env, PARENT_PID_VARIABLE: str(os.getpid())}
+        with open(log_path, 'wb') as log_file:  # the child keeps its own descriptor
+            popen = subprocess.Popen(command, env=env, stdout=log_file,
+                                     stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                     start_new_session=True)
+        # A name restarted after an expected stop is watched for crashes again.
+        self.expected_exit.discard(name)
         process = NodeProcess(name, command, popen, log_path)
         self.processes[name] = process
         return process

@@ -103,6 +103,48 @@ def test_no_process_left_after_ctrl_c(tmp_path):
     assert reader.complete, reader.error
 
 
+def test_the_terminal_closing_ends_the_run_in_order(tmp_path):
+    # SIGHUP reaches only the runner (every node has a session of its own): it must stop
+    # the graph as for Ctrl-C, not leave it running without a terminal.
+    with isolated_domain() as domain:
+        run = _start_run(tmp_path, domain)
+        try:
+            _wait_until_flying(tmp_path, domain)
+            run.send_signal(signal.SIGHUP)
+            output, _ = run.communicate(timeout=60)
+            left = processes_on_domain(domain)
+        finally:
+            if run.poll() is None:
+                run.kill()
+            for pid, _ in processes_on_domain(domain):  # never leave them to later tests
+                subprocess.run(['kill', '-9', str(pid)], check=False)
+        assert run.returncode == 130, output
+        assert left == []
+
+
+def test_nodes_stop_when_their_runner_is_killed(tmp_path):
+    # SIGKILL gives the runner no chance to stop anything: the nodes' parent-death signal
+    # (SIGTERM) must, and the recorder still closes the bag.
+    with isolated_domain() as domain:
+        run = _start_run(tmp_path, domain)
+        try:
+            _wait_until_flying(tmp_path, domain)
+            run.kill()
+            run.communicate(timeout=10)
+            deadline = time.monotonic() + 30.0
+            while processes_on_domain(domain) and time.monotonic() < deadline:
+                time.sleep(0.2)
+            left = processes_on_domain(domain)
+        finally:
+            for pid, _ in processes_on_domain(domain):  # never leave them to later tests
+                subprocess.run(['kill', '-9', str(pid)], check=False)
+        assert left == []
+    from quadftc_ros.bag.reader import BagReader
+
+    reader = BagReader(tmp_path / 'b.mcap').scan()
+    assert reader.complete, reader.error
+
+
 @pytest.mark.parametrize('victim', ['ekf'])
 def test_a_killed_node_is_reported_and_nothing_is_left(tmp_path, victim):
     with isolated_domain() as domain:

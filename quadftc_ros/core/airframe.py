@@ -13,7 +13,7 @@ from pathlib import Path
 import yaml
 
 __all__ = ['Airframe', 'load_airframe', 'default_config_dir', 'load_node_parameters',
-           'RPM_PER_RADPS']
+           'read_yaml_mapping', 'RPM_PER_RADPS']
 
 #: 1 rad/s expressed in rpm.
 RPM_PER_RADPS = 60.0 / (2.0 * math.pi)
@@ -43,11 +43,10 @@ def load_node_parameters(node: str, path: str | Path | None = None) -> dict:
 
     """
     path = Path(path) if path else default_config_dir() / f'{node}.yaml'
-    with open(path, encoding='utf-8') as stream:
-        raw = yaml.safe_load(stream) or {}
+    raw = read_yaml_mapping(path, 'parameter file')
     for key in (f'/{node}', node, '/**'):
-        if key in raw:
-            return dict(raw[key].get('ros__parameters', {}))
+        if isinstance(raw.get(key), dict):
+            return dict(raw[key].get('ros__parameters') or {})
     raise ValueError(f'{path} has no /{node}: ros__parameters section')
 
 
@@ -156,11 +155,41 @@ class Airframe:
             raise ValueError('airframe needs 0 <= motor_speed_min < motor_speed_max')
 
 
+def read_yaml_mapping(path: str | Path, what: str) -> dict:
+    """The top-level mapping of a YAML file; ValueError naming ``what`` and the reason.
+
+    A missing or unreadable file, a syntax error or a file that is not a mapping all become
+    ValueError, so that a node rejects it with the reason instead of crashing.
+    """
+    try:
+        with open(path, encoding='utf-8') as stream:
+            raw = yaml.safe_load(stream)
+    except OSError as error:
+        raise ValueError(f'cannot read {what} {path}: {error.strerror or error}') from error
+    except yaml.YAMLError as error:
+        raise ValueError(f'{what} {path} is not valid YAML: {error}') from error
+    if raw is None:
+        return {}
+    if not isinstance(raw, dict):
+        raise ValueError(f'{what} {path} must be a mapping, got {type(raw).__name__}')
+    return raw
+
+
 def load_airframe(path: str | Path | None = None, section: str = 'truth') -> Airframe:
-    """Load ``section`` ('truth' or 'nominal') of an airframe YAML (default: the package's)."""
+    """Load ``section`` ('truth' or 'nominal') of an airframe YAML (default: the package's).
+
+    Raises:
+        ValueError: a missing or malformed file or section, or an invalid value.
+
+    """
     if section not in ('truth', 'nominal'):
         raise ValueError(f"airframe section must be 'truth' or 'nominal', got {section!r}")
     path = Path(path) if path else default_config_dir() / 'airframe.yaml'
-    with open(path, encoding='utf-8') as stream:
-        raw = yaml.safe_load(stream)
-    return Airframe.from_dict(raw[section])
+    raw = read_yaml_mapping(path, 'airframe file')
+    if not isinstance(raw.get(section), dict):
+        raise ValueError(f'airframe file {path} has no {section!r} section')
+    try:
+        return Airframe.from_dict(raw[section])
+    except (KeyError, TypeError) as error:
+        raise ValueError(f'airframe file {path}, section {section!r}: bad or missing '
+                         f'entry {error}') from error

@@ -25,9 +25,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import yaml
 
-from quadftc_ros.core.airframe import default_config_dir
+from quadftc_ros.core.airframe import default_config_dir, read_yaml_mapping
 
 __all__ = ['Shape', 'World', 'load_world', 'world_path', 'OBSTACLE', 'PERSON']
 
@@ -186,15 +185,19 @@ def load_world(name_or_path: str) -> World:
     path = world_path(name_or_path)
     if not path.is_file():
         raise ValueError(f'no world file {path}')
-    with open(path, encoding='utf-8') as stream:
-        raw = yaml.safe_load(stream) or {}
-    ground = raw.get('ground', {})
-    extent = _float_tuple(ground.get('extent', (-50.0, 50.0, -50.0, 50.0)), 4,
-                          'ground.extent')
-    if extent[0] >= extent[1] or extent[2] >= extent[3]:
-        raise ValueError(f'ground.extent must be [x_min, x_max, y_min, y_max], got {extent}')
-    shapes = [_shape(s, OBSTACLE, i) for i, s in enumerate(raw.get('obstacles') or [])]
-    shapes += [_shape(s, PERSON, i) for i, s in enumerate(raw.get('people') or [])]
-    return World(name=str(raw.get('name', path.stem)), extent=extent,
-                 ground_z=float(ground.get('height', 0.0)), shapes=tuple(shapes),
-                 description=str(raw.get('description', '')))
+    raw = read_yaml_mapping(path, 'world file')
+    try:
+        ground = raw.get('ground') or {}
+        extent = _float_tuple(ground.get('extent', (-50.0, 50.0, -50.0, 50.0)), 4,
+                              'ground.extent')
+        if extent[0] >= extent[1] or extent[2] >= extent[3]:
+            raise ValueError(f'ground.extent must be [x_min, x_max, y_min, y_max], got '
+                             f'{extent}')
+        shapes = [_shape(s, OBSTACLE, i) for i, s in enumerate(raw.get('obstacles') or [])]
+        shapes += [_shape(s, PERSON, i) for i, s in enumerate(raw.get('people') or [])]
+        return World(name=str(raw.get('name', path.stem)), extent=extent,
+                     ground_z=float(ground.get('height', 0.0)), shapes=tuple(shapes),
+                     description=str(raw.get('description', '')))
+    except (AttributeError, KeyError, TypeError) as error:
+        # A list where a mapping belongs, a missing key, a non-number: say which file.
+        raise ValueError(f'world file {path} is malformed: {error!r}') from error

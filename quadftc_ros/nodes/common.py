@@ -18,6 +18,7 @@ from rcl_interfaces.msg import (
     ParameterDescriptor,
     SetParametersResult,
 )
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
@@ -297,8 +298,9 @@ def run_node(node_factory: Callable[[], Node], args: Sequence[str] | None = None
             profiler.dump_stats(os.path.join(profile_dir, f'{node.get_name()}.{os.getpid()}.prof'))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except ValueError as error:
-        name = node.get_name() if node is not None else 'node'
+    except (ValueError, ParameterException) as error:
+        # A bad start-up value (ours, or rclpy's range/type check of an override).
+        name = node.get_name() if node is not None else os.path.basename(sys.argv[0])
         print(f'[{name}] error: {error}', file=sys.stderr)
         code = 2
     finally:

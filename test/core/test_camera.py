@@ -165,6 +165,13 @@ def test_bad_world_files_are_rejected_with_a_reason(tmp_path):
         load_world(str(bad))
     with pytest.raises(ValueError, match='no world file'):
         load_world(str(tmp_path / 'missing.yaml'))
+    # Broken YAML or the wrong structure: still a ValueError naming the file (the sim node
+    # rejects the parameter with it instead of dying in its callback).
+    for text, reason in (('ground: [1, 2\n', 'not valid YAML'), ('- a\n- b\n', 'mapping'),
+                         ('obstacles: [5]\n', 'malformed')):
+        bad.write_text(text)
+        with pytest.raises(ValueError, match=reason):
+            load_world(str(bad))
 
 
 def test_a_non_finite_pose_is_rejected():

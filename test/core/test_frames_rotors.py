@@ -58,3 +58,16 @@ def test_euler_and_body_rate_maps_are_inverse():
 def test_invalid_airframe_section_is_rejected():
     with pytest.raises(ValueError, match='truth'):
         load_airframe(section='other')
+
+
+def test_a_missing_or_malformed_airframe_file_is_a_value_error(tmp_path):
+    # Nodes take airframe_file as a parameter: a bad one must be refused with the reason.
+    with pytest.raises(ValueError, match='cannot read'):
+        load_airframe(tmp_path / 'missing.yaml')
+    bad = tmp_path / 'bad.yaml'
+    for text, reason in (('truth: [1, 2\n', 'not valid YAML'), ('- a\n', 'mapping'),
+                         ('nominal: {}\n', "no 'truth' section"),
+                         ('truth: {mass: 1.0}\n', 'bad or missing entry')):
+        bad.write_text(text)
+        with pytest.raises(ValueError, match=reason):
+            load_airframe(bad)

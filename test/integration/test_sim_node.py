@@ -323,3 +323,12 @@ def test_a_scheduled_fault_is_announced_on_status_at_the_step_it_takes_effect(ro
     # status goes out then, 10 s before the next periodic one.
     assert losses.get(0.06) == '0,0.4,0,0', losses
     assert all(loss == '0,0,0,0' for t, loss in losses.items() if t < 0.06), losses
+
+
+def test_an_out_of_range_start_up_value_exits_2_with_the_reason(ros_graph):
+    # rclpy's own range check of a --ros-args override, not only the node's validators.
+    sim = ros_graph.start('sim', {'seed': -1})
+    ros_graph.group.expected_exit.add('sim')
+    assert sim.popen.wait(timeout=20) == 2
+    log = sim.log_path.read_text()
+    assert 'seed out of range' in log and 'Traceback' not in log, log

@@ -17,7 +17,6 @@ from importlib import import_module
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock as ClockMsg
 
@@ -30,7 +29,7 @@ PARAMS = (
     ParamSpec('bag', '', 'bag to replay (.mcap file or rosbag2 directory) [path]',
               read_only=True),
     ParamSpec('rate', 1.0, 'speed: 1 = real time, N = N x, 0 = as fast as possible [-]',
-              minimum=0.0, maximum=1000.0),
+              minimum=0.0, maximum=1000.0, read_only=True),
     ParamSpec('topics', [''], 'recorded topics to replay; [""] = all', read_only=True),
     ParamSpec('exclude_topics', [''], 'recorded topics never replayed', read_only=True),
     ParamSpec('remap', [''], 'renames, each "/recorded:=/published"', read_only=True),
@@ -43,7 +42,7 @@ PARAMS = (
     ParamSpec('pace_inputs', ['/sim/imu'], 'frames holding these topics are waited on',
               read_only=True),
     ParamSpec('pace_timeout', 1.0, 'longest wait for the pace topic [s, wall]', minimum=0.001,
-              maximum=60.0),
+              maximum=60.0, read_only=True),
     ParamSpec('wait_for_topics', [''], 'start once each has a subscriber', read_only=True),
     ParamSpec('start_delay', 0.5, 'wait after subscribers appear (matching) [s, wall]',
               minimum=0.0, maximum=60.0, read_only=True),
@@ -77,11 +76,10 @@ class Replay(Node):
                 continue
             pkg, kind, name = type_name.split('/')
             msg_class = getattr(import_module(f'{pkg}.{kind}'), name)
+            # The recorded reliability and durability: a latched topic (/sim/episode,
+            # /aela/mode) stays latched for the graph's transient-local readers, and a
+            # volatile one does not hand a late joiner up to queue_depth old samples.
             profile = qos_from_profile_dict(qos[0] if qos else {}, p['queue_depth'])
-            # A transient-local writer serves volatile and transient-local readers alike
-            # (the graph's readers are transient local, nodes/common.RELIABLE_QOS), so bags
-            # recorded from volatile publishers still feed the nodes.
-            profile.durability = DurabilityPolicy.TRANSIENT_LOCAL
             self._pubs[topic] = self.create_publisher(msg_class, topic, profile)
         if self._generate_clock:
             self._clock_pub = self.create_publisher(ClockMsg, '/clock', 10)

@@ -9,6 +9,7 @@ exactly, whatever order the recorder happened to receive the topics in.
 
 from __future__ import annotations
 
+import bisect
 import os
 import struct
 from collections.abc import Iterable
@@ -127,8 +128,9 @@ def load_plan(path: str | os.PathLike, *, include: Iterable[str] = (),
         exclude: topics never replayed.
         remap: recorded topic -> published topic.
         order: ``stamp`` (frames by message stamp, see module doc) or ``log`` (log time).
-        stamp_tolerance_s: a stamp further than this from the log time [s] is not sim
-            time (e.g. /rosout stamps are wall time): the log time is used instead.
+        stamp_tolerance_s: a stamp further than this from the log time [s] (in sim time,
+            through the recorded /clock) is not sim time (e.g. /rosout stamps are wall
+            time): the log time is used instead.
 
     Raises:
         ValueError: on an unknown order, or when remapping merges two different types.
@@ -141,7 +143,13 @@ def load_plan(path: str | os.PathLike, *, include: Iterable[str] = (),
     frames: dict[int, Frame] = {}
     topics: dict[str, tuple[str, list[dict]]] = {}
     has_clock = False
+    selected = []
+    clock_pairs: list[tuple[int, int]] = []  # (log time, /clock) [ns], selected or not
     for message in reader.messages():
+        if message.topic == '/clock':
+            sim = stamp_ns(message.type_name, message.data)
+            if sim is not None:
+                clock_pairs.append((message.log_time_ns, sim))
         if (include and message.topic not in include) or message.topic in exclude:
             continue
         out_topic = remap.get(message.topic, message.topic)
@@ -152,9 +160,15 @@ def load_plan(path: str | os.PathLike, *, include: Iterable[str] = (),
             raise ValueError(f'{out_topic} would carry both {topics[out_topic][0]} and '
                              f'{message.type_name}')
         has_clock |= message.topic == '/clock'
+        selected.append((out_topic, message))
+    # Log times are the recorder's clock: sim time, or the system clock for a recorder
+    # without use_sim_time (as rosbag2 records); the recorded /clock maps them onto sim time.
+    to_sim = _LogToSimTime(clock_pairs)
+    for out_topic, message in selected:
+        log_sim = to_sim(message.log_time_ns)
         when = stamp_ns(message.type_name, message.data) if order == 'stamp' else None
-        if when is None or abs(when - message.log_time_ns) > stamp_tolerance_s * 1e9:
-            when = message.log_time_ns
+        if when is None or abs(when - log_sim) > stamp_tolerance_s * 1e9:
+            when = log_sim
         frames.setdefault(when, Frame(when)).messages.append(ReplayMessage(
             out_topic, message.type_name, when, message.log_time_ns, message.data))
     ordered = [frames[t] for t in sorted(frames)]
@@ -162,6 +176,31 @@ def load_plan(path: str | os.PathLike, *, include: Iterable[str] = (),
         # Within an instant the clock goes first, so that receivers' sim time is current.
         frame.messages.sort(key=lambda m: m.type_name != 'rosgraph_msgs/msg/Clock')
     return ReplayPlan(ordered, topics, has_clock)
+
+
+class _LogToSimTime:
+    """Log time [ns] -> sim time [ns], linear between (log time, /clock) pairs, held beyond.
+
+    Identity without at least two pairs (a bag without /clock).
+    """
+
+    def __init__(self, pairs: list[tuple[int, int]]) -> None:
+        pairs = sorted(pairs)
+        self._log = [log for log, _ in pairs]
+        self._sim = [sim for _, sim in pairs]
+
+    def __call__(self, log_ns: int) -> int:
+        if len(self._log) < 2:
+            return log_ns
+        i = bisect.bisect_right(self._log, log_ns)
+        if i == 0:
+            return self._sim[0]
+        if i == len(self._log):
+            return self._sim[-1]
+        log0, log1, sim0, sim1 = self._log[i - 1], self._log[i], self._sim[i - 1], self._sim[i]
+        if log1 == log0:
+            return sim1
+        return sim0 + round((sim1 - sim0) * (log_ns - log0) / (log1 - log0))
 
 
 class Pacer:

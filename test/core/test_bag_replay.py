@@ -59,17 +59,18 @@ def _bag(path):
         bag.write(pos, 1 * STEP_NS, _point(1 * STEP_NS, 1.0))
         bag.write(mode, 1 * STEP_NS + 5, _string('NOMINAL: x'))
         bag.write(wall, 1 * STEP_NS, _point(1_797_000_000 * 10**9, 9.0))  # a wall-time stamp
+        bag.write(clock, 2 * STEP_NS, _clock(2 * STEP_NS))
 
 
 def test_plan_orders_frames_by_stamp_and_puts_the_clock_first(tmp_path):
     _bag(tmp_path / 'b.mcap')
     plan = load_plan(tmp_path / 'b.mcap', remap=parse_remaps(['/sim/position:=/replay/pos']))
     times = [f.time_ns for f in plan.frames]
-    assert times == [0, STEP_NS, STEP_NS + 5]
+    assert times == [0, STEP_NS, STEP_NS + 5, 2 * STEP_NS]
     assert [m.topic for m in plan.frames[0].messages] == ['/clock', '/replay/pos']
     assert [m.topic for m in plan.frames[1].messages] == ['/clock', '/replay/pos',
                                                           '/wallstamped']
-    assert plan.has_clock and plan.message_count == 6
+    assert plan.has_clock and plan.message_count == 7
     assert plan.topics['/aela/mode'][1][0]['durability'] == 'transient_local'
     by_log = load_plan(tmp_path / 'b.mcap', order='log')
     assert [m.topic for m in by_log.frames[1].messages][:2] == ['/clock', '/sim/position']
@@ -104,7 +105,25 @@ def test_scheduler_waits_for_the_answer_to_paced_frames_then_times_out(tmp_path)
     assert sched.due_frames(0.1, -1) == []
     assert [f.time_ns for f in sched.due_frames(0.2, 0)] == [STEP_NS]  # answered
     assert sched.due_frames(0.3, 0) == []
-    assert [f.time_ns for f in sched.due_frames(0.8, 0)] == [STEP_NS + 5]  # timed out
-    assert sched.done and sched.pace_timeouts == 1
+    assert [f.time_ns for f in sched.due_frames(0.8, 0)] == [STEP_NS + 5, 2 * STEP_NS]
+    assert sched.done and sched.pace_timeouts == 1  # timed out on the STEP_NS frame
     report = sched.report(1.0)
-    assert report['frames'] == 3 and report['pace_timeouts'] == 1
+    assert report['frames'] == 4 and report['pace_timeouts'] == 1
+
+
+def test_a_bag_logged_on_wall_time_replays_on_sim_time_through_its_clock(tmp_path):
+    # A recorder without use_sim_time (ros2 run ... recorder, rosbag2) logs the system clock:
+    # the stamps still give the frames, the unstamped messages their mapped sim time.
+    wall_ns = 1_797_000_000 * 10**9
+    with BagWriter(tmp_path / 'w.mcap') as bag:
+        clock = bag.add_topic('/clock', 'rosgraph_msgs/msg/Clock', [qos_profile()])
+        pos = bag.add_topic('/sim/position', 'geometry_msgs/msg/PointStamped', [qos_profile()])
+        mode = bag.add_topic('/aela/mode', 'std_msgs/msg/String', [qos_profile()])
+        for k in range(3):  # the graph at half real time: 2 wall steps per sim step
+            bag.write(clock, wall_ns + 2 * k * STEP_NS, _clock(k * STEP_NS))
+            bag.write(pos, wall_ns + 2 * k * STEP_NS + 3, _point(k * STEP_NS, float(k)))
+        bag.write(mode, wall_ns + 3 * STEP_NS, _string('NOMINAL: x'))  # between k = 1, 2
+    plan = load_plan(tmp_path / 'w.mcap')
+    assert [f.time_ns for f in plan.frames] == [0, STEP_NS, 1.5 * STEP_NS, 2 * STEP_NS]
+    assert [m.topic for m in plan.frames[2].messages] == ['/aela/mode']
+

@@ -76,13 +76,13 @@ class RosGraph:
 
     def start(self, name: str, params: dict[str, Any] | None = None,
               use_config: bool = True) -> NodeProcess:
-        """Start executable ``name`` with config/<name>.yaml and ``params`` on top."""
+        """Start executable ``name`` with config/<name>.yaml and ``params`` on top.
+
+        ``use_config=False`` starts it from its built-in defaults plus ``params`` only.
+        """
         params = {'use_sim_time': name != 'sim', **(params or {})}
         override = write_parameter_file(self.work_dir / f'{name}.params.yaml', name, params)
-        command = node_command(name, override)
-        if not use_config:
-            command = [c for c in command if not c.endswith(f'/config/{name}.yaml')]
-        return self.group.start(name, command)
+        return self.group.start(name, node_command(name, override, use_config=use_config))
 
     def start_command(self, name: str, command: list[str]) -> NodeProcess:
         """Start any command line (a node of your own) as ``name`` in this graph's domain.

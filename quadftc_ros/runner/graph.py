@@ -74,11 +74,14 @@ def write_parameter_file(path: Path, node: str, params: dict[str, Any]) -> Path:
 
 
 def node_command(node: str, override_file: Path | None,
-                 config_dir: Path | None = None) -> list[str]:
-    """The command line of one node: its executable, config/<node>.yaml, then overrides."""
+                 config_dir: Path | None = None, use_config: bool = True) -> list[str]:
+    """The command line of one node: its executable, config/<node>.yaml, then overrides.
+
+    ``use_config=False`` leaves config/<node>.yaml out (the node's built-in defaults).
+    """
     command = [str(executable_path(node)), '--ros-args']
     base = (config_dir or default_config_dir()) / f'{node}.yaml'
-    if base.exists():
+    if use_config and base.exists():
         command += ['--params-file', str(base)]
     if override_file is not None:
         command += ['--params-file', str(override_file)]

@@ -38,3 +38,14 @@ def test_a_user_node_runs_against_the_sim_in_the_graphs_domain(ros_graph):
     # The user's node sees the same sim time as the test (one domain, one clock).
     assert 0.0 <= seen[-1].data <= clock[-1].clock.sec + clock[-1].clock.nanosec * 1e-9 + 0.05
     assert ros_graph.domain == int(ros_graph.env['ROS_DOMAIN_ID'])
+
+
+
+def test_a_node_started_without_its_config_file_takes_the_overrides(ros_graph):
+    # The shipped config files hold the nodes' built-in defaults, so what this checks is that
+    # the command line stays valid without the file and the overrides still apply.
+    sim = ros_graph.start('sim', {'paused': True, 'seed': 7}, use_config=False)
+    assert '/config/sim.yaml' not in ' '.join(sim.command)
+    ros_graph.wait_for_nodes(['sim'], timeout_s=30.0)
+    [paused, seed] = ros_graph.get_parameters('sim', ['paused', 'seed'])
+    assert paused.bool_value is True and seed.integer_value == 7

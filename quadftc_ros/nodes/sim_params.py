@@ -35,7 +35,10 @@ SIM_PARAMETERS = (
     S('seed', 1, 'seed of the sensor-noise generator', 0, 2**31 - 1),
     S('physics_rate_hz', 1000.0, 'RK4 substep rate [Hz], an integer multiple of the output '
       'rate', 500.0, 20000.0),
-    S('output_rate_hz', 100.0, 'output and command rate [Hz] (Ts = 1/rate)', 1.0, 1000.0),
+    # Read-only: every node's step period (ts) is fixed at start-up to match it, and the
+    # step index that keeps sim time running across a reset is counted in it.
+    S('output_rate_hz', 100.0, 'output and command rate [Hz] (Ts = 1/rate)', 1.0, 1000.0,
+      read_only=True),
     S('step_timeout', 0.5, 'lockstep: wall time to wait for a command before stepping with '
       'the last one [s]', 0.001, 3600.0),
     S('republish_period', 0.1, 'lockstep: while waiting, republish the current step every '

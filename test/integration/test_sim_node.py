@@ -154,6 +154,9 @@ def test_valid_motor_loss_takes_effect_at_the_next_step_and_invalid_ones_are_rej
         assert not ok and why in reason, (bad, reason)
     ((ok, reason),) = _set_parameters(ros_graph, {'motor_loss': 'forty percent'})
     assert not ok and reason
+    # The step period is the whole graph's: fixed at start-up.
+    ((ok, reason),) = _set_parameters(ros_graph, {'output_rate_hz': 200.0})
+    assert not ok and 'read-only' in reason, reason
     value = _get_parameter(ros_graph, 'motor_loss')
     assert list(value.double_array_value) == [0.0, 0.0, 0.0, 0.0]
     # Still healthy: the next step keeps hovering (roll rate zero).

@@ -3,7 +3,8 @@
 odom(k) + fdi_status(k) (+ the latest camera frame) -> /aela/setpoint stamped k+1, and
 /aela/mode (transient local) on every transition. /clock drives the watchdog when odom
 stops; the controller outputs are watched for silence and NaN. /aela/land orders a landing.
-Parameter changes are validated at once and take effect at the next /sim/episode.
+Parameter changes are validated at once and take effect at the next /sim/episode
+(marker_period at once; STARTUP_ONLY ones are refused).
 """
 
 from __future__ import annotations

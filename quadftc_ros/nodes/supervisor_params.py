@@ -106,4 +106,6 @@ SUPERVISOR_PARAMETERS = (
 )
 
 #: Changing these needs a restart of the node.
-STARTUP_ONLY = ('airframe_file', 'ts', 'lockstep', 'world')
+#: Fixed for the node's life: the wiring and the step clock (use_fdi decides whether each
+#: step waits for /fdi/status, read by the input sync as well as the core).
+STARTUP_ONLY = ('airframe_file', 'ts', 'lockstep', 'world', 'use_fdi')

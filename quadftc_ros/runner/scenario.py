@@ -9,6 +9,7 @@ recorded on its own.
 from __future__ import annotations
 
 import copy
+import importlib
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -154,7 +155,50 @@ def _require(condition: bool, message: str) -> None:
         raise ScenarioError(message)
 
 
+#: Where each node's parameter table lives (module, attribute): the names it declares.
+_PARAMETER_TABLES = {
+    'sim': ('quadftc_ros.nodes.sim_params', 'SIM_PARAMETERS'),
+    'supervisor': ('quadftc_ros.nodes.supervisor_params', 'SUPERVISOR_PARAMETERS'),
+    'ekf': ('quadftc_ros.nodes.ekf', 'PARAMETERS'),
+    'fdi': ('quadftc_ros.nodes.fdi', 'PARAMETERS'),
+    'rate_controller': ('quadftc_ros.nodes.rate_controller', 'PARAMETERS'),
+    'attitude_controller': ('quadftc_ros.nodes.attitude_controller', 'PARAMETERS'),
+    'position_controller': ('quadftc_ros.nodes.position_controller', 'PARAMETERS'),
+    'recorder': ('quadftc_ros.nodes.recorder', 'PARAMS'),
+}
+_CONTROLLER_BASE = ('fdi', 'rate_controller', 'attitude_controller', 'position_controller')
+
+
+def declared_parameters(node: str) -> frozenset[str]:
+    """The parameter names a graph node declares (rclpy ignores any other override)."""
+    module, attribute = _PARAMETER_TABLES[node]
+    specs = list(getattr(importlib.import_module(module), attribute))
+    if node in _CONTROLLER_BASE:
+        from quadftc_ros.nodes.control_common import BASE_PARAMETERS
+
+        specs += BASE_PARAMETERS
+    return frozenset({spec.name for spec in specs} | {'use_sim_time'})
+
+
+def _finite(value: float, what: str, minimum: float = 0.0, strict: bool = True) -> float:
+    ok = math.isfinite(value) and (value > minimum if strict else value >= minimum)
+    _require(ok, f'{what} must be a finite number {">" if strict else ">="} {minimum:g}, '
+                 f'got {value}')
+    return value
+
+
 def _build(name: str, raw: dict[str, Any], variant: str = '') -> Scenario:
+    """Validate and convert one scenario mapping (ScenarioError with the reason)."""
+    try:
+        return _build_checked(name, raw, variant)
+    except ScenarioError:
+        raise
+    except (TypeError, ValueError, AttributeError, KeyError) as error:
+        # A string where a number belongs, a number where a list does, ...
+        raise ScenarioError(f'{name}: {error}') from error
+
+
+def _build_checked(name: str, raw: dict[str, Any], variant: str) -> Scenario:
     known = {'description', 'duration_s', 'mode', 'seed', 'world', 'initial_position',
              'initial_yaw', 'noise', 'faults', 'rate_loop', 'fdi', 'mission', 'end',
              'parameters', 'variants', 'step_timeout_s'}
@@ -191,11 +235,25 @@ def _build(name: str, raw: dict[str, Any], variant: str = '') -> Scenario:
         variant=variant,
         variants=[] if variant else list(raw.get('variants') or []),
     )
-    _require(scenario.duration_s > 0.0, f'{name}: duration_s must be > 0')
-    _require(scenario.step_timeout_s > 0.0, f'{name}: step_timeout_s must be > 0')
+    _finite(scenario.duration_s, f'{name}: duration_s')
+    _finite(scenario.step_timeout_s, f'{name}: step_timeout_s')
+    _finite(scenario.settle_after_landed_s, f'{name}: end.settle_s', strict=False)
     _require(scenario.mode in MODES, f'{name}: mode must be one of {MODES}')
     _require(scenario.rate_loop in RATE_LOOPS, f'{name}: rate_loop must be one of {RATE_LOOPS}')
     _require(len(scenario.initial_position) == 3, f'{name}: initial_position needs 3 values')
+    _require(all(math.isfinite(v) for v in (*scenario.initial_position, scenario.initial_yaw)),
+             f'{name}: initial_position and initial_yaw must be finite')
+    # A misspelt key would be an override rclpy silently ignores: refuse it here.
+    supervisor = declared_parameters('supervisor')
+    stray = sorted(k for k in scenario.mission
+                   if (k if k.startswith('mission.') else f'mission.{k}') not in supervisor)
+    _require(not stray, f'{name}: unknown mission keys {stray}')
+    for node, overrides in scenario.parameters.items():
+        _require(node in _PARAMETER_TABLES,
+                 f'{name}: parameters for unknown node {node!r}; nodes: '
+                 f'{sorted(_PARAMETER_TABLES)}')
+        stray = sorted(set(overrides) - declared_parameters(node))
+        _require(not stray, f'{name}: {node} has no parameters {stray}')
     scenario._raw = copy.deepcopy({k: v for k, v in raw.items() if k != 'variants'})
     return scenario
 

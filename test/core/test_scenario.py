@@ -59,6 +59,17 @@ def test_fdi_off_runs_without_the_fdi_node():
     ({'mode': 'fast'}, 'mode must be one of'),
     ({'rate_loop': 'lqr'}, 'rate_loop must be one of'),
     ({'duration': 3}, 'unknown keys'),
+    # Wrong types and values are reasons too, never a traceback out of the CLI.
+    ({'duration_s': 'abc'}, 'bad: could not convert'),
+    ({'duration_s': float('inf')}, 'duration_s must be a finite number'),
+    ({'initial_position': 5}, 'bad: '),
+    ({'initial_position': [0.0, float('nan'), 2.0]}, 'must be finite'),
+    ({'end': {'settle_s': float('nan')}}, 'settle_s must be a finite number'),
+    ({'faults': [{'t': 'soon', 'motor': 1, 'loss': 0.1}]}, 'bad: could not convert'),
+    # A misspelt override would be silently ignored by rclpy.
+    ({'mission': {'waypionts': [0.0, 0.0, 5.0]}}, 'unknown mission keys'),
+    ({'parameters': {'sim': {'gyro_noise': 0.1}}}, 'sim has no parameters'),
+    ({'parameters': {'simulator': {'seed': 2}}}, 'unknown node'),
 ])
 def test_bad_scenarios_are_rejected_with_a_reason(raw, message):
     with pytest.raises(ScenarioError, match=message):
@@ -78,3 +89,12 @@ def test_run_refuses_a_duration_that_is_not_a_positive_number(text, capsys):
         cli.main(['run', 'hover_fault', '--duration', text])
     assert stop.value.code == 2
     assert 'seconds > 0' in capsys.readouterr().err
+
+
+def test_every_parameter_the_runner_sets_is_declared_by_its_node():
+    # An override of an undeclared name is silently ignored by rclpy: none may slip in.
+    from quadftc_ros.runner.scenario import declared_parameters
+
+    for run in load_scenario('emergency_landing').expand():
+        for node, values in run.node_parameters().items():
+            assert set(values) <= declared_parameters(node), (node, set(values))

@@ -39,7 +39,11 @@ from rclpy.qos import QoSProfile
 from quadftc_ros.nodes.common import RELIABLE_QOS
 from quadftc_ros.runner.environment import graph_environment, isolated_domain
 from quadftc_ros.runner.graph import CHAIN_CONNECTIONS, node_command, write_parameter_file
-from quadftc_ros.runner.monitor import get_remote_parameters, set_remote_parameters
+from quadftc_ros.runner.monitor import (
+    get_remote_parameters,
+    missing_connections,
+    set_remote_parameters,
+)
 from quadftc_ros.runner.processes import NodeProcess, ProcessGroup
 
 __all__ = ['RosGraph', 'ros_graph']
@@ -125,14 +129,9 @@ class RosGraph:
         waits on a late joiner.
         """
         started = set(self.group.processes)
-        for topic, publishers, subscribers in CHAIN_CONNECTIONS:
-            if not set(publishers + subscribers) <= started:
-                continue
-            self.spin_until(
-                lambda t=topic, p=publishers, s=subscribers:
-                    self.node.count_publishers(t) >= len(p)
-                    and self.node.count_subscribers(t) >= len(s),
-                timeout_s, f'{topic} wired')
+        links = [link for link in CHAIN_CONNECTIONS if set(link[1] + link[2]) <= started]
+        self.spin_until(lambda: not missing_connections(self.node, links), timeout_s,
+                        'the chain wired')
         self.spin_for(settle_s)
         [(ok, reason)] = self.set_parameters('sim', {'paused': False})
         assert ok, f'could not release the sim: {reason}'

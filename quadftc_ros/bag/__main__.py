@@ -14,8 +14,8 @@ import json
 import sys
 from collections.abc import Sequence
 
-from quadftc_ros.bag.reader import BagReader, BagReadError, recover, rosbag2_directory
-from quadftc_ros.bag.writer import BagWriter, BagWriterError
+from quadftc_ros.bag.reader import BagReader, BagReadError, copy_bag, recover, rosbag2_directory
+from quadftc_ros.bag.writer import BagWriterError
 
 
 def _info(path: str) -> int:
@@ -33,19 +33,8 @@ def _info(path: str) -> int:
 
 
 def _filter(src: str, dst: str, topics: list[str], exclude: list[str], overwrite: bool) -> int:
-    reader = BagReader(src)
-    channels: dict[str, int] = {}
-    with BagWriter(dst, overwrite=overwrite) as writer:
-        for message in reader.messages(topics or None):
-            if message.topic in exclude:
-                continue
-            if message.topic not in channels:
-                info = reader.topics[message.topic]
-                channels[message.topic] = writer.add_topic(message.topic, info.type_name,
-                                                           info.qos_profiles())
-            writer.write(channels[message.topic], message.log_time_ns, message.data,
-                         message.publish_time_ns)
-        summary = writer.close()
+    summary, _ = copy_bag(src, dst, include=topics or None, exclude=exclude,
+                          overwrite=overwrite)
     print(json.dumps(summary.as_dict()))
     return 0
 

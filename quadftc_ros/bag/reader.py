@@ -30,7 +30,7 @@ except ImportError:  # pragma: no cover - depends on the interpreter
 
 from quadftc_ros.bag.writer import BagSummary, BagWriter, bag_file_path, metadata_yaml
 
-__all__ = ['BagMessage', 'BagReader', 'BagReadError', 'TopicInfo', 'recover',
+__all__ = ['BagMessage', 'BagReader', 'BagReadError', 'TopicInfo', 'copy_bag', 'recover',
            'rosbag2_directory']
 
 
@@ -275,11 +275,26 @@ def recover(src: str | os.PathLike, dst: str | os.PathLike, *,
         The new bag's summary, and why reading ``src`` stopped ('' if it was complete).
 
     """
+    return copy_bag(src, dst, overwrite=overwrite)
+
+
+def copy_bag(src: str | os.PathLike, dst: str | os.PathLike, *,
+             include: Iterable[str] | None = None, exclude: Iterable[str] = (),
+             overwrite: bool = False) -> tuple[BagSummary, str]:
+    """Copy the messages of ``src`` (its complete chunks) into a new indexed bag ``dst``.
+
+    Topics, types, QoS metadata, log and publish times are kept. ``include`` (None: all)
+    and ``exclude`` select topics. Returns the new bag's summary and why reading ``src``
+    stopped ('' if it was complete).
+    """
     reader = BagReader(src)
+    excluded = set(exclude)
     writer = BagWriter(dst, overwrite=overwrite)
     channels: dict[str, int] = {}
     try:
-        for message in reader.messages():
+        for message in reader.messages(list(include) if include else None):
+            if message.topic in excluded:
+                continue
             if message.topic not in channels:
                 info = reader.topics[message.topic]
                 channels[message.topic] = writer.add_topic(

@@ -20,7 +20,7 @@ from quadftc_ros.nodes.conversions import time_from_stamp
 from quadftc_ros.runner.processes import ProcessGroup
 from quadftc_ros.runner.scenario import Scenario
 
-__all__ = ['GraphMonitor', 'set_remote_parameters', 'get_remote_parameters']
+__all__ = ['GraphMonitor', 'missing_connections', 'set_remote_parameters', 'get_remote_parameters']
 
 RECORDED_PROBE_TOPICS = ('/sim/ground_truth', '/ekf/odom', '/control/motor_command')
 
@@ -77,6 +77,21 @@ def get_remote_parameters(node: Node, target: str, names: list[str],
         return list(future.result().values)
     finally:
         node.destroy_client(client)
+
+
+def missing_connections(node: Node, connections) -> list[str]:
+    """The (topic, publisher nodes, subscriber nodes) links not yet in ``node``'s graph view.
+
+    Matched by node name, so a probe's own publisher or subscriber on a topic does not count.
+    Returns e.g. ``['ekf -> /ekf/odom', '/ekf/odom -> rate_controller']``.
+    """
+    gaps = []
+    for topic, publishers, subscribers in connections:
+        pubs = {i.node_name for i in node.get_publishers_info_by_topic(topic)}
+        subs = {i.node_name for i in node.get_subscriptions_info_by_topic(topic)}
+        gaps += [f'{n} -> {topic}' for n in publishers if n not in pubs]
+        gaps += [f'{topic} -> {n}' for n in subscribers if n not in subs]
+    return gaps
 
 
 class GraphMonitor:
@@ -142,13 +157,7 @@ class GraphMonitor:
                              stop: Callable[[], bool]) -> None:
         """Block until each topic has its publishers and subscribers discovered."""
         def missing() -> list[str]:
-            gaps = []
-            for topic, publishers, subscribers in connections:
-                pubs = {i.node_name for i in self.node.get_publishers_info_by_topic(topic)}
-                subs = {i.node_name for i in self.node.get_subscriptions_info_by_topic(topic)}
-                gaps += [f'{n} -> {topic}' for n in publishers if n not in pubs]
-                gaps += [f'{topic} -> {n}' for n in subscribers if n not in subs]
-            return gaps
+            return missing_connections(self.node, connections)
         self._wait(lambda: not missing(), lambda: f'connections {missing()}', group,
                    timeout_s, stop)
 

@@ -113,10 +113,18 @@ def metrics(log: ClosedLoopLog) -> dict:
     }
 
 
-def fault_deviation(faulty: ClosedLoopLog, clean: ClosedLoopLog) -> float:
-    """RMS after the fault of |p_faulty - p_clean| [m] (same seed, same rate loop)."""
+def fault_deviation(faulty: ClosedLoopLog, clean: ClosedLoopLog,
+                    axes: slice = slice(0, 3)) -> float:
+    """RMS after the fault of |p_faulty - p_clean| [m] (same seed, same rate loop).
+
+    ``axes``: which position components (x, y, z) count; slice(0, 2) is the horizontal
+    part, the one a rate loop moves (through the tilt), without the altitude dip that the
+    thrust loss causes before the FDI and the mixer restore the thrust (shared by both
+    rate loops).
+    """
     after = faulty.window(T_FAULT)
-    return rms(np.linalg.norm(faulty.position[after] - clean.position[after], axis=1))
+    offset = faulty.position[after, axes] - clean.position[after, axes]
+    return rms(np.linalg.norm(offset, axis=1))
 
 
 def survival(log: ClosedLoopLog, touchdown, limit_deg: float = 30.0) -> dict:
@@ -212,6 +220,8 @@ def main(argv=None) -> int:
                               duration=duration) for name in ('adaptive_ndi', 'pid')}
             ada, pid = metrics(logs['adaptive_ndi']), metrics(logs['pid'])
             dev = {name: fault_deviation(logs[name], clean[name]) for name in logs}
+            dev_xy = {name: fault_deviation(logs[name], clean[name], slice(0, 2))
+                      for name in logs}
             key = f'{int(loss * 100)}pct{tag}'
             fig11[key] = {
                 'adaptive_rmse_m': ada['post_fault_pos_rmse_m'],
@@ -220,6 +230,7 @@ def main(argv=None) -> int:
                 'adaptive_fault_deviation_rms_m': dev['adaptive_ndi'],
                 'pid_fault_deviation_rms_m': dev['pid'],
                 'deviation_ratio': dev['pid'] / dev['adaptive_ndi'],
+                'horizontal_deviation_ratio': dev_xy['pid'] / dev_xy['adaptive_ndi'],
                 'adaptive_fault_free_rmse_m': fault_free['adaptive_ndi'],
                 'pid_fault_free_rmse_m': fault_free['pid'],
                 'ratio_ceiling': pid['post_fault_pos_rmse_m'] / fault_free['adaptive_ndi'],
@@ -247,6 +258,8 @@ def main(argv=None) -> int:
         'adaptive_vs_pid_rmse_ratio_30pct': fig11['30pct']['ratio'],
         'adaptive_vs_pid_rmse_ratio_30pct_no_fdi': fig11['30pct_no_fdi']['ratio'],
         'adaptive_vs_pid_fault_deviation_ratio_30pct': fig11['30pct']['deviation_ratio'],
+        'adaptive_vs_pid_horizontal_fault_deviation_ratio_30pct':
+            fig11['30pct']['horizontal_deviation_ratio'],
         'adaptive_vs_pid_rmse_ratio_30pct_ceiling': fig11['30pct']['ratio_ceiling'],
         'wall_s': time.monotonic() - wall,
         'scenarios': scenarios,

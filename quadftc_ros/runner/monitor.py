@@ -11,11 +11,12 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import GetParameters, SetParameters
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
 
-from quadftc_ros.nodes.common import LATCHED_QOS, RELIABLE_QOS
+from quadftc_ros.nodes.common import RELIABLE_QOS
 from quadftc_ros.nodes.conversions import time_from_stamp
 from quadftc_ros.runner.processes import ProcessGroup
 from quadftc_ros.runner.scenario import Scenario
@@ -94,6 +95,13 @@ def missing_connections(node: Node, connections) -> list[str]:
     return gaps
 
 
+#: /aela/mode as the runner reads it: transient local (the current mode on joining), deep
+#: enough that no transition of a step is overwritten before it is taken.
+MODE_READER_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20,
+                             reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
 class GraphMonitor:
     """Context manager owning rclpy and the runner node for one run."""
 
@@ -108,7 +116,10 @@ class GraphMonitor:
         rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
         self.node = Node('quadftc_runner')
         self.node.create_subscription(Clock, '/clock', self._on_clock, RELIABLE_QOS)
-        self.node.create_subscription(String, '/aela/mode', self._on_mode, LATCHED_QOS)
+        # Latched like the writer, but with room for the transitions of one step
+        # (RECONFIGURED and EMERGENCY_LANDING come together): a depth-1 reader kept only
+        # the last of them when both arrived before the callback ran.
+        self.node.create_subscription(String, '/aela/mode', self._on_mode, MODE_READER_QOS)
         self.node.create_subscription(DiagnosticArray, '/sim/status', self._on_sim_status,
                                       RELIABLE_QOS)
         return self

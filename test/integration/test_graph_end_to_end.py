@@ -61,6 +61,10 @@ def scenario1_bag(tmp_path_factory) -> Path:
                           log_dir=bag.parent / 'logs')
     assert result.exit_code == 0, f'run ended with {result.reason} (logs {result.log_dir})'
     assert result.reason == 'landed'
+    # The runner's own summary shows every transition, also the two of one step
+    # (RECONFIGURED and EMERGENCY_LANDING).
+    assert [m.split(':')[0] for m in result.modes] == [
+        'NOMINAL', 'FAULT_DETECTED', 'RECONFIGURED', 'EMERGENCY_LANDING', 'LANDED'], result.modes
     return bag
 
 

@@ -83,34 +83,15 @@ def _wait_until_flying(tmp_path: Path, domain: int, timeout_s: float = 60.0) -> 
     raise AssertionError('the graph did not come up')
 
 
-def test_no_process_left_after_ctrl_c(tmp_path):
-    with isolated_domain() as domain:
-        run = _start_run(tmp_path, domain)
-        try:
-            _wait_until_flying(tmp_path, domain)
-            run.send_signal(signal.SIGINT)
-            output, _ = run.communicate(timeout=60)
-        finally:
-            if run.poll() is None:
-                run.kill()
-        assert run.returncode == 130, output
-        assert 'interrupted' in output
-        assert processes_on_domain(domain) == []
-    # The recorder closed the bag properly: it has a summary and an index.
-    from quadftc_ros.bag.reader import BagReader
-
-    reader = BagReader(tmp_path / 'b.mcap').scan()
-    assert reader.complete, reader.error
-
-
-def test_the_terminal_closing_ends_the_run_in_order(tmp_path):
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGHUP], ids=['ctrl_c', 'hangup'])
+def test_no_process_left_after_ctrl_c_or_the_terminal_closing(tmp_path, sig):
     # SIGHUP reaches only the runner (every node has a session of its own): it must stop
-    # the graph as for Ctrl-C, not leave it running without a terminal.
+    # the graph in order as Ctrl-C does, not leave it running without a terminal.
     with isolated_domain() as domain:
         run = _start_run(tmp_path, domain)
         try:
             _wait_until_flying(tmp_path, domain)
-            run.send_signal(signal.SIGHUP)
+            run.send_signal(sig)
             output, _ = run.communicate(timeout=60)
             left = processes_on_domain(domain)
         finally:
@@ -119,7 +100,17 @@ def test_the_terminal_closing_ends_the_run_in_order(tmp_path):
             for pid, _ in processes_on_domain(domain):  # never leave them to later tests
                 subprocess.run(['kill', '-9', str(pid)], check=False)
         assert run.returncode == 130, output
+        assert 'interrupted' in output
         assert left == []
+    _assert_bag_closed(tmp_path / 'b.mcap')
+
+
+def _assert_bag_closed(path: Path) -> None:
+    """The recorder closed the bag properly: it has a summary and an index."""
+    from quadftc_ros.bag.reader import BagReader
+
+    reader = BagReader(path).scan()
+    assert reader.complete, reader.error
 
 
 def test_nodes_stop_when_their_runner_is_killed(tmp_path):
@@ -139,10 +130,7 @@ def test_nodes_stop_when_their_runner_is_killed(tmp_path):
             for pid, _ in processes_on_domain(domain):  # never leave them to later tests
                 subprocess.run(['kill', '-9', str(pid)], check=False)
         assert left == []
-    from quadftc_ros.bag.reader import BagReader
-
-    reader = BagReader(tmp_path / 'b.mcap').scan()
-    assert reader.complete, reader.error
+    _assert_bag_closed(tmp_path / 'b.mcap')
 
 
 @pytest.mark.parametrize('victim', ['ekf'])

@@ -221,14 +221,19 @@ def declare_parameters(node: Node, specs: Sequence[ParamSpec],
     return values
 
 
+#: Environment variable in which a runner or test names itself (its pid) to the nodes it
+#: starts (runner/processes.py), for terminate_with_parent.
+PARENT_PID_VARIABLE = 'QUADFTC_PARENT_PID'
+
+
 def terminate_with_parent() -> None:
     """SIGTERM this process when the runner or test that started it dies (Linux).
 
-    The starter names itself in QUADFTC_PARENT_PID (runner/processes.py); without it (a
+    The starter names itself in PARENT_PID_VARIABLE (runner/processes.py); without it (a
     node started by hand or by ros2 run) nothing changes. Called once the SIGTERM handler
     is in place, so that the signal stops the spin cleanly.
     """
-    parent = os.environ.get('QUADFTC_PARENT_PID', '')
+    parent = os.environ.get(PARENT_PID_VARIABLE, '')
     if not parent.isdigit():
         return
     try:

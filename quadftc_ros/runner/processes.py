@@ -17,10 +17,9 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-__all__ = ['NodeProcess', 'ProcessGroup', 'NodeCrashedError', 'PARENT_PID_VARIABLE']
+from quadftc_ros.nodes.common import PARENT_PID_VARIABLE
 
-#: Environment variable naming the pid of the process that started a node.
-PARENT_PID_VARIABLE = 'QUADFTC_PARENT_PID'
+__all__ = ['NodeProcess', 'ProcessGroup', 'NodeCrashedError']
 
 
 class NodeCrashedError(RuntimeError):

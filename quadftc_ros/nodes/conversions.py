@@ -432,10 +432,10 @@ def trajectory_to_setpoint(msg: MultiDOFJointTrajectory) -> Setpoint:
     acceleration = point.accelerations[0] if point.accelerations else Twist()
     _, _, yaw = euler_from_quat(_quaternion_array(pose.rotation))
     position = _array3(pose.translation)
-    if not np.all(np.isfinite(position)):
-        raise MessageError(f'non-finite setpoint position {position}')
-    linear, accel, yaw_rate = _array3(velocity.linear), _array3(acceleration.linear), \
-        float(velocity.angular.z)
+    linear = _array3(velocity.linear)
+    accel = _array3(acceleration.linear)
+    yaw_rate = float(velocity.angular.z)
+    _require_finite('setpoint position', position)
     _require_finite('setpoint velocity, acceleration or heading', linear, accel, yaw, yaw_rate)
     return Setpoint(t=time_from_stamp(msg.header.stamp), position=position,
                     velocity=linear, acceleration=accel, yaw=yaw, yaw_rate=yaw_rate,

@@ -20,6 +20,7 @@ import yaml
 from quadftc_ros.core.airframe import default_config_dir
 from quadftc_ros.core.rate_control import RATE_CONTROLLERS
 from quadftc_ros.core.sim_session import MODES
+from quadftc_ros.core.types import is_non_negative, is_positive
 
 __all__ = ['FaultSpec', 'Scenario', 'load_scenario', 'scenario_path', 'ScenarioError',
            'GRAPH_NODES']
@@ -180,11 +181,11 @@ def declared_parameters(node: str) -> frozenset[str]:
     return frozenset({spec.name for spec in specs} | {'use_sim_time'})
 
 
-def _finite(value: float, what: str, minimum: float = 0.0, strict: bool = True) -> float:
-    ok = math.isfinite(value) and (value > minimum if strict else value >= minimum)
-    _require(ok, f'{what} must be a finite number {">" if strict else ">="} {minimum:g}, '
+def _require_seconds(value: float, what: str, allow_zero: bool = False) -> None:
+    """A finite duration [s] > 0 (>= 0 with ``allow_zero``), else ScenarioError."""
+    ok = is_non_negative(value) if allow_zero else is_positive(value)
+    _require(ok, f'{what} must be a finite number {">=" if allow_zero else ">"} 0, '
                  f'got {value}')
-    return value
 
 
 def _build(name: str, raw: dict[str, Any], variant: str = '') -> Scenario:
@@ -235,9 +236,9 @@ def _build_checked(name: str, raw: dict[str, Any], variant: str) -> Scenario:
         variant=variant,
         variants=[] if variant else list(raw.get('variants') or []),
     )
-    _finite(scenario.duration_s, f'{name}: duration_s')
-    _finite(scenario.step_timeout_s, f'{name}: step_timeout_s')
-    _finite(scenario.settle_after_landed_s, f'{name}: end.settle_s', strict=False)
+    _require_seconds(scenario.duration_s, f'{name}: duration_s')
+    _require_seconds(scenario.step_timeout_s, f'{name}: step_timeout_s')
+    _require_seconds(scenario.settle_after_landed_s, f'{name}: end.settle_s', allow_zero=True)
     _require(scenario.mode in MODES, f'{name}: mode must be one of {MODES}')
     _require(scenario.rate_loop in RATE_LOOPS, f'{name}: rate_loop must be one of {RATE_LOOPS}')
     _require(len(scenario.initial_position) == 3, f'{name}: initial_position needs 3 values')

@@ -28,6 +28,7 @@ from quadftc_ros.core.ekf import Estimator, load_ekf_config  # noqa: E402
 from quadftc_ros.core.fdi import FaultDetector, load_fdi_config  # noqa: E402
 from quadftc_ros.core.frames import wrap_angle  # noqa: E402
 from quadftc_ros.core.position_control import WaypointReference  # noqa: E402
+from quadftc_ros.core.sensors import SensorNoiseConfig  # noqa: E402
 from quadftc_ros.core.simulator import FaultEvent, SimConfig  # noqa: E402
 from quadftc_ros.core.types import Setpoint  # noqa: E402
 
@@ -50,13 +51,15 @@ def reference() -> WaypointReference:
 
 def run(*, motor: int | None = None, loss: float = 0.0, fdi: bool = True,
         rate_controller: str = 'adaptive_ndi', duration: float = 20.0,
-        seed: int = 1, setpoint_fn=None, return_loop: bool = False):
+        seed: int = 1, setpoint_fn=None, return_loop: bool = False, noise: bool = True):
     """One closed-loop run; ``motor`` is 1..4 (None = no fault).
 
-    Returns the log (and the ClosedLoop when ``return_loop``).
+    ``noise``: False makes every sensor exact (to separate what the sensors cost from what
+    the loops do). Returns the log (and the ClosedLoop when ``return_loop``).
     """
     faults = [] if motor is None else [FaultEvent(T_FAULT, motor - 1, loss)]
-    cfg = SimConfig(initial_position=START, seed=seed, fault_schedule=faults)
+    cfg = SimConfig(initial_position=START, seed=seed, fault_schedule=faults,
+                    noise=SensorNoiseConfig(enabled=noise))
     config_dir = default_config_dir()
     estimator = Estimator(load_ekf_config(config_dir / 'ekf.yaml'), NOMINAL)
     detector = FaultDetector(load_fdi_config(config_dir / 'fdi.yaml'), NOMINAL) if fdi \
@@ -238,6 +241,24 @@ def main(argv=None) -> int:
                 'pid_max_tilt_deg': pid['max_tilt_deg'],
                 'pid_recovery_s': pid['recovery_s'], 'adaptive_recovery_s': ada['recovery_s']}
             print(f'Fig 11, motor 1, {loss:.0%}, FDI {fdi}:', _fmt(fig11[key]), flush=True)
+    # The same comparison with exact sensors: how much of each loop's error is the sensor
+    # noise (shared by both) rather than the loop.
+    exact = {}
+    for name in ('adaptive_ndi', 'pid'):
+        exact[name] = {
+            'fault_free_rmse_m': metrics(run(rate_controller=name, duration=duration,
+                                             noise=False))['post_fault_pos_rmse_m'],
+            'post_fault_rmse_m': metrics(run(motor=1, loss=0.3, rate_controller=name,
+                                             duration=duration,
+                                             noise=False))['post_fault_pos_rmse_m']}
+    fig11['30pct_noise_free'] = {
+        'adaptive_rmse_m': exact['adaptive_ndi']['post_fault_rmse_m'],
+        'pid_rmse_m': exact['pid']['post_fault_rmse_m'],
+        'ratio': exact['pid']['post_fault_rmse_m'] / exact['adaptive_ndi']['post_fault_rmse_m'],
+        'adaptive_fault_free_rmse_m': exact['adaptive_ndi']['fault_free_rmse_m'],
+        'pid_fault_free_rmse_m': exact['pid']['fault_free_rmse_m']}
+    print('Fig 11, motor 1, 30%, FDI True, exact sensors:', _fmt(fig11['30pct_noise_free']),
+          flush=True)
     scenarios['fig11'] = fig11
 
     large = {}
@@ -257,6 +278,7 @@ def main(argv=None) -> int:
         'recovery_s_max': max(m['recovery_s'] for m in fault_runs),
         'adaptive_vs_pid_rmse_ratio_30pct': fig11['30pct']['ratio'],
         'adaptive_vs_pid_rmse_ratio_30pct_no_fdi': fig11['30pct_no_fdi']['ratio'],
+        'adaptive_vs_pid_rmse_ratio_30pct_noise_free': fig11['30pct_noise_free']['ratio'],
         'adaptive_vs_pid_fault_deviation_ratio_30pct': fig11['30pct']['deviation_ratio'],
         'adaptive_vs_pid_horizontal_fault_deviation_ratio_30pct':
             fig11['30pct']['horizontal_deviation_ratio'],

@@ -8,7 +8,10 @@ leaves x(k+1) = v(k) + Delta(k), Delta the inversion error (drag, gyroscopic tor
 motor lag, inertia error). The adaptive layer (Eqs 24-36, Landau & Lozano 1981) uses
     v(k) = -k_m x(k) + u_ad(k)                                            (Eq 25)
 and chooses u_ad so that the tracking error e = x - x_m of the reference model
-    C1(z^-1) x_m = z^-1 Gamma r,  C1 = 1 - a_m z^-1,  Gamma = 1 - a_m       (Eq 29)
+    C1(z^-1) x_m = z^-1 Gamma(z^-1) r                                       (Eq 29)
+(first order: C1 = 1 - a z^-1, Gamma = 1 - a; second order, roll and pitch by default:
+C1 = (1 - a z^-1)^2, Gamma = 2 (1 - a) - (1 - a^2) z^-1, which follows a ramp in r without
+lag; a = exp(-Ts / tau_m); see ``reference_model_step``)
 obeys C2(z^-1) e(k+1) = Lambda(k+1) (Eqs 32, 38) with the design polynomial
 C2 = 1 + c1 z^-1 + c2 z^-2 (Eq 33) and Lambda = Delta(k) - Delta_hat(k):
     u_ad(k) = x_m(k+1) - c1 e(k) - c2 e(k-1) + k_m x(k) - Delta_hat(k)      (Eq 35)
@@ -31,7 +34,11 @@ from quadftc_ros.core.airframe import Airframe
 from quadftc_ros.core.types import RateSetpoint, Wrench, axis_vector, is_positive
 
 __all__ = ['AdaptiveNdiConfig', 'AdaptiveNdiRateController', 'nominal_rate_drift',
-           'spr_margin', 'RATE_CONTROLLERS', 'make_rate_controller']
+           'spr_margin', 'reference_model_step', 'reference_settling_steps',
+           'REFERENCE_MODELS', 'RATE_CONTROLLERS', 'make_rate_controller']
+
+#: Reference-model shapes (per axis, ``AdaptiveNdiConfig.reference_model``).
+REFERENCE_MODELS = ('first_order', 'second_order')
 
 
 def nominal_rate_drift(airframe: Airframe, rates: np.ndarray) -> np.ndarray:
@@ -52,6 +59,40 @@ def spr_margin(c2: np.ndarray, samples: int = 2049) -> float:
     coeffs = np.concatenate(([1.0], np.asarray(c2, dtype=float)))
     z_inv = np.exp(-1j * np.outer(w, np.arange(coeffs.size)))
     return float(np.min(np.real(z_inv @ coeffs)))
+
+
+def reference_model_step(model: str, a: float, x_m: float, x_m_prev: float, r: float,
+                         r_prev: float) -> float:
+    """x_m(k+1) of the reference model C1(z^-1) x_m = z^-1 Gamma(z^-1) r [rad/s].
+
+    ``a`` = exp(-Ts / tau_m) is the (double, for the second order) pole; unit DC gain.
+
+    - ``first_order``: x_m(k+1) = a x_m(k) + (1 - a) r(k), i.e. 1 / (1 + tau_m s): a ramp
+      in r is followed tau_m late.
+    - ``second_order``: C1 = (1 - a z^-1)^2 and Gamma = 2 (1 - a) - (1 - a^2) z^-1, the
+      discrete counterpart of (1 + 2 tau_m s) / (1 + tau_m s)^2. Gamma is the one first-order
+      numerator that makes 1 - z^-1 Gamma / C1 vanish twice at z = 1: a ramp is followed
+      with no steady lag (a "type 2" response, like a PI-controlled rate loop's), the
+      sample of the z^-1 included, at the price of a 15 % overshoot on a step (13.5 % in
+      continuous time).
+    """
+    if model == 'first_order':
+        return a * x_m + (1.0 - a) * r
+    return 2.0 * a * x_m - a * a * x_m_prev + 2.0 * (1.0 - a) * r - (1.0 - a * a) * r_prev
+
+
+def reference_settling_steps(model: str, a: float, band: float = 0.02,
+                             max_steps: int = 10_000) -> int:
+    """Samples until the reference model's unit-step response stays within ``band`` of 1."""
+    x_m = x_m_prev = 0.0
+    r_prev = 0.0
+    response = []
+    for _ in range(max_steps):
+        x_m, x_m_prev = reference_model_step(model, a, x_m, x_m_prev, 1.0, r_prev), x_m
+        r_prev = 1.0
+        response.append(x_m)
+    outside = np.nonzero(np.abs(np.asarray(response) - 1.0) > band)[0]
+    return int(outside[-1]) + 2 if outside.size else 1
 
 
 def _rotate_xy(v: np.ndarray, angle: float) -> np.ndarray:
@@ -78,8 +119,10 @@ class AdaptiveNdiConfig:
 
     Attributes:
         ts: controller sample time Ts [s].
-        reference_time_constant: tau_m of the first-order reference model [s] per axis:
-            a_m = exp(-Ts / tau_m), C1 = 1 - a_m z^-1, Gamma = 1 - a_m.
+        reference_time_constant: tau_m of the reference model [s] per axis:
+            a_m = exp(-Ts / tau_m) is its pole (double pole for the second order).
+        reference_model: per axis, 'first_order' or 'second_order' (follows a ramping
+            rate command without lag; ``reference_model_step``).
         c2_poles: the two (real) roots of C2(z^-1) [-]; C2 = (1 - p1 z^-1)(1 - p2 z^-1).
         k_m: feedback gain of Eq 25 [-] (|k_m| < 1); it cancels in the nominal law.
         delta_filter: weight [-] of the newest sample in Delta_hat (1 = the paper's
@@ -94,7 +137,8 @@ class AdaptiveNdiConfig:
 
     ts: float = 0.01
     reference_time_constant: np.ndarray = field(
-        default_factory=lambda: np.array([0.1, 0.1, 0.15]))
+        default_factory=lambda: np.array([0.08, 0.08, 0.15]))
+    reference_model: tuple[str, str, str] = ('second_order', 'second_order', 'first_order')
     c2_poles: tuple[float, float] = (0.86, 0.3)
     k_m: float = 0.0
     delta_filter: float = 0.3
@@ -116,6 +160,8 @@ class AdaptiveNdiConfig:
             ts=float(raw.get('ts', d.ts)),
             reference_time_constant=axis_vector(raw.get('ndi_reference_time_constant',
                                                         d.reference_time_constant)),
+            reference_model=tuple(str(v) for v in raw.get('ndi_reference_model',
+                                                          d.reference_model)),
             c2_poles=tuple(float(v) for v in raw.get('ndi_c2_poles', d.c2_poles)),
             k_m=float(raw.get('ndi_k_m', d.k_m)),
             delta_filter=float(raw.get('ndi_delta_filter', d.delta_filter)),
@@ -134,6 +180,10 @@ class AdaptiveNdiConfig:
         tau = axis_vector(self.reference_time_constant)
         if np.any(tau <= 0.0):
             raise ValueError('reference_time_constant must be > 0')
+        if len(self.reference_model) != 3 \
+                or any(m not in REFERENCE_MODELS for m in self.reference_model):
+            raise ValueError(f'reference_model must be 3 of {REFERENCE_MODELS}, '
+                             f'got {list(self.reference_model)}')
         if len(self.c2_poles) != 2 or any(not -1.0 < p < 1.0 for p in self.c2_poles):
             raise ValueError('c2_poles must be two roots inside the unit circle')
         if spr_margin(self.c2) <= 0.0:
@@ -169,6 +219,8 @@ class AdaptiveNdiRateController:
     def reset(self) -> None:
         """Forget all internal state (reference model, error history, Delta estimate)."""
         self._x_m: np.ndarray | None = None
+        self._x_m_prev = np.zeros(3)       # x_m(k-1), second-order models
+        self._r_prev = np.zeros(3)         # r(k-1)
         self._e_prev = np.zeros(3)
         self._x_prev: np.ndarray | None = None
         self._v_prev: np.ndarray | None = None
@@ -219,8 +271,10 @@ class AdaptiveNdiRateController:
         cfg = self.config
         c1, c2 = cfg.c2
         if self._x_m is None:
-            # First sample: start the reference model at the measured state (no jump).
+            # First sample: start the reference model at rest at the measured state.
             self._x_m = x.copy()
+            self._x_m_prev = x.copy()
+            self._r_prev = x.copy()
             self._e_prev = np.zeros(3)
         if self._v_prev is not None:
             # Eq 35's Delta: what x(k) turned out to be against what v(k-1) asked for.
@@ -229,7 +283,11 @@ class AdaptiveNdiRateController:
                 + cfg.delta_filter * raw
         e = x - self._x_m
         e_prev = self._e_prev
-        x_m_next = self._a_m * self._x_m + (1.0 - self._a_m) * r           # Eq 29
+        x_m_next = np.array([                                              # Eq 29
+            reference_model_step(cfg.reference_model[j], float(self._a_m[j]),
+                                 float(self._x_m[j]), float(self._x_m_prev[j]), float(r[j]),
+                                 float(self._r_prev[j])) for j in range(3)])
+        x_m_now, r_now = self._x_m.copy(), r.copy()
         if not sp.yaw_enabled:
             # Spinning with yaw given up: run the roll/pitch reference model and error
             # history in a non-rotating frame, i.e. carry body(k) vectors into body(k+1)
@@ -237,6 +295,8 @@ class AdaptiveNdiRateController:
             # command that is fixed in the world by atan(r tau_m): 56 deg at 15 rad/s.
             turn = -x[2] * cfg.ts
             x_m_next[:2] = _rotate_xy(x_m_next[:2], turn)
+            x_m_now[:2] = _rotate_xy(x_m_now[:2], turn)
+            r_now[:2] = _rotate_xy(r_now[:2], turn)
             e = e.copy()
             e[:2] = _rotate_xy(e[:2], turn)
             e_prev = e_prev.copy()
@@ -247,7 +307,7 @@ class AdaptiveNdiRateController:
         if not sp.yaw_enabled:
             # Yaw given up: only damp the spin; the mixer serves this last.
             torque[2] = -self._inertia[2] * x[2] / cfg.yaw_damping_time_constant
-            self._x_m[2] = x[2]
+            x_m_now[2] = r_now[2] = x[2]
             x_m_next[2] = x[2]
             e[2] = 0.0
         torque = np.clip(torque, -cfg.torque_limit, cfg.torque_limit)
@@ -262,6 +322,8 @@ class AdaptiveNdiRateController:
             torque[:2] = _lead_xy(torque[:2], self._lead)
             torque = np.clip(torque, -cfg.torque_limit, cfg.torque_limit)
         self._e_prev = e
+        # x_m(k) and r(k) become the model's history, in body(k+1) axes when spinning.
+        self._x_m_prev, self._r_prev = x_m_now, r_now
         self._x_m = x_m_next
         self._last_torque = torque.copy()
         return Wrench(t=t, thrust=float(sp.thrust), torque=torque)

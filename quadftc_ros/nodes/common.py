@@ -168,8 +168,10 @@ def validate_value(spec: ParamSpec, value: Any) -> str | None:
                 return f'{spec.name} must be >= {spec.minimum}, got {item}'
             if spec.maximum is not None and item > spec.maximum:
                 return f'{spec.name} must be <= {spec.maximum}, got {item}'
-    if spec.choices is not None and value not in spec.choices:
-        return f'{spec.name} must be one of {list(spec.choices)}, got {value!r}'
+    if spec.choices is not None:
+        for item in items:     # each element of a string array, or the one value
+            if item not in spec.choices:
+                return f'{spec.name} must be one of {list(spec.choices)}, got {item!r}'
     return None
 
 

@@ -19,7 +19,11 @@ from quadftc_ros.core.complete_loss import (
     rate_loop_and_mix,
 )
 from quadftc_ros.core.mixer import Mixer, MixerConfig
-from quadftc_ros.core.rate_control import RATE_CONTROLLERS, make_rate_controller
+from quadftc_ros.core.rate_control import (
+    RATE_CONTROLLERS,
+    REFERENCE_MODELS,
+    make_rate_controller,
+)
 from quadftc_ros.core.types import EstimatedState, FaultEstimate, RateSetpoint
 from quadftc_ros.nodes import conversions as conv
 from quadftc_ros.nodes.common import RELIABLE_QOS, ParamSpec, run_node
@@ -30,8 +34,11 @@ PARAMETERS = (
     P('rate_controller', 'adaptive_ndi', 'rate-loop law', choices=tuple(RATE_CONTROLLERS)),
     P('use_fdi', True, 'wait for /fdi/status every step and mix for the identified faults '
       '(false: no fdi node in the graph, healthy mixing, as in the paper Fig. 7)'),
-    P('ndi_reference_time_constant', [0.1, 0.1, 0.15], 'reference model tau_m [s]', 1e-3,
-      10.0, 3),
+    P('ndi_reference_time_constant', [0.08, 0.08, 0.15], 'reference model tau_m [s] '
+      '(its pole; double pole for second_order)', 1e-3, 10.0, 3),
+    P('ndi_reference_model', ['second_order', 'second_order', 'first_order'],
+      'reference model per axis (second_order follows a ramping rate command without lag)',
+      length=3, choices=REFERENCE_MODELS),
     P('ndi_c2_poles', [0.86, 0.3], 'roots of C2(z^-1) [-] (1/C2 must be SPR)', -0.999,
       0.999, 2),
     P('ndi_k_m', 0.0, 'feedback gain k_m of Eq 25 [-]', -0.999, 0.999),

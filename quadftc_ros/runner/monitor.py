@@ -38,6 +38,9 @@ def _parameter_value(value) -> ParameterValue:
     if isinstance(value, (list, tuple)) and all(isinstance(v, (int, float)) for v in value):
         return ParameterValue(type=ParameterType.PARAMETER_DOUBLE_ARRAY,
                               double_array_value=[float(v) for v in value])
+    if isinstance(value, (list, tuple)) and all(isinstance(v, str) for v in value):
+        return ParameterValue(type=ParameterType.PARAMETER_STRING_ARRAY,
+                              string_array_value=list(value))
     raise TypeError(f'unsupported parameter value {value!r}')
 
 

@@ -10,6 +10,8 @@ from quadftc_ros.core.rate_control import (
     AdaptiveNdiRateController,
     make_rate_controller,
     nominal_rate_drift,
+    reference_model_step,
+    reference_settling_steps,
     spr_margin,
 )
 from quadftc_ros.core.types import RateSetpoint
@@ -64,8 +66,11 @@ def test_adaptive_law_drives_a_constant_disturbance_to_zero_within_settling_time
         x = _nominal_plant(x, ctl._last_torque, disturbance)
         errors.append(x - ctl.reference)
     errors = np.abs(np.array(errors))
-    # Reference-model 2 % settling time 4 tau_m (40 steps for tau_m = 0.1 s, 60 for yaw).
-    settle = np.ceil(4.0 * np.asarray(cfg.reference_time_constant) / TS).astype(int)
+    # The reference model's own 2 % settling time (second order, tau_m = 0.08 s: 44
+    # samples; first order, tau_m = 0.15 s: 4 tau_m = 60).
+    settle = [reference_settling_steps(model, np.exp(-TS / tau))
+              for model, tau in zip(cfg.reference_model, cfg.reference_time_constant,
+                                    strict=True)]
     for axis in range(3):
         assert errors[settle[axis], axis] < 0.02 * abs(disturbance[axis])
     np.testing.assert_allclose(errors[-1], 0.0, atol=1e-4 * np.abs(disturbance).max())
@@ -179,5 +184,64 @@ def test_the_core_defaults_are_the_shipped_gains():
     default = AdaptiveNdiConfig()
     np.testing.assert_array_equal(default.reference_time_constant,
                                   shipped.reference_time_constant)
-    assert (default.c2_poles, default.delta_filter, default.k_m) == (
-        shipped.c2_poles, shipped.delta_filter, shipped.k_m)
+    assert (default.reference_model, default.c2_poles, default.delta_filter, default.k_m) == (
+        shipped.reference_model, shipped.c2_poles, shipped.delta_filter, shipped.k_m)
+
+
+def _model_response(model, tau, command):
+    a = np.exp(-TS / tau)
+    x_m = x_m_prev = r_prev = 0.0
+    out = []
+    for r in command:
+        x_m, x_m_prev = reference_model_step(model, a, x_m, x_m_prev, r, r_prev), x_m
+        r_prev = r
+        out.append(x_m)
+    return np.array(out)
+
+
+def test_second_order_reference_model_follows_a_ramp_without_lag():
+    # A ramping rate command (what a trajectory's turn-in asks of the rate loop). x_m(k+1)
+    # is what the rate reaches at k+1, so it is compared with the command at k+1: the
+    # first-order model settles 1 / (1 - a) samples (tau_m + Ts / 2) behind it, the second
+    # order one on it (it also makes up the sample of Eq 29's z^-1).
+    k = np.arange(301)
+    ramp = 0.5 * k * TS                                   # 0.5 rad/s^2
+    first = _model_response('first_order', 0.08, ramp[:-1])
+    second = _model_response('second_order', 0.08, ramp[:-1])
+    first_lag = (ramp[-1] - first[-1]) / 0.5               # [s]
+    second_lag = (ramp[-1] - second[-1]) / 0.5
+    assert first_lag == pytest.approx(TS / (1.0 - np.exp(-TS / 0.08)), abs=1e-6)
+    assert first_lag == pytest.approx(0.08 + 0.5 * TS, abs=2e-4)
+    assert abs(second_lag) < 1e-6
+
+
+def test_second_order_reference_model_step_has_unit_gain_and_bounded_overshoot():
+    step = _model_response('second_order', 0.08, np.ones(300))
+    # (1 + 2 tau s) / (1 + tau s)^2 overshoots by e^-2 = 13.5 % at 2 tau; the discrete
+    # model, which also makes up the one-sample delay, by 15 % at 2 tau - Ts.
+    assert step.max() == pytest.approx(1.153, abs=0.005)
+    assert np.argmax(step) == pytest.approx(2 * 8 - 1, abs=1)
+    assert step[-1] == pytest.approx(1.0, abs=1e-9)
+    assert reference_settling_steps('second_order', np.exp(-TS / 0.08)) == 44
+    assert reference_settling_steps('first_order', np.exp(-TS / 0.1)) == 40    # 4 tau_m
+
+
+def test_second_order_reference_model_tracks_a_ramp_on_the_nominal_plant():
+    # The closed rate loop follows the model exactly (test above), so it follows the ramp:
+    # with the first-order model it would lag 0.085 s (0.04 rad/s at 0.5 rad/s^2).
+    ctl = AdaptiveNdiRateController(_unlimited(), NOMINAL)
+    x = np.zeros(3)
+    slope = np.array([0.5, -0.5, 0.0])                    # [rad/s^2]
+    for k in range(300):
+        ctl.update(k * TS, x, RateSetpoint(t=k * TS, body_rates=slope * k * TS, thrust=15.0))
+        x = _nominal_plant(x, ctl._last_torque)
+    np.testing.assert_allclose(x[:2], slope[:2] * 300 * TS, atol=1e-6)
+
+
+@pytest.mark.parametrize('models', [['second_order', 'first_order'],
+                                    ['second_order', 'second_order', 'third_order']])
+def test_a_bad_reference_model_is_rejected(models):
+    raw = load_node_parameters('rate_controller')
+    raw['ndi_reference_model'] = models
+    with pytest.raises(ValueError, match='reference_model'):
+        AdaptiveNdiConfig.from_dict(raw)

@@ -242,6 +242,13 @@ def test_controller_parameters_are_validated_through_the_parameter_service(ros_g
     assert not ok
     [(ok, _)] = ros_graph.set_parameters('rate_controller', {'rate_controller': 'pid'})
     assert ok
+    # Each element of a string array is checked against its choices.
+    [(ok, reason)] = ros_graph.set_parameters(
+        'rate_controller', {'ndi_reference_model': ['second_order', 'third_order', 'first_order']})
+    assert not ok and "'third_order'" in reason
+    [(ok, _)] = ros_graph.set_parameters(
+        'rate_controller', {'ndi_reference_model': ['first_order', 'first_order', 'first_order']})
+    assert ok
     # The three-rotor law's settings are checked by its core: a reversed spin band is refused.
     [(ok, reason)] = ros_graph.set_parameters('rate_controller',
                                               {'complete_loss_steer_spin': [19.0, 14.0]})

@@ -61,11 +61,12 @@ def spr_margin(c2: np.ndarray, samples: int = 2049) -> float:
     return float(np.min(np.real(z_inv @ coeffs)))
 
 
-def reference_model_step(model: str, a: float, x_m: float, x_m_prev: float, r: float,
-                         r_prev: float) -> float:
+def reference_model_step(model: str, a, x_m, x_m_prev, r, r_prev):
     """x_m(k+1) of the reference model C1(z^-1) x_m = z^-1 Gamma(z^-1) r [rad/s].
 
     ``a`` = exp(-Ts / tau_m) is the (double, for the second order) pole; unit DC gain.
+    x_m = x_m(k), x_m_prev = x_m(k-1), r = r(k), r_prev = r(k-1): floats or arrays
+    (elementwise, one entry per axis).
 
     - ``first_order``: x_m(k+1) = a x_m(k) + (1 - a) r(k), i.e. 1 / (1 + tau_m s): a ramp
       in r is followed tau_m late.
@@ -213,6 +214,7 @@ class AdaptiveNdiRateController:
         self._inertia = np.asarray(airframe_nominal.inertia, dtype=float)
         tau = axis_vector(self.config.reference_time_constant)
         self._a_m = np.exp(-self.config.ts / tau)
+        self._second_order = np.array([m == 'second_order' for m in self.config.reference_model])
         self._motor_tau = 1.0 / airframe_nominal.motor_bandwidth
         self.reset()
 
@@ -283,10 +285,10 @@ class AdaptiveNdiRateController:
                 + cfg.delta_filter * raw
         e = x - self._x_m
         e_prev = self._e_prev
-        x_m_next = np.array([                                              # Eq 29
-            reference_model_step(cfg.reference_model[j], float(self._a_m[j]),
-                                 float(self._x_m[j]), float(self._x_m_prev[j]), float(r[j]),
-                                 float(self._r_prev[j])) for j in range(3)])
+        history = (self._a_m, self._x_m, self._x_m_prev, r, self._r_prev)
+        x_m_next = np.where(self._second_order,                           # Eq 29
+                            reference_model_step('second_order', *history),
+                            reference_model_step('first_order', *history))
         x_m_now, r_now = self._x_m.copy(), r.copy()
         if not sp.yaw_enabled:
             # Spinning with yaw given up: run the roll/pitch reference model and error

@@ -10,9 +10,10 @@
     lockstep: true                     # compute when odom(k)+rate_sp(k)+fdi(k-1) are in
     input_timeout: 0.5                 # [s wall] then compute stale with the newest inputs
     # Adaptive NDI: reference model per axis and its tau_m [s] (second_order: double pole,
-    # follows a ramping rate command without lag), C2 poles [-] (1/C2 SPR, Eq 39), k_m [-].
-    ndi_reference_model: [second_order, second_order, first_order]
-    ndi_reference_time_constant: [0.08, 0.08, 0.15]
+    # follows a ramping rate command without lag but rings behind the rotor lag on jerky
+    # commands: docs/control.md, Gain choice), C2 poles [-] (1/C2 SPR, Eq 39), k_m [-].
+    ndi_reference_model: [first_order, first_order, first_order]
+    ndi_reference_time_constant: [0.1, 0.1, 0.15]
     ndi_c2_poles: [0.86, 0.3]
     ndi_k_m: 0.0
     ndi_delta_filter: 0.3              # 1 = the paper's raw last-sample Delta estimate

@@ -9,7 +9,7 @@ motor lag, inertia error). The adaptive layer (Eqs 24-36, Landau & Lozano 1981) 
     v(k) = -k_m x(k) + u_ad(k)                                            (Eq 25)
 and chooses u_ad so that the tracking error e = x - x_m of the reference model
     C1(z^-1) x_m = z^-1 Gamma(z^-1) r                                       (Eq 29)
-(first order: C1 = 1 - a z^-1, Gamma = 1 - a; second order, roll and pitch by default:
+(first order, the default: C1 = 1 - a z^-1, Gamma = 1 - a; second order, an option:
 C1 = (1 - a z^-1)^2, Gamma = 2 (1 - a) - (1 - a^2) z^-1, which follows a ramp in r without
 lag; a = exp(-Ts / tau_m); see ``reference_model_step``)
 obeys C2(z^-1) e(k+1) = Lambda(k+1) (Eqs 32, 38) with the design polynomial
@@ -138,8 +138,8 @@ class AdaptiveNdiConfig:
 
     ts: float = 0.01
     reference_time_constant: np.ndarray = field(
-        default_factory=lambda: np.array([0.08, 0.08, 0.15]))
-    reference_model: tuple[str, str, str] = ('second_order', 'second_order', 'first_order')
+        default_factory=lambda: np.array([0.1, 0.1, 0.15]))
+    reference_model: tuple[str, str, str] = ('first_order', 'first_order', 'first_order')
     c2_poles: tuple[float, float] = (0.86, 0.3)
     k_m: float = 0.0
     delta_filter: float = 0.3

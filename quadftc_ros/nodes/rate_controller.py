@@ -34,9 +34,9 @@ PARAMETERS = (
     P('rate_controller', 'adaptive_ndi', 'rate-loop law', choices=tuple(RATE_CONTROLLERS)),
     P('use_fdi', True, 'wait for /fdi/status every step and mix for the identified faults '
       '(false: no fdi node in the graph, healthy mixing, as in the paper Fig. 7)'),
-    P('ndi_reference_time_constant', [0.08, 0.08, 0.15], 'reference model tau_m [s] '
+    P('ndi_reference_time_constant', [0.1, 0.1, 0.15], 'reference model tau_m [s] '
       '(its pole; double pole for second_order)', 1e-3, 10.0, 3),
-    P('ndi_reference_model', ['second_order', 'second_order', 'first_order'],
+    P('ndi_reference_model', ['first_order', 'first_order', 'first_order'],
       'reference model per axis (second_order follows a ramping rate command without lag)',
       length=3, choices=REFERENCE_MODELS),
     P('ndi_c2_poles', [0.86, 0.3], 'roots of C2(z^-1) [-] (1/C2 must be SPR)', -0.999,

@@ -66,8 +66,8 @@ def test_adaptive_law_drives_a_constant_disturbance_to_zero_within_settling_time
         x = _nominal_plant(x, ctl._last_torque, disturbance)
         errors.append(x - ctl.reference)
     errors = np.abs(np.array(errors))
-    # The reference model's own 2 % settling time (second order, tau_m = 0.08 s: 44
-    # samples; first order, tau_m = 0.15 s: 4 tau_m = 60).
+    # The reference model's own 2 % settling time (first order: 4 tau_m, 40 samples for
+    # tau_m = 0.1 s, 60 for yaw's 0.15 s; the second-order option: 44 at tau_m = 0.08 s).
     settle = [reference_settling_steps(model, np.exp(-TS / tau))
               for model, tau in zip(cfg.reference_model, cfg.reference_time_constant,
                                     strict=True)]
@@ -229,7 +229,10 @@ def test_second_order_reference_model_step_has_unit_gain_and_bounded_overshoot()
 def test_second_order_reference_model_tracks_a_ramp_on_the_nominal_plant():
     # The closed rate loop follows the model exactly (test above), so it follows the ramp:
     # with the first-order model it would lag 0.085 s (0.04 rad/s at 0.5 rad/s^2).
-    ctl = AdaptiveNdiRateController(_unlimited(), NOMINAL)
+    cfg = _unlimited()
+    cfg.reference_model = ('second_order', 'second_order', 'first_order')
+    cfg.reference_time_constant = np.array([0.08, 0.08, 0.15])
+    ctl = AdaptiveNdiRateController(cfg, NOMINAL)
     x = np.zeros(3)
     slope = np.array([0.5, -0.5, 0.0])                    # [rad/s^2]
     for k in range(300):

@@ -22,7 +22,11 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from quadftc_ros.core.airframe import default_config_dir, load_airframe  # noqa: E402
+from quadftc_ros.core.airframe import (  # noqa: E402
+    default_config_dir,
+    load_airframe,
+    load_node_parameters,
+)
 from quadftc_ros.core.closed_loop import ClosedLoop, ClosedLoopLog, rms  # noqa: E402
 from quadftc_ros.core.ekf import Estimator, load_ekf_config  # noqa: E402
 from quadftc_ros.core.fdi import FaultDetector, load_fdi_config  # noqa: E402
@@ -51,15 +55,19 @@ def reference() -> WaypointReference:
 
 def run(*, motor: int | None = None, loss: float = 0.0, fdi: bool = True,
         rate_controller: str = 'adaptive_ndi', duration: float = 20.0,
-        seed: int = 1, setpoint_fn=None, return_loop: bool = False, noise: bool = True):
+        seed: int = 1, setpoint_fn=None, return_loop: bool = False, noise: bool = True,
+        rate_settings: dict | None = None, start=START):
     """One closed-loop run; ``motor`` is 1..4 (None = no fault).
 
     ``noise``: False makes every sensor exact (to separate what the sensors cost from what
-    the loops do). Returns the log (and the ClosedLoop when ``return_loop``).
+    the loops do). ``rate_settings``: rate_controller parameters that replace the shipped
+    ones (config/rate_controller.yaml). Returns the log (and the ClosedLoop when
+    ``return_loop``).
     """
     faults = [] if motor is None else [FaultEvent(T_FAULT, motor - 1, loss)]
-    cfg = SimConfig(initial_position=START, seed=seed, fault_schedule=faults,
+    cfg = SimConfig(initial_position=start, seed=seed, fault_schedule=faults,
                     noise=SensorNoiseConfig(enabled=noise))
+    rate_config = {**load_node_parameters('rate_controller'), **(rate_settings or {})}
     config_dir = default_config_dir()
     estimator = Estimator(load_ekf_config(config_dir / 'ekf.yaml'), NOMINAL)
     detector = FaultDetector(load_fdi_config(config_dir / 'fdi.yaml'), NOMINAL) if fdi \
@@ -67,7 +75,7 @@ def run(*, motor: int | None = None, loss: float = 0.0, fdi: bool = True,
     loop = ClosedLoop(cfg, airframe_truth=TRUTH, airframe_nominal=NOMINAL,
                       rate_controller=rate_controller, estimator=estimator,
                       fault_detector=detector, setpoint_fn=setpoint_fn or reference(),
-                      rng=np.random.default_rng(seed))
+                      rng=np.random.default_rng(seed), rate_config=rate_config)
     log = loop.run(duration)
     return (log, loop) if return_loop else log
 
@@ -90,6 +98,42 @@ def descent_after_fault(descent_rate: float = 0.5):
                         velocity=np.array([0.0, 0.0, -descent_rate if moving else 0.0]),
                         yaw=at_fault.yaw)
     return setpoint
+
+
+#: The rate loop's reference-model option (docs/control.md, Gain choice), against the shipped
+#: first-order model.
+SECOND_ORDER_REFERENCE = {'ndi_reference_model': ['second_order', 'second_order', 'first_order'],
+                          'ndi_reference_time_constant': [0.08, 0.08, 0.15]}
+HOP_START_S = 3.0
+
+
+def short_hop(distance_m: float = 0.016, duration_s: float = 0.26):
+    """Setpoints of a jerky plan switch at hover (2 m).
+
+    A minimum-jerk hop of ``distance_m`` in x and -``distance_m`` in y in ``duration_s`` at
+    t = 3 s, with its velocity and acceleration: +-1.4 m/s^2 within a quarter of a second,
+    like the short segment the supervisor flew in the demo when its climb ended (a plan
+    switch at 7.6 s). Such a command excites the rate loop's lightly damped rotor-lag mode.
+    """
+    def setpoint(t: float) -> Setpoint:
+        s = min(max((t - HOP_START_S) / duration_s, 0.0), 1.0)
+        moving = 0.0 < s < 1.0
+        pos = distance_m * (10 * s**3 - 15 * s**4 + 6 * s**5)
+        vel = distance_m * (30 * s**2 - 60 * s**3 + 30 * s**4) / duration_s if moving else 0.0
+        acc = distance_m * (60 * s - 180 * s**2 + 120 * s**3) / duration_s**2 if moving \
+            else 0.0
+        along = np.array([1.0, -1.0, 0.0])
+        return Setpoint(t=t, position=np.array([0.0, 0.0, 2.0]) + pos * along,
+                        velocity=vel * along, acceleration=acc * along, yaw=0.0)
+    return setpoint
+
+
+def hop_response(log: ClosedLoopLog) -> dict:
+    """Peak roll/pitch rate after the hop, and how much ringing is left 0.34-2 s after it."""
+    rates = np.degrees(log.body_rates[:, :2])
+    return {'max_rate_degps': float(np.abs(rates[log.window(HOP_START_S)]).max()),
+            'ringing_rms_degps': rms(rates[log.window(HOP_START_S + 0.6,
+                                                      HOP_START_S + 2.0)].ravel())}
 
 
 def metrics(log: ClosedLoopLog) -> dict:
@@ -261,6 +305,25 @@ def main(argv=None) -> int:
           flush=True)
     scenarios['fig11'] = fig11
 
+    # The reference-model option: tracking and Fig. 11 against the response to a jerky plan
+    # switch (the shipped first-order model is the reference for both).
+    study = {}
+    for model, settings in (('first_order', None), ('second_order', SECOND_ORDER_REFERENCE)):
+        runs = {'nominal': run(duration=duration, rate_settings=settings),
+                'fault': run(motor=1, loss=0.3, duration=duration, rate_settings=settings),
+                'exact': run(duration=duration, rate_settings=settings, noise=False),
+                'hop': run(duration=6.0, rate_settings=settings, setpoint_fn=short_hop(),
+                           start=(0.0, 0.0, 2.0))}
+        post = metrics(runs['fault'])['post_fault_pos_rmse_m']
+        study[model] = {
+            'nominal_pos_rmse_m': metrics(runs['nominal'])['pre_fault_pos_rmse_m'],
+            'nominal_pos_rmse_exact_sensors_m': metrics(runs['exact'])['pre_fault_pos_rmse_m'],
+            'post_fault_rmse_30pct_m': post,
+            'pid_vs_this_rmse_ratio_30pct': fig11['30pct']['pid_rmse_m'] / post,
+            **{f'hop_{k}': v for k, v in hop_response(runs['hop']).items()}}
+        print(f'reference model {model}:', _fmt(study[model]), flush=True)
+    scenarios['reference_model_study'] = study
+
     large = {}
     for loss in (0.6, 0.7, 0.8, 0.9, 1.0):
         log, loop = run(motor=2, loss=loss, duration=duration,
@@ -283,6 +346,8 @@ def main(argv=None) -> int:
         'adaptive_vs_pid_horizontal_fault_deviation_ratio_30pct':
             fig11['30pct']['horizontal_deviation_ratio'],
         'adaptive_vs_pid_rmse_ratio_30pct_ceiling': fig11['30pct']['ratio_ceiling'],
+        'adaptive_vs_pid_rmse_ratio_30pct_second_order_reference':
+            study['second_order']['pid_vs_this_rmse_ratio_30pct'],
         'wall_s': time.monotonic() - wall,
         'scenarios': scenarios,
     }

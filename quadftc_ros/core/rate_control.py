@@ -74,11 +74,14 @@ def reference_model_step(model: str, a, x_m, x_m_prev, r, r_prev):
       discrete counterpart of (1 + 2 tau_m s) / (1 + tau_m s)^2. Gamma is the one first-order
       numerator that makes 1 - z^-1 Gamma / C1 vanish twice at z = 1: a ramp is followed
       with no steady lag (a "type 2" response, like a PI-controlled rate loop's), the
-      sample of the z^-1 included, at the price of a 15 % overshoot on a step (13.5 % in
-      continuous time).
+      sample of the z^-1 included, at the price of an overshoot on a step (15 % at tau_m =
+      0.08 s and Ts = 0.01 s, tending to the continuous model's e^-2 = 13.5 % as Ts / tau_m
+      -> 0).
     """
     if model == 'first_order':
         return a * x_m + (1.0 - a) * r
+    if model != 'second_order':
+        raise ValueError(f'reference model must be one of {REFERENCE_MODELS}, got {model!r}')
     return 2.0 * a * x_m - a * a * x_m_prev + 2.0 * (1.0 - a) * r - (1.0 - a * a) * r_prev
 
 
@@ -93,7 +96,17 @@ def reference_settling_steps(model: str, a: float, band: float = 0.02,
         r_prev = 1.0
         response.append(x_m)
     outside = np.nonzero(np.abs(np.asarray(response) - 1.0) > band)[0]
+    if outside.size and outside[-1] == max_steps - 1:
+        raise ValueError(f'the {model} reference model does not settle within {max_steps} steps')
     return int(outside[-1]) + 2 if outside.size else 1
+
+
+def _model_names(value) -> tuple[str, ...]:
+    """A list of reference-model names as a tuple (ValueError for a lone string or a number)."""
+    if isinstance(value, str) or not isinstance(value, (list, tuple)):
+        raise ValueError(f'reference_model must be a list of 3 of {REFERENCE_MODELS}, '
+                         f'got {value!r}')
+    return tuple(value)
 
 
 def _rotate_xy(v: np.ndarray, angle: float) -> np.ndarray:
@@ -161,8 +174,7 @@ class AdaptiveNdiConfig:
             ts=float(raw.get('ts', d.ts)),
             reference_time_constant=axis_vector(raw.get('ndi_reference_time_constant',
                                                         d.reference_time_constant)),
-            reference_model=tuple(str(v) for v in raw.get('ndi_reference_model',
-                                                          d.reference_model)),
+            reference_model=_model_names(raw.get('ndi_reference_model', d.reference_model)),
             c2_poles=tuple(float(v) for v in raw.get('ndi_c2_poles', d.c2_poles)),
             k_m=float(raw.get('ndi_k_m', d.k_m)),
             delta_filter=float(raw.get('ndi_delta_filter', d.delta_filter)),
@@ -221,8 +233,9 @@ class AdaptiveNdiRateController:
     def reset(self) -> None:
         """Forget all internal state (reference model, error history, Delta estimate)."""
         self._x_m: np.ndarray | None = None
-        self._x_m_prev = np.zeros(3)       # x_m(k-1), second-order models
-        self._r_prev = np.zeros(3)         # r(k-1)
+        # x_m(k-1) and r(k-1) (second-order models); set from the first measured rates.
+        self._x_m_prev = np.zeros(3)
+        self._r_prev = np.zeros(3)
         self._e_prev = np.zeros(3)
         self._x_prev: np.ndarray | None = None
         self._v_prev: np.ndarray | None = None

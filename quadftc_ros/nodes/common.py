@@ -153,7 +153,8 @@ def validate_value(spec: ParamSpec, value: Any) -> str | None:
     """Return the reason ``value`` is invalid for ``spec``, or None when it is valid."""
     items: Sequence[Any]
     if isinstance(spec.default, (list, tuple)):
-        if not isinstance(value, (list, tuple)) and not hasattr(value, '__len__'):
+        if isinstance(value, str) or (not isinstance(value, (list, tuple))
+                                       and not hasattr(value, '__len__')):
             return f'{spec.name} must be an array'
         items = list(value)
         if spec.length is not None and len(items) != spec.length:

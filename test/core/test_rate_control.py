@@ -26,8 +26,14 @@ def _nominal_plant(x, torque, disturbance=0.0):
     return x + TS * nominal_rate_drift(NOMINAL, x) + TS * torque / INERTIA + disturbance
 
 
-def _unlimited():
-    return AdaptiveNdiConfig(torque_limit=np.array([1e6, 1e6, 1e6]), delta_limit=1e6)
+SECOND_ORDER = {'reference_model': ('second_order', 'second_order', 'first_order'),
+                'reference_time_constant': np.array([0.08, 0.08, 0.15])}
+
+
+def _unlimited(**settings):
+    """Shipped gains without torque or Delta bounds; ``settings`` override config fields."""
+    return AdaptiveNdiConfig(torque_limit=np.array([1e6, 1e6, 1e6]), delta_limit=1e6,
+                             **settings)
 
 
 def test_ndi_cancels_the_nominal_dynamics_exactly():
@@ -66,8 +72,8 @@ def test_adaptive_law_drives_a_constant_disturbance_to_zero_within_settling_time
         x = _nominal_plant(x, ctl._last_torque, disturbance)
         errors.append(x - ctl.reference)
     errors = np.abs(np.array(errors))
-    # The reference model's own 2 % settling time (first order: 4 tau_m, 40 samples for
-    # tau_m = 0.1 s, 60 for yaw's 0.15 s; the second-order option: 44 at tau_m = 0.08 s).
+    # The reference model's own 2 % settling time (first order: about 4 tau_m, 40 samples
+    # for tau_m = 0.1 s, 59 for yaw's 0.15 s; the second-order option: 44 at 0.08 s).
     settle = [reference_settling_steps(model, np.exp(-TS / tau))
               for model, tau in zip(cfg.reference_model, cfg.reference_time_constant,
                                     strict=True)]
@@ -135,9 +141,9 @@ def _lagged_plant(x, torque_cmd, torque_act, substeps: int = 20):
     return x, torque_act
 
 
-def _spinning_run(yaw_enabled: bool, spin: float = 15.0, steps: int = 400):
+def _spinning_run(yaw_enabled: bool, spin: float = 15.0, steps: int = 400, **settings):
     """Spinning at ``spin`` [rad/s] behind the rotor lag; command a world-fixed tilt rate."""
-    ctl = AdaptiveNdiRateController(_unlimited(), NOMINAL)
+    ctl = AdaptiveNdiRateController(_unlimited(**settings), NOMINAL)
     x = np.array([0.0, 0.0, spin])
     torque_act = np.zeros(3)
     command_world = np.array([0.3, -0.2])
@@ -155,16 +161,18 @@ def _spinning_run(yaw_enabled: bool, spin: float = 15.0, steps: int = 400):
     return np.array(errors)
 
 
-def test_yaw_given_up_tracks_a_world_fixed_tilt_rate_while_spinning():
+@pytest.mark.parametrize('settings', [{}, SECOND_ORDER], ids=['first_order', 'second_order'])
+def test_yaw_given_up_tracks_a_world_fixed_tilt_rate_while_spinning(settings):
     settled = slice(100, None)                          # after 10 tau_m, for 3 s
-    spinning_frame = _spinning_run(yaw_enabled=False)[settled]
-    body_frame = _spinning_run(yaw_enabled=True)[settled]
+    spinning_frame = _spinning_run(yaw_enabled=False, **settings)[settled]
+    body_frame = _spinning_run(yaw_enabled=True, **settings)[settled]
     # A body-frame first-order model lags a command turning at 15 rad/s by atan(1.5):
-    # |1 - 1/(1 - 1.5j)| = 0.83 of the command; the non-rotating reference model does not.
+    # |1 - 1/(1 - 1.5j)| = 0.83 of the command; the non-rotating reference model does not
+    # (with the second-order option its whole history, x_m(k-1) and r(k-1), is carried too).
     assert body_frame.max() > 0.5
     assert spinning_frame.max() < 0.05
     # ... and stays stable (no slow divergence) up to the spin of a 100 % loss.
-    assert _spinning_run(yaw_enabled=False, spin=25.0)[settled].max() < 0.15
+    assert _spinning_run(yaw_enabled=False, spin=25.0, **settings)[settled].max() < 0.15
 
 
 @pytest.mark.parametrize(('config_class', 'key'), [
@@ -218,9 +226,10 @@ def test_second_order_reference_model_follows_a_ramp_without_lag():
 def test_second_order_reference_model_step_has_unit_gain_and_bounded_overshoot():
     step = _model_response('second_order', 0.08, np.ones(300))
     # (1 + 2 tau s) / (1 + tau s)^2 overshoots by e^-2 = 13.5 % at 2 tau; the discrete
-    # model, which also makes up the one-sample delay, by 15 % at 2 tau - Ts.
+    # model, which also makes up the one-sample delay, by 15 %, also at 2 tau: step[i] is
+    # x_m(i + 1), and x_m(16) is the peak.
     assert step.max() == pytest.approx(1.153, abs=0.005)
-    assert np.argmax(step) == pytest.approx(2 * 8 - 1, abs=1)
+    assert np.argmax(step) + 1 == 2 * 8
     assert step[-1] == pytest.approx(1.0, abs=1e-9)
     assert reference_settling_steps('second_order', np.exp(-TS / 0.08)) == 44
     assert reference_settling_steps('first_order', np.exp(-TS / 0.1)) == 40    # 4 tau_m
@@ -229,10 +238,7 @@ def test_second_order_reference_model_step_has_unit_gain_and_bounded_overshoot()
 def test_second_order_reference_model_tracks_a_ramp_on_the_nominal_plant():
     # The closed rate loop follows the model exactly (test above), so it follows the ramp:
     # with the first-order model it would lag 0.085 s (0.04 rad/s at 0.5 rad/s^2).
-    cfg = _unlimited()
-    cfg.reference_model = ('second_order', 'second_order', 'first_order')
-    cfg.reference_time_constant = np.array([0.08, 0.08, 0.15])
-    ctl = AdaptiveNdiRateController(cfg, NOMINAL)
+    ctl = AdaptiveNdiRateController(_unlimited(**SECOND_ORDER), NOMINAL)
     x = np.zeros(3)
     slope = np.array([0.5, -0.5, 0.0])                    # [rad/s^2]
     for k in range(300):
@@ -242,9 +248,31 @@ def test_second_order_reference_model_tracks_a_ramp_on_the_nominal_plant():
 
 
 @pytest.mark.parametrize('models', [['second_order', 'first_order'],
-                                    ['second_order', 'second_order', 'third_order']])
+                                    ['second_order', 'second_order', 'third_order'],
+                                    'second_order', 2.0])
 def test_a_bad_reference_model_is_rejected(models):
     raw = load_node_parameters('rate_controller')
     raw['ndi_reference_model'] = models
     with pytest.raises(ValueError, match='reference_model'):
         AdaptiveNdiConfig.from_dict(raw)
+
+
+@pytest.mark.parametrize('settings', [{}, SECOND_ORDER], ids=['first_order', 'second_order'])
+def test_the_reference_model_starts_at_rest_at_the_measured_rates(settings):
+    # No jump at engagement or after reset(): with r = x(0) the model stays at x(0), and on
+    # the nominal plant the rates do not move.
+    x0 = np.array([0.5, -0.3, 0.2])
+    ctl = AdaptiveNdiRateController(_unlimited(**settings), NOMINAL)
+    for _ in range(2):
+        x = x0.copy()
+        for k in range(20):
+            ctl.update(k * TS, x, RateSetpoint(t=k * TS, body_rates=x0, thrust=15.0))
+            np.testing.assert_allclose(ctl.reference, x0, atol=1e-12)
+            x = _nominal_plant(x, ctl._last_torque)
+        np.testing.assert_allclose(x, x0, atol=1e-9)
+        ctl.reset()
+
+
+def test_an_unknown_reference_model_name_raises():
+    with pytest.raises(ValueError, match='third_order'):
+        reference_model_step('third_order', 0.9, 0.0, 0.0, 1.0, 0.0)

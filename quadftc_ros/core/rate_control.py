@@ -299,9 +299,10 @@ class AdaptiveNdiRateController:
         e = x - self._x_m
         e_prev = self._e_prev
         history = (self._a_m, self._x_m, self._x_m_prev, r, self._r_prev)
-        x_m_next = np.where(self._second_order,                           # Eq 29
-                            reference_model_step('second_order', *history),
-                            reference_model_step('first_order', *history))
+        x_m_next = reference_model_step('first_order', *history)           # Eq 29
+        if self._second_order.any():
+            x_m_next = np.where(self._second_order,
+                                reference_model_step('second_order', *history), x_m_next)
         x_m_now, r_now = self._x_m.copy(), r.copy()
         if not sp.yaw_enabled:
             # Spinning with yaw given up: run the roll/pitch reference model and error

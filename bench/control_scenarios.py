@@ -233,7 +233,10 @@ def main(argv=None) -> int:
     wall = time.monotonic()
     scenarios: dict[str, dict] = {}
 
-    nominal = metrics(run(duration=duration))
+    # Runs that several figures share are made once: the shipped loop's fault-free run,
+    # its 30 % run with FDI and its fault-free run with exact sensors.
+    nominal_log = run(duration=duration)
+    nominal = metrics(nominal_log)
     scenarios['nominal'] = {'pos_rmse_m': nominal['pre_fault_pos_rmse_m'],
                             'pos_rmse_after_10s_m': nominal['post_fault_pos_rmse_m'],
                             'max_yaw_err_deg': nominal['max_yaw_err_deg']}
@@ -255,8 +258,7 @@ def main(argv=None) -> int:
     fig11 = {}
     # Fault-free runs of each rate loop (same seed): the post-fault deviation from them is
     # the part of the error the fault caused (each loop's own tracking error removed).
-    clean = {name: run(rate_controller=name, duration=duration)
-             for name in ('adaptive_ndi', 'pid')}
+    clean = {'adaptive_ndi': nominal_log, 'pid': run(rate_controller='pid', duration=duration)}
     # The same window of the fault-free runs: what each loop's error is when the fault
     # costs nothing. PID RMSE / this adaptive figure is the ratio a perfect fault response
     # of the adaptive loop would reach (its ceiling with these outer loops and sensors).
@@ -265,6 +267,8 @@ def main(argv=None) -> int:
         for loss in (0.3, 0.4, 0.5):
             logs = {name: run(motor=1, loss=loss, fdi=fdi, rate_controller=name,
                               duration=duration) for name in ('adaptive_ndi', 'pid')}
+            if fdi and loss == 0.3:
+                fault_log_30 = logs['adaptive_ndi']
             ada, pid = metrics(logs['adaptive_ndi']), metrics(logs['pid'])
             dev = {name: fault_deviation(logs[name], clean[name]) for name in logs}
             dev_xy = {name: fault_deviation(logs[name], clean[name], slice(0, 2))
@@ -287,11 +291,11 @@ def main(argv=None) -> int:
             print(f'Fig 11, motor 1, {loss:.0%}, FDI {fdi}:', _fmt(fig11[key]), flush=True)
     # The same comparison with exact sensors: how much of each loop's error is the sensor
     # noise (shared by both) rather than the loop.
-    exact = {}
+    exact, exact_logs = {}, {}
     for name in ('adaptive_ndi', 'pid'):
+        exact_logs[name] = run(rate_controller=name, duration=duration, noise=False)
         exact[name] = {
-            'fault_free_rmse_m': metrics(run(rate_controller=name, duration=duration,
-                                             noise=False))['post_fault_pos_rmse_m'],
+            'fault_free_rmse_m': metrics(exact_logs[name])['post_fault_pos_rmse_m'],
             'post_fault_rmse_m': metrics(run(motor=1, loss=0.3, rate_controller=name,
                                              duration=duration,
                                              noise=False))['post_fault_pos_rmse_m']}
@@ -308,12 +312,15 @@ def main(argv=None) -> int:
     # The reference-model option: tracking and Fig. 11 against the response to a jerky plan
     # switch (the shipped first-order model is the reference for both).
     study = {}
+    shipped_runs = {'nominal': nominal_log, 'fault': fault_log_30,
+                    'exact': exact_logs['adaptive_ndi']}
     for model, settings in (('first_order', None), ('second_order', SECOND_ORDER_REFERENCE)):
-        runs = {'nominal': run(duration=duration, rate_settings=settings),
-                'fault': run(motor=1, loss=0.3, duration=duration, rate_settings=settings),
-                'exact': run(duration=duration, rate_settings=settings, noise=False),
-                'hop': run(duration=6.0, rate_settings=settings, setpoint_fn=short_hop(),
-                           start=(0.0, 0.0, 2.0))}
+        runs = shipped_runs if settings is None else {
+            'nominal': run(duration=duration, rate_settings=settings),
+            'fault': run(motor=1, loss=0.3, duration=duration, rate_settings=settings),
+            'exact': run(duration=duration, rate_settings=settings, noise=False)}
+        runs['hop'] = run(duration=6.0, rate_settings=settings, setpoint_fn=short_hop(),
+                          start=(0.0, 0.0, 2.0))
         post = metrics(runs['fault'])['post_fault_pos_rmse_m']
         study[model] = {
             'nominal_pos_rmse_m': metrics(runs['nominal'])['pre_fault_pos_rmse_m'],

@@ -52,12 +52,13 @@ def _print_summary(bag: Path) -> None:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from quadftc_ros.runner.graph import run_scenario
+    from quadftc_ros.runner.graph import parse_compose, run_scenario
     from quadftc_ros.runner.scenario import ScenarioError, load_scenario
 
     try:
         scenario = load_scenario(args.scenario)
-    except ScenarioError as error:
+        compose = parse_compose(args.compose) if args.compose else None
+    except (ScenarioError, ValueError) as error:
         print(f'quadftc run: {error}', file=sys.stderr)
         return 2
     runs = scenario.expand()
@@ -78,7 +79,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
               f'rate loop {run.rate_loop}, faults: {faults}', flush=True)
         result = run_scenario(run, bag=bag, domain=args.domain_id, quiet=args.quiet,
                               log_dir=Path(args.log_dir) / run.label.replace('/', '_')
-                              if args.log_dir else None)
+                              if args.log_dir else None, compose=compose)
         print(f'   ended: {result.reason} after {result.sim_time_s:.2f} s sim time in '
               f'{result.wall_time_s:.1f} s wall ({result.real_time_factor:.1f}x real time); '
               f'logs in {result.log_dir}', flush=True)
@@ -157,6 +158,10 @@ def main(argv: list[str] | None = None) -> int:
     run.add_argument('--duration', type=_duration, help='override the duration [s, > 0]')
     run.add_argument('--log-dir', help='where node logs go (default a temp dir)')
     run.add_argument('--quiet', action='store_true', help='no progress line')
+    run.add_argument('--compose', metavar='GROUPS',
+                     help="nodes sharing a process: 'two-process' (critical chain | outer "
+                          "loops), 'one-process', or groups like sim+ekf,fdi+supervisor "
+                          '(default: every node its own process)')
     sub.add_parser('list', help='list the scenarios')
     sub.add_parser('analyze', help='metrics and plots of a bag (see quadftc analyze -h)',
                    add_help=False)

@@ -72,6 +72,12 @@ class StepSync:
         self._max_buffer = max_buffer
         self.reset()
 
+    def set_timeout(self, timeout_s: float) -> None:
+        """Change the wall time a pending primary waits before firing stale [s], > 0."""
+        if timeout_s <= 0.0:
+            raise ValueError(f'timeout_s must be > 0, got {timeout_s}')
+        self._timeout_s = timeout_s
+
     def reset(self) -> None:
         """Forget every buffered input (after a sim reset)."""
         self._pending: dict[int, tuple[Any, float]] = {}

@@ -27,7 +27,7 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
 __all__ = ['RELIABLE_QOS', 'LATEST_QOS', 'step_input_qos', 'LATCHED_QOS', 'StepOutputs',
-           'ParamSpec', 'declare_parameters', 'run_node',
+           'ParamSpec', 'declare_parameters', 'run_node', 'run_nodes',
            'validate_value']
 
 #: Per-step data: reliable so lockstep never loses a step, depth 10 to absorb bursts;
@@ -250,7 +250,7 @@ def terminate_with_parent() -> None:
 
 def run_node(node_factory: Callable[[], Node], args: Sequence[str] | None = None,
              executor: str | Callable[[Node], str] | None = None) -> int:
-    """The Jazzy ``main``: init -> spin -> destroy_node -> shutdown; returns an exit code.
+    """The Jazzy ``main`` of one node: init -> spin -> destroy_node -> shutdown; exit code.
 
     Args:
         node_factory: builds the node (after rclpy.init).
@@ -267,6 +267,17 @@ def run_node(node_factory: Callable[[], Node], args: Sequence[str] | None = None
     fails to construct (e.g. an invalid parameter) prints the reason and exits 2.
 
     """
+    return run_nodes([node_factory], args, executor)
+
+
+def run_nodes(node_factories: Sequence[Callable[[], Node]], args: Sequence[str] | None = None,
+              executor: str | Callable[[Node], str] | None = None) -> int:
+    """Several nodes in one process on one executor (composition); see ``run_node``.
+
+    Each node keeps its own name, parameters, publishers and services, as in a ROS 2
+    component container; the process ends when any node's ``done`` Future completes or on
+    a signal. ``executor`` as a function is asked about the first node.
+    """
     default = os.environ.get('QUADFTC_EXECUTOR', 'events')
     choice = executor if isinstance(executor, str) else default
     if choice not in ('events', 'single_threaded'):
@@ -277,17 +288,21 @@ def run_node(node_factory: Callable[[], Node], args: Sequence[str] | None = None
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda signum, _frame: stop.append(signum))
     terminate_with_parent()  # after the handlers: its SIGTERM then stops the spin cleanly
-    node = None
+    nodes: list[Node] = []
     code = 0
     try:
-        node = node_factory()
+        for factory in node_factories:
+            nodes.append(factory())
         if callable(executor):
-            choice = executor(node)
+            choice = executor(nodes[0])
         spinner = EventsExecutor() if choice == 'events' else SingleThreadedExecutor()
-        spinner.add_node(node)
-        done = getattr(node, 'done', None)
-        if not isinstance(done, Future):
-            done = Future()  # runs until a signal or an external shutdown
+        for node in nodes:
+            spinner.add_node(node)
+        futures = [getattr(node, 'done', None) for node in nodes]
+        futures = [f for f in futures if isinstance(f, Future)]
+        done = Future()  # runs until a signal, an external shutdown or a node's own end
+        for future in futures:
+            future.add_done_callback(lambda f: done.done() or done.set_result(f.result()))
         profile_dir = os.environ.get('QUADFTC_PROFILE_DIR')
         profiler = None
         if profile_dir:
@@ -303,16 +318,17 @@ def run_node(node_factory: Callable[[], Node], args: Sequence[str] | None = None
         if profiler is not None:
             profiler.disable()
             os.makedirs(profile_dir, exist_ok=True)
-            profiler.dump_stats(os.path.join(profile_dir, f'{node.get_name()}.{os.getpid()}.prof'))
+            label = '+'.join(node.get_name() for node in nodes)
+            profiler.dump_stats(os.path.join(profile_dir, f'{label}.{os.getpid()}.prof'))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ValueError, ParameterException) as error:
         # A bad start-up value (ours, or rclpy's range/type check of an override).
-        name = node.get_name() if node is not None else os.path.basename(sys.argv[0])
+        name = nodes[-1].get_name() if nodes else os.path.basename(sys.argv[0])
         print(f'[{name}] error: {error}', file=sys.stderr)
         code = 2
     finally:
-        if node is not None:
+        for node in reversed(nodes):
             node.destroy_node()
         rclpy.try_shutdown()
     return code

@@ -24,7 +24,19 @@ from quadftc_ros.runner.environment import executable_path, graph_environment, i
 from quadftc_ros.runner.processes import NodeCrashedError, ProcessGroup
 from quadftc_ros.runner.scenario import Scenario
 
-__all__ = ['RunResult', 'run_scenario', 'write_parameter_file', 'node_command']
+__all__ = ['RunResult', 'run_scenario', 'write_parameter_file', 'node_command',
+           'COMPOSE_PRESETS', 'parse_compose', 'container_command']
+
+#: Named process layouts for ``--compose`` (docs/architecture.md, "Performance").
+#: ``two-process``: the step's critical chain (sim -> ekf -> rate_controller -> sim) in one
+#: process, the pipelined outer loops, FDI and supervisor in the other, so the two cores
+#: work in parallel and every message of the critical chain stays inside one process.
+COMPOSE_PRESETS: dict[str, tuple[tuple[str, ...], ...]] = {
+    'two-process': (('sim', 'ekf', 'rate_controller'),
+                    ('fdi', 'attitude_controller', 'position_controller', 'supervisor')),
+    'one-process': (('sim', 'ekf', 'rate_controller', 'fdi', 'attitude_controller',
+                     'position_controller', 'supervisor'),),
+}
 
 #: (topic, nodes that must publish it, nodes that must subscribe to it) for the chain.
 CHAIN_CONNECTIONS = (
@@ -88,6 +100,59 @@ def node_command(node: str, override_file: Path | None,
     return command
 
 
+def parse_compose(text: str) -> tuple[tuple[str, ...], ...]:
+    """A ``--compose`` value: a preset name or groups like ``sim+ekf,fdi+supervisor``.
+
+    Raises:
+        ValueError: an unknown node, a node in two groups, or an empty group.
+
+    """
+    from quadftc_ros.nodes.container import COMPOSABLE_NODES
+
+    if text in COMPOSE_PRESETS:
+        return COMPOSE_PRESETS[text]
+    groups = tuple(tuple(name.strip() for name in group.split('+'))
+                   for group in text.split(','))
+    seen: set[str] = set()
+    for group in groups:
+        for name in group:
+            if name not in COMPOSABLE_NODES:
+                raise ValueError(f'--compose: unknown node {name!r} (presets: '
+                                 f'{", ".join(COMPOSE_PRESETS)})')
+            if name in seen:
+                raise ValueError(f'--compose: {name!r} is in two groups')
+            seen.add(name)
+    return groups
+
+
+def container_command(nodes: tuple[str, ...], override_files: dict[str, Path],
+                      config_dir: Path | None = None) -> list[str]:
+    """One process holding ``nodes`` (nodes/container.py) with every node's parameter files."""
+    command = [sys.executable, '-m', 'quadftc_ros.nodes.container', *nodes, '--ros-args']
+    for node in nodes:
+        base = (config_dir or default_config_dir()) / f'{node}.yaml'
+        if base.exists():
+            command += ['--params-file', str(base)]
+        if node in override_files:
+            command += ['--params-file', str(override_files[node])]
+    return command
+
+
+def _processes(nodes: tuple[str, ...], compose: tuple[tuple[str, ...], ...] | None
+               ) -> list[tuple[str, ...]]:
+    """The graph's processes as groups of node names, in start order (recorder first)."""
+    groups: list[tuple[str, ...]] = []
+    placed: set[str] = set()
+    for group in compose or ():
+        members = tuple(n for n in group if n in nodes)
+        if members:
+            groups.append(members)
+            placed.update(members)
+    singles = [(n,) for n in nodes if n not in placed]
+    recorder = [g for g in singles if g == ('recorder',)]
+    return recorder + [g for g in singles if g != ('recorder',)] + groups
+
+
 def _write_json(path: Path, data: dict) -> None:
     import json
 
@@ -96,9 +161,13 @@ def _write_json(path: Path, data: dict) -> None:
 
 def run_scenario(scenario: Scenario, *, bag: Path | None, domain: int | None = None,
                  log_dir: Path | None = None, quiet: bool = False,
-                 discovery_timeout_s: float = 30.0, nodes: tuple[str, ...] | None = None
-                 ) -> RunResult:
-    """Run ``scenario`` end to end; returns how it ended (never leaves a process behind)."""
+                 discovery_timeout_s: float = 30.0, nodes: tuple[str, ...] | None = None,
+                 compose: tuple[tuple[str, ...], ...] | None = None) -> RunResult:
+    """Run ``scenario`` end to end; returns how it ended (never leaves a process behind).
+
+    ``compose``: groups of nodes that share one process each (``parse_compose``); the
+    other nodes run as processes of their own (the default deployment).
+    """
     log_dir = Path(log_dir or tempfile.mkdtemp(prefix=f'quadftc-{scenario.name}-'))
     log_dir.mkdir(parents=True, exist_ok=True)
     params = scenario.node_parameters()
@@ -139,11 +208,19 @@ def run_scenario(scenario: Scenario, *, bag: Path | None, domain: int | None = N
             from quadftc_ros.runner.monitor import GraphMonitor
 
             with ProcessGroup(env, log_dir) as group, GraphMonitor() as monitor:
-                for node in nodes:
-                    override = write_parameter_file(log_dir / f'{node}.params.yaml', node,
-                                                    params[node])
-                    group.start(node, node_command(node, override))
-                    if node == 'recorder':
+                overrides = {node: write_parameter_file(log_dir / f'{node}.params.yaml',
+                                                        node, params[node])
+                             for node in nodes}
+                process_of: dict[str, str] = {}
+                for members in _processes(nodes, compose):
+                    if len(members) == 1:
+                        name = members[0]
+                        group.start(name, node_command(name, overrides[name]))
+                    else:
+                        name = '+'.join(members)
+                        group.start(name, container_command(members, overrides))
+                    process_of.update({member: name for member in members})
+                    if members == ('recorder',):
                         # Let the recorder subscribe before anything publishes.
                         monitor.wait_for_nodes(['recorder'], group, discovery_timeout_s,
                                                lambda: interrupted['flag'])
@@ -169,7 +246,9 @@ def run_scenario(scenario: Scenario, *, bag: Path | None, domain: int | None = N
                 _write_json(log_dir / 'sim_status.json', monitor.sim_status)
                 _write_json(log_dir / 'cpu_seconds.json', group.cpu_seconds())
                 # Simulator first (no more data), recorder last (it closes the bag).
-                order = ['sim'] + [n for n in nodes if n not in ('sim', 'recorder')]
+                first = process_of.get('sim', 'sim')
+                order = [first] + [p for p in dict.fromkeys(process_of.values())
+                                   if p not in (first, 'recorder')]
                 group.stop_all(order=order)
     except NodeCrashedError as crash:
         result.exit_code = 3

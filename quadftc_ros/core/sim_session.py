@@ -48,6 +48,9 @@ class SimSession:
         ignored_commands: commands for another step, or malformed ones.
         last_error: reason the latest command was ignored ('' if none).
         latency_count: realtime loop-latency samples taken since the last reset.
+        realtime_steps: steps taken in realtime since the last reset.
+        own_step_answers: realtime steps whose own command (stamped with that step) came
+            back before the next step began, i.e. the command that steps them answers them.
 
     """
 
@@ -71,6 +74,9 @@ class SimSession:
         self.ignored_commands = 0
         self.last_error = ''
         self.latency_count = 0
+        self.realtime_steps = 0
+        self.own_step_answers = 0
+        self._answered_step: int | None = None
         self._latency = np.zeros(LATENCY_SAMPLES)
         self._published_at: OrderedDict[int, float] = OrderedDict()
 
@@ -135,6 +141,10 @@ class SimSession:
             return False
         if self.mode == 'realtime':
             self._command = values
+            if step == self.simulator.step_index and self._answered_step != step:
+                # In time: the command for the step still current (the next one uses it).
+                self._answered_step = step
+                self.own_step_answers += 1
             sent = self._published_at.pop(step, None)
             if sent is not None and wall_now is not None:
                 self._latency[self.latency_count % LATENCY_SAMPLES] = wall_now - sent
@@ -184,6 +194,7 @@ class SimSession:
             self._next_due = wall_now + period
         else:
             self._next_due += period
+        self.realtime_steps += 1
         self._advance()
         return True
 
@@ -203,6 +214,8 @@ class SimSession:
             'mode': self.mode, 'paused': self.paused, 'timeouts': self.timeouts,
             'overruns': self.overruns, 'ignored_commands': self.ignored_commands,
             'latency_p50_ms': p50, 'latency_p99_ms': p99, 'latency_samples': self.latency_count,
+            'own_step_fraction': (self.own_step_answers / self.realtime_steps
+                                  if self.realtime_steps else nan),
             'motor_loss': ','.join(f'{v:g}' for v in sim.motor_loss),
             'on_ground': sim.on_ground, 'touchdown': down is not None,
             'touchdown_t': down.t if down else nan,

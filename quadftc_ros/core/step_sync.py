@@ -17,7 +17,13 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-__all__ = ['StepSync', 'ReadyStep']
+__all__ = ['StepSync', 'ReadyStep', 'step_index']
+
+
+def step_index(stamp_ns: int, period_s: float) -> int:
+    """Step k of a stamp [ns] for the period Ts [s], in integer nanoseconds (exact)."""
+    period_ns = int(round(period_s * 1e9))
+    return (int(stamp_ns) + period_ns // 2) // period_ns
 
 
 @dataclass

@@ -8,14 +8,15 @@ from __future__ import annotations
 
 from typing import Any
 
-import numpy as np
 from sensor_msgs.msg import JointState
 
+from quadftc_ros import wire
 from quadftc_ros.core.attitude_control import AttitudeControlConfig, AttitudeController
-from quadftc_ros.core.types import AttitudeSetpoint, EstimatedState, RateSetpoint
-from quadftc_ros.nodes import conversions as conv
-from quadftc_ros.nodes.common import RELIABLE_QOS, ParamSpec, run_node
-from quadftc_ros.nodes.control_common import LockstepControllerNode
+from quadftc_ros.core.trim import trim_attitude_setpoint, trim_rate_setpoint
+from quadftc_ros.core.types import EstimatedState
+from quadftc_ros.nodes.common import ParamSpec, run_node
+from quadftc_ros.nodes.control_common import OdomDrivenNode
+from quadftc_ros.nodes.step_node import StepInput
 
 PARAMETERS = (
     ParamSpec('gain', [6.0, 6.0, 2.5], 'desired-dynamics gain per Euler angle [1/s]', 1e-3,
@@ -26,22 +27,24 @@ PARAMETERS = (
 )
 
 
-class AttitudeControllerNode(LockstepControllerNode):
+class AttitudeControllerNode(OdomDrivenNode):
     """Thin shell around core/attitude_control.AttitudeController."""
 
     PARAMETERS = PARAMETERS
-    SECONDARY = {'attitude_setpoint': 0}
-    OPTIONAL = ('attitude_setpoint',)
-    SECONDARY_TOPICS = {'attitude_setpoint': '/control/attitude_setpoint'}
 
-    def __init__(self) -> None:
-        super().__init__('attitude_controller')
-        self._pub = self.create_publisher(JointState, '/control/rate_setpoint', RELIABLE_QOS)
-        self.create_subscription(JointState, '/control/attitude_setpoint', self._on_sp,
-                                 self.input_qos)
+    def __init__(self, **node_options: Any) -> None:
+        super().__init__('attitude_controller', **node_options)
+        self._pub = self.publisher(JointState, '/control/rate_setpoint')
+
+    def secondary_inputs(self) -> tuple[StepInput, ...]:
+        """attitude_setpoint(k)."""
+        return (StepInput('attitude_setpoint', JointState, '/control/attitude_setpoint',
+                          wire.attitude_setpoint_from_msg, optional=True,
+                          what='attitude setpoint'),)
 
     def make_cores(self) -> None:
         """Build the attitude loop from the parameters."""
+        super().make_cores()
         self.loop = AttitudeController(AttitudeControlConfig.from_dict(self.params),
                                        self.nominal)
 
@@ -49,23 +52,20 @@ class AttitudeControllerNode(LockstepControllerNode):
         """Episode change."""
         self.loop.reset()
 
-    def _on_sp(self, msg: JointState) -> None:
-        self.push_message('attitude_setpoint', msg, conv.attitude_setpoint_from_msg,
-                          'attitude setpoint')
+    def trim(self, step: int, est: EstimatedState) -> None:
+        """The chain's start: a hover rate setpoint for k0 (core/trim.py)."""
+        trim = trim_rate_setpoint(self.time_of(step), self.nominal)
+        self.outputs.publish(self._pub, wire.rate_setpoint_to_msg(trim, True))
 
     def compute(self, step: int, est: EstimatedState, secondary: dict[str, Any],
                 first: bool) -> None:
-        """odom(k) + attitude_setpoint(k) -> rate_setpoint(k+1) (and trim for k at start)."""
+        """odom(k) + attitude_setpoint(k) -> rate_setpoint(k+1)."""
         t = self.time_of(step)
-        hover = self.nominal.weight
-        if first:
-            trim = RateSetpoint(t=t, body_rates=np.zeros(3), thrust=hover)
-            self.outputs.publish(self._pub, conv.rate_setpoint_to_msg(trim))
-        hold = AttitudeSetpoint(t=t, euler=np.array([0.0, 0.0, est.euler[2]]), thrust=hover)
-        sp, armed = secondary.get('attitude_setpoint') or (hold, True)
+        hold = (trim_attitude_setpoint(t, est, self.nominal), True)
+        sp, armed = secondary.get('attitude_setpoint') or hold
         out = self.loop.update(t, est, sp)
         out.t = self.time_of(step + 1)
-        self.outputs.publish(self._pub, conv.rate_setpoint_to_msg(out, armed=armed))
+        self.outputs.publish(self._pub, wire.rate_setpoint_to_msg(out, armed))
 
 
 def main(args=None) -> int:

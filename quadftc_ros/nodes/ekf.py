@@ -7,29 +7,17 @@ with step k (docs/architecture.md pipelining), and publishes /ekf/odom stamped k
 from __future__ import annotations
 
 import dataclasses
-import time
 from typing import Any
 
 from geometry_msgs.msg import PointStamped, Vector3Stamped
 from nav_msgs.msg import Odometry
-from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
 from sensor_msgs.msg import Imu, JointState
-from std_msgs.msg import UInt32
 
+from quadftc_ros import wire
 from quadftc_ros.core.airframe import load_airframe
 from quadftc_ros.core.ekf import EkfConfig, Estimator
-from quadftc_ros.core.step_sync import StepSync
-from quadftc_ros.nodes import conversions as conv
-from quadftc_ros.nodes.common import (
-    LATCHED_QOS,
-    RELIABLE_QOS,
-    ParamSpec,
-    StepOutputs,
-    declare_parameters,
-    run_node,
-    step_input_qos,
-)
+from quadftc_ros.nodes.common import ParamSpec, run_node
+from quadftc_ros.nodes.step_node import StepInput, StepNode
 
 __all__ = ['EkfNode', 'main']
 
@@ -37,10 +25,6 @@ _DEFAULTS = EkfConfig()
 P = ParamSpec
 PARAMETERS = (
     P('airframe_file', '', "airframe YAML ('' = the package's), nominal section used",
-      read_only=True),
-    P('lockstep', True, 'compute when all sensors of a step are in (else on imu arrival)',
-      read_only=True),
-    P('input_timeout', 0.5, 'wall time before computing with stale inputs [s]', 0.01, 60.0,
       read_only=True),
     # Numbers the steps of the stamps (lockstep): fixed for the node's life, like the
     # controllers' ts; the filter itself uses the stamp differences.
@@ -81,87 +65,66 @@ PARAMETERS = (
       10000),
 )
 _CONFIG_KEYS = {item.name for item in dataclasses.fields(EkfConfig)}
-_SECONDARY = ('position', 'velocity', 'motor_speeds')
 
 
-class EkfNode(Node):
-    """Thin shell: sensor messages -> SensorSample -> Estimator.update -> /ekf/odom."""
+def _keep(data: bytes) -> bytes:
+    return data  # decoded together with the step's other sensors (wire.sensor_sample)
 
-    def __init__(self) -> None:
-        super().__init__('ekf')
-        self.params: dict[str, Any] = declare_parameters(self, PARAMETERS, self._on_change)
-        nominal = load_airframe(self.params['airframe_file'] or None, 'nominal')
-        self.estimator = Estimator(self._config(self.params), nominal)
-        self._sync = StepSync({name: 0 for name in _SECONDARY},
-                              lockstep=bool(self.params['lockstep']),
-                              timeout_s=float(self.params['input_timeout']))
-        self._episode: int | None = None
+
+class EkfNode(StepNode):
+    """Thin shell: the step's four sensor messages -> Estimator.update -> /ekf/odom."""
+
+    PARAMETERS = PARAMETERS
+    period_parameter = 'period'
+
+    def __init__(self, **node_options: Any) -> None:
+        super().__init__('ekf', StepNode.base_parameters(), **node_options)
         self.rejected = 0
-        self._outputs = StepOutputs()  # republish cascade (nodes/common.StepOutputs)
-        self._pub = self.create_publisher(Odometry, '/ekf/odom', RELIABLE_QOS)
-        sub = self.create_subscription
-        # First, so that when a reset and the new step's sensors are ready together the
-        # executor takes the episode change first.
-        sub(UInt32, '/sim/episode', self._on_episode, LATCHED_QOS)
-        qos = step_input_qos(bool(self.params['lockstep']))  # fixed at start-up
-        sub(Imu, '/sim/imu', self._on_imu, qos)
-        sub(PointStamped, '/sim/position', lambda m: self._on_secondary('position', m), qos)
-        sub(Vector3Stamped, '/sim/velocity', lambda m: self._on_secondary('velocity', m), qos)
-        sub(JointState, '/sim/motor_speeds', lambda m: self._on_secondary('motor_speeds', m),
-            qos)
-        # Steady-clock timer only for the stale-input timeout; never paces computation.
-        self.create_timer(0.02, self._poll, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._pub = self.publisher(Odometry, '/ekf/odom')
+
+    def primary_input(self) -> StepInput:
+        """imu(k) triggers step k."""
+        return StepInput('', Imu, '/sim/imu', _keep, what='imu')
+
+    def secondary_inputs(self) -> tuple[StepInput, ...]:
+        """position(k), velocity(k), motor_speeds(k)."""
+        return (StepInput('position', PointStamped, '/sim/position', _keep),
+                StepInput('velocity', Vector3Stamped, '/sim/velocity', _keep),
+                StepInput('motor_speeds', JointState, '/sim/motor_speeds', _keep))
 
     @staticmethod
     def _config(params: dict[str, Any]) -> EkfConfig:
         return EkfConfig.from_dict({k: v for k, v in params.items() if k in _CONFIG_KEYS})
 
-    def _on_change(self, changes: dict[str, Any]) -> str | None:
+    def make_cores(self) -> None:
+        """The estimator at start-up; a later change keeps its state (set_config)."""
+        config = self._config(self.params)
+        if getattr(self, 'estimator', None) is None:
+            nominal = load_airframe(self.params['airframe_file'] or None, 'nominal')
+            self.estimator = Estimator(config, nominal)
+        else:
+            self.estimator.set_config(config)
+
+    def reset_cores(self) -> None:
+        """Episode change: back to the prior."""
+        self.estimator.reset()
+
+    def compute(self, step: int, primary: bytes, secondary: dict[str, Any],
+                first: bool) -> None:
+        """sensors(k) -> odom(k)."""
+        position, velocity, speeds = (secondary[name] for name in
+                                      ('position', 'velocity', 'motor_speeds'))
+        if position is None or velocity is None or speeds is None:
+            return  # a sensor stream has never arrived: nothing to fuse yet
         try:
-            config = self._config({**self.params, **changes})
-        except ValueError as error:
-            return str(error)
-        self.params.update(changes)
-        self.estimator.set_config(config)
-        return None
-
-    def _step(self, stamp) -> int:
-        return conv.step_from_stamp(stamp, float(self.params['period']))
-
-    def _on_episode(self, msg: UInt32) -> None:
-        if self._episode is not None and msg.data != self._episode:
-            self.estimator.reset()
-            self._sync.reset()
-            self._outputs.clear()
-        self._episode = msg.data
-
-    def _on_imu(self, msg: Imu) -> None:
-        step = self._step(msg.header.stamp)
-        if self._outputs.pass_on_duplicate(step, bool(self.params['lockstep'])):
-            return  # the sim is republishing a step: passed on
-        self._sync.push_primary(step, msg, time.monotonic())
-        self._poll()
-
-    def _on_secondary(self, name: str, msg) -> None:
-        self._sync.push_secondary(name, self._step(msg.header.stamp), msg)
-        self._poll()
-
-    def _poll(self) -> None:
-        for ready in self._sync.poll(time.monotonic()):
-            position, velocity, speeds = (ready.secondary[name] for name in _SECONDARY)
-            if position is None or velocity is None or speeds is None:
-                continue  # a sensor stream has never arrived: nothing to fuse yet
-            try:
-                sample = conv.sensor_sample_from_msgs(ready.primary, position, velocity,
-                                                      speeds)
-                est = self.estimator.update(sample, sample.rotor_speeds)
-            except ValueError as error:  # includes conv.MessageError
-                self.rejected += 1
-                self.get_logger().warning(f'step {ready.step}: sample rejected: {error}',
-                                          throttle_duration_sec=1.0)
-                continue
-            self._outputs.begin(ready.step)
-            self._outputs.publish(self._pub, conv.estimated_state_to_odometry(est))
+            sample = wire.sensor_sample_from_msgs(primary, position, velocity, speeds)
+            est = self.estimator.update(sample, sample.rotor_speeds)
+        except ValueError as error:  # includes wire.MessageError
+            self.rejected += 1
+            self.get_logger().warning(f'step {step}: sample rejected: {error}',
+                                      throttle_duration_sec=1.0)
+            return
+        self.outputs.publish(self._pub, wire.estimated_state_to_odometry(est))
 
 
 def main(args=None) -> int:

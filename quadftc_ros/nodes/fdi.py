@@ -15,11 +15,12 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from std_srvs.srv import Trigger
 
+from quadftc_ros import wire
 from quadftc_ros.core.fdi import FaultDetector, FdiConfig
 from quadftc_ros.core.types import EstimatedState, Wrench
-from quadftc_ros.nodes import conversions as conv
-from quadftc_ros.nodes.common import RELIABLE_QOS, ParamSpec, run_node
-from quadftc_ros.nodes.control_common import LockstepControllerNode
+from quadftc_ros.nodes.common import ParamSpec, run_node
+from quadftc_ros.nodes.control_common import OdomDrivenNode
+from quadftc_ros.nodes.step_node import StepInput
 
 __all__ = ['FdiNode', 'main']
 
@@ -42,30 +43,31 @@ PARAMETERS = (
 )
 
 
-class FdiNode(LockstepControllerNode):
+class FdiNode(OdomDrivenNode):
     """Thin shell: odom(k) + wrench(k-1) -> FaultDetector.update -> /fdi/status."""
 
     PARAMETERS = PARAMETERS
-    SECONDARY = {'wrench': -1}
-    OPTIONAL = ('wrench',)
-    SECONDARY_TOPICS = {'wrench': '/control/wrench'}
 
-    def __init__(self) -> None:
+    def __init__(self, **node_options: Any) -> None:
         self.detector: FaultDetector | None = None
-        super().__init__('fdi')
-        self._pub_status = self.create_publisher(DiagnosticArray, '/fdi/status', RELIABLE_QOS)
-        self._pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', RELIABLE_QOS)
-        self.create_subscription(WrenchStamped, '/control/wrench', self._on_wrench,
-                                 self.input_qos)
+        super().__init__('fdi', **node_options)
+        self._pub_status = self.publisher(DiagnosticArray, '/fdi/status')
+        self._pub_diag = self.publisher(DiagnosticArray, '/diagnostics')
         self.create_service(Trigger, '/fdi/clear', self._on_clear)
         self._last_diag_t = -math.inf
         self._detected_before = 0
+
+    def secondary_inputs(self) -> tuple[StepInput, ...]:
+        """wrench(k-1), the generalised inputs the rate loop sent one step earlier."""
+        return (StepInput('wrench', WrenchStamped, '/control/wrench', wire.wrench_from_msg,
+                          offset=-1, optional=True, before_first=_NO_WRENCH, what='wrench'),)
 
     def _config(self) -> FdiConfig:
         return FdiConfig.from_node_parameters(self.params)
 
     def make_cores(self) -> None:
         """Build the detector, or swap its settings on a live change (keeps detections)."""
+        super().make_cores()
         if self.detector is None:
             self.detector = FaultDetector(self._config(), self.nominal)
         else:
@@ -76,10 +78,6 @@ class FdiNode(LockstepControllerNode):
         self.detector.reset()
         self._last_diag_t = -math.inf
         self._detected_before = 0
-
-    def _on_wrench(self, msg: WrenchStamped) -> None:
-        self.push_message('wrench', msg, conv.wrench_from_msg, 'wrench',
-                          before_first=_NO_WRENCH)
 
     def _on_clear(self, request: Trigger.Request, response: Trigger.Response):
         self.detector.clear()
@@ -92,7 +90,7 @@ class FdiNode(LockstepControllerNode):
         """odom(k) + wrench(k-1) -> fdi_status(k) (+ /diagnostics when due)."""
         wrench = secondary.get('wrench')
         fault = self.detector.update(est, wrench if isinstance(wrench, Wrench) else None)
-        msg = conv.fault_estimate_to_diagnostics(fault)
+        msg = wire.fault_estimate_to_diagnostics(fault)
         self.outputs.publish(self._pub_status, msg)
         detected = int(fault.detected.sum())
         due = fault.t - self._last_diag_t >= float(self.params['diagnostics_period']) - 1e-9

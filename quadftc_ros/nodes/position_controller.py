@@ -10,19 +10,20 @@ from __future__ import annotations
 
 from typing import Any
 
-import numpy as np
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
+from quadftc_ros import wire
 from quadftc_ros.core.position_control import (
     PositionControlConfig,
     PositionController,
     WaypointReference,
 )
-from quadftc_ros.core.types import AttitudeSetpoint, EstimatedState, Setpoint
-from quadftc_ros.nodes import conversions as conv
-from quadftc_ros.nodes.common import RELIABLE_QOS, ParamSpec, run_node
-from quadftc_ros.nodes.control_common import LockstepControllerNode
+from quadftc_ros.core.trim import hold_setpoint, trim_attitude_setpoint
+from quadftc_ros.core.types import EstimatedState
+from quadftc_ros.nodes.common import ParamSpec, run_node
+from quadftc_ros.nodes.control_common import OdomDrivenNode
+from quadftc_ros.nodes.step_node import StepInput
 
 P = ParamSpec
 PARAMETERS = (
@@ -38,35 +39,34 @@ PARAMETERS = (
     P('jerk_limit', 10.0, 'bound of the setpoint jerk used for feed-forward [m/s^3]', 0.0,
       1e3),
     P('tilt_rate_ff_limit', 1.0, 'roll/pitch-rate feed-forward bound [rad/s]', 0.0, 10.0),
-    P('setpoint_source', 'topic', 'where setpoints come from', choices=('topic', 'waypoints')),
+    P('setpoint_source', 'topic', 'where setpoints come from', choices=('topic', 'waypoints'),
+      read_only=True),
     P('waypoints', [0.0, 0.0, 2.0], 'flat x, y, z list [m, map] (waypoints mode)'),
     P('waypoint_segment_s', 5.0, 'duration of each waypoint segment [s]', 0.1, 1e4),
     P('yaw_rate', 0.0, 'constant heading rate of the waypoint run [rad/s]', -3.0, 3.0),
 )
 
 
-class PositionControllerNode(LockstepControllerNode):
+class PositionControllerNode(OdomDrivenNode):
     """Thin shell around core/position_control.PositionController."""
 
     PARAMETERS = PARAMETERS
-    OPTIONAL = ('setpoint',)
-    SECONDARY_TOPICS = {'setpoint': '/aela/setpoint'}
 
-    def __init__(self) -> None:
+    def __init__(self, **node_options: Any) -> None:
         self._reference: WaypointReference | None = None
-        super().__init__('position_controller')
-        self._pub = self.create_publisher(JointState, '/control/attitude_setpoint',
-                                          RELIABLE_QOS)
-        self.create_subscription(MultiDOFJointTrajectory, '/aela/setpoint', self._on_sp,
-                                 self.input_qos)
+        super().__init__('position_controller', **node_options)
+        self._pub = self.publisher(JointState, '/control/attitude_setpoint')
 
-    @property
-    def SECONDARY(self) -> dict[str, int]:  # noqa: N802 - the base class's hook name
-        """/aela/setpoint(k) only when setpoints come from the topic."""
-        return {'setpoint': 0} if self.params['setpoint_source'] == 'topic' else {}
+    def secondary_inputs(self) -> tuple[StepInput, ...]:
+        """/aela/setpoint(k), only when setpoints come from the topic."""
+        if self.params['setpoint_source'] != 'topic':
+            return ()
+        return (StepInput('setpoint', MultiDOFJointTrajectory, '/aela/setpoint',
+                          wire.trajectory_to_setpoint, optional=True, what='setpoint'),)
 
     def make_cores(self) -> None:
         """Build the loop from the parameters and check the waypoint list."""
+        super().make_cores()
         if len(self.params['waypoints']) % 3 != 0 or not self.params['waypoints']:
             raise ValueError('waypoints must be a non-empty flat list of x, y, z triples')
         self.loop = PositionController(PositionControlConfig.from_dict(self.params),
@@ -78,19 +78,15 @@ class PositionControllerNode(LockstepControllerNode):
         self.loop.reset()
         self._reference = None
 
-    def _on_sp(self, msg: MultiDOFJointTrajectory) -> None:
-        if self.params['setpoint_source'] != 'topic':
-            return
-        self.push_message('setpoint', msg, conv.trajectory_to_setpoint, 'setpoint')
+    def trim(self, step: int, est: EstimatedState) -> None:
+        """The chain's start: a level, hover-thrust attitude setpoint for k0 (core/trim.py)."""
+        trim = trim_attitude_setpoint(self.time_of(step), est, self.nominal)
+        self.outputs.publish(self._pub, wire.attitude_setpoint_to_msg(trim, True))
 
     def compute(self, step: int, est: EstimatedState, secondary: dict[str, Any],
                 first: bool) -> None:
-        """odom(k) + setpoint(k) -> attitude_setpoint(k+1) (and trim for k at start)."""
+        """odom(k) + setpoint(k) -> attitude_setpoint(k+1)."""
         t = self.time_of(step)
-        if first:
-            trim = AttitudeSetpoint(t=t, euler=np.array([0.0, 0.0, est.euler[2]]),
-                                    thrust=self.nominal.weight)
-            self.outputs.publish(self._pub, conv.attitude_setpoint_to_msg(trim))
         if self.params['setpoint_source'] == 'waypoints':
             if self._reference is None:
                 self._reference = WaypointReference(self.params['waypoints'], t0=t,
@@ -99,12 +95,10 @@ class PositionControllerNode(LockstepControllerNode):
                                                     yaw0=float(est.euler[2]))
             sp = self._reference(t)
         else:
-            hold = Setpoint(t=t, position=est.position.copy(), yaw=float(est.euler[2]))
-            sp = secondary.get('setpoint') or hold
+            sp = secondary.get('setpoint') or hold_setpoint(t, est)
         out = self.loop.update(t, est, sp)
         out.t = self.time_of(step + 1)
-        self.outputs.publish(self._pub,
-                             conv.attitude_setpoint_to_msg(out, armed=sp.motors_armed))
+        self.outputs.publish(self._pub, wire.attitude_setpoint_to_msg(out, sp.motors_armed))
 
 
 def main(args=None) -> int:

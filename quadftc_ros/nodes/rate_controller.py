@@ -13,6 +13,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from sensor_msgs.msg import JointState
 
+from quadftc_ros import wire
 from quadftc_ros.core.complete_loss import (
     CompleteLossConfig,
     ThreeRotorController,
@@ -25,9 +26,9 @@ from quadftc_ros.core.rate_control import (
     make_rate_controller,
 )
 from quadftc_ros.core.types import EstimatedState, FaultEstimate, RateSetpoint
-from quadftc_ros.nodes import conversions as conv
-from quadftc_ros.nodes.common import RELIABLE_QOS, ParamSpec, run_node
-from quadftc_ros.nodes.control_common import LockstepControllerNode
+from quadftc_ros.nodes.common import ParamSpec, run_node
+from quadftc_ros.nodes.control_common import OdomDrivenNode
+from quadftc_ros.nodes.step_node import StepInput
 
 P = ParamSpec
 PARAMETERS = (
@@ -72,25 +73,27 @@ PARAMETERS = (
 )
 
 
-class RateControllerNode(LockstepControllerNode):
+class RateControllerNode(OdomDrivenNode):
     """Thin shell around AdaptiveNdiRateController/PidRateController and Mixer."""
 
     PARAMETERS = PARAMETERS
-    SECONDARY = {'rate_setpoint': 0, 'fdi': -1}
-    OPTIONAL = ('fdi',)
-    SECONDARY_TOPICS = {'fdi': '/fdi/status'}
+
+    def __init__(self, **node_options: Any) -> None:
+        super().__init__('rate_controller', **node_options)
+        self._pub_cmd = self.publisher(JointState, '/control/motor_command')
+        self._pub_wrench = self.publisher(WrenchStamped, '/control/wrench')
+
+    def secondary_inputs(self) -> tuple[StepInput, ...]:
+        """rate_setpoint(k), and fdi_status(k-1) when the graph has an FDI."""
+        return (StepInput('rate_setpoint', JointState, '/control/rate_setpoint',
+                          wire.rate_setpoint_from_msg, what='rate setpoint'),
+                StepInput('fdi', DiagnosticArray, '/fdi/status',
+                          wire.diagnostics_to_fault_estimate, offset=-1, optional=True,
+                          before_first=FaultEstimate(t=0.0), what='fdi status'))
 
     def input_enabled(self, name: str) -> bool:
         """/fdi/status is expected only with use_fdi."""
         return name != 'fdi' or bool(self.params['use_fdi'])
-
-    def __init__(self) -> None:
-        super().__init__('rate_controller')
-        self._pub_cmd = self.create_publisher(JointState, '/control/motor_command', RELIABLE_QOS)
-        self._pub_wrench = self.create_publisher(WrenchStamped, '/control/wrench', RELIABLE_QOS)
-        self.create_subscription(JointState, '/control/rate_setpoint', self._on_rate_sp,
-                                 self.input_qos)
-        self.create_subscription(DiagnosticArray, '/fdi/status', self._on_fdi, self.input_qos)
 
     def make_cores(self) -> None:
         """Build the rate law, mixer and three-rotor law from the parameters.
@@ -98,6 +101,7 @@ class RateControllerNode(LockstepControllerNode):
         All three are built before any is swapped in, so that a rejected change (a core
         raises ValueError) leaves the running ones untouched.
         """
+        super().make_cores()
         law = make_rate_controller(self.params['rate_controller'], self.params, self.nominal)
         mixer = Mixer(self.nominal, MixerConfig.from_dict(self.params))
         three_rotor = ThreeRotorController(CompleteLossConfig.from_dict(self.params),
@@ -109,13 +113,6 @@ class RateControllerNode(LockstepControllerNode):
         self.law.reset()
         self.three_rotor.reset()
 
-    def _on_rate_sp(self, msg: JointState) -> None:
-        self.push_message('rate_setpoint', msg, conv.rate_setpoint_from_msg, 'rate setpoint')
-
-    def _on_fdi(self, msg: DiagnosticArray) -> None:
-        self.push_message('fdi', msg, conv.diagnostics_to_fault_estimate, 'fdi status',
-                          before_first=FaultEstimate(t=0.0))
-
     def compute(self, step: int, est: EstimatedState, secondary: dict[str, Any],
                 first: bool) -> None:
         """odom(k) + rate_setpoint(k) + fdi(k-1) -> motor_command(k), wrench(k)."""
@@ -126,8 +123,8 @@ class RateControllerNode(LockstepControllerNode):
         _, speeds = rate_loop_and_mix(t, sp, est.euler, est.body_rates, fault.effectiveness,
                                       armed, self.law, self.three_rotor, self.mixer)
         achieved = self.mixer.achieved_wrench(t)
-        self.outputs.publish(self._pub_cmd, conv.joint_state_from_speeds(t, speeds))
-        self.outputs.publish(self._pub_wrench, conv.wrench_to_msg(achieved))
+        self.outputs.publish(self._pub_cmd, wire.joint_state_from_speeds(t, speeds))
+        self.outputs.publish(self._pub_wrench, wire.wrench_to_msg(achieved))
 
 
 def main(args=None) -> int:

@@ -15,11 +15,12 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
+from quadftc_ros import wire
 from quadftc_ros.core.airframe import load_airframe
 from quadftc_ros.core.sim_session import SimSession
 from quadftc_ros.core.simulator import Simulator, validate_motor_loss
+from quadftc_ros.core.step_sync import step_index
 from quadftc_ros.core.world import load_world
-from quadftc_ros.nodes import conversions as conv
 from quadftc_ros.nodes.common import declare_parameters, run_node, step_input_qos
 from quadftc_ros.nodes.sim_outputs import SimOutputs
 from quadftc_ros.nodes.sim_params import (
@@ -35,8 +36,8 @@ __all__ = ['SimNode', 'main']
 class SimNode(Node):
     """Publishes the simulated vehicle's outputs each step; steps on motor commands."""
 
-    def __init__(self) -> None:
-        super().__init__('sim')
+    def __init__(self, **node_options: Any) -> None:
+        super().__init__('sim', **node_options)
         self._values = declare_parameters(self, SIM_PARAMETERS, self._on_parameters)
         self._airframe = load_airframe(self._values['airframe_file'] or None, 'truth')
         self._world = load_world(self._values['world'])
@@ -50,7 +51,7 @@ class SimNode(Node):
         self._out = SimOutputs(self)
         # Newest command only in realtime (fixed at start-up: a later mode change keeps it).
         self.create_subscription(JointState, '/control/motor_command', self._on_command,
-                                 step_input_qos(self._values['mode'] == 'lockstep'))
+                                 step_input_qos(self._values['mode'] == 'lockstep'), raw=True)
         self.create_service(Trigger, '/sim/reset', self._on_reset)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._episode = 0
@@ -65,15 +66,15 @@ class SimNode(Node):
         # every subscriber is matched: nobody can miss the first step, so runs repeat.
 
     # --- stepping -----------------------------------------------------------------------------
-    def _on_command(self, msg: JointState) -> None:
+    def _on_command(self, data: bytes) -> None:
         try:
-            _, speeds = conv.speeds_from_joint_state(msg)
-        except conv.MessageError as error:
+            _, speeds = wire.speeds_from_joint_state(data)
+            step = step_index(wire.stamp_ns(data), self._session.simulator.output_period)
+        except wire.MessageError as error:
             self._session.on_command(-1, [float('nan')] * 4)
             self.get_logger().warning(f'ignored motor command: {error}',
                                       throttle_duration_sec=1.0)
             return
-        step = conv.step_from_stamp(msg.header.stamp, self._session.simulator.output_period)
         if self._session.on_command(step, speeds, time.monotonic()):
             self._publish_step()
 

@@ -20,6 +20,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import CameraInfo, Image, Imu, JointState
 from std_msgs.msg import UInt32
 
+from quadftc_ros import wire
 from quadftc_ros.core.camera import DownwardCamera
 from quadftc_ros.core.sim_session import SimSession
 from quadftc_ros.nodes import conversions as conv
@@ -55,7 +56,7 @@ class SimOutputs:
         self._episode = pub(UInt32, '/sim/episode', LATCHED_QOS)
         self._image = pub(Image, '/sim/camera/image', CAMERA_QOS)
         self._info = pub(CameraInfo, '/sim/camera/camera_info', CAMERA_QOS)
-        self._messages: conv.SimOutputMessages | None = None
+        self._messages: wire.SimOutputEncoder | None = None
         self._sent: list[tuple[Any, Any]] = []
         self._status_msg: DiagnosticArray | None = None
         self.step_published = False
@@ -70,12 +71,16 @@ class SimOutputs:
         self._camera_step = -1
 
     def make_messages(self, session: SimSession) -> None:
-        """Allocate the per-step messages (IMU covariances = the configured variances)."""
+        """Allocate the per-step encoder (IMU covariances = the configured variances).
+
+        The six per-step messages go out as CDR bytes (quadftc_ros.wire), byte-identical to
+        the typed messages of conv.SimOutputMessages, without rclpy's message conversion.
+        """
         noise = session.simulator.config.noise
         scale = 1.0 if noise.enabled else 0.0
-        self._messages = conv.SimOutputMessages(scale * noise.gyro_std**2,
-                                                scale * noise.accel_std**2,
-                                                scale * noise.attitude_std**2)
+        self._messages = wire.SimOutputEncoder(scale * noise.gyro_std**2,
+                                               scale * noise.accel_std**2,
+                                               scale * noise.attitude_std**2)
 
     def publish_episode(self, episode: int) -> None:
         """The latched episode counter."""

@@ -10,36 +10,29 @@ Parameter changes are validated at once and take effect at the next /sim/episode
 from __future__ import annotations
 
 import math
+import struct
 import time
 from typing import Any
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
-from nav_msgs.msg import Odometry
-from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import CameraInfo, Image, JointState
-from std_msgs.msg import String, UInt32
+from std_msgs.msg import String
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 from visualization_msgs.msg import MarkerArray
 
-from quadftc_ros.core.airframe import load_airframe
-from quadftc_ros.core.step_sync import StepSync
+from quadftc_ros import wire
 from quadftc_ros.core.supervisor import HealthReport, Supervisor, SupervisorConfig
-from quadftc_ros.core.types import FaultEstimate, Setpoint
+from quadftc_ros.core.trim import hold_setpoint
+from quadftc_ros.core.types import EstimatedState, FaultEstimate, Setpoint
 from quadftc_ros.core.world import load_world
 from quadftc_ros.nodes import conversions as conv
-from quadftc_ros.nodes.common import (
-    LATCHED_QOS,
-    RELIABLE_QOS,
-    StepOutputs,
-    declare_parameters,
-    run_node,
-    step_input_qos,
-)
+from quadftc_ros.nodes.common import LATCHED_QOS, RELIABLE_QOS, run_node, step_input_qos
+from quadftc_ros.nodes.control_common import OdomDrivenNode
+from quadftc_ros.nodes.step_node import StepInput
 from quadftc_ros.nodes.supervisor_params import STARTUP_ONLY, SUPERVISOR_PARAMETERS
 
 SMALL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2,
@@ -47,100 +40,106 @@ SMALL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2,
 WATCHED_TOPICS = {'rate_setpoint': '/control/rate_setpoint',
                   'attitude_setpoint': '/control/attitude_setpoint',
                   'motor_command': '/control/motor_command'}
+#: How each watched output is checked: its consumer's own decoder (NaN/inf and names).
+_WATCH_DECODERS = {'rate_setpoint': wire.rate_setpoint_from_msg,
+                   'attitude_setpoint': wire.attitude_setpoint_from_msg,
+                   'motor_command': wire.speeds_from_joint_state}
+#: rosgraph_msgs/Clock on the wire: int32 sec, uint32 nanosec after the 4-byte CDR header.
+_CLOCK_STAMP = struct.Struct('<iI')
+#: The base's parameters are part of the supervisor's own table (supervisor_params).
+_OWN_PARAMETERS = tuple(p for p in SUPERVISOR_PARAMETERS
+                        if p.name not in ('airframe_file', 'ts', 'lockstep', 'input_timeout'))
 
 
-class SupervisorNode(Node):
+class SupervisorNode(OdomDrivenNode):
     """Parameters -> Supervisor core; messages -> core calls -> messages."""
 
-    def __init__(self) -> None:
-        super().__init__('supervisor')
-        self.params: dict[str, Any] = declare_parameters(self, SUPERVISOR_PARAMETERS,
-                                                         self._on_change)
-        self.nominal = load_airframe(self.params['airframe_file'] or None, 'nominal')
-        self.world = load_world(self.params['world']) if self.params['world'] else None
-        self.ts = float(self.params['ts'])
-        self._episode: int | None = None
-        self._build()
-        self.pub_sp = self.create_publisher(MultiDOFJointTrajectory, '/aela/setpoint',
-                                            RELIABLE_QOS)
+    PARAMETERS = _OWN_PARAMETERS
+
+    def __init__(self, **node_options: Any) -> None:
+        self.core: Supervisor | None = None
+        super().__init__('supervisor', **node_options)
+        self.pub_sp = self.publisher(MultiDOFJointTrajectory, '/aela/setpoint')
         # Latched with depth 1, as a ROS 2 user expects of a state topic: a late joiner
         # (`ros2 topic echo --once /aela/mode`) gets the current mode, not the oldest kept
         # transition. Matched readers still get every transition (two in one step are two
         # writes, delivered as they are written); the full history is also on /rosout.
         self.pub_mode = self.create_publisher(String, '/aela/mode', LATCHED_QOS)
         self.pub_markers = self.create_publisher(MarkerArray, '/aela/markers', SMALL_QOS)
-        qos = step_input_qos(bool(self.params['lockstep']))  # fixed at start-up
-        self.create_subscription(Odometry, '/ekf/odom', self._on_odom, qos)
-        self.create_subscription(DiagnosticArray, '/fdi/status', self._on_fdi, qos)
         self.create_subscription(Image, '/sim/camera/image', self._on_image, SMALL_QOS)
         self.create_subscription(CameraInfo, '/sim/camera/camera_info', self._on_info,
                                  SMALL_QOS)
-        self.create_subscription(UInt32, '/sim/episode', self._on_episode, LATCHED_QOS)
-        self.create_subscription(ClockMsg, '/clock', self._on_clock, RELIABLE_QOS)
+        # The watchdog's sim time while odom is missing: only the stamp is read.
+        self.create_subscription(ClockMsg, '/clock', self._on_clock, RELIABLE_QOS, raw=True)
+        qos = step_input_qos(self.lockstep)
         for name, topic in WATCHED_TOPICS.items():
             self.create_subscription(JointState, topic,
-                                     lambda msg, n=name: self._on_watched(n, msg), qos)
+                                     lambda data, n=name: self._on_watched(n, data), qos,
+                                     raw=True)
         self.create_service(Trigger, '/aela/land', self._on_land)
-        self.create_timer(0.02, self._poll, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def secondary_inputs(self) -> tuple[StepInput, ...]:
+        """fdi_status(k), when the supervisor responds to the FDI."""
+        return (StepInput('fdi', DiagnosticArray, '/fdi/status',
+                          wire.diagnostics_to_fault_estimate, optional=True,
+                          what='fdi status'),)
+
+    def input_enabled(self, name: str) -> bool:
+        """/fdi/status is expected only with use_fdi (fixed at start-up)."""
+        return bool(self.params['use_fdi'])
+
+    # --- cores and parameters -------------------------------------------------------------
+    def make_cores(self) -> None:
+        """The core and the per-episode state (at start-up; later at each new episode)."""
+        super().make_cores()
+        if self.core is None:
+            self.world = load_world(self.params['world']) if self.params['world'] else None
+            self._build()
+
+    def reset_cores(self) -> None:
+        """New episode: a new core from the parameters as they are now."""
+        self._build()
 
     def _build(self) -> None:
-        """(Re)create the core and the per-episode state from the current parameters."""
-        config = SupervisorConfig.from_dict(dict(self.params), self.nominal)
+        config = SupervisorConfig.from_dict(self._core_parameters(self.params), self.nominal)
         self.core = Supervisor(config, self.nominal, self.world)
-        self.sync = StepSync({'fdi': 0}, lockstep=bool(self.params['lockstep']),
-                             timeout_s=float(self.params['input_timeout']),
-                             optional_before=('fdi',),
-                             source_present=lambda _: bool(self.params['use_fdi']))
         self.health = HealthReport()
         self.arrived: dict[str, float] = {}  # wall time of each input's latest message
         self.camera = None
         self.frame: tuple[float, np.ndarray] | None = None
         self.published = 0
         self.logged_events = 0
-        self.started = False
-        self.outputs = StepOutputs()  # republish cascade (nodes/common.StepOutputs)
         self.next_markers = -math.inf
 
-    def _on_change(self, changes: dict[str, Any]) -> str | None:
+    @staticmethod
+    def _core_parameters(params: dict[str, Any]) -> dict[str, Any]:
+        return {k: v for k, v in params.items() if k != 'odom_topic'}  # a shell key
+
+    def live_change(self, changes: dict[str, Any]) -> str | None:
+        """Validated now, applied at the next episode (marker_period at once)."""
         if set(STARTUP_ONLY) & set(changes):
             return f'{", ".join(STARTUP_ONLY)} are fixed at start-up'
         try:
-            SupervisorConfig.from_dict({**self.params, **changes}, self.nominal)
+            SupervisorConfig.from_dict(self._core_parameters({**self.params, **changes}),
+                                       self.nominal)
         except ValueError as error:
             return str(error)
-        self.params.update(changes)  # applied at the next episode
+        self.params.update(changes)
         return None
 
-    def _on_episode(self, msg: UInt32) -> None:
-        if self._episode is not None and msg.data != self._episode:
-            self._build()
-        self._episode = msg.data
+    # --- inputs ---------------------------------------------------------------------------
+    def on_arrival(self, name: str, step: int) -> None:
+        """Liveness of odom (the primary) and of the FDI, in sim and in wall time."""
+        key = name or 'odom'
+        if key == 'odom':
+            self.health.last_seen['odom'] = self.time_of(step)
+        self.arrived[key] = time.monotonic()
 
-    def _on_odom(self, msg: Odometry) -> None:
-        try:
-            est = conv.odometry_to_estimated_state(msg)
-        except conv.MessageError:
+    def on_dropped(self, name: str, error: Exception) -> None:
+        """A malformed odometry is a health problem (the watchdog acts on it)."""
+        if not name:
             self.health.non_finite.add('odom')
-            self._on_clock(None)
-            return
-        self.health.last_seen['odom'] = est.t
-        self.arrived['odom'] = time.monotonic()
-        step = conv.step_from_stamp(msg.header.stamp, self.ts)
-        if self.outputs.pass_on_duplicate(step, bool(self.params['lockstep'])):
-            return  # the sim is republishing a step: passed on
-        self.sync.push_primary(step, est, time.monotonic())
-        self._poll()
-
-    def _on_fdi(self, msg: DiagnosticArray) -> None:
-        if not self.params['use_fdi']:
-            return
-        try:
-            fault = conv.diagnostics_to_fault_estimate(msg)
-        except conv.MessageError as error:
-            self.get_logger().warning(f'dropping fdi status: {error}')
-            return
-        self.sync.push_secondary('fdi', conv.step_from_stamp(msg.header.stamp, self.ts), fault)
-        self._poll()
+            self._watchdog(self.core.last_time or 0.0)
 
     def _on_info(self, msg: CameraInfo) -> None:
         try:
@@ -154,22 +153,29 @@ class SupervisorNode(Node):
         except conv.MessageError as error:
             self.get_logger().warning(f'dropping image: {error}')
 
-    def _on_watched(self, name: str, msg: JointState) -> None:
-        self.health.last_seen[name] = conv.time_from_stamp(msg.header.stamp)
+    def _on_watched(self, name: str, data: bytes) -> None:
         self.arrived[name] = time.monotonic()
-        if not all(math.isfinite(v) for v in [*msg.position, *msg.velocity]):
+        try:
+            self.health.last_seen[name] = wire.stamp_ns(data) * 1e-9
+            _WATCH_DECODERS[name](data)
+        except wire.MessageError:
             self.health.non_finite.add(name)
 
-    def _on_clock(self, msg: ClockMsg | None) -> None:
+    def _on_clock(self, data: bytes) -> None:
         """Watchdog without odom: only publishes while odom is late by more than a step."""
-        t = conv.time_from_stamp(msg.clock) if msg is not None else self.core.last_time or 0.0
-        if t - self.health.last_seen.get('odom', -math.inf) <= 1.5 * self.ts and (
+        if len(data) < _CLOCK_STAMP.size + 4:
+            return
+        sec, nanosec = _CLOCK_STAMP.unpack_from(data, 4)  # after the CDR header
+        self._watchdog(sec + nanosec * 1e-9)
+
+    def _watchdog(self, t: float) -> None:
+        if t - self.health.last_seen.get('odom', -math.inf) <= 1.5 * self.period and (
                 'odom' not in self.health.non_finite):
             return
         self._silence()
         sp = self.core.tick(t, self.health)
         if sp is not None:
-            self.pub_sp.publish(conv.setpoint_to_trajectory(sp))
+            self.pub_sp.publish(wire.setpoint_to_trajectory(sp))
         self._publish_modes()
 
     def _on_land(self, request: Trigger.Request, response: Trigger.Response):
@@ -180,28 +186,28 @@ class SupervisorNode(Node):
         now = time.monotonic()
         self.health.silent_for = {n: now - t for n, t in self.arrived.items()}
 
-    def _poll(self) -> None:
-        self._silence()
-        for ready in self.sync.poll(time.monotonic()):
-            self.outputs.begin(ready.step)
-            self._compute(ready.primary, ready.secondary.get('fdi'))
+    # --- the step ---------------------------------------------------------------------------
+    def trim(self, step: int, est: EstimatedState) -> None:
+        """The chain's start: hold where the vehicle is, for k0 (core/trim.py)."""
+        self.outputs.publish(self.pub_sp, wire.setpoint_to_trajectory(
+            hold_setpoint(self.time_of(step), est)))
 
-    def _compute(self, est, fault: FaultEstimate | None) -> None:
+    def compute(self, step: int, est: EstimatedState, secondary: dict[str, Any],
+                first: bool) -> None:
+        """odom(k) + fdi_status(k) (+ camera) -> setpoint(k+1), modes, markers."""
+        self._silence()
+        fault = secondary.get('fdi')
         image = camera = None
         if self.frame is not None and self.camera is not None and self.frame[0] <= est.t + 1e-9:
             image, camera = self.frame[1], self.camera
             self.frame = None
-        if not self.started:
-            self.started = True  # trim for step k0: hold where the vehicle is
-            hold = Setpoint(t=est.t, position=np.nan_to_num(est.position))
-            self.outputs.publish(self.pub_sp, conv.setpoint_to_trajectory(hold))
         try:
             sp = self.core.update(est, fault or FaultEstimate(est.t), image=image,
                                   camera=camera, health=self.health)
         except ValueError as error:  # never leave the position loop without a setpoint
             self.get_logger().error(f't={est.t:.2f}: {error}; holding')
-            sp = Setpoint(t=est.t + self.ts, position=np.nan_to_num(est.position))
-        self.outputs.publish(self.pub_sp, conv.setpoint_to_trajectory(sp))
+            sp = Setpoint(t=est.t + self.period, position=np.nan_to_num(est.position))
+        self.outputs.publish(self.pub_sp, wire.setpoint_to_trajectory(sp))
         self._publish_modes()
         if est.t >= self.next_markers:
             self.next_markers = est.t + float(self.params['marker_period'])

@@ -20,6 +20,7 @@ from typing import Any
 import yaml
 
 from quadftc_ros.core.airframe import default_config_dir
+from quadftc_ros.nodes.step_node import STATS_DIR_VARIABLE
 from quadftc_ros.runner.environment import executable_path, graph_environment, isolated_domain
 from quadftc_ros.runner.processes import NodeCrashedError, ProcessGroup
 from quadftc_ros.runner.scenario import Scenario
@@ -197,6 +198,7 @@ def run_scenario(scenario: Scenario, *, bag: Path | None, domain: int | None = N
     try:
         with isolated_domain(domain) as domain_id:
             env = graph_environment(domain_id)
+            env[STATS_DIR_VARIABLE] = str(log_dir)  # nodes leave <node>.stats.json there
             # Even when quiet: it is what a live injection from another shell needs.
             print(f'   ROS_DOMAIN_ID={domain_id} (inject faults with: '
                   f'ROS_DOMAIN_ID={domain_id} quadftc fault --motor N --loss F)', flush=True)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import struct
 import sys
 import time
 from collections.abc import Callable
@@ -17,7 +18,6 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
 
 from quadftc_ros.nodes.common import RELIABLE_QOS
-from quadftc_ros.nodes.conversions import time_from_stamp
 from quadftc_ros.runner.processes import ProcessGroup
 from quadftc_ros.runner.scenario import Scenario
 
@@ -105,6 +105,14 @@ MODE_READER_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
+#: rosgraph_msgs/Clock on the wire: int32 sec, uint32 nanosec after the 4-byte CDR header.
+_CLOCK_STAMP = struct.Struct('<iI')
+#: /clock for the runner: reliable (any publisher is compatible), newest sample only.
+CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                       reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.VOLATILE)
+
+
 class GraphMonitor:
     """Context manager owning rclpy and the runner node for one run."""
 
@@ -118,7 +126,9 @@ class GraphMonitor:
         # The runner handles Ctrl-C itself (to stop the graph in order): no rclpy handler.
         rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
         self.node = Node('quadftc_runner')
-        self.node.create_subscription(Clock, '/clock', self._on_clock, RELIABLE_QOS)
+        # Serialized, newest only: the runner needs the latest sim time, and a typed reader
+        # on rclpy's Python executor fell seconds behind a graph running at 4x real time.
+        self.node.create_subscription(Clock, '/clock', self._on_clock, CLOCK_QOS, raw=True)
         # Latched like the writer, but with room for the transitions of one step
         # (RECONFIGURED and EMERGENCY_LANDING come together): a depth-1 reader kept only
         # the last of them when both arrived before the callback ran.
@@ -139,8 +149,10 @@ class GraphMonitor:
         self.node.destroy_node()
         rclpy.try_shutdown()
 
-    def _on_clock(self, msg: Clock) -> None:
-        self.sim_time = max(self.sim_time, time_from_stamp(msg.clock))
+    def _on_clock(self, data: bytes) -> None:
+        if len(data) >= 4 + _CLOCK_STAMP.size:
+            sec, nanosec = _CLOCK_STAMP.unpack_from(data, 4)  # after the CDR header
+            self.sim_time = max(self.sim_time, sec + nanosec * 1e-9)
 
     def _on_mode(self, msg: String) -> None:
         if not self.modes or self.modes[-1] != msg.data:

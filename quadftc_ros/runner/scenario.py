@@ -178,6 +178,10 @@ def declared_parameters(node: str) -> frozenset[str]:
         from quadftc_ros.nodes.control_common import BASE_PARAMETERS
 
         specs += BASE_PARAMETERS
+    elif node == 'ekf':
+        from quadftc_ros.nodes.step_node import StepNode
+
+        specs += StepNode.base_parameters()
     return frozenset({spec.name for spec in specs} | {'use_sim_time'})
 
 

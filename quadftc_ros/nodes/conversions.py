@@ -41,6 +41,7 @@ from quadftc_ros.core.types import (
     Setpoint,
     Wrench,
 )
+from quadftc_ros.wire.errors import MessageError
 
 __all__ = [
     'stamp_from_time', 'time_from_stamp', 'step_from_stamp',
@@ -59,10 +60,6 @@ RATE_SETPOINT_NAMES = ('roll_rate', 'pitch_rate', 'yaw_rate', 'thrust', 'motors_
 THRUST_DIRECTION_NAMES = ('thrust_dir_x', 'thrust_dir_y', 'thrust_dir_z')
 ATTITUDE_SETPOINT_NAMES = ('roll', 'pitch', 'yaw', 'thrust', 'motors_armed', 'yaw_enabled')
 SETPOINT_JOINTS = ('base_link', 'flags/motors_armed', 'flags/yaw_enabled')
-
-
-class MessageError(ValueError):
-    """A message that cannot be converted (wrong names, wrong sizes, NaN where not allowed)."""
 
 
 # --- time -----------------------------------------------------------------------------------

@@ -18,7 +18,7 @@ Wall times are passed in [s] from a monotonic clock; the session never reads a c
 from __future__ import annotations
 
 import math
-from collections import OrderedDict
+from collections import OrderedDict, deque
 from collections.abc import Sequence
 
 import numpy as np
@@ -33,6 +33,10 @@ MODES = ('lockstep', 'realtime')
 LATENCY_SAMPLES = 60_000
 # Publish times remembered: a command for an older step counts as lost, not as latency.
 PENDING_STEPS = 16
+# Realtime overload: this many late step starts within the last OVERLOAD_WINDOW steps is a
+# sustained deadline miss (reported on /sim/status and by the supervisor), not a hiccup.
+OVERLOAD_WINDOW = 100
+OVERLOAD_MIN_OVERRUNS = 5
 
 
 class SimSession:
@@ -76,6 +80,7 @@ class SimSession:
         self.latency_count = 0
         self.realtime_steps = 0
         self.own_step_answers = 0
+        self._overrun_steps: deque[int] = deque()
         self._answered_step: int | None = None
         self._latency = np.zeros(LATENCY_SAMPLES)
         self._published_at: OrderedDict[int, float] = OrderedDict()
@@ -191,12 +196,28 @@ class SimSession:
             return False
         if wall_now > self._next_due + period:
             self.overruns += 1
+            self._overrun_steps.append(self.simulator.step_index)
             self._next_due = wall_now + period
         else:
             self._next_due += period
         self.realtime_steps += 1
         self._advance()
         return True
+
+    def recent_overruns(self) -> int:
+        """Realtime steps that started late among the last OVERLOAD_WINDOW steps."""
+        oldest = self.simulator.step_index - OVERLOAD_WINDOW
+        while self._overrun_steps and self._overrun_steps[0] <= oldest:
+            self._overrun_steps.popleft()
+        return len(self._overrun_steps)
+
+    def timing_problem(self) -> str:
+        """'' while on time; else what a sustained deadline miss looks like, for people."""
+        late = self.recent_overruns()
+        if late < OVERLOAD_MIN_OVERRUNS:
+            return ''
+        return (f'overloaded: {late} of the last {OVERLOAD_WINDOW} steps started more than '
+                'a period late')
 
     @property
     def degraded(self) -> bool:
@@ -214,6 +235,8 @@ class SimSession:
             'mode': self.mode, 'paused': self.paused, 'timeouts': self.timeouts,
             'overruns': self.overruns, 'ignored_commands': self.ignored_commands,
             'latency_p50_ms': p50, 'latency_p99_ms': p99, 'latency_samples': self.latency_count,
+            'recent_overruns': self.recent_overruns(),
+            'timing_problem': self.timing_problem(),
             'own_step_fraction': (self.own_step_answers / self.realtime_steps
                                   if self.realtime_steps else nan),
             'motor_loss': ','.join(f'{v:g}' for v in sim.motor_loss),

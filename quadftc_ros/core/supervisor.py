@@ -263,6 +263,10 @@ class SupervisorConfig:
         self.landing_site.validate()
 
 
+#: How a timing problem is appended to the mode's reason ('... [timing: <problem>]').
+TIMING_NOTE = ' [timing: '
+
+
 @dataclass
 class HealthReport:
     """What the node saw of the graph.
@@ -413,6 +417,7 @@ class Supervisor:
         self.mode_reason = 'start'
         self.transitions: list[tuple[float, str, str]] = []
         self.events: list[tuple[float, str]] = []
+        self.timing_problem = ''
         self.tracker.reset()
         self.touchdown = TouchdownDetector(cfg.touchdown, ground_z=cfg.ground_z,
                                            rest_height=cfg.rest_height)
@@ -495,10 +500,25 @@ class Supervisor:
             self.plan_clock = max(t, self._trajectory.t_start)
 
     def _set_mode(self, t: float, mode: str, reason: str) -> None:
+        if self.timing_problem and TIMING_NOTE not in reason:
+            reason = f'{reason}{TIMING_NOTE}{self.timing_problem}]'
         if mode == self.mode and reason == self.mode_reason:
             return
         self.mode, self.mode_reason = mode, reason
         self.transitions.append((t, mode, reason))
+
+    def report_timing(self, t: float, problem: str) -> None:
+        """The graph's timing health at sim time t [s]: a problem text, or '' when healthy.
+
+        Sustained deadline misses (the simulator's /sim/status) are not a vehicle fault and
+        change no decision; they are appended to the mode's reason (a transition to the
+        same mode), so that every reader of /aela/mode and the run's summary sees them.
+        """
+        if problem == self.timing_problem:
+            return
+        self.timing_problem = problem
+        base = self.mode_reason.split(TIMING_NOTE)[0]
+        self._set_mode(t, self.mode, base)
 
     @property
     def last_time(self) -> float | None:

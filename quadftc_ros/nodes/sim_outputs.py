@@ -124,8 +124,9 @@ class SimOutputs:
         """/sim/status now (WARN once a timeout or overrun happened)."""
         sim = session.simulator
         level = DiagnosticStatus.WARN if session.degraded else DiagnosticStatus.OK
+        message = session.timing_problem() or session.last_error or 'running'
         self._status_msg = conv.key_values_to_diagnostics(
-            sim.t, 'sim', ord(level), session.last_error or 'running',
+            sim.t, 'sim', ord(level), message,
             {**session.status_values(), 'episode': episode})
         self._status.publish(self._status_msg)
         self._last_status_step = sim.step_index

@@ -76,6 +76,9 @@ class SupervisorNode(OdomDrivenNode):
             self.create_subscription(JointState, topic,
                                      lambda data, n=name: self._on_watched(n, data), qos,
                                      raw=True)
+        # The simulator's deadline misses (10 Hz): shown in the mode's reason, not acted on.
+        self.create_subscription(DiagnosticArray, '/sim/status', self._on_sim_status,
+                                 RELIABLE_QOS)
         self.create_service(Trigger, '/aela/land', self._on_land)
 
     def secondary_inputs(self) -> tuple[StepInput, ...]:
@@ -176,6 +179,13 @@ class SupervisorNode(OdomDrivenNode):
         sp = self.core.tick(t, self.health)
         if sp is not None:
             self.pub_sp.publish(wire.setpoint_to_trajectory(sp))
+        self._publish_modes()
+
+    def _on_sim_status(self, msg: DiagnosticArray) -> None:
+        values = conv.diagnostics_to_key_values(msg, 'sim')
+        if 'timing_problem' not in values or self.core.last_time is None:
+            return
+        self.core.report_timing(self.core.last_time, values['timing_problem'])
         self._publish_modes()
 
     def _on_land(self, request: Trigger.Request, response: Trigger.Response):

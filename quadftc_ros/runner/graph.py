@@ -24,6 +24,7 @@ from quadftc_ros.nodes.step_node import STATS_DIR_VARIABLE
 from quadftc_ros.runner.environment import executable_path, graph_environment, isolated_domain
 from quadftc_ros.runner.processes import NodeCrashedError, ProcessGroup
 from quadftc_ros.runner.scenario import Scenario
+from quadftc_ros.runner.verdict import run_problems
 
 __all__ = ['RunResult', 'run_scenario', 'write_parameter_file', 'node_command',
            'COMPOSE_PRESETS', 'parse_compose', 'container_command']
@@ -67,6 +68,7 @@ class RunResult:
     crashed: str | None = None
     log_dir: Path | None = None
     run_wall_s: float = 0.0  # wall time from the sim's release to the end (no start-up)
+    problems: list[str] = field(default_factory=list)  # runner/verdict.run_problems
 
     @property
     def real_time_factor(self) -> float:
@@ -240,8 +242,13 @@ def run_scenario(scenario: Scenario, *, bag: Path | None, domain: int | None = N
                 reason = monitor.follow(scenario, group, quiet=quiet,
                                         stop=lambda: interrupted['flag'])
                 result.run_wall_s = time.monotonic() - released
-                result.reason = reason
-                result.exit_code = 0 if reason in ('completed', 'landed') else 1
+                problems = run_problems(monitor.mode_events,
+                                        [(f.t, f.motor) for f in scenario.faults])
+                result.problems = problems
+                clean = reason in ('completed', 'landed') and not problems
+                result.reason = reason if not problems else f'{reason} with ' + '; '.join(
+                    problems)
+                result.exit_code = 0 if clean else 1
                 result.sim_time_s = monitor.sim_time
                 result.modes = list(monitor.modes)
                 # Let the last status arrive, then keep what the run measured.

@@ -20,6 +20,7 @@ from std_msgs.msg import String
 from quadftc_ros.nodes.common import RELIABLE_QOS
 from quadftc_ros.runner.processes import ProcessGroup
 from quadftc_ros.runner.scenario import Scenario
+from quadftc_ros.runner.verdict import mode_event
 
 __all__ = ['GraphMonitor', 'missing_connections', 'set_remote_parameters', 'get_remote_parameters']
 
@@ -119,6 +120,7 @@ class GraphMonitor:
     def __init__(self) -> None:
         self.sim_time = 0.0
         self.modes: list[str] = []
+        self.mode_events: list = []  # runner/verdict.ModeEvent of every mode message
         self.sim_status: dict[str, float | str] = {}
         self._landed_at: float | None = None
 
@@ -157,6 +159,8 @@ class GraphMonitor:
     def _on_mode(self, msg: String) -> None:
         if not self.modes or self.modes[-1] != msg.data:
             self.modes.append(msg.data)
+            self.mode_events.append(mode_event(self.sim_time, msg.data,
+                                               self.sim_status.get('motor_loss')))
         if msg.data.startswith('LANDED') and self._landed_at is None:
             self._landed_at = self.sim_time
 

@@ -128,3 +128,35 @@ def test_realtime_latency_is_publish_to_command_of_the_same_step():
     assert p50 == pytest.approx(1.0, abs=1e-6)
     assert 1.0 < p99 <= 5.0
     assert session.status_values()['latency_samples'] == 100
+
+
+def test_realtime_counts_the_steps_whose_own_command_came_back_in_time():
+    session = _session(mode='realtime')
+    session.poll(0.0)                          # anchors the schedule at step 0
+    for k in range(10):
+        if k % 2 == 0:                         # every other step answered while current
+            assert not session.on_command(k, HOVER, 0.001 + 0.01 * k)
+        assert session.poll(0.01 * (k + 1) + 1e-4)
+    assert session.realtime_steps == 10 and session.own_step_answers == 5
+    assert session.status_values()['own_step_fraction'] == pytest.approx(0.5)
+    session.on_command(3, HOVER, 0.2)          # a late answer for an old step: not counted
+    assert session.own_step_answers == 5
+
+
+def test_sustained_overruns_are_a_timing_problem_and_clear_after_the_window():
+    session = _session(mode='realtime')
+    t = 0.0
+    session.poll(t)
+    for _ in range(4):                         # four late starts: a hiccup, not overload
+        t += 0.05
+        session.poll(t)
+    assert session.recent_overruns() == 4 and session.timing_problem() == ''
+    t += 0.05
+    session.poll(t)
+    assert session.recent_overruns() == 5
+    assert 'overloaded: 5 of the last 100 steps' in session.timing_problem()
+    assert session.status_values()['recent_overruns'] == 5
+    for _ in range(100):                       # 100 steps on time: the window forgets them
+        t += 0.01
+        session.poll(t + 1e-4)
+    assert session.recent_overruns() == 0 and session.timing_problem() == ''

@@ -470,3 +470,23 @@ def test_plan_wait_settings_are_validated():
                 dict(plan_wait_max=-1.0), dict(plan_rate_time=0.0)):
         with pytest.raises(ValueError):
             replace(CONFIG, **bad).validate()
+
+
+def test_timing_trouble_is_named_in_the_mode_reason_and_changes_no_decision():
+    problem = 'overloaded: 9 of the last 100 steps started more than a period late'
+
+    def overload(sup, t):
+        sup.report_timing(t, problem if 2.0 <= t < 3.0 else '')
+
+    plain = Supervisor(CONFIG, AIRFRAME)
+    noted = Supervisor(CONFIG, AIRFRAME)
+    sps_plain = fly(plain, 8.0, fdi=fault_at(5.0, {2: 0.4}))
+    sps_noted = fly(noted, 8.0, fdi=fault_at(5.0, {2: 0.4}), hook=overload)
+    assert modes(noted) == modes(plain)
+    for a, b in zip(sps_plain, sps_noted, strict=True):
+        np.testing.assert_array_equal(a.position, b.position)
+    noted_reasons = [(t, m, r) for t, m, r in noted.transitions if '[timing: ' in r]
+    assert noted_reasons and noted_reasons[0][0] == pytest.approx(2.0)
+    assert noted_reasons[0][1] == NOMINAL and problem in noted_reasons[0][2]
+    cleared = [t for t, _, r in noted.transitions if t >= 3.0 and '[timing: ' not in r]
+    assert cleared and cleared[0] == pytest.approx(3.0)

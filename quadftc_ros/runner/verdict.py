@@ -1,0 +1,88 @@
+"""What a finished run's mode history says about it: FAILSAFE, false alarms, timing trouble.
+
+A run that reached its end is only "completed" when nothing went wrong on the way. This
+module reads the supervisor's transitions as the runner saw them (sim time, ``MODE: reason``,
+and the simulator's applied ``motor_loss`` at that moment) against the scenario's scheduled
+faults, and names each problem. Pure Python: tested without a graph.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+__all__ = ['ModeEvent', 'mode_event', 'run_problems']
+
+_MOTORS = re.compile(r'motors? ([1-4](?:, [1-4])*) loss')
+_TIMING = ' [timing: '
+
+
+@dataclass(frozen=True)
+class ModeEvent:
+    """One /aela/mode message as the runner received it.
+
+    Attributes:
+        t: the runner's sim time when it arrived [s].
+        text: 'MODE: reason'.
+        motor_loss: the simulator's applied loss per motor at that time (from /sim/status),
+            or None when no status had arrived yet.
+
+    """
+
+    t: float
+    text: str
+    motor_loss: tuple[float, ...] | None
+
+
+def _parse_loss(text) -> tuple[float, ...] | None:
+    """/sim/status ``motor_loss`` ('0,0.4,0,0') -> floats, None if absent or malformed."""
+    try:
+        values = tuple(float(v) for v in str(text).split(','))
+    except ValueError:
+        return None
+    return values if len(values) == 4 else None
+
+
+def mode_event(t: float, text: str, motor_loss_text) -> ModeEvent:
+    """A ModeEvent from the raw values the monitor has at hand."""
+    return ModeEvent(t, text, _parse_loss(motor_loss_text) if motor_loss_text else None)
+
+
+def run_problems(events: Sequence[ModeEvent], scheduled: Sequence[tuple[float, int]],
+                 ts: float = 0.01) -> list[str]:
+    """The problems of a run, in order of first appearance (empty: a clean run).
+
+    A FAULT_DETECTED naming a motor that had no loss applied (per /sim/status) and no
+    scheduled fault at or before that time is a false alarm; any FAILSAFE is a problem;
+    a reason carrying a timing note says the graph missed its deadlines.
+
+    Args:
+        events: the mode messages of the run.
+        scheduled: (t [s], motor 1..4) of every fault the scenario scheduled.
+        ts: the sim step [s] (a detection may come a few steps after its fault).
+
+    """
+    problems: list[str] = []
+
+    def add(text: str) -> None:
+        if text not in problems:
+            problems.append(text)
+
+    for event in events:
+        mode, _, reason = event.text.partition(': ')
+        if mode == 'FAILSAFE':
+            add(f'FAILSAFE ({reason.split(_TIMING)[0]})')
+        if _TIMING in reason:
+            add('deadline misses (' + reason.split(_TIMING, 1)[1].rstrip(']') + ')')
+        if mode != 'FAULT_DETECTED':
+            continue
+        found = _MOTORS.search(reason)
+        motors = [int(m) for m in found.group(1).split(', ')] if found else []
+        for motor in motors:
+            applied = event.motor_loss is not None and event.motor_loss[motor - 1] > 0.0
+            planned = any(m == motor and t <= event.t + ts for t, m in scheduled)
+            if not (applied or planned):
+                add(f'false alarm: motor {motor} reported at t={event.t:.2f} s with no fault '
+                    'on it')
+    return problems

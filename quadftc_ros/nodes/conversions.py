@@ -442,13 +442,14 @@ def trajectory_to_setpoint(msg: MultiDOFJointTrajectory) -> Setpoint:
 
 # --- fault status ---------------------------------------------------------------------------
 
-def fault_estimate_to_diagnostics(fault: FaultEstimate,
-                                  hardware_id: str = 'quadftc_fdi') -> DiagnosticArray:
+def fault_estimate_to_diagnostics(fault: FaultEstimate, hardware_id: str = 'quadftc_fdi',
+                                  extra: tuple[tuple[str, str], ...] = ()) -> DiagnosticArray:
     """FaultEstimate -> DiagnosticArray, one status per motor (GRAPH.md, Fixed).
 
     Level: OK when healthy, WARN when a fault is detected with loss below 50 %, ERROR above
     (the vehicle must give up yaw). Keys: effectiveness, estimated_loss, detected_at (only
-    once detected, sim seconds).
+    once detected, sim seconds), then the ``extra`` (key, value) pairs (the FDI's input
+    timing) in every status.
     """
     msg = DiagnosticArray()
     msg.header.stamp = stamp_from_time(fault.t)
@@ -472,6 +473,7 @@ def fault_estimate_to_diagnostics(fault: FaultEstimate,
         if fault.detected[index] and math.isfinite(float(fault.detected_at[index])):
             status.values.append(KeyValue(key='detected_at',
                                           value=f'{float(fault.detected_at[index]):.6f}'))
+        status.values.extend(KeyValue(key=key, value=value) for key, value in extra)
         msg.status.append(status)
     return msg
 

@@ -66,7 +66,8 @@ def run_problems(events: Sequence[ModeEvent], scheduled: Sequence[tuple[float, i
     problems: list[str] = []
 
     def add(text: str) -> None:
-        if text not in problems:
+        kind = text.split(' (')[0]  # one entry per kind of trouble: the first occurrence
+        if not any(p.split(' (')[0] == kind for p in problems):
             problems.append(text)
 
     for event in events:
@@ -83,6 +84,6 @@ def run_problems(events: Sequence[ModeEvent], scheduled: Sequence[tuple[float, i
             applied = event.motor_loss is not None and event.motor_loss[motor - 1] > 0.0
             planned = any(m == motor and t <= event.t + ts for t, m in scheduled)
             if not (applied or planned):
-                add(f'false alarm: motor {motor} reported at t={event.t:.2f} s with no fault '
-                    'on it')
+                add(f'false alarm on motor {motor} (reported at t={event.t:.2f} s with no '
+                    'fault on it)')
     return problems

@@ -251,13 +251,15 @@ _TWO, _THREE = U32.pack(2), U32.pack(3)
 _encoded = lru_cache(maxsize=16)(encode_string)
 
 
-def fault_estimate_to_diagnostics(fault: FaultEstimate,
-                                  hardware_id: str = 'quadftc_fdi') -> bytes:
+def fault_estimate_to_diagnostics(fault: FaultEstimate, hardware_id: str = 'quadftc_fdi',
+                                  extra: tuple[tuple[str, str], ...] = ()) -> bytes:
     """FaultEstimate -> DiagnosticArray, one status per motor.
 
     Level OK when healthy, WARN below 50 % loss, ERROR above; keys effectiveness,
-    estimated_loss and, once detected, detected_at [s] (conversions.fault_estimate_to_diagnostics).
+    estimated_loss and, once detected, detected_at [s], then ``extra`` (key, value) pairs
+    in every status (conversions.fault_estimate_to_diagnostics).
     """
+    extra_pieces = [encode_string(text) for pair in extra for text in pair]
     hardware = _encoded(hardware_id)
     out = bytearray(_head(fault.t))
     out += _FAULT_START
@@ -276,7 +278,9 @@ def fault_estimate_to_diagnostics(fault: FaultEstimate,
         with_time = bool(detected) and math.isfinite(float(fault.detected_at[index]))
         # Strings align to 4, which relative to byte 4 is alignment of the absolute offset.
         out.append(level)
-        for piece in (name, message, hardware, _THREE if with_time else _TWO, _EFFECTIVENESS,
+        count = U32.pack(2 + int(with_time) + len(extra)) if extra else (
+            _THREE if with_time else _TWO)
+        for piece in (name, message, hardware, count, _EFFECTIVENESS,
                       encode_string(f'{effectiveness:.6f}'), _LOSS,
                       encode_string(f'{loss:.6f}')):
             out += _ZEROS[-len(out) & 3]
@@ -286,6 +290,9 @@ def fault_estimate_to_diagnostics(fault: FaultEstimate,
             out += _DETECTED_AT
             out += _ZEROS[-len(out) & 3]
             out += encode_string(f'{float(fault.detected_at[index]):.6f}')
+        for piece in extra_pieces:
+            out += _ZEROS[-len(out) & 3]
+            out += piece
     return bytes(out)
 
 

@@ -15,7 +15,7 @@ def test_a_detected_scheduled_fault_is_a_clean_run():
 def test_a_detection_on_a_motor_without_a_fault_is_a_false_alarm():
     events = [mode_event(0.32, 'FAULT_DETECTED: motor 1 loss 16 %: land', HEALTHY)]
     problems = run_problems(events, [(5.0, 2)])
-    assert problems == ['false alarm: motor 1 reported at t=0.32 s with no fault on it']
+    assert problems == ['false alarm on motor 1 (reported at t=0.32 s with no fault on it)']
 
 
 def test_the_status_may_lag_the_detection_by_a_step_for_a_scheduled_fault():
@@ -37,10 +37,10 @@ def test_failsafe_and_timing_notes_are_problems_once_each():
     problems = run_problems(events, [])
     assert problems[0].startswith('deadline misses (overloaded: 7 of the last 100')
     assert problems[1] == 'FAILSAFE (no attitude_setpoint for 0.21 s)'
-    assert len(problems) == 3  # the second FAILSAFE names another duration
+    assert len(problems) == 2  # one entry per kind, the first occurrence
 
 
 def test_two_motors_in_one_detection_are_each_checked():
     events = [mode_event(2.0, 'FAULT_DETECTED: motor 1, 3 loss 40 %: land', '0.4,0,0,0')]
     assert run_problems(events, []) == [
-        'false alarm: motor 3 reported at t=2.00 s with no fault on it']
+        'false alarm on motor 3 (reported at t=2.00 s with no fault on it)']

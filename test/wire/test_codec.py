@@ -738,3 +738,23 @@ def test_bytes_of_other_point_types_decode_too():
     odom.pose.pose.orientation.w = 1.0
     assert wire.odometry_to_estimated_state(serialize_message(odom)).valid
     assert wire.frame_id(serialize_message(WrenchStamped())) == ''
+
+
+def test_fault_status_with_extra_keys_matches_the_typed_message():
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.serialization import deserialize_message
+
+    from quadftc_ros import wire
+    from quadftc_ros.core.types import FaultEstimate
+    from quadftc_ros.nodes import conversions as conv
+
+    fault = FaultEstimate(t=1.23)
+    fault.detected[1] = True
+    fault.effectiveness[1] = 0.6
+    fault.detected_at[1] = 1.2
+    extra = (('timing', 'gap 2 steps'), ('timing_skips', '7'))
+    data = wire.fault_estimate_to_diagnostics(fault, extra=extra)
+    assert deserialize_message(data, DiagnosticArray) == conv.fault_estimate_to_diagnostics(
+        fault, extra=extra)
+    decoded = wire.diagnostics_to_fault_estimate(data)
+    np.testing.assert_array_equal(decoded.effectiveness, fault.effectiveness)

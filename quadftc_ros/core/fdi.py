@@ -26,6 +26,17 @@ This module keeps that structure and makes it hold beyond hover:
   first ``magnitude_samples`` samples after detection (before any reconfiguration that the
   published estimate triggers can show in the rates; the largest because a fault starting
   inside a step shows only part of its jump in the first sample), then latched.
+* Input continuity (docs/fdi.md, "Timing faults"). A residual is tested only when the
+  estimate is the step right after the previous one and the wrench is the one commanded the
+  step before it. Anything else (a missing, late, duplicated or mispaired sample: its rate
+  change does not span one step of that wrench) is skipped: no detection and no
+  identification from it, counted in ``timing_skips`` with the reason in ``last_timing``.
+  With stamps (``step``, ``wrench_step``) the step indices decide; without, the step gap is
+  read from dt (within half a period of Ts). The residual history restarts from the skipped
+  sample. With stamps the motor-lag model also runs on every wrench at its own step: the
+  steps whose wrench never came are filled from their neighbours, and the speed uncertainty
+  this leaves (and, with ``hold_steps``, that of a command the motors may not have received
+  yet) widens the threshold until the lag has forgotten it.
 """
 
 from __future__ import annotations
@@ -38,7 +49,11 @@ import numpy as np
 
 from quadftc_ros.core.airframe import Airframe, load_node_parameters
 from quadftc_ros.core.motors import lag_mean_square
-from quadftc_ros.core.rotors import thrusts_from_wrench, wrench_from_thrusts
+from quadftc_ros.core.rotors import (
+    allocation_matrix,
+    thrusts_from_wrench,
+    wrench_from_thrusts,
+)
 from quadftc_ros.core.types import EstimatedState, FaultEstimate, Wrench
 
 __all__ = ['FdiConfig', 'FaultDetector', 'load_fdi_config', 'ISOLATION']
@@ -52,8 +67,9 @@ class FdiConfig:
     """Thresholds and identification settings (config/fdi.yaml, docs/fdi.md).
 
     Attributes:
-        period: nominal step Ts [s]; a sample whose dt differs by more than 50 % from it
-            restarts the residual (no detection across a gap).
+        period: nominal step Ts [s]. Without step stamps, a sample whose dt differs by more
+            than 50 % from it is a gap (the continuity rule of ``FaultDetector.update``
+            with the step gap read from dt): skipped, and the residual restarts.
         p_threshold: roll-rate residual threshold [rad/s per sample] (paper: 2 deg/s).
         q_threshold: pitch-rate residual threshold [rad/s per sample] (paper: 2 deg/s).
         command_change_gain: threshold widening per unit of commanded rate change
@@ -65,6 +81,12 @@ class FdiConfig:
         settle_samples: residual samples after a reset before detection is armed (the EKF
             and the controllers restart after a sim reset, and their transients are not
             faults).
+        hold_steps: how many steps old the command the motors run on may be [-] (>= 0): 0
+            when every command is applied at its step (lockstep); in realtime mode the
+            simulator flies on with its newest command when the one of a step is lost or
+            late, so the motors may still run on one of the last ``hold_steps`` commands.
+            The speed uncertainty this leaves in the lag model widens the threshold
+            (docs/fdi.md, "Timing faults").
 
     """
 
@@ -75,6 +97,7 @@ class FdiConfig:
     magnitude_samples: int = 2
     min_thrust: float = 0.5
     settle_samples: int = 20
+    hold_steps: int = 0
 
     def __post_init__(self) -> None:
         for item in fields(self):
@@ -89,6 +112,8 @@ class FdiConfig:
             raise ValueError('FdiConfig magnitude_samples must be an integer >= 1')
         if int(self.settle_samples) != self.settle_samples or self.settle_samples < 0:
             raise ValueError('FdiConfig settle_samples must be an integer >= 0')
+        if int(self.hold_steps) != self.hold_steps or self.hold_steps < 0:
+            raise ValueError('FdiConfig hold_steps must be an integer >= 0')
 
     @classmethod
     def from_node_parameters(cls, params: dict) -> FdiConfig:
@@ -113,7 +138,7 @@ class FdiConfig:
             if key.endswith('_threshold_dps'):
                 values[key.replace('_dps', '')] = math.radians(float(value))
             elif key in names:
-                integer = key in ('magnitude_samples', 'settle_samples')
+                integer = key in ('magnitude_samples', 'settle_samples', 'hold_steps')
                 values[key] = int(value) if integer else float(value)
             else:
                 raise ValueError(f'unknown FdiConfig key {key!r}')
@@ -129,7 +154,9 @@ class FaultDetector:
     """One-sample rate-jump detector with a model-based residual (paper Sec 4.5).
 
     Call :meth:`update` once per step with the EKF's estimate of step k and the wrench the
-    rate controller commanded at step k-1 (docs/architecture.md pipelining).
+    rate controller commanded at step k-1 (docs/architecture.md pipelining). Pass the step
+    indices of both stamps (``step``, ``wrench_step``) where they are known (the node): a
+    sample that breaks the pairing is then skipped instead of tested (module docstring).
 
     Args:
         config: thresholds and identification settings.
@@ -153,6 +180,25 @@ class FaultDetector:
         self._config = config
 
     @property
+    def timing_skips(self) -> int:
+        """Samples skipped since the last reset because they broke input continuity."""
+        return self._timing_skips
+
+    @property
+    def last_timing(self) -> str:
+        """Why the last sample was skipped, '' when it was usable.
+
+        One of 'gap N steps', 'duplicate step', 'late: N steps behind', 'wrench k-N for
+        odom k' (or k, k+N), 'no wrench for odom k'.
+        """
+        return self._last_timing
+
+    @property
+    def last_threshold(self) -> np.ndarray:
+        """Roll and pitch thresholds of the last tested sample [rad/s per sample]."""
+        return self._threshold.copy()
+
+    @property
     def last_residual(self) -> np.ndarray:
         """Residual r(k) of the last update [rad/s per sample, body FLU] (NaN if none)."""
         return self._residual.copy()
@@ -160,12 +206,22 @@ class FaultDetector:
     def reset(self) -> None:
         """New episode: forget the history and every detection."""
         self._prev_t: float | None = None
+        self._prev_step: int | None = None
         self._prev_rates: np.ndarray | None = None
         self._prev_cmd_torque: np.ndarray | None = None
         self._speed_act: np.ndarray | None = None
+        # Stamped inputs only: the step the lag state is at (its start), the speeds it ran
+        # towards last, and its speed uncertainty after a hole in the wrench stream [rad/s].
+        self._lag_step: int | None = None
+        self._lag_target: np.ndarray | None = None
+        self._speed_unc: np.ndarray | None = None
+        self._recent: list[np.ndarray] = []  # last command targets (hold_steps > 0)
+        self._change: np.ndarray | None = None  # largest recent step change of them
         self._residual = np.full(3, np.nan)
         self._threshold = np.array([self._config.p_threshold, self._config.q_threshold])
         self._tested = 0  # residual samples since reset
+        self._timing_skips = 0
+        self._last_timing = ''
         self.clear()
 
     def clear(self) -> None:
@@ -195,6 +251,7 @@ class FaultDetector:
         speeds at its end: (mean thrusts [N], speeds at k [rad/s]).
         """
         target = self._command_speeds(wrench)
+        self._lag_target = target
         if self._speed_act is None:
             self._speed_act = target.copy()
         bandwidth = self._airframe.motor_bandwidth
@@ -202,23 +259,52 @@ class FaultDetector:
         mean = self._airframe.thrust_coefficient * lag_mean_square(target, gap, dt, bandwidth)
         return mean, target + gap * math.exp(-bandwidth * dt)
 
-    def update(self, est: EstimatedState, previous_wrench: Wrench | None) -> FaultEstimate:
+    def update(self, est: EstimatedState, previous_wrench: Wrench | None, *,
+               step: int | None = None, wrench_step: int | None = None) -> FaultEstimate:
         """One detection step at est.t [s].
+
+        Continuity rule: the residual is tested only if est is the step right after the
+        previous sample and previous_wrench is the wrench of the step before est. With
+        ``step`` the step gap is ``step`` minus the previous sample's step; without, it is
+        read from dt (|dt - Ts| <= Ts / 2). With ``wrench_step`` it must be ``step - 1``. A
+        sample that breaks the rule is skipped (counted in :attr:`timing_skips`, reason in
+        :attr:`last_timing`); one that is not newer than the last one (duplicate, late)
+        changes nothing, any other restarts the residual history from itself.
 
         Args:
             est: the EKF's estimate of step k (body rates [rad/s, FLU]).
             previous_wrench: the wrench commanded at step k-1, or None if none yet.
+            step: step index k of est's stamp, or None (continuity from dt).
+            wrench_step: step index of previous_wrench's stamp, or None (not checked);
+                requires ``step``.
 
         Returns:
             The (latched) fault estimate at est.t.
 
         Raises:
-            ValueError: non-finite or non-increasing time (state unchanged).
+            ValueError: non-finite time; without ``step``, a time not after the last one;
+                with it, a newer step whose time is not later; a non-integer step, or
+                ``wrench_step`` without ``step`` (state unchanged).
 
         """
         t = float(est.t)
         if not math.isfinite(t):
             raise ValueError(f'estimate time must be finite, got {t}')
+        if step is None:
+            if wrench_step is not None:
+                raise ValueError('wrench_step needs the estimate\'s step')
+        else:
+            step = _step_index(step, 'step')
+            if wrench_step is not None:
+                wrench_step = _step_index(wrench_step, 'wrench_step')
+            if self._prev_step is not None and step <= self._prev_step:
+                # A duplicate or an out-of-order (late) sample: the history stays on the
+                # newer sample it already has.
+                behind = self._prev_step - step
+                self._skip('duplicate step' if behind == 0 else
+                           f'late: {behind} step{"s" if behind > 1 else ""} behind')
+                self._residual = np.full(3, np.nan)
+                return self._estimate(t)
         if self._prev_t is not None and t <= self._prev_t:
             raise ValueError(f'stale estimate: t = {t} s is not after {self._prev_t} s')
         rates = np.asarray(est.body_rates, dtype=float)
@@ -226,24 +312,170 @@ class FaultDetector:
         wrench_ok = previous_wrench is not None and math.isfinite(previous_wrench.thrust) \
             and bool(np.all(np.isfinite(previous_wrench.torque)))
         dt = t - self._prev_t if self._prev_t is not None else math.nan
-        in_step = math.isfinite(dt) and abs(dt - self._config.period) <= 0.5 * self._config.period
+        broken = self._continuity(step, dt, previous_wrench, wrench_step)
         self._residual = np.full(3, np.nan)
-        if usable and wrench_ok and in_step and self._prev_rates is not None:
+        testable = usable and wrench_ok and not broken and self._prev_rates is not None
+        if step is not None:
+            wrench_at = step - 1 if wrench_step is None else wrench_step
+            self._follow_stamped(t, dt, step, rates, previous_wrench if wrench_ok else None,
+                                 wrench_at, testable)
+        elif testable:
             self._detect(t, dt, rates, previous_wrench)
         elif wrench_ok:
+            # Without stamps the wrench's step is unknown: the lag follows it over dt.
             self._advance_lag(previous_wrench, dt)
+        if broken:
+            self._skip(broken)
+        else:
+            self._last_timing = ''
         self._prev_t = t
+        self._prev_step = step
         self._prev_rates = rates.copy() if usable else None
         return self._estimate(t)
+
+    def _continuity(self, step: int | None, dt: float, wrench: Wrench | None,
+                    wrench_step: int | None) -> str:
+        """Why this sample breaks input continuity; '' if it does not.
+
+        The first sample after a reset has no history, so nothing to break.
+        """
+        if self._prev_t is None:
+            return ''
+        if step is not None and self._prev_step is not None:
+            gap = step - self._prev_step
+            if gap != 1:
+                return f'gap {gap} steps'
+        elif not abs(dt - self._config.period) <= 0.5 * self._config.period:
+            return f'gap {dt / self._config.period:.3g} steps'
+        if step is None:
+            return ''
+        if wrench is None:
+            return 'no wrench for odom k'
+        if wrench_step is not None:
+            offset = wrench_step - step
+            if offset != -1:
+                return f'wrench k{offset:+d} for odom k' if offset else 'wrench k for odom k'
+        return ''
+
+    def _skip(self, reason: str) -> None:
+        self._timing_skips += 1
+        self._last_timing = reason
+
+    def _follow_stamped(self, t: float, dt: float, step: int, rates: np.ndarray,
+                        wrench: Wrench | None, wrench_at: int, testable: bool) -> None:
+        """Motor-lag bookkeeping with stamps, then the test if the sample is testable.
+
+        The lag model runs on the wrench of every step, each at its own stamp
+        ``wrench_at``; its state is at the start of step ``_lag_step``. A wrench older than
+        that adds nothing, one not before ``step`` cannot have acted yet; the steps whose
+        wrench never came (lost, late, or handed in with no odom) are a hole, filled when
+        the next wrench comes (:meth:`_fill_hole`).
+        """
+        if wrench is None or wrench_at >= step:
+            return
+        if self._lag_step is not None:
+            if wrench_at < self._lag_step:
+                return  # already past: the lag state is newer than this wrench
+            self._fill_hole(wrench, wrench_at - self._lag_step)
+        # The step of this wrench lasts dt when it is the last one before a consecutive odom.
+        last = wrench_at == step - 1 and self._prev_step == step - 1 and math.isfinite(dt)
+        before = self._lag_target
+        if testable:
+            self._detect(t, dt, rates, wrench)
+        else:
+            self._advance_lag(wrench, dt if last else self._config.period
+                              if self._lag_step is not None else math.nan)
+        if before is not None:  # the largest recent step change of the commanded speeds
+            decay = math.exp(-self._airframe.motor_bandwidth * self._config.period)
+            change = np.abs(self._lag_target - before)
+            self._change = change if self._change is None \
+                else np.maximum(self._change * decay, change)
+        self._lag_step = wrench_at + 1
+
+    def _fill_hole(self, wrench: Wrench, steps: int) -> None:
+        """Bring the lag state over ``steps`` steps whose wrench never came.
+
+        The motors are taken to run towards the midpoint of the speeds asked by the wrenches
+        on either side of the hole. The uncertainty this leaves: half their difference, and
+        for a hole of n steps (n - 1) times the largest recent step change of the commands
+        (the commands inside may leave that bracket), through the lag; it widens the
+        threshold until the lag has forgotten it (:meth:`_detect`).
+        """
+        if steps <= 0 or self._speed_act is None:
+            return
+        span = steps * self._config.period
+        target = self._command_speeds(wrench)
+        before = self._lag_target if self._lag_target is not None else target
+        middle = 0.5 * (before + target)
+        decay = math.exp(-self._airframe.motor_bandwidth * span)
+        self._speed_act = middle + (self._speed_act - middle) * decay
+        spread = 0.5 * np.abs(target - before)
+        if self._change is not None:
+            spread = spread + (steps - 1) * self._change
+        unknown = spread * (1.0 - decay)
+        self._speed_unc = unknown if self._speed_unc is None \
+            else self._speed_unc * decay + unknown
+        if self._config.hold_steps > 0:
+            self._recent.append(middle)
 
     def _advance_lag(self, wrench: Wrench, dt: float) -> None:
         """Keep the motor-lag state current on a sample that cannot be tested."""
         if math.isfinite(dt) and dt > 0.0:
             _, end = self._lagged_thrusts(wrench, dt)
+            self._grow_uncertainty(dt, self._record_target())
         else:  # first wrench ever: take the motors as settled on it
             end = self._command_speeds(wrench)
+            self._lag_target = end.copy()
         self._speed_act = end
         self._prev_cmd_torque = np.asarray(wrench.torque, dtype=float).copy()
+
+    def _record_target(self) -> np.ndarray | None:
+        """Note this step's command; the largest speed error [rad/s] of an older one.
+
+        The lag model drives the motors towards the speeds of this step's command; with
+        ``hold_steps`` > 0 they may still be on any of the last ``hold_steps`` ones (None
+        without hold_steps or history).
+        """
+        steps = int(self._config.hold_steps)
+        if steps <= 0:
+            return None
+        recent = self._recent
+        recent.append(self._lag_target)
+        del recent[:-steps - 1]
+        if len(recent) < 2:
+            return None
+        return np.max(np.abs(np.array(recent[:-1]) - self._lag_target), axis=0)
+
+    def _grow_uncertainty(self, dt: float, held: np.ndarray | None) -> None:
+        """Carry the lag state's speed uncertainty [rad/s] over a step of dt [s].
+
+        It decays through the lag, and a possibly held command adds to it.
+        """
+        if self._speed_unc is None and held is None:
+            return
+        decay = math.exp(-self._airframe.motor_bandwidth * dt)
+        unc = np.zeros(4) if self._speed_unc is None else self._speed_unc * decay
+        if held is not None:
+            unc = unc + held * (1.0 - decay)
+        self._speed_unc = unc if float(np.max(unc)) >= 1e-3 else None  # [rad/s]: forgotten
+
+    def _uncertainty_widening(self, dt: float, held: np.ndarray | None) -> np.ndarray:
+        """Roll/pitch residual [rad/s] that the lag model's input uncertainty can explain.
+
+        A speed error u_i at the start of the step shifts the mean thrust by about
+        2 b Omega_i u_i m1 (m1 the mean of exp(-w0 s) over the step), a target error h_i
+        over the step by 2 b Omega_i h_i (1 - m1); Eq 7 with absolute values bounds the
+        torque, Ts I^-1 turns it into a rate change.
+        """
+        af = self._airframe
+        a = af.motor_bandwidth * dt
+        m1 = (1.0 - math.exp(-a)) / a
+        speed = np.zeros(4) if self._speed_unc is None else self._speed_unc * m1
+        if held is not None:
+            speed = speed + held * (1.0 - m1)
+        thrust_unc = 2.0 * af.thrust_coefficient * self._speed_act * speed
+        torque_unc = np.abs(allocation_matrix(af)) @ thrust_unc
+        return dt * torque_unc[1:3] / self._inertia[:2]
 
     def _detect(self, t: float, dt: float, rates: np.ndarray, wrench: Wrench) -> None:
         """Residual, isolation and magnitude for one sample."""
@@ -260,6 +492,11 @@ class FaultDetector:
             np.abs(dt * (cmd_torque - self._prev_cmd_torque) / inertia)
         threshold = np.array([cfg.p_threshold, cfg.q_threshold]) + \
             cfg.command_change_gain * change[:2]
+        held = self._record_target()
+        if self._speed_unc is not None or held is not None:
+            # Only after a hole in the wrench stream (stamps) or with hold_steps > 0.
+            threshold = threshold + self._uncertainty_widening(dt, held)
+            self._grow_uncertainty(dt, held)
         self._threshold = threshold
         self._speed_act = end_speeds
         self._prev_cmd_torque = cmd_torque.copy()
@@ -294,3 +531,14 @@ class FaultDetector:
         lever = self._airframe.arm_length
         return float(self._inertia[axis] * max(sign * residual[axis], 0.0)
                      / (lever * thrust * self._config.period))
+
+
+def _step_index(value, name: str) -> int:
+    """A step index as an int; ValueError for anything that is not a whole number."""
+    try:
+        index = int(value)
+    except (TypeError, ValueError, OverflowError):
+        raise ValueError(f'{name} must be a whole number, got {value!r}') from None
+    if index != value:
+        raise ValueError(f'{name} must be a whole number, got {value!r}')
+    return index

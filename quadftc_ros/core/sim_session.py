@@ -25,7 +25,7 @@ import numpy as np
 
 from quadftc_ros.core.simulator import Simulator
 
-__all__ = ['SimSession', 'MODES']
+__all__ = ['SimSession', 'MODES', 'EPISODE_GAP_STEPS']
 
 MODES = ('lockstep', 'realtime')
 
@@ -33,6 +33,11 @@ MODES = ('lockstep', 'realtime')
 LATENCY_SAMPLES = 60_000
 # Publish times remembered: a command for an older step counts as lost, not as latency.
 PENDING_STEPS = 16
+#: A new episode starts this many steps after the current one k: every output of the old
+#: episode is stamped k + 1 at most (the pipelined setpoints computed from step k), so no
+#: stamp of the new episode is also one of the old (a message still in flight at the reset,
+#: e.g. the command for k, can never be taken for one of the new episode).
+EPISODE_GAP_STEPS = 2
 
 
 class SimSession:
@@ -113,6 +118,10 @@ class SimSession:
             return math.nan, math.nan
         p50, p99 = np.percentile(self._latency[:n], [50.0, 99.0])
         return 1e3 * float(p50), 1e3 * float(p99)
+
+    def next_episode_start(self) -> int:
+        """The step index a /sim/reset now starts the new episode at (time keeps running)."""
+        return self.simulator.step_index + EPISODE_GAP_STEPS
 
     def restart(self) -> None:
         """After a simulator reset: forget waits, schedules and early commands."""

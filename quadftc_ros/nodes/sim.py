@@ -113,7 +113,7 @@ class SimNode(Node):
         except ValueError as error:
             response.success, response.message = False, str(error)
             return response
-        simulator.reset(start_step=old.step_index)
+        simulator.reset(start_step=self._session.next_episode_start())
         self._session.simulator = simulator
         # The injected loss goes back to its start-up value (and the parameter with it).
         self.set_parameters([Parameter('motor_loss', value=self._initial_loss)])

@@ -187,7 +187,9 @@ def test_reset_restores_the_initial_state_and_increments_the_episode(ros_graph):
     response = ros_graph.call(Trigger, '/sim/reset')
     assert response.success, response.message
     ros_graph.spin_until(lambda: episode and episode[-1].data == 1, 5.0, 'episode 1')
-    ros_graph.spin_until(lambda: _step_ns(truth[-1]) == 30 * TS_NS and
+    # The new episode starts two steps on: no stamp of it is one of the old episode (whose
+    # outputs are stamped 30 at most here), so nothing still in flight is taken for it.
+    ros_graph.spin_until(lambda: _step_ns(truth[-1]) == 32 * TS_NS and
                          truth[-1].pose.pose.orientation.w == 1.0, 5.0, 'reset state')
     pose, twist = truth[-1].pose.pose, truth[-1].twist.twist
     assert (pose.position.x, pose.position.y, pose.position.z) == (0.0, 0.0, 5.0)
@@ -197,7 +199,7 @@ def test_reset_restores_the_initial_state_and_increments_the_episode(ros_graph):
     assert list(value.double_array_value) == [0.0, 0.0, 0.0, 0.0]
     # Time keeps running (no jump back), and the scheduled fault is re-armed: healthy hover
     # until 0.05 s after the reset.
-    for k in range(30, 34):
+    for k in range(32, 36):
         _command(ros_graph, publisher, k * TS_NS, truth)
     assert truth[-1].twist.twist.angular.y == pytest.approx(0.0, abs=1e-12)
 

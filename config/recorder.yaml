@@ -13,4 +13,6 @@
     queue_depth: 1000         # [messages] per-topic reader history
     discovery_period: 0.1     # [s, wall] graph polling for new topics
     overwrite: false
+    drop_republished: true    # a stamped message repeating one of the last on its topic byte for
+                              # byte (the lockstep republish cascade) is written once
     summary_file: ""          # JSON summary (counts received/written/dropped) on close

@@ -1,11 +1,13 @@
 # Parameters of the `sim` node (quadftc_ros/nodes/sim_params.py describes each one; units in
 # the key names' descriptions: `ros2 param describe /sim NAME`). Live: mode, paused,
-# motor_loss, step_timeout, republish_period, status_period; the rest apply at /sim/reset.
+# end_time, motor_loss, step_timeout, republish_period, status_period; the rest apply at
+# /sim/reset.
 /sim:
   ros__parameters:
     use_sim_time: false          # the sim IS the clock source
     mode: lockstep               # lockstep | realtime
     paused: false
+    end_time: 0.0                # [s since reset] last step of the episode, then held; 0 = none
     initial_position: [0.0, 0.0, 0.0]   # [m, map]; on the ground by default
     initial_yaw: 0.0             # [rad]
     motor_loss: [0.0, 0.0, 0.0, 0.0]

@@ -10,17 +10,28 @@ from __future__ import annotations
 
 import json
 import os
+from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from quadftc_ros.bag.replay import stamp_ns
 from quadftc_ros.bag.writer import BagWriter, BagWriterError, QosProfileDict, qos_profile
 
-__all__ = ['ALWAYS_RECORDED', 'Recording', 'TopicSelector', 'TopicStats', 'subscription_qos']
+__all__ = ['ALWAYS_RECORDED', 'EVENT_TOPICS', 'REPUBLISH_WINDOW', 'Recording', 'TopicSelector',
+           'TopicStats', 'canonical_cdr', 'subscription_qos']
 
 #: Recorded in "all topics" mode even though rosbag2 skips them by default: the fault
 #: injections (parameter changes) and the nodes' logs are part of a run's record.
 ALWAYS_RECORDED = ('/parameter_events', '/rosout')
+#: Topics of events (log lines, parameter changes): two equal messages are two events, so
+#: they are never taken for a republish.
+EVENT_TOPICS = ALWAYS_RECORDED
+#: A stamped message with the same stamp and content as one of the last this many written
+#: on its topic is a republish and is recorded once. In lockstep the sim sends its current
+#: step again while it waits and every node re-sends its outputs of that step (the
+#: republish cascade, docs/architecture.md): the same message again. A node sends at most
+#: two messages per step on a topic (the first step's trim and computed outputs).
+REPUBLISH_WINDOW = 8
 
 
 @dataclass(frozen=True)
@@ -79,22 +90,64 @@ class TopicStats:
 
     Attributes:
         received: messages handed to the recorder; written: appended to the bag;
-        failed: rejected by the writer; gaps: messages missing between received
-        publication sequence numbers (lost in DDS before the recorder saw them; only
-        counted while the topic has a single publisher, where the numbers are one series).
+        republished: not written because they repeat one already written (same stamp,
+        same bytes: a lockstep republish); failed: rejected by the writer; gaps: messages
+        missing between received publication sequence numbers (lost in DDS before the
+        recorder saw them; only counted while the topic has a single publisher, where the
+        numbers are one series).
 
     """
 
     received: int = 0
     written: int = 0
+    republished: int = 0
     failed: int = 0
     gaps: int = 0
     last_sequence: int | None = None
+    recent: deque = field(default_factory=lambda: deque(maxlen=REPUBLISH_WINDOW), repr=False)
 
     @property
     def dropped(self) -> int:
-        """Messages known to be lost: received but not written, plus sequence gaps."""
-        return self.received - self.written + self.gaps
+        """Messages known lost: received, neither written nor a republish; plus gaps."""
+        return self.received - self.written - self.republished + self.gaps
+
+
+def _is_republish(type_name: str, stamp: int, data: bytes, recent: deque) -> bool:
+    """Whether ``data`` repeats one of the ``recent`` (stamp, bytes) of its topic.
+
+    Equal bytes, or, at the same stamp, equal content: a typed publisher leaves CDR's
+    alignment padding (and some trailing slack) uninitialised, so the same message sent
+    twice can differ in those bytes. Only then is the content compared (deserialised and
+    serialised again with zero padding), which keeps the usual case a byte comparison.
+    """
+    same_step = [old for old_stamp, old in recent if old_stamp == stamp]
+    if not same_step:
+        return False
+    if data in same_step:
+        return True
+    content = canonical_cdr(type_name, data)
+    return content is not None and any(canonical_cdr(type_name, old) == content
+                                       for old in same_step)
+
+
+_TYPESTORE: list = []
+
+
+def canonical_cdr(type_name: str, data: bytes) -> bytes | None:
+    """``data`` serialised again with zero padding and no slack, or None if not decodable.
+
+    Two messages with equal content give equal canonical bytes whatever their publisher
+    left in the padding. Uses the rosbags type store of ROS 2 Jazzy (loaded once).
+    """
+    try:
+        if not _TYPESTORE:
+            from rosbags.typesys import Stores, get_typestore
+
+            _TYPESTORE.append(get_typestore(Stores.ROS2_JAZZY))
+        store = _TYPESTORE[0]
+        return bytes(store.serialize_cdr(store.deserialize_cdr(data, type_name), type_name))
+    except Exception:  # noqa: BLE001 (unknown type, malformed bytes, no rosbags)
+        return None
 
 
 @dataclass
@@ -104,15 +157,23 @@ class Recording:
     Args:
         writer: the open bag.
         summary_file: optional path of a JSON summary written by `close`.
+        drop_republished: record a republished message once (see REPUBLISH_WINDOW); False
+            writes every message received.
 
     """
 
     writer: BagWriter
     summary_file: Path | None = None
+    drop_republished: bool = True
     stats: dict[str, TopicStats] = field(default_factory=dict)
     _channels: dict[str, int] = field(default_factory=dict)
     _types: dict[str, str] = field(default_factory=dict)
     _summary: dict[str, object] | None = None
+
+    @property
+    def closed(self) -> bool:
+        """True once `close` wrote the summary."""
+        return self._summary is not None
 
     @property
     def topics(self) -> list[str]:
@@ -134,6 +195,9 @@ class Recording:
                    publication_sequence: int | None = None, single_publisher: bool = False,
                    publish_time_ns: int | None = None) -> bool:
         """Count and write one received message; return True when it was written.
+
+        A stamped message (not on an EVENT_TOPICS topic) whose bytes equal one of the last
+        REPUBLISH_WINDOW written on its topic is counted as ``republished`` and not written.
 
         Args:
             topic: a registered topic.
@@ -157,8 +221,14 @@ class Recording:
         try:
             if channel is None:
                 raise BagWriterError(f'{topic} was not registered')
+            stamp = stamp_ns(self._types[topic], data)
+            if stamp is not None and self.drop_republished and topic not in EVENT_TOPICS:
+                if _is_republish(self._types[topic], stamp, data, stats.recent):
+                    stats.republished += 1
+                    return False
+                stats.recent.append((stamp, data))
             if publish_time_ns is None:
-                publish_time_ns = stamp_ns(self._types[topic], data)
+                publish_time_ns = stamp
             if publish_time_ns is not None and publish_time_ns < 0:
                 publish_time_ns = None
             self.writer.write(channel, max(0, int(log_time_ns)), data, publish_time_ns)
@@ -169,8 +239,8 @@ class Recording:
         return True
 
     def totals(self) -> dict[str, int]:
-        """Sums over topics: received, written, failed, gaps, dropped."""
-        keys = ('received', 'written', 'failed', 'gaps')
+        """Sums over topics: received, written, republished, failed, gaps, dropped."""
+        keys = ('received', 'written', 'republished', 'failed', 'gaps')
         out = {k: sum(getattr(s, k) for s in self.stats.values()) for k in keys}
         out['dropped'] = sum(s.dropped for s in self.stats.values())
         return out
@@ -182,8 +252,9 @@ class Recording:
         report = self.writer.summary().as_dict()
         report.update(self.totals())
         report['per_topic'] = {
-            topic: {'received': s.received, 'written': s.written, 'failed': s.failed,
-                    'gaps': s.gaps, 'dropped': s.dropped}
+            topic: {'received': s.received, 'written': s.written,
+                    'republished': s.republished, 'failed': s.failed, 'gaps': s.gaps,
+                    'dropped': s.dropped}
             for topic, s in sorted(self.stats.items())}
         return report
 

@@ -12,6 +12,12 @@ overrun: it is counted and the schedule re-anchored (no burst of catch-up steps)
 The loop latency is measured there: from the wall time step k's outputs went out to the
 wall time the first motor command stamped k came back (p50 / p99 over the run).
 
+End of an episode: with ``end_time`` > 0 the step at that episode time is the last one. It
+is published, its command is taken, and then the session holds (as if paused: no step on a
+command, a timeout or the realtime pacer) until /sim/reset or a later ``end_time``. A run
+of duration D therefore stops at the same step whatever the machine's load, and so does
+every node and recorder downstream.
+
 Wall times are passed in [s] from a monotonic clock; the session never reads a clock.
 """
 
@@ -48,6 +54,7 @@ class SimSession:
         mode: 'lockstep' or 'realtime'.
         step_timeout: lockstep wait limit [wall s].
         paused: while True nothing steps (the runner holds step 0 while the graph connects).
+        end_time: episode time of the last step [s since reset]; 0 = no end.
         timeouts: lockstep steps taken on timeout.
         overruns: realtime steps that started more than one period late.
         ignored_commands: commands for another step, or malformed ones.
@@ -57,17 +64,20 @@ class SimSession:
     """
 
     def __init__(self, simulator: Simulator, mode: str = 'lockstep',
-                 step_timeout: float = 1.0, paused: bool = False) -> None:
-        """Args: the simulator, the mode, the lockstep timeout [wall s], the pause flag."""
+                 step_timeout: float = 1.0, paused: bool = False,
+                 end_time: float = 0.0) -> None:
+        """Args: simulator, mode, lockstep timeout [wall s], pause, end [s since reset]."""
         self.simulator = simulator
         self.set_mode(mode)
         self.set_step_timeout(step_timeout)
         self.paused = paused
+        self.end_time = 0.0
         self._command = list(simulator.motor_command)
         self._wait_start: float | None = None
         self._next_due: float | None = None
         self._early: tuple[int, list[float]] | None = None
         self.reset_counters()
+        self.set_end_time(end_time)
 
     def reset_counters(self) -> None:
         """Zero the anomaly counters (on /sim/reset)."""
@@ -86,6 +96,25 @@ class SimSession:
         self.mode = mode
         self._next_due = None
         self._published_at = OrderedDict()
+
+    @property
+    def ended(self) -> bool:
+        """True once the step at ``end_time`` is published: nothing steps any more."""
+        if self.end_time <= 0.0:
+            return False
+        sim = self.simulator
+        return round(sim.episode_time / sim.output_period) >= \
+            round(self.end_time / sim.output_period)
+
+    def set_end_time(self, end_time: float) -> bool:
+        """The episode's last step [s since reset]; 0 = no end. True when the sim stepped.
+
+        Moving the end past a step that was held steps at once if its command already came.
+        """
+        if not (math.isfinite(end_time) and end_time >= 0.0):
+            raise ValueError(f'end_time must be >= 0, got {end_time}')
+        self.end_time = float(end_time)
+        return self._resume()
 
     def set_step_timeout(self, step_timeout: float) -> None:
         """Lockstep wait limit [wall s], > 0."""
@@ -155,8 +184,8 @@ class SimSession:
             self.last_error = f'command for step {step} while at step {current}'
             return False
         self._command = values
-        if self.paused:
-            # Held: remember it, step as soon as the pause is released.
+        if self.paused or self.ended:
+            # Held: remember it, step as soon as the pause is released (or the end moved).
             self._early = (step, values)
             return False
         self._advance()
@@ -165,6 +194,12 @@ class SimSession:
     def release(self) -> bool:
         """Un-pause; steps at once if the command for the current step already came."""
         self.paused = False
+        return self._resume()
+
+    def _resume(self) -> bool:
+        """Step with a held command once neither the pause nor the end holds it."""
+        if self.paused or self.ended:
+            return False
         early, self._early = self._early, None
         if self.mode == 'lockstep' and early is not None and \
                 early[0] == self.simulator.step_index:
@@ -174,7 +209,8 @@ class SimSession:
 
     def poll(self, wall_now: float) -> bool:
         """Called by the node's steady timer. True when the sim stepped (publish outputs)."""
-        if self.paused:
+        if self.paused or self.ended:
+            self._next_due = None  # realtime: re-anchored when stepping resumes
             return False
         if self.mode == 'lockstep':
             if self._wait_start is not None and wall_now - self._wait_start > self.step_timeout:

@@ -5,8 +5,9 @@ discovered by polling the graph on a wall-clock timer (sim time may not run yet)
 subscribed with a QoS compatible with all its publishers (`bag.recording.subscription_qos`).
 Log times are sim time: the latest /clock stamp received, read from the raw /clock messages
 the recorder takes anyway (with use_sim_time, rclpy would add a second, deserialising /clock
-subscription per node: the recorder switches that off). SIGINT or SIGTERM close
-the bag with its summary and index and print the received/written counts.
+subscription per node: the recorder switches that off). A republished message (lockstep:
+same stamp, same bytes) is written once. SIGINT or SIGTERM take every message still
+queued, then close the bag with its summary and index and print the received/written counts.
 """
 
 from __future__ import annotations
@@ -49,6 +50,10 @@ PARAMS = (
               'chain goes first, the recorder catches up from its queues [-]', minimum=0,
               maximum=19, read_only=True),
     ParamSpec('overwrite', False, 'replace an existing bag', read_only=True),
+    ParamSpec('drop_republished', True, 'write a stamped message once when it repeats one '
+              'of the last ones on its topic byte for byte (the lockstep republish '
+              'cascade); /rosout and /parameter_events are always written in full',
+              read_only=True),
     ParamSpec('summary_file', '', 'JSON summary written on close; "" = none [path]',
               read_only=True),
 )
@@ -78,8 +83,11 @@ class Recorder(Node):
                                overwrite=self._p['overwrite'])
         except BagWriterError as err:
             raise ValueError(str(err)) from err
-        self.recording = Recording(writer, self._p['summary_file'] or None)
+        self.recording = Recording(writer, self._p['summary_file'] or None,
+                                   drop_republished=self._p['drop_republished'])
         self._subs: dict[str, object] = {}
+        # (subscription, callback, takes message info) of every raw reader, for the drain.
+        self._readers: list[tuple[object, object, bool]] = []
         self._publisher_counts: dict[str, int] = {}
         self._sim_time = self.get_parameter('use_sim_time').value
         self._now_ns = 0  # latest /clock stamp [ns]
@@ -91,6 +99,7 @@ class Recorder(Node):
             self._clock_sub = self.create_subscription(
                 ClockMsg, '/clock', self._on_clock, qos_from_profile_dict(
                     {'reliability': 'best_effort'}, self._p['queue_depth']), raw=True)
+            self._readers.append((self._clock_sub, self._on_clock, False))
         self._wall = Clock(clock_type=ClockType.STEADY_TIME)
         self._timer = self.create_timer(self._p['discovery_period'], self._discover,
                                         clock=self._wall)
@@ -137,8 +146,12 @@ class Recorder(Node):
             profile = qos_from_profile_dict(
                 subscription_qos(offered, depth=self._p['queue_depth']))
             self._publisher_counts[topic] = len(infos)
-            self._subs[topic] = self.create_subscription(
-                msg_class, topic, self._make_callback(topic), profile, raw=True)
+            callback = self._make_callback(topic)
+            self._subs[topic] = self.create_subscription(msg_class, topic, callback, profile,
+                                                         raw=True)
+            # /clock first: a drained message is logged at the newest clock.
+            reader = (self._subs[topic], callback, self._p['executor'] != 'events')
+            self._readers.insert(0 if topic == '/clock' else len(self._readers), reader)
             self.get_logger().debug(f'recording {topic} [{types[0]}]')
 
     def _make_callback(self, topic: str):
@@ -159,16 +172,45 @@ class Recorder(Node):
                 self._publisher_counts.get(topic) == 1)
         return _on_message_info
 
+    def drain(self, limit_s: float = 5.0) -> int:
+        """Take and record every message still queued in the readers; returns how many.
+
+        Called once the spin has stopped (SIGINT/SIGTERM), before closing: the executor no
+        longer takes messages, and a recorder that lags behind a busy graph (it runs at a
+        lower priority) would otherwise lose the end of the run.
+        """
+        taken, deadline = 0, time.monotonic() + limit_s
+        while time.monotonic() < deadline:
+            before = taken
+            for subscription, callback, with_info in self._readers:
+                while True:
+                    try:
+                        with subscription.handle:
+                            item = subscription.handle.take_message(subscription.msg_type,
+                                                                    True)
+                    except Exception:  # noqa: BLE001 (a reader already destroyed)
+                        break
+                    if item is None:
+                        break
+                    taken += 1
+                    callback(*item) if with_info else callback(item[0])
+            if taken == before:
+                break
+        return taken
+
     def close(self) -> dict:
         """Close the bag and log/print the summary; idempotent."""
         report = self.recording.close()
         line = {k: report[k] for k in ('path', 'message_count', 'received', 'written',
-                                       'dropped', 'bytes_written')}
+                                       'republished', 'dropped', 'bytes_written')}
         print(f'[recorder] closed {json.dumps(line)}', file=sys.stderr, flush=True)
         return report
 
     def destroy_node(self) -> None:
         """Close the bag before the node goes (also on SIGINT/SIGTERM via run_node)."""
+        if not self.recording.closed:
+            self.destroy_timer(self._timer)  # no new topics now
+            self.drain()
         self.close()
         super().destroy_node()
 

@@ -46,7 +46,8 @@ class SimNode(Node):
         self._initial_loss = list(self._values['motor_loss'])
         simulator.set_motor_loss(self._initial_loss)
         self._session = SimSession(simulator, self._values['mode'],
-                                   self._values['step_timeout'], self._values['paused'])
+                                   self._values['step_timeout'], self._values['paused'],
+                                   self._values['end_time'])
         self._out = SimOutputs(self)
         # Newest command only in realtime (fixed at start-up: a later mode change keeps it).
         self.create_subscription(JointState, '/control/motor_command', self._on_command,
@@ -148,6 +149,8 @@ class SimNode(Node):
             session.set_mode(changes['mode'])
         if 'step_timeout' in changes:
             session.set_step_timeout(changes['step_timeout'])
+        if 'end_time' in changes and session.set_end_time(changes['end_time']):
+            self._publish_step()  # a held last step's command came: on to the next
         self._values = candidate
         if {'mode', 'republish_period', 'step_timeout'} & changes.keys():
             self._make_timers()

@@ -22,6 +22,9 @@ SIM_PARAMETERS = (
     S('mode', 'lockstep', 'lockstep: one step per motor command stamped with the current '
       'step; realtime: steps paced by the wall clock', choices=('lockstep', 'realtime')),
     S('paused', False, 'hold the current step (no stepping) until set false'),
+    S('end_time', 0.0, 'the episode ends with the step at this time [s since reset]: it is '
+      'published, then held (no later step until /sim/reset or a later end_time); 0 = no '
+      'end', 0.0, 1e9),
     S('initial_position', [0.0, 0.0, 0.0], 'initial position [m, map]; above ground_height '
       'the vehicle starts level, at rest, rotors at hover speed', length=3),
     S('initial_yaw', 0.0, 'initial heading [rad]', -math.pi, math.pi),
@@ -64,8 +67,8 @@ SIM_PARAMETERS = (
 )
 
 #: Parameters applied at once; every other one takes effect at the next /sim/reset.
-LIVE_PARAMETERS = ('mode', 'paused', 'motor_loss', 'step_timeout', 'republish_period',
-                   'status_period')
+LIVE_PARAMETERS = ('mode', 'paused', 'end_time', 'motor_loss', 'step_timeout',
+                   'republish_period', 'status_period')
 
 
 def sim_config_from_parameters(values: dict[str, Any], ground_z: float = 0.0) -> SimConfig:

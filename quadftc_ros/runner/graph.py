@@ -19,7 +19,7 @@ from typing import Any
 
 import yaml
 
-from quadftc_ros.core.airframe import default_config_dir
+from quadftc_ros.core.airframe import default_config_dir, load_node_parameters
 from quadftc_ros.runner.environment import executable_path, graph_environment, isolated_domain
 from quadftc_ros.runner.processes import NodeCrashedError, ProcessGroup
 from quadftc_ros.runner.scenario import Scenario
@@ -235,9 +235,16 @@ def run_scenario(scenario: Scenario, *, bag: Path | None, domain: int | None = N
                                               lambda: interrupted['flag'])
                 monitor.release_sim()
                 released = time.monotonic()
+                step_s = 1.0 / float(params['sim'].get(
+                    'output_rate_hz', load_node_parameters('sim').get('output_rate_hz', 100.0)))
                 reason = monitor.follow(scenario, group, quiet=quiet,
-                                        stop=lambda: interrupted['flag'])
+                                        stop=lambda: interrupted['flag'], step_s=step_s)
                 result.run_wall_s = time.monotonic() - released
+                if reason in ('completed', 'landed') and scenario.mode == 'lockstep':
+                    # The sim holds its last step: let every node publish its outputs of
+                    # it, so that the bag ends at the same step in every topic.
+                    monitor.wait_for_last_step(nodes, group, step_s,
+                                               timeout_s=max(10.0, 2 * scenario.step_timeout_s))
                 result.reason = reason
                 result.exit_code = 0 if reason in ('completed', 'landed') else 1
                 result.sim_time_s = monitor.sim_time

@@ -2,28 +2,47 @@
 
 from __future__ import annotations
 
+import math
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import WrenchStamped
+from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import GetParameters, SetParameters
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
 from std_msgs.msg import String
+from trajectory_msgs.msg import MultiDOFJointTrajectory
 
+from quadftc_ros.bag.replay import stamp_ns
 from quadftc_ros.nodes.common import RELIABLE_QOS
-from quadftc_ros.nodes.conversions import time_from_stamp
+from quadftc_ros.nodes.conversions import stamp_nanoseconds, time_from_stamp
 from quadftc_ros.runner.processes import ProcessGroup
 from quadftc_ros.runner.scenario import Scenario
 
-__all__ = ['GraphMonitor', 'missing_connections', 'set_remote_parameters', 'get_remote_parameters']
+__all__ = ['GraphMonitor', 'missing_connections', 'set_remote_parameters', 'get_remote_parameters',
+           'LAST_STEP_OUTPUTS']
 
 RECORDED_PROBE_TOPICS = ('/sim/ground_truth', '/ekf/odom', '/control/motor_command')
+
+#: What each node publishes once it has computed the sim's last step N: (topic, type, node,
+#: stamp in steps after N). The outer loops are pipelined one step ahead (docs/architecture.md).
+LAST_STEP_OUTPUTS = (
+    ('/ekf/odom', Odometry, 'ekf', 0),
+    ('/control/motor_command', JointState, 'rate_controller', 0),
+    ('/control/wrench', WrenchStamped, 'rate_controller', 0),
+    ('/fdi/status', DiagnosticArray, 'fdi', 0),
+    ('/control/rate_setpoint', JointState, 'attitude_controller', 1),
+    ('/control/attitude_setpoint', JointState, 'position_controller', 1),
+    ('/aela/setpoint', MultiDOFJointTrajectory, 'supervisor', 1),
+)
 
 
 def _parameter_value(value) -> ParameterValue:
@@ -105,11 +124,17 @@ MODE_READER_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
+def _type_name(msg_type) -> str:
+    """'pkg/msg/Type' of a message class."""
+    return f'{msg_type.__module__.split(".")[0]}/msg/{msg_type.__name__}'
+
+
 class GraphMonitor:
     """Context manager owning rclpy and the runner node for one run."""
 
     def __init__(self) -> None:
         self.sim_time = 0.0
+        self.clock_ns = 0  # latest /clock [ns]: the step the sim is at
         self.modes: list[str] = []
         self.sim_status: dict[str, float | str] = {}
         self._landed_at: float | None = None
@@ -141,6 +166,7 @@ class GraphMonitor:
 
     def _on_clock(self, msg: Clock) -> None:
         self.sim_time = max(self.sim_time, time_from_stamp(msg.clock))
+        self.clock_ns = max(self.clock_ns, stamp_nanoseconds(msg.clock))
 
     def _on_mode(self, msg: String) -> None:
         if not self.modes or self.modes[-1] != msg.data:
@@ -211,6 +237,69 @@ class GraphMonitor:
         while time.monotonic() < settle:
             rclpy.spin_once(self.node, timeout_sec=0.05)
 
+    def _end_after_landing(self, settle_s: float, step_s: float) -> float:
+        """Make the sim end ``settle_s`` after the touchdown; returns that time [s].
+
+        The touchdown time is the sim's own (/sim/status, exact); LANDED, which the runner
+        receives a variable while later, only triggers this. Without a touchdown report, or
+        if the sim is already past that time, the end is counted from now (not repeatable).
+        """
+        touchdown = self.sim_status.get('touchdown_t', math.nan)
+        end = touchdown + settle_s if isinstance(touchdown, float) else math.nan
+        if not (math.isfinite(end) and end > self.sim_time):
+            end = self.sim_time + settle_s
+            print('note: the end after landing is counted from when LANDED arrived (no '
+                  'touchdown report in time): this run may not repeat exactly', file=sys.stderr)
+        end = round(end / step_s) * step_s  # the step the sim holds (it rounds alike)
+        # A run is one episode (the runner never resets), so sim time is episode time.
+        results = set_remote_parameters(self.node, 'sim', {'end_time': end})
+        if not results[0][0]:
+            print(f'warning: could not set the sim\'s end: {results[0][1]}', file=sys.stderr)
+        return end
+
+    def wait_for_last_step(self, nodes: Sequence[str], group: ProcessGroup,
+                           step_s: float, timeout_s: float = 10.0) -> list[str]:
+        """Block until every node has published its outputs of the sim's held step N.
+
+        Then the recorder has all of the run (it is stopped after the others and takes what
+        is queued). The readers are created now (no cost during the run): they get the
+        outputs from the republish cascade, since the held sim republishes step N.
+        Returns the outputs still missing after ``timeout_s`` (then the bag may differ).
+        """
+        last_ns = self.clock_ns
+        step_ns = round(step_s * 1e9)
+        wanted = {topic: last_ns + offset * step_ns
+                  for topic, _, node, offset in LAST_STEP_OUTPUTS if node in nodes}
+        newest: dict[str, int] = {}
+
+        def reader(topic: str, type_name: str):
+            def _on_data(data: bytes) -> None:
+                stamp = stamp_ns(type_name, data)
+                if stamp is not None and stamp > newest.get(topic, -1):
+                    newest[topic] = stamp
+            return _on_data
+
+        subscriptions = [
+            self.node.create_subscription(
+                msg_type, topic, reader(topic, _type_name(msg_type)), RELIABLE_QOS, raw=True)
+            for topic, msg_type, _, _ in LAST_STEP_OUTPUTS if topic in wanted]
+
+        def missing() -> list[str]:
+            return [t for t, stamp in wanted.items() if newest.get(t, -1) < stamp]
+        deadline = time.monotonic() + timeout_s
+        try:
+            while missing() and time.monotonic() < deadline:
+                group.check()
+                rclpy.spin_once(self.node, timeout_sec=0.05)
+        finally:
+            for subscription in subscriptions:
+                self.node.destroy_subscription(subscription)
+        left = missing()
+        if left:
+            print(f'warning: no output of the last step on {left} within {timeout_s:g} s',
+                  file=sys.stderr)
+        return left
+
     def release_sim(self) -> None:
         """Un-pause the simulator (it held step 0 while the graph connected)."""
         results = set_remote_parameters(self.node, 'sim', {'paused': False})
@@ -218,15 +307,20 @@ class GraphMonitor:
             print(f'warning: could not release the sim: {results[0][1]}', file=sys.stderr)
 
     def follow(self, scenario: Scenario, group: ProcessGroup, *, quiet: bool,
-               stop: Callable[[], bool], stall_timeout_s: float = 30.0) -> str:
+               stop: Callable[[], bool], stall_timeout_s: float = 30.0,
+               step_s: float = 0.01) -> str:
         """Spin until the scenario ends.
 
+        The sim ends the run itself: it holds the step at its ``end_time`` (the scenario's
+        duration, given at start; on landing, set here to ``settle_s`` after the touchdown),
+        so the run stops at the same step whatever the load. ``step_s``: the sim's Ts [s].
         Returns 'completed', 'landed', 'interrupted' or 'stalled'.
         """
         wall_start = time.monotonic()
         interactive = sys.stderr.isatty()
         last_print = 0.0
         last_progress = (time.monotonic(), self.sim_time)
+        landed_end: float | None = None
         while True:
             rclpy.spin_once(self.node, timeout_sec=0.05)
             group.check()
@@ -234,11 +328,12 @@ class GraphMonitor:
             if stop():
                 reason = 'interrupted'
                 break
-            if self.sim_time >= scenario.duration_s:
+            if self.sim_time >= scenario.duration_s - 1e-9:
                 reason = 'completed'
                 break
-            if (scenario.end_on_landed and self._landed_at is not None
-                    and self.sim_time >= self._landed_at + scenario.settle_after_landed_s):
+            if scenario.end_on_landed and self._landed_at is not None and landed_end is None:
+                landed_end = self._end_after_landing(scenario.settle_after_landed_s, step_s)
+            if landed_end is not None and self.sim_time >= landed_end - 1e-9:
                 reason = 'landed'
                 break
             if self.sim_time > last_progress[1]:

@@ -105,6 +105,9 @@ class Scenario:
         params: dict[str, dict[str, Any]] = {node: {} for node in GRAPH_NODES}
         sim = params['sim']
         sim['mode'] = self.mode
+        # The sim holds the step at the duration itself: the run ends at the same step
+        # whatever the load (the runner only notices; it would always be a few steps late).
+        sim['end_time'] = float(self.duration_s)
         sim['seed'] = int(self.seed)
         sim['initial_position'] = [float(v) for v in self.initial_position]
         sim['initial_yaw'] = float(self.initial_yaw)

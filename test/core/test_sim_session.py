@@ -128,3 +128,45 @@ def test_realtime_latency_is_publish_to_command_of_the_same_step():
     assert p50 == pytest.approx(1.0, abs=1e-6)
     assert 1.0 < p99 <= 5.0
     assert session.status_values()['latency_samples'] == 100
+
+
+def test_the_episode_ends_with_the_step_at_end_time_and_holds_it():
+    session = _session(end_time=0.03, step_timeout=0.5)
+    for k in range(3):
+        assert session.on_command(k, HOVER)
+    assert session.step_index == 3 and session.ended  # step 3 (t = 0.03 s) is the last
+    session.outputs_published(10.0)
+    assert not session.on_command(3, HOVER)   # its command is taken, nothing steps
+    assert not session.poll(20.0)             # nor on a timeout
+    assert (session.step_index, session.timeouts, session.ignored_commands) == (3, 0, 0)
+    # A later end goes on at once with the held command.
+    assert session.set_end_time(0.05)
+    assert session.step_index == 4 and not session.ended
+
+
+def test_realtime_stops_pacing_at_the_end():
+    session = _session(mode='realtime', end_time=0.01)
+    assert not session.poll(10.0)
+    assert session.poll(10.0101)
+    assert session.ended
+    assert not session.poll(10.0201) and not session.poll(11.0)
+    assert session.step_index == 1 and session.overruns == 0
+
+
+def test_end_time_counts_from_the_episode_start_and_must_be_non_negative():
+    session = _session(end_time=0.02)
+    sim = session.simulator
+    sim.reset(start_step=session.next_episode_start())
+    session.restart()
+    assert sim.step_index == 2 and not session.ended  # a reset starts a full episode
+    assert session.on_command(2, HOVER) and session.on_command(3, HOVER)
+    assert session.ended and sim.step_index == 4
+    with pytest.raises(ValueError):
+        session.set_end_time(-1.0)
+
+
+def test_a_new_episode_starts_after_every_stamp_of_the_old_one():
+    # The old episode's outputs are stamped k + 1 at most (pipelined setpoints of step k).
+    session = _session()
+    assert session.on_command(0, HOVER)
+    assert session.next_episode_start() == session.step_index + 2

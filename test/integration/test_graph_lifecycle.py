@@ -9,18 +9,37 @@ import time
 from pathlib import Path
 
 import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from mcap.reader import make_reader
+from rclpy.serialization import deserialize_message
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from bag_tools import read_raw  # noqa: E402
 from process_audit import processes_on_domain  # noqa: E402
 
+from quadftc_ros.bag.recording import canonical_cdr  # noqa: E402
+from quadftc_ros.nodes.conversions import diagnostics_to_key_values  # noqa: E402
 from quadftc_ros.runner.environment import isolated_domain  # noqa: E402
 from quadftc_ros.runner.graph import run_scenario  # noqa: E402
 from quadftc_ros.runner.scenario import load_scenario  # noqa: E402
 
 QUADFTC = str(Path(sys.prefix) / 'bin' / 'quadftc')
 BUSY_LOOP = 'import time\nend = time.monotonic() + 600\nwhile time.monotonic() < end: pass\n'
+#: Recorded, but not the run's data: log lines (some say how long a wait took) and the
+#: nodes' parameter declarations at start-up (recorded as far as discovery had got).
+EVENT_TOPICS = ('/rosout', '/parameter_events')
+#: /sim/status keys that count wall-clock events (a republished command arriving late,
+#: waits, overruns): they depend on the load by definition; every other key must repeat.
+WALL_CLOCK_KEYS = ('ignored_commands', 'timeouts', 'overruns', 'latency_p50_ms',
+                   'latency_p99_ms', 'latency_samples')
+#: Known not to repeat yet, and why (remove the entry with the fix): only the counts are
+#: compared.
+KNOWN_RACES = {
+    # The supervisor feeds its landing-site tracker the newest camera frame that has
+    # arrived when it computes a step (nodes/supervisor.py, _compute), so a frame is used
+    # one step earlier or later depending on the load: the candidates shown differ.
+    '/aela/markers': 'camera frame taken at whichever step it arrives',
+}
 
 
 def _short_hover(duration_s: float = 8.0):
@@ -29,32 +48,62 @@ def _short_hover(duration_s: float = 8.0):
     return scenario
 
 
-def test_same_seed_gives_bit_identical_ground_truth_even_under_cpu_load(tmp_path):
+def _topics(bag: Path) -> dict[str, tuple[str, list[bytes]]]:
+    """{topic: (type, [payload, ...])} of a bag, each payload with zero CDR padding."""
+    out: dict[str, tuple[str, list[bytes]]] = {}
+    with open(bag, 'rb') as stream:
+        for schema, channel, message in make_reader(stream).iter_messages():
+            payload = canonical_cdr(schema.name, message.data)
+            assert payload is not None, f'{channel.topic}: undecodable message'
+            out.setdefault(channel.topic, (schema.name, []))[1].append(payload)
+    return out
+
+
+def _without_wall_clock_keys(payloads: list[bytes]) -> list:
+    out = []
+    for data in payloads:
+        msg = deserialize_message(data, DiagnosticArray)
+        values = diagnostics_to_key_values(msg, 'sim')
+        out.append({k: v for k, v in values.items() if k not in WALL_CLOCK_KEYS})
+    return out
+
+
+def test_same_seed_gives_the_same_bag_topic_by_topic_even_with_both_cores_busy(tmp_path):
+    # The sim ends the run at its last step itself, the runner waits for every node's
+    # outputs of it, the recorder writes a republished step once and takes what is still
+    # queued when it stops: every data topic holds the same messages, to the byte (up to
+    # the CDR padding typed publishers leave uninitialised), however loaded the machine.
     quiet_bag, loaded_bag = tmp_path / 'quiet.mcap', tmp_path / 'loaded.mcap'
     first = run_scenario(_short_hover(), bag=quiet_bag, quiet=True, log_dir=tmp_path / 'q')
     assert first.exit_code == 0, first.reason
-    burner = subprocess.Popen([sys.executable, '-c', BUSY_LOOP])
+    burners = [subprocess.Popen([sys.executable, '-c', BUSY_LOOP]) for _ in range(2)]
     try:
         second = run_scenario(_short_hover(), bag=loaded_bag, quiet=True,
                               log_dir=tmp_path / 'l')
     finally:
-        burner.kill()
-        burner.wait()
+        for burner in burners:
+            burner.kill()
+            burner.wait()
     assert second.exit_code == 0, second.reason
-    quiet, loaded = read_raw(quiet_bag, '/sim/ground_truth'), read_raw(loaded_bag,
-                                                                      '/sim/ground_truth')
-    # The sim republishes a step while it waits (same stamp, same bytes): compare the
-    # sequence of distinct steps, which must match to the bit.
-    def distinct(payloads: list[bytes]) -> list[bytes]:
-        out: list[bytes] = []
-        for data in payloads:
-            if not out or out[-1] != data:
-                out.append(data)
-        return out
-    quiet, loaded = distinct(quiet), distinct(loaded)
-    steps = min(len(quiet), len(loaded))
-    assert steps >= 700, f'only {steps} ground-truth steps recorded'
-    assert quiet[:steps] == loaded[:steps]
+    quiet, loaded = _topics(quiet_bag), _topics(loaded_bag)
+    print({t: (len(quiet[t][1]), len(loaded.get(t, ('', []))[1])) for t in sorted(quiet)})
+    assert set(quiet) == set(loaded)
+    steps = int(round(_short_hover().duration_s / 0.01)) + 1  # steps 0..N, each once
+    assert len(quiet['/sim/ground_truth'][1]) == steps
+    mismatches = []
+    for topic in sorted(set(quiet) - set(EVENT_TOPICS)):
+        a, b = quiet[topic][1], loaded[topic][1]
+        if topic == '/sim/status':
+            a, b = _without_wall_clock_keys(a), _without_wall_clock_keys(b)
+        if len(a) != len(b):
+            mismatches.append(f'{topic}: {len(a)} messages idle, {len(b)} loaded')
+            continue
+        if topic in KNOWN_RACES:
+            continue
+        differ = next((i for i, (x, y) in enumerate(zip(a, b, strict=True)) if x != y), None)
+        if differ is not None:
+            mismatches.append(f'{topic}: message {differ} of {len(a)} differs')
+    assert not mismatches
 
 
 def test_no_process_left_after_a_normal_end(tmp_path):

@@ -26,7 +26,8 @@ pytestmark = pytest.mark.integration
 STEP_NS = 10_000_000
 
 # A publisher process: /clock and /sim/motor_speeds (velocity[0] = k, stamp = k * 10 ms) at
-# `rate` steps per second once the recorder subscribes, and a latched /aela/mode.
+# `rate` steps per second once the recorder subscribes, and a latched /aela/mode. The last
+# step is sent twice, as the lockstep sim republishes the step it waits on.
 PUBLISHER = '''
 import sys, time, rclpy
 from rclpy.node import Node
@@ -64,6 +65,8 @@ for k in range(steps):
     msg.velocity = [float(k), 0.0, 0.0, 0.0]
     motors.publish(msg)
     extra.publish(String(data=str(k)))
+clock.publish(tick)
+motors.publish(msg)
 print('published', steps, flush=True)
 while rclpy.ok():
     rclpy.spin_once(node, timeout_sec=0.1)
@@ -103,9 +106,11 @@ def test_full_rate_recording_drops_nothing_and_sigint_writes_summary_and_index(
     assert _stop(recorder, signal.SIGINT) == 0, recorder.log_tail()
     summary = json.loads((tmp_path / 'summary.json').read_text())
     motors = summary['per_topic']['/sim/motor_speeds']
-    assert motors == {'received': steps, 'written': steps, 'failed': 0, 'gaps': 0,
-                      'dropped': 0}
-    assert summary['dropped'] == 0 and summary['received'] == summary['written']
+    # The repeated last step (same stamp, same bytes) is written once.
+    assert motors == {'received': steps + 1, 'written': steps, 'republished': 1, 'failed': 0,
+                      'gaps': 0, 'dropped': 0}
+    assert summary['dropped'] == 0
+    assert summary['received'] == summary['written'] + summary['republished']
     assert '/not/recorded' not in summary['per_topic']
     assert 'closed' in recorder.log_path.read_text()
 

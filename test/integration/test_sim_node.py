@@ -204,6 +204,25 @@ def test_reset_restores_the_initial_state_and_increments_the_episode(ros_graph):
     assert truth[-1].twist.twist.angular.y == pytest.approx(0.0, abs=1e-12)
 
 
+def test_the_step_at_end_time_is_the_last_one_until_the_end_moves(ros_graph):
+    truth = ros_graph.collect('/sim/ground_truth', Odometry)
+    publisher = ros_graph.publisher('/control/motor_command', JointState)
+    _start_sim(ros_graph, end_time=0.03, step_timeout=0.2)
+    ros_graph.spin_until(lambda: truth and publisher.get_subscription_count() > 0, 15.0,
+                         'sim ready')
+    for k in range(3):
+        _command(ros_graph, publisher, k * TS_NS, truth)
+    # Step 3 is out; its command and a wait far beyond the step timeout step nothing (the
+    # sim keeps republishing step 3 for late joiners).
+    publisher.publish(joint_state_from_speeds(3 * TS_NS * 1e-9, HOVER))
+    count = len(truth)
+    ros_graph.spin_for(1.0)
+    assert len(truth) > count and {_step_ns(m) for m in truth[count:]} == {3 * TS_NS}
+    ((ok, reason),) = _set_parameters(ros_graph, {'end_time': 0.05})
+    assert ok, reason
+    ros_graph.spin_until(lambda: _step_ns(truth[-1]) == 4 * TS_NS, 5.0, 'step 4')
+
+
 def test_realtime_mode_paces_steps_by_the_wall_clock(ros_graph):
     clock = ros_graph.collect('/clock', Clock)
     _start_sim(ros_graph, mode='realtime')

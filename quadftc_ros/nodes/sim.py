@@ -60,7 +60,7 @@ class SimNode(Node):
         self._pace_timer = None
         self._make_timers()
         self._out.make_messages(self._session)
-        self._out.publish_episode(self._episode)
+        self._out.publish_episode(self._session.step_index)  # first step of the episode
         if not self._session.paused:
             self._publish_step()
         # Started paused (the runner does so), step 0 goes out only at the release, when
@@ -121,7 +121,7 @@ class SimNode(Node):
         self.set_parameters([Parameter('motor_loss', value=self._initial_loss)])
         self._session.restart()
         self._episode += 1
-        self._out.publish_episode(self._episode)
+        self._out.publish_episode(simulator.step_index)  # first step of the new episode
         self._out.restart()
         self._out.make_messages(self._session)
         self._publish_step()

@@ -184,6 +184,7 @@ class StepNode(Node):
         self.outputs = StepOutputs()  # compute() publishes through it (republish cascade)
         self.started = False
         self._episode: int | None = None
+        self._episode_start = 0  # first step of the current episode (/sim/episode)
         self._last_step: int | None = None
         self._primary = self.primary_input()
         self._secondary = {item.name: item for item in self.secondary_inputs()}
@@ -310,7 +311,9 @@ class StepNode(Node):
             self.outputs.clear()
             self.started = False
             self._last_step = None
-        self._episode = msg.data
+        # /sim/episode carries the episode's first step: anything stamped before it is of
+        # the previous episode, still in flight at the reset, and never taken for this one.
+        self._episode = self._episode_start = msg.data
 
     def _on_primary(self, data: bytes) -> None:
         item = self._primary
@@ -319,6 +322,8 @@ class StepNode(Node):
         except MessageError as error:
             self._drop(item, error)
             return
+        if step < self._episode_start:
+            return  # sent in the previous episode, arriving after the reset
         self.on_arrival('', step)
         if self.outputs.pass_on_duplicate(step, self.lockstep):
             self.continuity.duplicates += 1
@@ -336,6 +341,8 @@ class StepNode(Node):
     def _on_secondary(self, item: StepInput, data: bytes) -> None:
         try:
             step = self._step_of(data)
+            if step < self._episode_start:
+                return  # sent in the previous episode, arriving after the reset
             self.on_arrival(item.name, step)
             value = item.decode(data)
         except MessageError as error:

@@ -1,6 +1,6 @@
 """supervisor node: thin shell around core/supervisor.Supervisor (AELA, docs/aela.md).
 
-odom(k) + fdi_status(k) (+ the latest camera frame) -> /aela/setpoint stamped k+1, and
+odom(k) + fdi_status(k) (+ the camera frame of step k-1) -> /aela/setpoint stamped k+1, and
 /aela/mode (transient local) on every transition. /clock drives the watchdog when odom
 stops; the controller outputs are watched for silence and NaN. /aela/land orders a landing.
 Parameter changes are validated at once and take effect at the next /sim/episode
@@ -109,7 +109,7 @@ class SupervisorNode(OdomDrivenNode):
         self.health = HealthReport()
         self.arrived: dict[str, float] = {}  # wall time of each input's latest message
         self.camera = None
-        self.frame: tuple[float, np.ndarray] | None = None
+        self.frames: dict[int, np.ndarray] = {}  # camera frames by step
         self.published = 0
         self.logged_events = 0
         self.next_markers = -math.inf
@@ -151,8 +151,11 @@ class SupervisorNode(OdomDrivenNode):
             self.get_logger().warning(f'dropping camera_info: {error}')
 
     def _on_image(self, msg: Image) -> None:
+        step = conv.step_from_stamp(msg.header.stamp, self.period)
+        if step < self._episode_start:
+            return  # a frame of the previous episode
         try:
-            self.frame = (conv.time_from_stamp(msg.header.stamp), conv.array_from_image(msg))
+            self.frames[step] = conv.array_from_image(msg)
         except conv.MessageError as error:
             self.get_logger().warning(f'dropping image: {error}')
 
@@ -207,10 +210,15 @@ class SupervisorNode(OdomDrivenNode):
         """odom(k) + fdi_status(k) (+ camera) -> setpoint(k+1), modes, markers."""
         self._silence()
         fault = secondary.get('fdi')
+        # Step k uses the frame of step k - 1: the sim sent it before it could step to k, so
+        # it is always in before odom(k), whatever the load (the newest frame at hand would
+        # be k's or k - 1's depending on arrival order: a run that would not repeat).
+        pixels = self.frames.pop(step - 1, None)
+        for old in [s for s in self.frames if s < step]:
+            del self.frames[old]
         image = camera = None
-        if self.frame is not None and self.camera is not None and self.frame[0] <= est.t + 1e-9:
-            image, camera = self.frame[1], self.camera
-            self.frame = None
+        if pixels is not None and self.camera is not None:
+            image, camera = pixels, self.camera
         try:
             sp = self.core.update(est, fault or FaultEstimate(est.t), image=image,
                                   camera=camera, health=self.health)

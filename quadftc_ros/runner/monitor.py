@@ -177,6 +177,12 @@ class GraphMonitor:
         rclpy.try_shutdown()
 
 
+    def _on_clock(self, data: bytes) -> None:
+        if len(data) >= 4 + _CLOCK_STAMP.size:
+            sec, nanosec = _CLOCK_STAMP.unpack_from(data, 4)  # after the CDR header
+            self.sim_time = max(self.sim_time, sec + nanosec * 1e-9)
+            self.clock_ns = max(self.clock_ns, sec * 1_000_000_000 + nanosec)
+
     def _on_mode(self, msg: String) -> None:
         if not self.modes or self.modes[-1] != msg.data:
             self.modes.append(msg.data)

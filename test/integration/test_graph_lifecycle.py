@@ -34,12 +34,7 @@ WALL_CLOCK_KEYS = ('ignored_commands', 'timeouts', 'overruns', 'latency_p50_ms',
                    'latency_p99_ms', 'latency_samples')
 #: Known not to repeat yet, and why (remove the entry with the fix): only the counts are
 #: compared.
-KNOWN_RACES = {
-    # The supervisor feeds its landing-site tracker the newest camera frame that has
-    # arrived when it computes a step (nodes/supervisor.py, _compute), so a frame is used
-    # one step earlier or later depending on the load: the candidates shown differ.
-    '/aela/markers': 'camera frame taken at whichever step it arrives',
-}
+KNOWN_RACES: dict[str, str] = {}  # none left (the supervisor's camera frame race is fixed)
 
 
 def _short_hover(duration_s: float = 8.0):

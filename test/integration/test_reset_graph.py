@@ -10,7 +10,6 @@ latched status, the rate loop's command) must not leak into the new one.
 from __future__ import annotations
 
 import numpy as np
-import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -80,13 +79,6 @@ def _start(ros_graph) -> None:
     ros_graph.release_sim(settle_s=2.0)
 
 
-# The sim starts a new episode two steps after the old one's last (no shared stamp), but a
-# node still takes an old-episode message that arrives after /sim/episode (the estimate of
-# the last step, on its way from the ekf) for the first step of the new episode: the
-# supervisor then plans a take-off from where the old episode landed. The fix, in the nodes
-# (dropping every input stamped before the episode's first step), is pending.
-@pytest.mark.xfail(reason='nodes take in-flight messages of the old episode (pending fix)',
-                   strict=False)
 def test_twenty_resets_after_a_faulty_landing_each_fly_the_first_episode_again(ros_graph):
     modes = ros_graph.collect('/aela/mode', String, MODE_QOS)
     fdi = ros_graph.collect('/fdi/status', DiagnosticArray, DEEP_QOS, keep=5000)

@@ -186,7 +186,8 @@ def test_reset_restores_the_initial_state_and_increments_the_episode(ros_graph):
     assert abs(moved.orientation.y) > 1e-3  # pitching from the faults
     response = ros_graph.call(Trigger, '/sim/reset')
     assert response.success, response.message
-    ros_graph.spin_until(lambda: episode and episode[-1].data == 1, 5.0, 'episode 1')
+    # /sim/episode says where the new episode starts: its first step.
+    ros_graph.spin_until(lambda: episode and episode[-1].data == 32, 5.0, 'episode at 32')
     # The new episode starts two steps on: no stamp of it is one of the old episode (whose
     # outputs are stamped 30 at most here), so nothing still in flight is taken for it.
     ros_graph.spin_until(lambda: _step_ns(truth[-1]) == 32 * TS_NS and

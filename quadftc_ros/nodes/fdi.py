@@ -40,6 +40,8 @@ PARAMETERS = (
     P('settle_samples', _DEFAULTS.settle_samples,
       'samples after a reset before detection is armed [-]', 0, 10000),
     P('diagnostics_period', 1.0, '/diagnostics republish period [s sim]', 0.01, 3600.0),
+    P('realtime_hold_steps', 3, 'realtime mode: how many steps old the command the motors '
+      'run on may be (a lost or late command) [-]; lockstep uses 0', 0, 20),
 )
 
 
@@ -63,7 +65,11 @@ class FdiNode(OdomDrivenNode):
                           offset=-1, optional=True, before_first=_NO_WRENCH, what='wrench'),)
 
     def _config(self) -> FdiConfig:
-        return FdiConfig.from_node_parameters(self.params)
+        params = {k: v for k, v in self.params.items() if k != 'realtime_hold_steps'}
+        # Lockstep applies every command at its own step; in realtime the sim flies on
+        # with its newest command when one is late or lost (docs/fdi.md, "Timing faults").
+        params['hold_steps'] = 0 if self.lockstep else int(self.params['realtime_hold_steps'])
+        return FdiConfig.from_node_parameters(params)
 
     def make_cores(self) -> None:
         """Build the detector, or swap its settings on a live change (keeps detections)."""
@@ -89,8 +95,17 @@ class FdiNode(OdomDrivenNode):
                 first: bool) -> None:
         """odom(k) + wrench(k-1) -> fdi_status(k) (+ /diagnostics when due)."""
         wrench = secondary.get('wrench')
-        fault = self.detector.update(est, wrench if isinstance(wrench, Wrench) else None)
-        msg = wire.fault_estimate_to_diagnostics(fault)
+        wrench = wrench if isinstance(wrench, Wrench) else None
+        # The stamps decide whether odom(k) and wrench(k-1) are a pair (core/fdi.py): a
+        # late, lost, duplicated or mispaired sample is skipped, never tested.
+        wrench_step = None if wrench is None else round(wrench.t / self.period)
+        fault = self.detector.update(est, wrench, step=step, wrench_step=wrench_step)
+        timing = self.detector.last_timing
+        if timing:
+            self.get_logger().info(f'step {step}: sample skipped ({timing})',
+                                   throttle_duration_sec=1.0)
+        msg = wire.fault_estimate_to_diagnostics(fault, extra=(
+            ('timing', timing or 'ok'), ('timing_skips', str(self.detector.timing_skips))))
         self.outputs.publish(self._pub_status, msg)
         detected = int(fault.detected.sum())
         due = fault.t - self._last_diag_t >= float(self.params['diagnostics_period']) - 1e-9

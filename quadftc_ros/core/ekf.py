@@ -41,7 +41,7 @@ from dataclasses import dataclass, fields
 from pathlib import Path
 
 import numpy as np
-from filterpy.kalman import ExtendedKalmanFilter, KalmanFilter
+from scipy.linalg import inv as scipy_inv
 
 from quadftc_ros.core.airframe import Airframe, load_node_parameters
 from quadftc_ros.core.frames import (
@@ -49,7 +49,6 @@ from quadftc_ros.core.frames import (
     euler_from_quat,
     euler_rates_from_body_rates,
     quat_from_euler,
-    quat_multiply,
     quat_normalize,
     rotation_matrix_from_euler,
     wrap_angle,
@@ -165,6 +164,60 @@ def _wrap_residual(a: np.ndarray, b: np.ndarray, angle_rows: list[int]) -> np.nd
     return y
 
 
+def ekf_update(x: np.ndarray, P: np.ndarray, y: np.ndarray, H: np.ndarray, R: np.ndarray,
+               identity: np.ndarray, inv) -> tuple[np.ndarray, np.ndarray]:
+    """One (extended) Kalman measurement update in Joseph form; returns (x+, P+).
+
+    Args:
+        x: prior state (n, 1); P: prior covariance (n, n).
+        y: innovation z - h(x) (m, 1), already wrapped where it is an angle.
+        H: measurement Jacobian (m, n); R: measurement covariance (m, m).
+        identity: the n x n identity; inv: the matrix inverse to use for S.
+
+    The operations and their order are exactly those of filterpy's
+    ``ExtendedKalmanFilter.update`` (``inv`` = scipy.linalg.inv) and
+    ``KalmanFilter.update`` (``inv`` = numpy.linalg.inv), so the results are bit-identical to
+    them (test_ekf checks this); what is left out is their per-call bookkeeping (callbacks,
+    a deep copy of z, the likelihood caches), which cost more than the arithmetic.
+
+    Raises:
+        ValueError, numpy.linalg.LinAlgError: from ``inv`` on a non-finite or singular S.
+
+    """
+    PHT = np.dot(P, H.T)
+    S = np.dot(H, PHT) + R
+    K = PHT.dot(inv(S))
+    x = x + np.dot(K, y)
+    I_KH = identity - np.dot(K, H)
+    P = np.dot(I_KH, P).dot(I_KH.T) + np.dot(K, R).dot(K.T)
+    return x, P
+
+
+def _norm(values) -> float:
+    """|v| exactly as numpy.linalg.norm computes it for a 1-D float vector (sqrt(v . v))."""
+    v = np.array(values, dtype=float)
+    return math.sqrt(v.dot(v))
+
+
+def _euler_from_quat_normalized(qw: float, qx: float, qy: float, qz: float
+                                ) -> tuple[float, float, float]:
+    """euler_from_quat(quat_normalize(q)) for a valid q, without the array round trips."""
+    norm = _norm((qw, qx, qy, qz))
+    if not math.isfinite(norm) or norm < 1e-12:
+        raise ValueError(f'cannot normalise quaternion {[qw, qx, qy, qz]}')
+    return euler_from_quat((qw / norm, qx / norm, qy / norm, qz / norm))
+
+
+class _Filter:
+    """State of one Kalman filter: x (n, 1), P (n, n), the last F, and the identity."""
+
+    def __init__(self, dim_x: int) -> None:
+        self.x = np.zeros((dim_x, 1))
+        self.P = np.eye(dim_x)
+        self.F = np.eye(dim_x)
+        self.identity = np.eye(dim_x)
+
+
 class Estimator:
     """The project's estimator (paper Sec 4.4), one ``update`` per sensor step.
 
@@ -178,17 +231,22 @@ class Estimator:
         self._config = config
         self._airframe = airframe
         self._inertia = np.array(airframe.inertia, dtype=float)
+        self._inertia_list = self._inertia.tolist()
         self._allocation = allocation_matrix(airframe)
-        self._att = ExtendedKalmanFilter(dim_x=_NA, dim_z=8)
-        self._hor = KalmanFilter(dim_x=6, dim_z=4)
+        self._drag_xy = np.asarray(airframe.translational_drag[:2], dtype=float).tolist()
+        self._att = _Filter(_NA)
+        self._hor = _Filter(6)
+        self._hor_H = np.zeros((4, 6))
+        self._hor_H[0, 0] = self._hor_H[1, 3] = self._hor_H[2, 1] = self._hor_H[3, 4] = 1.0
         self._t: float | None = None
-        self._thrusts: np.ndarray | None = None
+        self._thrusts: list[float] | None = None
         self._blind_steps = 0
         self.onset_events = 0          #: number of fault-onset gate activations so far
         self.rejected_components = 0   #: NaN measurement components dropped so far
         self.stale_steps = 0           #: updates whose dt exceeded max_dt
         self.divergence_resets = 0     #: restarts after the filter diverged
         self._pending: EstimatedState | None = None
+        self._set_noise_model()
         self.reset()
 
     @property
@@ -199,7 +257,21 @@ class Estimator:
     def set_config(self, config: EkfConfig) -> None:
         """Swap the noise model (Q, R, gate) without touching the state (live tuning)."""
         self._config = config
-        self._hor.R = np.diag([config.position_std**2] * 2 + [config.velocity_std**2] * 2)
+        self._set_noise_model()
+
+    def _set_noise_model(self) -> None:
+        """R of both filters and the per-dt caches of F and Q (they depend on the config)."""
+        cfg = self._config
+        self._hor_R = np.diag([cfg.position_std**2] * 2 + [cfg.velocity_std**2] * 2)
+        self._att_r_diag = np.array([cfg.attitude_std, cfg.attitude_std, cfg.yaw_std,
+                                     cfg.gyro_std, cfg.gyro_std, cfg.gyro_std,
+                                     cfg.altimeter_std, cfg.vertical_velocity_std])**2
+        self._att_R = np.diag(self._att_r_diag)
+        # dt -> (F, Q) of each filter and the lag-mean factors; in lockstep dt takes only a
+        # few distinct values (k Ts differences rounded), so this stays small.
+        self._att_model: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+        self._hor_model: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+        self._lag_model: dict[float, tuple[float, float, float]] = {}
 
     @property
     def disturbance(self) -> np.ndarray:
@@ -244,9 +316,6 @@ class Estimator:
         self._hor.x = np.zeros((6, 1))
         self._hor.P = np.diag([cfg.initial_position_std**2, cfg.initial_velocity_std**2,
                                cfg.initial_disturbance_std**2] * 2)
-        self._hor.H = np.zeros((4, 6))
-        self._hor.H[0, 0] = self._hor.H[1, 3] = self._hor.H[2, 1] = self._hor.H[3, 4] = 1.0
-        self._hor.R = np.diag([cfg.position_std**2] * 2 + [cfg.velocity_std**2] * 2)
 
     # --- initialisation ---------------------------------------------------------------------
 
@@ -276,68 +345,57 @@ class Estimator:
 
     # --- model ------------------------------------------------------------------------------
 
-    def _thrusts_from_speeds(self, motor_speeds: np.ndarray) -> np.ndarray:
+    def _thrusts_from_speeds(self, motor_speeds) -> list[float]:
         """B Omega^2 [N] with the nominal b; non-finite speeds keep the previous thrust."""
-        speeds = np.asarray(motor_speeds, dtype=float)
+        speeds = motor_speeds if isinstance(motor_speeds, np.ndarray) \
+            else np.asarray(motor_speeds, dtype=float)
         if speeds.shape != (4,):
             raise ValueError(f'motor_speeds must have 4 entries, got shape {speeds.shape}')
-        thrusts = self._airframe.thrust_coefficient * speeds**2
-        if not np.all(np.isfinite(thrusts)):
-            previous = self._thrusts if self._thrusts is not None else np.full(
-                4, self._airframe.hover_thrust_per_motor)
-            thrusts = np.where(np.isfinite(thrusts), thrusts, previous)
+        b = self._airframe.thrust_coefficient
+        thrusts = [b * (s * s) for s in speeds.tolist()]
+        if not all(math.isfinite(v) for v in thrusts):
+            previous = self._thrusts if self._thrusts is not None else [
+                self._airframe.hover_thrust_per_motor] * 4
+            thrusts = [v if math.isfinite(v) else p
+                       for v, p in zip(thrusts, previous, strict=True)]
         return thrusts
 
-    def _mean_thrusts(self, dt: float, thrusts: np.ndarray) -> np.ndarray:
+    def _mean_thrusts(self, dt: float, thrusts: list[float]) -> np.ndarray:
         """Mean rotor thrusts [N] over the last step, from the speeds measured at its ends.
 
         Between two samples a motor follows the first-order lag of Eq 5 towards a constant
         target: Omega(s) = c + g exp(-w0 s), with g and c fixed by the two measured speeds.
         The exact mean of b Omega^2 over the step is then b (c^2 + 2 c g m1 + g^2 m2) with
-        m1, m2 the means of exp(-w0 s) and exp(-2 w0 s) (motors.lag_mean_square). This
-        removes most of the model error a zero-order hold of the speeds would leave while
-        the motors accelerate.
+        m1, m2 the means of exp(-w0 s) and exp(-2 w0 s) (motors.lag_mean_square, written
+        out here per rotor with the same operations). This removes most of the model error
+        a zero-order hold of the speeds would leave while the motors accelerate.
         """
         b = self._airframe.thrust_coefficient
-        bandwidth = self._airframe.motor_bandwidth
-        speed_a = np.sqrt(np.maximum(self._thrusts, 0.0) / b)
-        speed_b = np.sqrt(np.maximum(thrusts, 0.0) / b)
-        gap = (speed_a - speed_b) / (1.0 - math.exp(-bandwidth * dt))
-        return b * lag_mean_square(speed_a - gap, gap, dt, bandwidth)
+        lag = self._lag_model.get(dt)
+        if lag is None:
+            bandwidth = self._airframe.motor_bandwidth
+            if not dt > 0.0:
+                raise ValueError(f'elapsed time must be > 0, got {dt}')
+            a = bandwidth * dt
+            alpha = math.exp(-a)
+            lag = (1.0 - math.exp(-bandwidth * dt), (1.0 - alpha) / a,
+                   (1.0 - alpha * alpha) / (2.0 * a))
+            self._lag_model[dt] = lag
+        settle, m1, m2 = lag
+        mean = []
+        for before, after in zip(self._thrusts, thrusts, strict=True):
+            speed_a = math.sqrt(max(before, 0.0) / b)
+            speed_b = math.sqrt(max(after, 0.0) / b)
+            gap = (speed_a - speed_b) / settle
+            target = speed_a - gap
+            mean.append(b * (target * target + 2.0 * target * gap * m1 + gap * gap * m2))
+        return np.array(mean)
 
-    def _predict_attitude(self, dt: float, wrench: np.ndarray) -> None:
-        """Eq 43 with the nonlinear model (Eq 1 z-row, Eq 2 nominal, Euler kinematics)."""
-        x = self._att.x[:, 0]
-        euler = x[list(_ANGLE)]
-        omega = body_rates_from_euler_rates(euler[0], euler[1], x[list(_RATE)])
-        d = x[list(_DIST)]
-        inertia = self._inertia
-        # Eq 2 without drag and gyroscopic terms (nominal): I w_dot = tau - w x I w, plus d.
-        omega_dot = (wrench[1:] - np.cross(omega, inertia * omega)) / inertia + d
-        omega_next = omega + dt * omega_dot
-        # The angles move by the rotation of the mean body rate over the step (exact for a
-        # rate that is constant in the body). Integrating the Euler rates instead, with
-        # W(phi, theta) frozen at the start of the step, errs by ~r dt |d(phi, theta)/dt|
-        # per step: nothing in hover, but a bias that hides the coning of a vehicle
-        # spinning at 20 rad/s on three rotors (docs/estimation.md).
-        turn = 0.5 * dt * (omega + omega_next)
-        angle = float(np.linalg.norm(turn))
-        half = 0.5 * angle
-        axis_part = turn * (math.sin(half) / angle if angle > 1e-12 else 0.5)
-        delta = np.array([math.cos(half), *axis_part])
-        attitude = quat_multiply(quat_from_euler(*(float(a) for a in euler)), delta)
-        euler_next = np.array(euler_from_quat(quat_normalize(attitude)))
-        euler_next[1] = float(np.clip(euler_next[1], -_PITCH_LIMIT, _PITCH_LIMIT))
-        euler_rates_next = euler_rates_from_body_rates(euler_next[0], euler_next[1],
-                                                       omega_next)
-        # Eq 1, vertical row: z_ddot = -g + (u_z/m) cos(theta) cos(phi) (+ d_z).
-        m, g = self._airframe.mass, self._airframe.gravity
-        az = -g + wrench[0] / m * math.cos(euler[0]) * math.cos(euler[1]) + x[_DZ]
-        x_next = x.copy()
-        x_next[list(_ANGLE)] = euler_next
-        x_next[list(_RATE)] = euler_rates_next
-        x_next[_Z] = x[_Z] + dt * x[_VZ] + 0.5 * dt * dt * az
-        x_next[_VZ] = x[_VZ] + dt * az
+    def _attitude_model(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """(F, Q) of the attitude filter for a step of dt [s] (cached per dt)."""
+        model = self._att_model.get(dt)
+        if model is not None:
+            return model
         # Covariance: the paper's F (Eq 44) plus the disturbance columns.
         F = np.eye(_NA)
         for angle, rate, dist in zip(_ANGLE, _RATE, _DIST, strict=False):
@@ -354,36 +412,113 @@ class Estimator:
             Q[dist, dist] = cfg.disturbance_walk_std**2 * dt
         _add_white_accel(Q, _Z, _VZ, cfg.vertical_accel_std**2, dt)
         Q[_DZ, _DZ] = cfg.vertical_disturbance_walk_std**2 * dt
-        self._att.F = F
-        self._att.Q = Q
-        self._att.x = x_next.reshape(-1, 1)
-        self._att.P = F @ self._att.P @ F.T + Q
-        self._F = F
+        F.flags.writeable = Q.flags.writeable = False
+        if len(self._att_model) < 64:
+            self._att_model[dt] = (F, Q)
+        return F, Q
 
-    def _predict_horizontal(self, dt: float, wrench: np.ndarray, euler: np.ndarray) -> None:
-        """Eq 1, horizontal rows (nominal drag), with the acceleration biases."""
-        rotation = rotation_matrix_from_euler(*euler)
-        drag = np.asarray(self._airframe.translational_drag[:2], dtype=float)
+    def _horizontal_model(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """(F, Q) of the horizontal filter for a step of dt [s] (cached per dt)."""
+        model = self._hor_model.get(dt)
+        if model is not None:
+            return model
         m = self._airframe.mass
-        x = self._hor.x[:, 0].copy()
         F = np.eye(6)
         cfg = self._config
         Q = np.zeros((6, 6))
         for axis, offset in enumerate((0, 3)):
             pos, vel, bias = offset, offset + 1, offset + 2
-            accel = wrench[0] / m * rotation[axis, 2] - drag[axis] / m * x[vel] + x[bias]
-            x[pos] += dt * x[vel] + 0.5 * dt * dt * accel
-            x[vel] += dt * accel
             F[pos, vel] = dt
-            F[vel, vel] = 1.0 - dt * drag[axis] / m
+            F[vel, vel] = 1.0 - dt * self._drag_xy[axis] / m
             F[vel, bias] = dt
             F[pos, bias] = 0.5 * dt * dt
             _add_white_accel(Q, pos, vel, cfg.horizontal_accel_std**2, dt)
             Q[bias, bias] = cfg.horizontal_bias_walk_std**2 * dt
-        self._hor.x = x.reshape(-1, 1)
-        self._hor.F = F
-        self._hor.Q = Q
-        self._hor.P = F @ self._hor.P @ F.T + Q
+        F.flags.writeable = Q.flags.writeable = False
+        if len(self._hor_model) < 64:
+            self._hor_model[dt] = (F, Q)
+        return F, Q
+
+    def _predict_attitude(self, dt: float, wrench: np.ndarray) -> None:
+        """Eq 43 with the nonlinear model (Eq 1 z-row, Eq 2 nominal, Euler kinematics).
+
+        Written out in scalars (3-vectors and quaternions in closed form) with the same
+        operations, in the same order, as the vector form (frames.py), so it is equal to
+        it to the bit.
+        """
+        x = self._att.x[:, 0]
+        phi, dphi, theta, dtheta, psi, dpsi, z, vz, d_p, d_q, d_r, d_z = x.tolist()
+        u_z, u_phi, u_theta, u_psi = wrench.tolist()
+        # omega = W^-1(phi, theta) euler_rates (frames.body_rates_from_euler_rates).
+        sr, cr = math.sin(phi), math.cos(phi)
+        sp, cp = math.sin(theta), math.cos(theta)
+        p = dphi - sp * dpsi
+        q = cr * dtheta + sr * cp * dpsi
+        r = -sr * dtheta + cr * cp * dpsi
+        ixx, iyy, izz = self._inertia_list
+        hp, hq, hr = ixx * p, iyy * q, izz * r
+        # Eq 2 without drag and gyroscopic terms (nominal): I w_dot = tau - w x I w, plus d.
+        p_next = p + dt * ((u_phi - (q * hr - r * hq)) / ixx + d_p)
+        q_next = q + dt * ((u_theta - (r * hp - p * hr)) / iyy + d_q)
+        r_next = r + dt * ((u_psi - (p * hq - q * hp)) / izz + d_r)
+        # The angles move by the rotation of the mean body rate over the step (exact for a
+        # rate that is constant in the body). Integrating the Euler rates instead, with
+        # W(phi, theta) frozen at the start of the step, errs by ~r dt |d(phi, theta)/dt|
+        # per step: nothing in hover, but a bias that hides the coning of a vehicle
+        # spinning at 20 rad/s on three rotors (docs/estimation.md).
+        half_dt = 0.5 * dt
+        tx, ty, tz = half_dt * (p + p_next), half_dt * (q + q_next), half_dt * (r + r_next)
+        angle = _norm((tx, ty, tz))
+        half = 0.5 * angle
+        scale = math.sin(half) / angle if angle > 1e-12 else 0.5
+        dw, dx, dy, dz = math.cos(half), tx * scale, ty * scale, tz * scale
+        aw, ax, ay, az = quat_from_euler(phi, theta, psi).tolist()
+        # attitude = quat_from_euler(euler) (x) delta (frames.quat_multiply).
+        roll, pitch, yaw = _euler_from_quat_normalized(
+            aw * dw - ax * dx - ay * dy - az * dz,
+            aw * dx + ax * dw + ay * dz - az * dy,
+            aw * dy - ax * dz + ay * dw + az * dx,
+            aw * dz + ax * dy - ay * dx + az * dw)
+        pitch = min(max(pitch, -_PITCH_LIMIT), _PITCH_LIMIT)
+        # Euler rates of k from omega(k) (frames.euler_rates_from_body_rates).
+        sr2, cr2 = math.sin(roll), math.cos(roll)
+        cp2, tp2 = math.cos(pitch), math.tan(pitch)
+        # Eq 1, vertical row: z_ddot = -g + (u_z/m) cos(theta) cos(phi) (+ d_z).
+        m, g = self._airframe.mass, self._airframe.gravity
+        a_z = -g + u_z / m * cr * cp + d_z
+        x_next = np.array([
+            roll, p_next + (q_next * sr2 + r_next * cr2) * tp2,
+            pitch, q_next * cr2 - r_next * sr2,
+            yaw, (q_next * sr2 + r_next * cr2) / cp2,
+            z + dt * vz + 0.5 * dt * dt * a_z, vz + dt * a_z,
+            d_p, d_q, d_r, d_z])
+        F, Q = self._attitude_model(dt)
+        att = self._att
+        att.F = F
+        att.x = x_next.reshape(-1, 1)
+        att.P = F @ att.P @ F.T + Q
+
+    def _predict_horizontal(self, dt: float, wrench: np.ndarray, euler) -> None:
+        """Eq 1, horizontal rows (nominal drag), with the acceleration biases."""
+        roll, pitch, yaw = euler
+        # Third column of R(euler) (frames.rotation_matrix_from_euler), x and y rows.
+        cr, sr = math.cos(roll), math.sin(roll)
+        cp, sp = math.cos(pitch), math.sin(pitch)
+        cy, sy = math.cos(yaw), math.sin(yaw)
+        column = (cy * sp * cr + sy * sr, sy * sp * cr - cy * sr)
+        m = self._airframe.mass
+        u_z = float(wrench[0])
+        x = self._hor.x[:, 0].tolist()
+        for axis, offset in enumerate((0, 3)):
+            pos, vel, bias = offset, offset + 1, offset + 2
+            accel = u_z / m * column[axis] - self._drag_xy[axis] / m * x[vel] + x[bias]
+            x[pos] += dt * x[vel] + 0.5 * dt * dt * accel
+            x[vel] += dt * accel
+        F, Q = self._horizontal_model(dt)
+        hor = self._hor
+        hor.F = F
+        hor.x = np.array(x).reshape(-1, 1)
+        hor.P = F @ hor.P @ F.T + Q
 
     # --- measurement model ------------------------------------------------------------------
 
@@ -394,8 +529,8 @@ class Estimator:
 
     def _h_jacobian(self, x: np.ndarray) -> np.ndarray:
         """dh/dx (8 x 12): identity rows except the gyro rows (W^-1 and its angle terms)."""
-        phi, theta = x[0], x[2]
-        dtheta, dpsi = x[3], x[5]
+        phi, theta = float(x[0]), float(x[2])
+        dtheta, dpsi = float(x[3]), float(x[5])
         sphi, cphi = math.sin(phi), math.cos(phi)
         sth, cth = math.sin(theta), math.cos(theta)
         H = np.zeros((8, _NA))
@@ -413,19 +548,23 @@ class Estimator:
     def _attitude_measurement(self, sample: SensorSample) -> np.ndarray:
         """The 8-vector z_a; NaN where a sensor component is missing or invalid."""
         z = np.full(8, np.nan)
-        q = np.asarray(sample.attitude, dtype=float)
-        if q.shape == (4,) and np.all(np.isfinite(q)) and np.linalg.norm(q) > 1e-6:
-            z[0:3] = euler_from_quat(quat_normalize(q))
+        q = sample.attitude if isinstance(sample.attitude, np.ndarray) \
+            else np.asarray(sample.attitude, dtype=float)
+        if q.shape == (4,):
+            qw, qx, qy, qz = q.tolist()
+            if all(math.isfinite(v) for v in (qw, qx, qy, qz)) \
+                    and _norm((qw, qx, qy, qz)) > 1e-6:
+                z[0:3] = _euler_from_quat_normalized(qw, qx, qy, qz)
         z[3:6] = np.asarray(sample.gyro, dtype=float)
         z[6] = float(np.asarray(sample.position, dtype=float)[2])
         z[7] = float(np.asarray(sample.velocity, dtype=float)[2])
         return z
 
-    def _onset_inflation(self, z: np.ndarray, rows: np.ndarray, H: np.ndarray) -> None:
+    def _onset_inflation(self, z: np.ndarray, rows: list[bool], H: np.ndarray) -> None:
         """Torque-onset gate: inflate d on axes whose gyro innovation is too large."""
         cfg = self._config
         P = self._att.P
-        y = z[3:6] - self._h(self._att.x[:, 0])[3:6]
+        y = (z[3:6] - self._h(self._att.x[:, 0])[3:6]).tolist()
         for axis in range(3):
             row = 3 + axis
             if not rows[row]:
@@ -435,7 +574,7 @@ class Estimator:
             if y[axis] * y[axis] > cfg.onset_gate_sigma**2 * s:
                 # Process noise that would have entered d during the last step, propagated
                 # through F: its column maps d into angle, rate and d itself.
-                gamma = self._F[:, _DIST[axis]]
+                gamma = self._att.F[:, _DIST[axis]]
                 P += cfg.onset_accel_std**2 * np.outer(gamma, gamma)
                 self.onset_events += 1
         self._att.P = P
@@ -475,9 +614,12 @@ class Estimator:
         if dt > self._config.max_dt:
             self.stale_steps += 1
         wrench = self._allocation @ self._mean_thrusts(dt, thrusts)
-        euler_before = self._att.x[list(_ANGLE), 0].copy()
+        before = self._att.x[:, 0]
+        phi0, theta0, psi0 = float(before[0]), float(before[2]), float(before[4])
         self._predict_attitude(dt, wrench)
-        euler_mid = 0.5 * (euler_before + self._att.x[list(_ANGLE), 0])
+        after = self._att.x[:, 0]
+        euler_mid = (0.5 * (phi0 + float(after[0])), 0.5 * (theta0 + float(after[2])),
+                     0.5 * (psi0 + float(after[4])))
         self._predict_horizontal(dt, wrench, euler_mid)
         self._t = t
         self._thrusts = thrusts
@@ -485,7 +627,7 @@ class Estimator:
             self._correct(sample)
             healthy = self._healthy()
         except (ValueError, np.linalg.LinAlgError):
-            healthy = False  # a non-finite innovation covariance inside filterpy
+            healthy = False  # a non-finite or singular innovation covariance
         if not healthy:
             # Diverged (e.g. a tumble through the Euler singularity): restart from this
             # sample's measurements rather than publish garbage.
@@ -500,82 +642,108 @@ class Estimator:
     def _healthy(self) -> bool:
         """Finite state and bounded variances in both filters."""
         for kf in (self._att, self._hor):
-            if not (np.all(np.isfinite(kf.x)) and np.all(np.isfinite(kf.P))):
+            if not (np.isfinite(kf.x).all() and np.isfinite(kf.P).all()):
                 return False
-            if float(np.max(np.diag(kf.P))) > _MAX_VARIANCE:
+            if float(kf.P.diagonal().max()) > _MAX_VARIANCE:
                 return False
         return True
 
     def _correct(self, sample: SensorSample) -> None:
         """Eqs 45-46 for both filters, with NaN components dropped."""
-        cfg = self._config
         z = self._attitude_measurement(sample)
-        rows = np.isfinite(z)
-        self.rejected_components += int(np.count_nonzero(~rows))
-        if np.any(rows[3:6]):
+        finite = np.isfinite(z)
+        rows = finite.tolist()
+        complete = all(rows)
+        if not complete:
+            self.rejected_components += rows.count(False)
+        if rows[3] or rows[4] or rows[5]:
             self._blind_steps = 0
         else:
             self._blind_steps += 1
-        if np.any(rows):
-            H_full = self._h_jacobian(self._att.x[:, 0])
-            r_diag = np.array([cfg.attitude_std, cfg.attitude_std, cfg.yaw_std,
-                               cfg.gyro_std, cfg.gyro_std, cfg.gyro_std,
-                               cfg.altimeter_std, cfg.vertical_velocity_std])**2
-            self._onset_inflation(z, rows, H_full)
-            index = np.flatnonzero(rows)
-            angle_rows = [int(np.searchsorted(index, i)) for i in (0, 2) if rows[i]]
-            self._att.update(
-                z[index].reshape(-1, 1),
-                HJacobian=lambda x: self._h_jacobian(x[:, 0])[index],
-                Hx=lambda x: self._h(x[:, 0])[index].reshape(-1, 1),
-                R=np.diag(r_diag[index]),
-                residual=lambda a, b: _wrap_residual(a, b, angle_rows))
-            x = self._att.x
+        att = self._att
+        if complete or any(rows):
+            H = self._h_jacobian(att.x[:, 0])
+            self._onset_inflation(z, rows, H)
+            hx = self._h(att.x[:, 0])
+            if complete:
+                y = _wrap_residual(z.reshape(-1, 1), hx.reshape(-1, 1), [0, 2])
+                R = self._att_R
+            else:
+                index = np.flatnonzero(finite)
+                angle_rows = [int(np.searchsorted(index, i)) for i in (0, 2) if rows[i]]
+                H = H[index]
+                y = _wrap_residual(z[index].reshape(-1, 1), hx[index].reshape(-1, 1),
+                                   angle_rows)
+                R = np.diag(self._att_r_diag[index])
+            x, P = ekf_update(att.x, att.P, y, H, R, att.identity, scipy_inv)
             x[0, 0] = wrap_angle(float(x[0, 0]))
-            x[2, 0] = float(np.clip(x[2, 0], -_PITCH_LIMIT, _PITCH_LIMIT))
+            x[2, 0] = min(max(float(x[2, 0]), -_PITCH_LIMIT), _PITCH_LIMIT)
             x[4, 0] = wrap_angle(float(x[4, 0]))
-            self._att.P = 0.5 * (self._att.P + self._att.P.T)
-        zh = np.array([sample.position[0], sample.position[1], sample.velocity[0],
-                       sample.velocity[1]], dtype=float)
+            att.x = x
+            att.P = 0.5 * (P + P.T)
+        position, velocity = sample.position, sample.velocity
+        zh = np.array([position[0], position[1], velocity[0], velocity[1]], dtype=float)
         rows_h = np.isfinite(zh)
-        self.rejected_components += int(np.count_nonzero(~rows_h))
-        if np.all(rows_h):
-            self._hor.update(zh.reshape(-1, 1))
-        elif np.any(rows_h):
+        hor = self._hor
+        if rows_h.all():
+            zh = zh.reshape(-1, 1)
+            H, R = self._hor_H, self._hor_R
+        elif rows_h.any():
+            self.rejected_components += int(np.count_nonzero(~rows_h))
             index = np.flatnonzero(rows_h)
-            self._hor.update(zh[index].reshape(-1, 1), R=self._hor.R[np.ix_(index, index)],
-                             H=self._hor.H[index])
+            zh = zh[index].reshape(-1, 1)
+            H, R = self._hor_H[index], self._hor_R[np.ix_(index, index)]
+        else:
+            self.rejected_components += 4
+            return
+        hor.x, hor.P = ekf_update(hor.x, hor.P, zh - np.dot(H, hor.x), H, R, hor.identity,
+                                  np.linalg.inv)
 
     def _output(self, t: float) -> EstimatedState:
         """EstimatedState with nav_msgs-style 6x6 covariances (pose in map, twist in body)."""
         x = self._att.x[:, 0]
         P = self._att.P
-        xh = self._hor.x[:, 0]
         Ph = self._hor.P
-        euler = x[list(_ANGLE)].copy()
-        euler_rates = x[list(_RATE)].copy()
-        body_rates = body_rates_from_euler_rates(euler[0], euler[1], euler_rates)
-        position = np.array([xh[0], xh[3], x[_Z]])
-        velocity = np.array([xh[1], xh[4], x[_VZ]])
+        phi, dphi, theta, dtheta, psi, dpsi, z, vz = x[:8].tolist()
+        x_h, vx_h, _, y_h, vy_h, _ = self._hor.x[:, 0].tolist()
+        euler = np.array([phi, theta, psi])
+        euler_rates = np.array([dphi, dtheta, dpsi])
+        body_rates = body_rates_from_euler_rates(phi, theta, (dphi, dtheta, dpsi))
         pose_cov = np.zeros((6, 6))
-        pos_idx_h = [0, 3]
-        pose_cov[np.ix_([0, 1], [0, 1])] = Ph[np.ix_(pos_idx_h, pos_idx_h)]
-        att_idx = [_Z, *_ANGLE]
-        pose_cov[np.ix_([2, 3, 4, 5], [2, 3, 4, 5])] = P[np.ix_(att_idx, att_idx)]
+        pose_cov[0:2, 0:2] = Ph[_POS_H_ROWS, _POS_H_COLS]
+        pose_cov[2:6, 2:6] = P[_POSE_ROWS, _POSE_COLS]
         vel_cov_map = np.zeros((3, 3))
-        vel_cov_map[np.ix_([0, 1], [0, 1])] = Ph[np.ix_([1, 4], [1, 4])]
+        vel_cov_map[0:2, 0:2] = Ph[_VEL_H_ROWS, _VEL_H_COLS]
         vel_cov_map[2, 2] = P[_VZ, _VZ]
-        rotation = rotation_matrix_from_euler(*euler)
-        jac = self._h_jacobian(x)[3:6][:, list(_RATE)]
+        rotation = rotation_matrix_from_euler(phi, theta, psi)
+        # The gyro rows of dh/dx restricted to the Euler-rate columns (_h_jacobian): W^-1.
+        sphi, cphi = math.sin(phi), math.cos(phi)
+        sth, cth = math.sin(theta), math.cos(theta)
+        jac = np.array([[1.0, 0.0, -sth], [0.0, cphi, sphi * cth], [0.0, -sphi, cphi * cth]])
         twist_cov = np.zeros((6, 6))
         twist_cov[:3, :3] = rotation.T @ vel_cov_map @ rotation
-        twist_cov[3:, 3:] = jac @ P[np.ix_(_RATE, _RATE)] @ jac.T
-        finite = bool(np.all(np.isfinite(x)) and np.all(np.isfinite(xh)))
+        twist_cov[3:, 3:] = jac @ P[_RATE_ROWS, _RATE_COLS] @ jac.T
+        finite = all(math.isfinite(v) for v in (phi, dphi, theta, dtheta, psi, dpsi, z, vz,
+                                                x_h, vx_h, y_h, vy_h)) \
+            and bool(np.isfinite(x[8:]).all()) and bool(np.isfinite(self._hor.x).all())
         valid = finite and self._blind_steps <= self._config.max_blind_steps
-        return EstimatedState(t=t, position=position, velocity=velocity, euler=euler,
+        return EstimatedState(t=t, position=np.array([x_h, y_h, z]),
+                              velocity=np.array([vx_h, vy_h, vz]), euler=euler,
                               euler_rates=euler_rates, body_rates=body_rates,
                               pose_covariance=pose_cov, twist_covariance=twist_cov,
                               valid=valid)
+
+
+def _block_index(rows) -> tuple[np.ndarray, np.ndarray]:
+    """Index arrays that pick the square block rows x rows (what np.ix_ would build)."""
+    index = np.asarray(rows)
+    return index[:, None], index[None, :]
+
+
+_POS_H_ROWS, _POS_H_COLS = _block_index([0, 3])
+_VEL_H_ROWS, _VEL_H_COLS = _block_index([1, 4])
+_POSE_ROWS, _POSE_COLS = _block_index([_Z, *_ANGLE])
+_RATE_ROWS, _RATE_COLS = _block_index(list(_RATE))
 
 
 def _add_white_accel(Q: np.ndarray, pos: int, vel: int, variance: float, dt: float) -> None:

@@ -16,7 +16,13 @@ from pathlib import Path
 
 import numpy as np
 
-FLIGHTS = {'nominal': {}, 'm1_30pct': {'motor': 1, 'loss': 0.3}}
+FLIGHTS = {'nominal': {}, 'm1_30pct': {'motor': 1, 'loss': 0.3},
+           # Three-rotor flight (spin, yaw given up) and, without the three-rotor law, the
+           # NDI loop's spinning-frame branch.
+           'm2_70pct_descent': {'motor': 2, 'loss': 0.7, 'descent': True},
+           'm2_70pct_cascade': {'motor': 2, 'loss': 0.7, 'descent': True,
+                                'rate_settings': {'complete_loss_law': False}},
+           'pid_m1_30pct': {'motor': 1, 'loss': 0.3, 'rate_controller': 'pid'}}
 
 
 def _record(flight: dict) -> dict[str, np.ndarray]:
@@ -37,6 +43,9 @@ def _record(flight: dict) -> dict[str, np.ndarray]:
         return est
 
     ClosedLoop._estimate = estimate
+    flight = dict(flight)
+    if flight.pop('descent', False):
+        flight['setpoint_fn'] = bench.descent_after_fault()
     try:
         log, loop = bench.run(duration=20.0, return_loop=True, **flight)
     finally:
@@ -47,6 +56,8 @@ def _record(flight: dict) -> dict[str, np.ndarray]:
     out['ekf_attitude_covariance'] = loop.estimator.attitude_covariance
     out['ekf_horizontal_covariance'] = loop.estimator.horizontal_covariance
     out['ekf_onset_events'] = np.array(loop.estimator.onset_events)
+    out['ekf_divergence_resets'] = np.array(loop.estimator.divergence_resets)
+    out['log_mode'] = np.array(log.mode)
     return out
 
 
@@ -72,7 +83,7 @@ def compare(a: Path, b: Path) -> int:
                 print(f'{name}: {key} shapes differ {x.shape} vs {y.shape}')
                 identical = False
                 continue
-            if np.array_equal(x, y, equal_nan=True):
+            if np.array_equal(x, y, equal_nan=x.dtype.kind == 'f'):
                 continue
             identical = False
             diff = np.abs(x.astype(float) - y.astype(float))

@@ -24,6 +24,7 @@ A motor whose effectiveness is below ``complete_loss_effectiveness`` is treated 
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -36,6 +37,7 @@ __all__ = ['MixerConfig', 'MixResult', 'Mixer', 'with_yaw_policy']
 
 #: Yaw direction of each rotor's reaction torque in Eq 7 (motors 1, 3 CW: +z).
 _SIGMA = np.array([1.0, -1.0, 1.0, -1.0])
+_SIGMA_LIST = tuple(_SIGMA.tolist())
 
 
 @dataclass(frozen=True)
@@ -103,6 +105,12 @@ def _clip(value: float, low: float, high: float) -> float:
     return min(max(value, low), high)
 
 
+def _clip_as_numpy(value: float, low: float, high: float) -> float:
+    """np.clip of one float (its comparisons, so that even the sign of a zero is the same)."""
+    value = value if value > low else low
+    return value if value < high else high
+
+
 class Mixer:
     """Eq 8 / Eq 47 allocation with rotor limits and roll/pitch > thrust > yaw priority."""
 
@@ -118,7 +126,9 @@ class Mixer:
 
     def yaw_allowed(self, effectiveness: np.ndarray) -> bool:
         """False when some motor has lost more than the yaw give-up threshold."""
-        return bool(np.min(effectiveness) >= self.config.yaw_giveup_effectiveness)
+        values = np.asarray(effectiveness, dtype=float).reshape(-1).tolist()
+        # NaN compares False, as np.min would propagate it.
+        return all(v == v for v in values) and min(values) >= self.config.yaw_giveup_effectiveness
 
     def mix(self, wrench: Wrench, effectiveness=None, yaw_enabled: bool = True) -> np.ndarray:
         """Wrench demand -> commanded rotor speeds [rad/s] (Eqs 8, 47).
@@ -136,29 +146,41 @@ class Mixer:
             ValueError: on a non-finite demand or an effectiveness outside [0, 1].
 
         """
-        demand = np.array([wrench.thrust, *np.asarray(wrench.torque, dtype=float)], dtype=float)
-        if demand.shape != (4,) or not np.all(np.isfinite(demand)):
-            raise ValueError(f'mixer demand must be 4 finite numbers, got {demand}')
-        eff = np.ones(4) if effectiveness is None else np.asarray(effectiveness, dtype=float)
-        if eff.shape != (4,) or not np.all(np.isfinite(eff)) or np.any(eff < 0) \
-                or np.any(eff > 1.0 + 1e-9):
-            raise ValueError(f'effectiveness must be 4 values in [0, 1], got {eff}')
-        eff = np.clip(eff, 0.0, 1.0)
-        yaw_on = bool(yaw_enabled) and self.yaw_allowed(eff)
-        if demand[0] <= 0.0:
+        torque = np.asarray(wrench.torque, dtype=float)
+        if torque.shape != (3,):
+            raise ValueError(f'mixer demand must be 4 finite numbers, got {wrench}')
+        u_z = float(wrench.thrust)
+        u_phi, u_theta, u_psi = torque.tolist()
+        if not all(math.isfinite(v) for v in (u_z, u_phi, u_theta, u_psi)):
+            raise ValueError(f'mixer demand must be 4 finite numbers, got '
+                             f'{[u_z, u_phi, u_theta, u_psi]}')
+        if effectiveness is None:
+            eff = [1.0] * 4
+        else:
+            eff_arr = np.asarray(effectiveness, dtype=float)
+            if eff_arr.shape != (4,):
+                raise ValueError(f'effectiveness must be 4 values in [0, 1], got {eff_arr}')
+            eff = eff_arr.tolist()
+            if not all(math.isfinite(e) and 0.0 <= e <= 1.0 + 1e-9 for e in eff):
+                raise ValueError(f'effectiveness must be 4 values in [0, 1], got {eff_arr}')
+            eff = [min(e, 1.0) for e in eff]
+        yaw_on = bool(yaw_enabled) and min(eff) >= self.config.yaw_giveup_effectiveness
+        if u_z <= 0.0:
             # Disarmed / motors-off demand: stop the rotors (after touchdown).
             result = MixResult(np.zeros(4), np.zeros(4), np.zeros(4), 0.0, yaw_on, False)
             self.last = result
             return result.speeds.copy()
 
-        lost = eff < self.config.complete_loss_effectiveness
-        lo = np.where(lost, 0.0, eff * self._t_min)
-        hi = np.where(lost, 0.0, eff * self._t_max)
-        u_z, u_phi, u_theta, u_psi = demand
+        # Scalars per rotor, the operations of the vector form in the same order.
+        threshold = self.config.complete_loss_effectiveness
+        lost = [e < threshold for e in eff]
+        lo = [0.0 if gone else e * self._t_min for gone, e in zip(lost, eff, strict=True)]
+        hi = [0.0 if gone else e * self._t_max for gone, e in zip(lost, eff, strict=True)]
         length = self._af.arm_length
         k = self._af.torque_to_thrust_ratio
         # Roll/pitch part of Eq 8 (per motor, [N]).
-        rp = np.array([-u_theta, u_phi, u_theta, -u_phi]) / (2.0 * length)
+        two_l = 2.0 * length
+        rp = [-u_theta / two_l, u_phi / two_l, u_theta / two_l, -u_phi / two_l]
 
         # 1) roll/pitch scales. In the '+' layout pitch lives only on the pair (1, 3) and
         #    roll only on (2, 4), and the pairs are independent (one sees u/4 + w', the
@@ -177,11 +199,10 @@ class Mixer:
                 elif room < 0.0:
                     s_pair = 0.0
             pair_scale.append(_clip(s_pair, 0.0, 1.0))
-        scales = np.array([pair_scale[0], pair_scale[1], pair_scale[0], pair_scale[1]])
         scale = min(pair_scale)
-        rp = scales * rp
-        low = lo - rp
-        high = hi - rp
+        rp = [pair_scale[i % 2] * v for i, v in enumerate(rp)]
+        low = [a - b for a, b in zip(lo, rp, strict=True)]
+        high = [a - b for a, b in zip(hi, rp, strict=True)]
         cw_lo, cw_hi = max(low[0], low[2]), min(high[0], high[2])    # range of u/4 + w'
         ccw_lo, ccw_hi = max(low[1], low[3]), min(high[1], high[3])  # range of u/4 - w'
         # Rounding can leave an empty interval by ~1e-15: collapse it.
@@ -202,19 +223,21 @@ class Mixer:
         w_demand = u_psi / (4.0 * k)
         w_cmd = _clip(w_demand, w_lo, w_hi)
 
-        effective = np.clip(quarter + rp + w_cmd * _SIGMA, lo, hi)
-        speeds = np.zeros(4)
-        ok = ~lost
+        effective = [_clip_as_numpy(quarter + v + w_cmd * sigma, a, b)
+                     for v, sigma, a, b in zip(rp, _SIGMA_LIST, lo, hi, strict=True)]
+        b_coef = self._af.thrust_coefficient
+        speed_min, speed_max = self._af.motor_speed_min, self._af.motor_speed_max
         # Eq 47: divide by the effectiveness only where it is well away from zero.
-        speeds[ok] = np.sqrt(np.maximum(effective[ok], 0.0)
-                             / (eff[ok] * self._af.thrust_coefficient))
-        speeds = np.clip(speeds, np.where(ok, self._af.motor_speed_min, 0.0),
-                         self._af.motor_speed_max)
-        achieved = self._alloc @ effective
+        speeds = [0.0 if gone else
+                  _clip_as_numpy(math.sqrt(max(e_i, 0.0) / (e * b_coef)), speed_min, speed_max)
+                  for gone, e_i, e in zip(lost, effective, eff, strict=True)]
+        effective_arr = np.array(effective)
+        achieved = self._alloc @ effective_arr
         saturated = bool(scale < 1.0 - 1e-9 or abs(quarter - u_z / 4.0) > 1e-9
                          or (yaw_on and abs(w_cmd - w_demand) > 1e-9))
-        self.last = MixResult(speeds, effective, achieved, scale, yaw_on, saturated)
-        return speeds.copy()
+        speeds_arr = np.array(speeds)
+        self.last = MixResult(speeds_arr, effective_arr, achieved, scale, yaw_on, saturated)
+        return speeds_arr.copy()
 
     def achieved_wrench(self, t: float) -> Wrench:
         """The wrench the last mix delivers (Eq 7 of its effective thrusts)."""

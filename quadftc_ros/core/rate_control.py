@@ -219,130 +219,166 @@ class AdaptiveNdiRateController:
     """
 
     def __init__(self, config: AdaptiveNdiConfig | None, airframe_nominal: Airframe) -> None:
-        """Build from gains and the nominal airframe (inertia only: no drag or gyro terms)."""
+        """Build from gains and the nominal airframe (inertia only: no drag or gyro terms).
+
+        The gains are read here once (the node builds a new controller when they change).
+        """
         self.config = config or AdaptiveNdiConfig()
         self.config.validate()
+        cfg = self.config
         self._af = airframe_nominal
         self._inertia = np.asarray(airframe_nominal.inertia, dtype=float)
-        tau = axis_vector(self.config.reference_time_constant)
-        self._a_m = np.exp(-self.config.ts / tau)
-        self._second_order = np.array([m == 'second_order' for m in self.config.reference_model])
+        tau = axis_vector(cfg.reference_time_constant)
+        self._a_m = np.exp(-cfg.ts / tau)
+        self._second_order = np.array([m == 'second_order' for m in cfg.reference_model])
         self._motor_tau = 1.0 / airframe_nominal.motor_bandwidth
+        # Scalars of the hot path (the same values the vector form uses).
+        ixx, iyy, izz = airframe_nominal.inertia
+        self._drift = ((iyy - izz) / ixx, (izz - ixx) / iyy, (ixx - iyy) / izz)
+        self._i = tuple(self._inertia.tolist())
+        self._a = tuple(self._a_m.tolist())
+        self._orders = tuple(bool(v) for v in self._second_order)
+        self._c = tuple(float(v) for v in cfg.c2)
+        self._torque_limit = tuple(axis_vector(cfg.torque_limit).tolist())
         self.reset()
 
     def reset(self) -> None:
         """Forget all internal state (reference model, error history, Delta estimate)."""
-        self._x_m: np.ndarray | None = None
+        # 3-tuples of floats [rad/s], one entry per axis.
+        self._x_m: tuple[float, float, float] | None = None
         # x_m(k-1) and r(k-1) (second-order models); set from the first measured rates.
-        self._x_m_prev = np.zeros(3)
-        self._r_prev = np.zeros(3)
-        self._e_prev = np.zeros(3)
-        self._x_prev: np.ndarray | None = None
-        self._v_prev: np.ndarray | None = None
-        self._delta_hat = np.zeros(3)
+        self._x_m_prev = (0.0, 0.0, 0.0)
+        self._r_prev = (0.0, 0.0, 0.0)
+        self._e_prev = (0.0, 0.0, 0.0)
+        self._x_prev: tuple[float, float, float] | None = None
+        self._v_prev: tuple[float, float, float] | None = None
+        self._delta_hat = (0.0, 0.0, 0.0)
         self._last_torque = np.zeros(3)
         self._lead = 0.0
 
     @property
     def delta_hat(self) -> np.ndarray:
         """Current estimate of the inversion error Delta [rad/s per step]."""
-        return self._delta_hat.copy()
+        return np.array(self._delta_hat)
 
     @property
     def reference(self) -> np.ndarray:
         """Reference-model state x_m(k) [rad/s]."""
-        return np.zeros(3) if self._x_m is None else self._x_m.copy()
+        return np.zeros(3) if self._x_m is None else np.array(self._x_m)
 
-    def _v_from_torque(self, x: np.ndarray, torque: np.ndarray) -> np.ndarray:
-        """Invert Eq 17: the v(k) that torque U(k) corresponds to [rad/s]."""
+    def _v_from_torque(self, x, torque) -> tuple[float, float, float]:
+        """Invert Eq 17: the v(k) that torque U(k) corresponds to [rad/s].
+
+        x + Ts f(x) + Ts U / I per axis (nominal_rate_drift written out).
+        """
         ts = self.config.ts
-        return x + ts * nominal_rate_drift(self._af, x) + ts * torque / self._inertia
+        p, q, r = x
+        fx, fy, fz = self._drift
+        ixx, iyy, izz = self._i
+        return (p + ts * (fx * q * r) + ts * torque[0] / ixx,
+                q + ts * (fy * p * r) + ts * torque[1] / iyy,
+                r + ts * (fz * p * q) + ts * torque[2] / izz)
 
     def notify_applied(self, torque) -> None:
         """Tell the loop the torque [N m] the mixer delivered for the last update."""
         torque = np.asarray(torque, dtype=float)
-        if torque.shape != (3,) or not np.all(np.isfinite(torque)):
+        if torque.shape != (3,):
+            raise ValueError(f'applied torque must be 3 finite values, got {torque}')
+        tx, ty, tz = torque.tolist()
+        if not (math.isfinite(tx) and math.isfinite(ty) and math.isfinite(tz)):
             raise ValueError(f'applied torque must be 3 finite values, got {torque}')
         if self._x_prev is not None:
             # The delivered torque without the spinning-frame lead is what the inversion
             # predicted the rates from.
             self._last_torque = torque.copy()
-            torque = torque.copy()
-            torque[:2] = _unlead_xy(torque[:2], self._lead)
-            self._v_prev = self._v_from_torque(self._x_prev, torque)
+            lead = self._lead
+            scale = 1.0 / (1.0 + lead * lead)
+            self._v_prev = self._v_from_torque(self._x_prev, (
+                scale * (tx - lead * ty), scale * (ty + lead * tx), tz))
 
     def update(self, t: float, body_rates, sp: RateSetpoint) -> Wrench:
         """One sample: measured rates x(k) [rad/s, FLU] and r(k) -> U(k) (Eqs 17, 25, 35).
+
+        Per axis in scalars, with the operations of the vector form in the same order
+        (bit-identical to it).
 
         Raises:
             ValueError: on non-finite rates or setpoint (no state is changed).
 
         """
-        x = np.asarray(body_rates, dtype=float)
-        r = np.asarray(sp.body_rates, dtype=float)
-        if x.shape != (3,) or r.shape != (3,) or not np.all(np.isfinite(x)) \
-                or not np.all(np.isfinite(r)) or not math.isfinite(sp.thrust):
-            raise ValueError(f'rate loop needs finite rates and setpoint, got {x}, {r}')
+        x_arr = np.asarray(body_rates, dtype=float)
+        r_arr = np.asarray(sp.body_rates, dtype=float)
+        if x_arr.shape != (3,) or r_arr.shape != (3,):
+            raise ValueError(f'rate loop needs finite rates and setpoint, got {x_arr}, {r_arr}')
+        x = tuple(x_arr.tolist())
+        r = tuple(r_arr.tolist())
+        if not (all(math.isfinite(v) for v in x) and all(math.isfinite(v) for v in r)
+                and math.isfinite(sp.thrust)):
+            raise ValueError(f'rate loop needs finite rates and setpoint, got {x_arr}, {r_arr}')
         cfg = self.config
-        c1, c2 = cfg.c2
+        c1, c2 = self._c
+        ts, k_m = cfg.ts, cfg.k_m
         if self._x_m is None:
             # First sample: start the reference model at rest at the measured state.
-            self._x_m = x.copy()
-            self._x_m_prev = x.copy()
-            self._r_prev = x.copy()
-            self._e_prev = np.zeros(3)
+            self._x_m = self._x_m_prev = self._r_prev = x
+            self._e_prev = (0.0, 0.0, 0.0)
         if self._v_prev is not None:
             # Eq 35's Delta: what x(k) turned out to be against what v(k-1) asked for.
-            raw = np.clip(x - self._v_prev, -cfg.delta_limit, cfg.delta_limit)
-            self._delta_hat = (1.0 - cfg.delta_filter) * self._delta_hat \
-                + cfg.delta_filter * raw
-        e = x - self._x_m
-        e_prev = self._e_prev
-        history = (self._a_m, self._x_m, self._x_m_prev, r, self._r_prev)
-        x_m_next = reference_model_step('first_order', *history)           # Eq 29
-        if self._second_order.any():
-            x_m_next = np.where(self._second_order,
-                                reference_model_step('second_order', *history), x_m_next)
-        x_m_now, r_now = self._x_m.copy(), r.copy()
-        if not sp.yaw_enabled:
+            limit, weight = cfg.delta_limit, cfg.delta_filter
+            self._delta_hat = tuple(
+                (1.0 - weight) * d + weight * min(max(xi - vi, -limit), limit)
+                for d, xi, vi in zip(self._delta_hat, x, self._v_prev, strict=True))
+        x_m, x_m_prev, r_prev = self._x_m, self._x_m_prev, self._r_prev
+        e = [xi - mi for xi, mi in zip(x, x_m, strict=True)]
+        e_prev = list(self._e_prev)
+        x_m_next = [
+            reference_model_step('second_order' if order else 'first_order', a, m, mp, ri, rp)
+            for order, a, m, mp, ri, rp in zip(self._orders, self._a, x_m, x_m_prev, r,
+                                               r_prev, strict=True)]             # Eq 29
+        x_m_now, r_now = list(x_m), list(r)
+        yaw_enabled = sp.yaw_enabled
+        if not yaw_enabled:
             # Spinning with yaw given up: run the roll/pitch reference model and error
             # history in a non-rotating frame, i.e. carry body(k) vectors into body(k+1)
             # (rotated by -r Ts about z). A body-frame first-order model would lag a tilt
             # command that is fixed in the world by atan(r tau_m): 56 deg at 15 rad/s.
-            turn = -x[2] * cfg.ts
-            x_m_next[:2] = _rotate_xy(x_m_next[:2], turn)
-            x_m_now[:2] = _rotate_xy(x_m_now[:2], turn)
-            r_now[:2] = _rotate_xy(r_now[:2], turn)
-            e = e.copy()
-            e[:2] = _rotate_xy(e[:2], turn)
-            e_prev = e_prev.copy()
-            e_prev[:2] = _rotate_xy(e_prev[:2], turn)
-        u_ad = x_m_next - c1 * e - c2 * e_prev + cfg.k_m * x - self._delta_hat
-        v = -cfg.k_m * x + u_ad                                            # Eq 25
-        torque = self._inertia * (v - x - cfg.ts * nominal_rate_drift(self._af, x)) / cfg.ts
-        if not sp.yaw_enabled:
+            turn = -x[2] * ts
+            c, s = math.cos(turn), math.sin(turn)
+            for v in (x_m_next, x_m_now, r_now, e, e_prev):
+                v[0], v[1] = c * v[0] - s * v[1], s * v[0] + c * v[1]
+        fx, fy, fz = self._drift
+        drift = (fx * x[1] * x[2], fy * x[0] * x[2], fz * x[0] * x[1])
+        torque = []
+        for axis in range(3):
+            u_ad = x_m_next[axis] - c1 * e[axis] - c2 * e_prev[axis] + k_m * x[axis] \
+                - self._delta_hat[axis]
+            v = -k_m * x[axis] + u_ad                                      # Eq 25
+            torque.append(self._i[axis] * (v - x[axis] - ts * drift[axis]) / ts)
+        if not yaw_enabled:
             # Yaw given up: only damp the spin; the mixer serves this last.
-            torque[2] = -self._inertia[2] * x[2] / cfg.yaw_damping_time_constant
+            torque[2] = -self._i[2] * x[2] / cfg.yaw_damping_time_constant
             x_m_now[2] = r_now[2] = x[2]
             x_m_next[2] = x[2]
             e[2] = 0.0
-        torque = np.clip(torque, -cfg.torque_limit, cfg.torque_limit)
-        self._x_prev = x.copy()
+        limits = self._torque_limit
+        torque = [min(max(u, -lim), lim) for u, lim in zip(torque, limits, strict=True)]
+        self._x_prev = x
         self._v_prev = self._v_from_torque(x, torque)
         self._lead = 0.0
-        if not sp.yaw_enabled:
+        if not yaw_enabled:
             # Motor-lag lead in the spinning frame: a roll/pitch torque that is fixed in the
             # world turns at -r in the body, and the first-order rotor lag 1/(1 + s tau)
             # would deliver it late by atan(r tau); command U (1 - i r tau) instead.
-            self._lead = x[2] * self._motor_tau
-            torque[:2] = _lead_xy(torque[:2], self._lead)
-            torque = np.clip(torque, -cfg.torque_limit, cfg.torque_limit)
-        self._e_prev = e
+            lead = self._lead = x[2] * self._motor_tau
+            torque[0], torque[1] = torque[0] + lead * torque[1], torque[1] - lead * torque[0]
+            torque = [min(max(u, -lim), lim) for u, lim in zip(torque, limits, strict=True)]
+        self._e_prev = tuple(e)
         # x_m(k) and r(k) become the model's history, in body(k+1) axes when spinning.
-        self._x_m_prev, self._r_prev = x_m_now, r_now
-        self._x_m = x_m_next
-        self._last_torque = torque.copy()
-        return Wrench(t=t, thrust=float(sp.thrust), torque=torque)
+        self._x_m_prev, self._r_prev = tuple(x_m_now), tuple(r_now)
+        self._x_m = tuple(x_m_next)
+        torque_arr = np.array(torque)
+        self._last_torque = torque_arr.copy()
+        return Wrench(t=t, thrust=float(sp.thrust), torque=torque_arr)
 
 
 def make_rate_controller(name: str, raw_config: dict, airframe_nominal: Airframe):

@@ -19,7 +19,6 @@ import numpy as np
 
 from quadftc_ros.core.airframe import Airframe
 from quadftc_ros.core.frames import (
-    body_rates_from_euler_rates,
     rotation_matrix_from_euler,
     wrap_angle,
 )
@@ -80,6 +79,9 @@ class AttitudeController:
         self.config = config or AttitudeControlConfig()
         self.config.validate()
         self._af = airframe_nominal
+        # Per-axis gains as floats for the hot path (read once; the node rebuilds the loop).
+        self._gain = axis_vector(self.config.gain).tolist()
+        self._rate_limit = axis_vector(self.config.rate_limit).tolist()
         self.reset()
 
     def reset(self) -> None:
@@ -93,34 +95,50 @@ class AttitudeController:
             ValueError: on non-finite inputs (no state change).
 
         """
-        euler = np.asarray(est.euler, dtype=float)
-        euler_rates = np.asarray(est.euler_rates, dtype=float)
-        target = np.asarray(sp.euler, dtype=float)
-        ff = np.asarray(sp.euler_rates_ff, dtype=float)
-        for name, arr in (('euler', euler), ('euler_rates', euler_rates), ('setpoint', target),
-                          ('feed-forward', ff)):
-            if arr.shape != (3,) or not np.all(np.isfinite(arr)):
+        arrays = []
+        for name, arr in (('euler', est.euler), ('euler_rates', est.euler_rates),
+                          ('setpoint', sp.euler), ('feed-forward', sp.euler_rates_ff)):
+            arr = np.asarray(arr, dtype=float)
+            listed = arr.tolist() if arr.shape == (3,) else None
+            if listed is None or not all(math.isfinite(v) for v in listed):
                 raise ValueError(f'attitude loop: non-finite or malformed {name}: {arr}')
+            arrays.append(listed)
+        euler, euler_rates, target, ff = arrays
         if not math.isfinite(sp.thrust):
             raise ValueError('attitude loop: non-finite thrust')
         cfg = self.config
         delay = cfg.delay_steps * cfg.ts
-        predicted = euler + delay * euler_rates
-        error = target - predicted
-        error[2] = wrap_angle(float(error[2]))
-        command = cfg.gain * error + (ff if cfg.feedforward else 0.0)
+        # Per axis in floats, the operations of the vector form in the same order.
+        predicted = [euler[i] + delay * euler_rates[i] for i in range(3)]
+        error = [target[i] - predicted[i] for i in range(3)]
+        error[2] = wrap_angle(error[2])
+        gain = self._gain
+        if cfg.feedforward:
+            command = [gain[i] * error[i] + ff[i] for i in range(3)]
+        else:
+            command = [gain[i] * error[i] + 0.0 for i in range(3)]
         if not sp.yaw_enabled:
             command[2] = euler_rates[2]
             error[2] = 0.0
-        rates = body_rates_from_euler_rates(float(predicted[0]), float(predicted[1]), command)
-        limit = cfg.rate_limit.copy()
+        # frames.body_rates_from_euler_rates, written out.
+        droll, dpitch, dyaw = command
+        sr, cr = math.sin(predicted[0]), math.cos(predicted[0])
+        sp_, cp = math.sin(predicted[1]), math.cos(predicted[1])
+        rates = [droll - sp_ * dyaw, cr * dpitch + sr * cp * dyaw, -sr * dpitch + cr * cp * dyaw]
+        limit = list(self._rate_limit)
         if not sp.yaw_enabled:
             limit[2] = math.inf
-        rates = np.clip(rates, -limit, limit)
-        self.last_error = error
+        rates = np.array([_clip_as_numpy(rates[i], -limit[i], limit[i]) for i in range(3)])
+        self.last_error = np.array(error)
         # The wanted body z direction [map] rides along for the three-rotor law
         # (core/complete_loss.py), which steers the spin axis by it.
         direction = sp.thrust_direction if sp.thrust_direction is not None \
-            else rotation_matrix_from_euler(*(float(a) for a in target))[:, 2]
+            else rotation_matrix_from_euler(*target)[:, 2]
         return RateSetpoint(t=t + delay, body_rates=rates, thrust=float(sp.thrust),
                             yaw_enabled=sp.yaw_enabled, thrust_direction=direction)
+
+
+def _clip_as_numpy(value: float, low: float, high: float) -> float:
+    """np.clip of one float (its comparisons, so that even the sign of a zero is the same)."""
+    value = value if value > low else low
+    return value if value < high else high

@@ -51,9 +51,9 @@ from quadftc_ros.core.frames import (
     quat_from_euler,
     quat_normalize,
     rotation_matrix_from_euler,
+    vector_norm,
     wrap_angle,
 )
-from quadftc_ros.core.motors import lag_mean_square
 from quadftc_ros.core.rotors import allocation_matrix
 from quadftc_ros.core.types import EstimatedState, SensorSample
 
@@ -169,10 +169,13 @@ def ekf_update(x: np.ndarray, P: np.ndarray, y: np.ndarray, H: np.ndarray, R: np
     """One (extended) Kalman measurement update in Joseph form; returns (x+, P+).
 
     Args:
-        x: prior state (n, 1); P: prior covariance (n, n).
+        x: prior state (n, 1).
+        P: prior covariance (n, n).
         y: innovation z - h(x) (m, 1), already wrapped where it is an angle.
-        H: measurement Jacobian (m, n); R: measurement covariance (m, m).
-        identity: the n x n identity; inv: the matrix inverse to use for S.
+        H: measurement Jacobian (m, n).
+        R: measurement covariance (m, m).
+        identity: the n x n identity.
+        inv: the matrix inverse to use for S.
 
     The operations and their order are exactly those of filterpy's
     ``ExtendedKalmanFilter.update`` (``inv`` = scipy.linalg.inv) and
@@ -193,16 +196,10 @@ def ekf_update(x: np.ndarray, P: np.ndarray, y: np.ndarray, H: np.ndarray, R: np
     return x, P
 
 
-def _norm(values) -> float:
-    """|v| exactly as numpy.linalg.norm computes it for a 1-D float vector (sqrt(v . v))."""
-    v = np.array(values, dtype=float)
-    return math.sqrt(v.dot(v))
-
-
 def _euler_from_quat_normalized(qw: float, qx: float, qy: float, qz: float
                                 ) -> tuple[float, float, float]:
     """euler_from_quat(quat_normalize(q)) for a valid q, without the array round trips."""
-    norm = _norm((qw, qx, qy, qz))
+    norm = vector_norm((qw, qx, qy, qz))
     if not math.isfinite(norm) or norm < 1e-12:
         raise ValueError(f'cannot normalise quaternion {[qw, qx, qy, qz]}')
     return euler_from_quat((qw / norm, qx / norm, qy / norm, qz / norm))
@@ -468,7 +465,7 @@ class Estimator:
         # spinning at 20 rad/s on three rotors (docs/estimation.md).
         half_dt = 0.5 * dt
         tx, ty, tz = half_dt * (p + p_next), half_dt * (q + q_next), half_dt * (r + r_next)
-        angle = _norm((tx, ty, tz))
+        angle = vector_norm((tx, ty, tz))
         half = 0.5 * angle
         scale = math.sin(half) / angle if angle > 1e-12 else 0.5
         dw, dx, dy, dz = math.cos(half), tx * scale, ty * scale, tz * scale
@@ -503,7 +500,7 @@ class Estimator:
         roll, pitch, yaw = euler
         # Third column of R(euler) (frames.rotation_matrix_from_euler), x and y rows.
         cr, sr = math.cos(roll), math.sin(roll)
-        cp, sp = math.cos(pitch), math.sin(pitch)
+        sp = math.sin(pitch)
         cy, sy = math.cos(yaw), math.sin(yaw)
         column = (cy * sp * cr + sy * sr, sy * sp * cr - cy * sr)
         m = self._airframe.mass
@@ -553,7 +550,7 @@ class Estimator:
         if q.shape == (4,):
             qw, qx, qy, qz = q.tolist()
             if all(math.isfinite(v) for v in (qw, qx, qy, qz)) \
-                    and _norm((qw, qx, qy, qz)) > 1e-6:
+                    and vector_norm((qw, qx, qy, qz)) > 1e-6:
                 z[0:3] = _euler_from_quat_normalized(qw, qx, qy, qz)
         z[3:6] = np.asarray(sample.gyro, dtype=float)
         z[6] = float(np.asarray(sample.position, dtype=float)[2])
@@ -700,38 +697,97 @@ class Estimator:
                                   np.linalg.inv)
 
     def _output(self, t: float) -> EstimatedState:
-        """EstimatedState with nav_msgs-style 6x6 covariances (pose in map, twist in body)."""
+        """EstimatedState with nav_msgs-style 6x6 covariances (pose in map, twist in body).
+
+        The covariances are built on first access (``_Estimate``): the node's message needs
+        them, the controllers and the FDI do not.
+        """
         x = self._att.x[:, 0]
-        P = self._att.P
-        Ph = self._hor.P
         phi, dphi, theta, dtheta, psi, dpsi, z, vz = x[:8].tolist()
         x_h, vx_h, _, y_h, vy_h, _ = self._hor.x[:, 0].tolist()
-        euler = np.array([phi, theta, psi])
-        euler_rates = np.array([dphi, dtheta, dpsi])
-        body_rates = body_rates_from_euler_rates(phi, theta, (dphi, dtheta, dpsi))
-        pose_cov = np.zeros((6, 6))
-        pose_cov[0:2, 0:2] = Ph[_POS_H_ROWS, _POS_H_COLS]
-        pose_cov[2:6, 2:6] = P[_POSE_ROWS, _POSE_COLS]
-        vel_cov_map = np.zeros((3, 3))
-        vel_cov_map[0:2, 0:2] = Ph[_VEL_H_ROWS, _VEL_H_COLS]
-        vel_cov_map[2, 2] = P[_VZ, _VZ]
-        rotation = rotation_matrix_from_euler(phi, theta, psi)
-        # The gyro rows of dh/dx restricted to the Euler-rate columns (_h_jacobian): W^-1.
-        sphi, cphi = math.sin(phi), math.cos(phi)
-        sth, cth = math.sin(theta), math.cos(theta)
-        jac = np.array([[1.0, 0.0, -sth], [0.0, cphi, sphi * cth], [0.0, -sphi, cphi * cth]])
-        twist_cov = np.zeros((6, 6))
-        twist_cov[:3, :3] = rotation.T @ vel_cov_map @ rotation
-        twist_cov[3:, 3:] = jac @ P[_RATE_ROWS, _RATE_COLS] @ jac.T
         finite = all(math.isfinite(v) for v in (phi, dphi, theta, dtheta, psi, dpsi, z, vz,
                                                 x_h, vx_h, y_h, vy_h)) \
             and bool(np.isfinite(x[8:]).all()) and bool(np.isfinite(self._hor.x).all())
         valid = finite and self._blind_steps <= self._config.max_blind_steps
-        return EstimatedState(t=t, position=np.array([x_h, y_h, z]),
-                              velocity=np.array([vx_h, vy_h, vz]), euler=euler,
-                              euler_rates=euler_rates, body_rates=body_rates,
-                              pose_covariance=pose_cov, twist_covariance=twist_cov,
-                              valid=valid)
+        return _Estimate(t=t, position=np.array([x_h, y_h, z]),
+                         velocity=np.array([vx_h, vy_h, vz]), euler=np.array([phi, theta, psi]),
+                         euler_rates=np.array([dphi, dtheta, dpsi]),
+                         body_rates=body_rates_from_euler_rates(phi, theta, (dphi, dtheta, dpsi)),
+                         valid=valid, covariance_source=(self._att.P, self._hor.P))
+
+
+def output_covariances(P: np.ndarray, Ph: np.ndarray, euler) -> tuple[np.ndarray, np.ndarray]:
+    """(pose, twist) 6x6 covariances of nav_msgs/Odometry from both filters' covariances.
+
+    Pose [x, y, z, roll, pitch, yaw] in map; twist [v (body), body rates]. The twist's
+    velocity block is R^T Cov(v_map) R and its rate block W^-1 Cov(Euler rates) W^-T
+    (the gyro rows of dh/dx restricted to the Euler-rate columns).
+    """
+    phi, theta, psi = (float(v) for v in euler)
+    pose_cov = np.zeros((6, 6))
+    pose_cov[0:2, 0:2] = Ph[_POS_H_ROWS, _POS_H_COLS]
+    pose_cov[2:6, 2:6] = P[_POSE_ROWS, _POSE_COLS]
+    vel_cov_map = np.zeros((3, 3))
+    vel_cov_map[0:2, 0:2] = Ph[_VEL_H_ROWS, _VEL_H_COLS]
+    vel_cov_map[2, 2] = P[_VZ, _VZ]
+    rotation = rotation_matrix_from_euler(phi, theta, psi)
+    sphi, cphi = math.sin(phi), math.cos(phi)
+    sth, cth = math.sin(theta), math.cos(theta)
+    jac = np.array([[1.0, 0.0, -sth], [0.0, cphi, sphi * cth], [0.0, -sphi, cphi * cth]])
+    twist_cov = np.zeros((6, 6))
+    twist_cov[:3, :3] = rotation.T @ vel_cov_map @ rotation
+    twist_cov[3:, 3:] = jac @ P[_RATE_ROWS, _RATE_COLS] @ jac.T
+    return pose_cov, twist_cov
+
+
+class _Estimate(EstimatedState):
+    """The estimator's EstimatedState: the 6x6 covariances are computed on first access.
+
+    Only the message to /ekf/odom carries them; the headless loop never reads them, and
+    building them was a tenth of the filter's cost. The filters' P arrays it keeps are
+    never modified afterwards (each step makes new ones), so the values are those of
+    step k whenever they are read. Assigning a covariance stores it as given.
+    """
+
+    def __init__(self, t, position, velocity, euler, euler_rates, body_rates,
+                 pose_covariance=None, twist_covariance=None, valid=True, *,
+                 covariance_source=None) -> None:
+        self.t, self.position, self.velocity = t, position, velocity
+        self.euler, self.euler_rates, self.body_rates = euler, euler_rates, body_rates
+        self.valid = valid
+        self._source = covariance_source
+        self._pose = pose_covariance
+        self._twist = twist_covariance
+
+    def _fill(self) -> None:
+        self._pose, self._twist = output_covariances(*self._source, self.euler)
+        self._source = None
+
+    @property
+    def pose_covariance(self) -> np.ndarray:
+        """6x6 pose covariance [x, y, z, roll, pitch, yaw] (map)."""
+        if self._pose is None:
+            self._fill()
+        return self._pose
+
+    @pose_covariance.setter
+    def pose_covariance(self, value) -> None:
+        if self._twist is None and self._source is not None:
+            self._fill()
+        self._pose = value
+
+    @property
+    def twist_covariance(self) -> np.ndarray:
+        """6x6 twist covariance [vx, vy, vz (body), p, q, r]."""
+        if self._twist is None:
+            self._fill()
+        return self._twist
+
+    @twist_covariance.setter
+    def twist_covariance(self, value) -> None:
+        if self._pose is None and self._source is not None:
+            self._fill()
+        self._twist = value
 
 
 def _block_index(rows) -> tuple[np.ndarray, np.ndarray]:

@@ -14,13 +14,24 @@ import numpy as np
 __all__ = [
     'quat_from_euler', 'euler_from_quat', 'rotation_matrix_from_quat',
     'rotation_matrix_from_euler', 'quat_multiply', 'quat_normalize',
-    'euler_rates_from_body_rates', 'body_rates_from_euler_rates', 'wrap_angle',
+    'euler_rates_from_body_rates', 'body_rates_from_euler_rates', 'wrap_angle', 'vector_norm',
 ]
 
 
 def wrap_angle(angle: float) -> float:
     """Wrap an angle to [-pi, pi) [rad]."""
     return (angle + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def vector_norm(values) -> float:
+    """Euclidean norm of a short vector of floats, exactly as numpy.linalg.norm computes it.
+
+    numpy takes sqrt(v . v) through BLAS ddot, whose summation (fused multiply-adds) can
+    differ from a Python sum in the last bit; this keeps closed-form code bit-identical to
+    the vector form it replaces.
+    """
+    v = np.array(values, dtype=float)
+    return math.sqrt(v.dot(v))
 
 
 def quat_from_euler(roll: float, pitch: float, yaw: float) -> np.ndarray:

@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from quadftc_ros.core.airframe import Airframe
-from quadftc_ros.core.frames import rotation_matrix_from_euler, wrap_angle
+from quadftc_ros.core.frames import vector_norm, wrap_angle
 from quadftc_ros.core.types import (
     AttitudeSetpoint,
     EstimatedState,
@@ -124,6 +124,10 @@ class PositionController:
         self.config = config or PositionControlConfig()
         self.config.validate()
         self._af = airframe_nominal
+        cfg = self.config
+        # Per-axis gains as floats for the hot path (read once; the node rebuilds the loop).
+        self._gains = tuple(_vec3(v).tolist() for v in (cfg.kp, cfg.ki, cfg.kd))
+        self._accel_limit = _vec3(cfg.accel_limit).tolist()
         self.reset()
 
     def reset(self) -> None:
@@ -146,47 +150,61 @@ class PositionController:
 
         Applies the thrust and tilt limits; ``clipped`` says whether they were active.
         """
+        ax, ay, az = np.asarray(accel, dtype=float).tolist()
+        roll, pitch, thrust, clipped = self._attitude(ax, ay, az, float(yaw))
+        return np.array([roll, pitch, yaw]), thrust, clipped
+
+    def _attitude(self, ax: float, ay: float, az: float, yaw: float
+                  ) -> tuple[float, float, float, bool]:
+        """attitude_from_acceleration in floats: (roll, pitch [rad], u_z [N], clipped)."""
         cfg = self.config
         g = self._af.gravity
-        mass = self._af.mass
-        force = np.asarray(accel, dtype=float) + np.array([0.0, 0.0, g])
+        # + (0, 0, g) as the vector form adds it (x + 0.0 also turns a -0.0 into 0.0).
+        fx, fy, fz = ax + 0.0, ay + 0.0, az + g
         clipped = False
         fz_min = cfg.thrust_min_ratio * g
-        if force[2] < fz_min:
-            force[2] = fz_min
+        if fz < fz_min:
+            fz = fz_min
             clipped = True
-        horizontal = float(np.hypot(force[0], force[1]))
-        h_max = force[2] * math.tan(cfg.tilt_max)
+        horizontal = float(np.hypot(fx, fy))
+        h_max = fz * math.tan(cfg.tilt_max)
         if horizontal > h_max:
-            force[:2] *= h_max / horizontal
+            ratio = h_max / horizontal
+            fx, fy = fx * ratio, fy * ratio
             clipped = True
-        norm = float(np.linalg.norm(force))
+        norm = vector_norm((fx, fy, fz))
         f_max = cfg.thrust_max_ratio * g
         if norm > f_max:
-            force *= f_max / norm
+            ratio = f_max / norm
+            fx, fy, fz = fx * ratio, fy * ratio, fz * ratio
             norm = f_max
             clipped = True
         c, s = math.cos(yaw), math.sin(yaw)
-        fx = c * force[0] + s * force[1]       # rotate by -psi_d into the heading frame
-        fy = -s * force[0] + c * force[1]
-        pitch = math.atan2(fx, force[2])
-        roll = -math.asin(max(-1.0, min(1.0, fy / norm)))
-        return np.array([roll, pitch, yaw]), mass * norm, clipped
+        hx = c * fx + s * fy       # rotate by -psi_d into the heading frame
+        hy = -s * fx + c * fy
+        pitch = math.atan2(hx, fz)
+        roll = -math.asin(max(-1.0, min(1.0, hy / norm)))
+        return roll, pitch, self._af.mass * norm, clipped
 
     def update(self, t: float, est: EstimatedState, sp: Setpoint) -> AttitudeSetpoint:
         """Estimate and trajectory point -> attitude setpoint (roll, pitch, yaw, thrust).
+
+        Per world axis in floats, with the operations of the vector form in the same order
+        (bit-identical to it).
 
         Raises:
             ValueError: on non-finite inputs (no state change).
 
         """
-        pos = np.asarray(est.position, dtype=float)
-        vel = np.asarray(est.velocity, dtype=float)
-        for name, arr in (('position', pos), ('velocity', vel), ('sp.position', sp.position),
-                          ('sp.velocity', sp.velocity), ('sp.acceleration', sp.acceleration)):
+        values = {}
+        for name, arr in (('position', est.position), ('velocity', est.velocity),
+                          ('sp.position', sp.position), ('sp.velocity', sp.velocity),
+                          ('sp.acceleration', sp.acceleration)):
             arr = np.asarray(arr, dtype=float)
-            if arr.shape != (3,) or not np.all(np.isfinite(arr)):
+            listed = arr.tolist() if arr.shape == (3,) else None
+            if listed is None or not all(math.isfinite(v) for v in listed):
                 raise ValueError(f'position loop: non-finite or malformed {name}: {arr}')
+            values[name] = listed
         if not (math.isfinite(sp.yaw) and math.isfinite(sp.yaw_rate)):
             raise ValueError('position loop: non-finite yaw setpoint')
         cfg = self.config
@@ -195,26 +213,35 @@ class PositionController:
             return AttitudeSetpoint(t=t, euler=np.array([0.0, 0.0, float(est.euler[2])]),
                                     thrust=0.0, yaw_enabled=sp.yaw_enabled)
         delay = cfg.delay_steps * cfg.ts
-        sp_pos = np.asarray(sp.position, dtype=float)
-        sp_vel = np.asarray(sp.velocity, dtype=float)
-        sp_acc = np.asarray(sp.acceleration, dtype=float)
+        ts = cfg.ts
+        pos, vel = values['position'], values['velocity']
+        sp_pos, sp_vel = values['sp.position'], values['sp.velocity']
+        sp_acc = values['sp.acceleration']
+        kp, ki, kd = self._gains
+        limit = self._accel_limit
         # This output acts `delay` later: compare the setpoint and the state both predicted
         # to that instant (a reference left at step k would lag by delay * velocity).
-        pe = (sp_pos + delay * sp_vel) - (pos + delay * vel)
-        ve = sp_vel - vel
-        jerk = np.zeros(3) if self._acc_prev is None else np.clip(
-            (sp_acc - self._acc_prev) / cfg.ts, -cfg.jerk_limit, cfg.jerk_limit)
-        self._acc_prev = sp_acc.copy()
-        if self._pe_prev is None:
-            self._pe_prev, self._ve_prev = pe.copy(), ve.copy()
-            # Start from the proportional/derivative part so the first output has no jump.
-            self._accum = np.clip(cfg.kp * pe + cfg.kd * ve, -cfg.accel_limit, cfg.accel_limit)
+        pe = [(sp_pos[i] + delay * sp_vel[i]) - (pos[i] + delay * vel[i]) for i in range(3)]
+        ve = [sp_vel[i] - vel[i] for i in range(3)]
+        if self._acc_prev is None:
+            jerk = [0.0, 0.0, 0.0]
         else:
-            self._accum = self._accum + cfg.kp * (pe - self._pe_prev) + cfg.ki * cfg.ts * pe \
-                + cfg.kd * (ve - self._ve_prev)                              # Eq 40
-        self._accum = np.clip(self._accum, -cfg.accel_limit, cfg.accel_limit)
-        ff = sp_acc + delay * jerk
-        demand = self._accum + ff
+            jerk = [_clip_as_numpy((sp_acc[i] - self._acc_prev[i]) / ts, -cfg.jerk_limit,
+                                   cfg.jerk_limit) for i in range(3)]
+        self._acc_prev = np.array(sp_acc)
+        if self._pe_prev is None:
+            self._pe_prev, self._ve_prev = np.array(pe), np.array(ve)
+            # Start from the proportional/derivative part so the first output has no jump.
+            accum = [_clip_as_numpy(kp[i] * pe[i] + kd[i] * ve[i], -limit[i], limit[i])
+                     for i in range(3)]
+        else:
+            accum = self._accum.tolist()
+            pe_prev, ve_prev = self._pe_prev.tolist(), self._ve_prev.tolist()
+            accum = [accum[i] + kp[i] * (pe[i] - pe_prev[i]) + ki[i] * ts * pe[i]
+                     + kd[i] * (ve[i] - ve_prev[i]) for i in range(3)]         # Eq 40
+        accum = [_clip_as_numpy(accum[i], -limit[i], limit[i]) for i in range(3)]
+        ff = [sp_acc[i] + delay * jerk[i] for i in range(3)]
+        demand = [accum[i] + ff[i] for i in range(3)]
         # The thrust direction is decomposed on the heading the vehicle will have when this
         # setpoint acts (the prediction over the pipeline delay), not on psi_d: the same as
         # psi_d in normal flight, and still right while the heading error is large or the
@@ -222,31 +249,49 @@ class PositionController:
         yaw_tilt = wrap_angle(float(est.euler[2]) + delay * float(est.euler_rates[2]))
         if sp.yaw_enabled:
             yaw_cmd = float(sp.yaw)
-            yaw_rate_ff = float(np.clip(sp.yaw_rate, -cfg.yaw_rate_limit, cfg.yaw_rate_limit))
+            yaw_rate_ff = _clip_as_numpy(float(sp.yaw_rate), -cfg.yaw_rate_limit,
+                                         cfg.yaw_rate_limit)
         else:
             yaw_cmd, yaw_rate_ff = yaw_tilt, 0.0
-        euler, thrust, clipped = self.attitude_from_acceleration(demand, yaw_tilt)
+        roll, pitch, thrust, clipped = self._attitude(*demand, yaw_tilt)
         # The wanted thrust direction [map] (body z of that attitude), also for a law that
         # steers by it (the three-rotor law): roll/pitch mean it only together with yaw_tilt.
-        direction = rotation_matrix_from_euler(*euler)[:, 2]
+        # (Third column of frames.rotation_matrix_from_euler.)
+        cr, sr = math.cos(roll), math.sin(roll)
+        cp, sp_ = math.cos(pitch), math.sin(pitch)
+        cy, sy = math.cos(yaw_tilt), math.sin(yaw_tilt)
+        direction = (cy * sp_ * cr + sy * sr, sy * sp_ * cr - cy * sr, cp * cr)
         if clipped:
             # Back-calculation: hold the accumulator at what was delivered.
-            delivered = thrust / self._af.mass * direction - np.array([0.0, 0.0, self._af.gravity])
-            self._accum = np.clip(delivered - ff, -cfg.accel_limit, cfg.accel_limit)
-        euler[2] = yaw_cmd
+            per_mass = thrust / self._af.mass
+            delivered = (per_mass * direction[0] - 0.0, per_mass * direction[1] - 0.0,
+                         per_mass * direction[2] - self._af.gravity)
+            accum = [_clip_as_numpy(delivered[i] - ff[i], -limit[i], limit[i])
+                     for i in range(3)]
+        self._accum = np.array(accum)
         # Roll/pitch-rate feed-forward: the rate of the attitude that the feed-forward
         # acceleration alone needs (the jerk of the setpoint, through Eq 41).
-        tilt_ff = self.attitude_from_acceleration(ff, yaw_tilt)[0][:2]
-        tilt_rate_ff = np.zeros(2) if self._tilt_ff_prev is None \
-            else np.clip((tilt_ff - self._tilt_ff_prev) / cfg.ts, -cfg.tilt_rate_ff_limit,
-                         cfg.tilt_rate_ff_limit)
-        self._tilt_ff_prev = tilt_ff
+        tilt_ff = self._attitude(*ff, yaw_tilt)[:2]
+        if self._tilt_ff_prev is None:
+            tilt_rate_ff = (0.0, 0.0)
+        else:
+            bound = cfg.tilt_rate_ff_limit
+            tilt_rate_ff = tuple(_clip_as_numpy((tilt_ff[i] - self._tilt_ff_prev[i]) / ts,
+                                                -bound, bound) for i in range(2))
+        self._tilt_ff_prev = np.array(tilt_ff)
         self.saturated = clipped
-        self.last_accel = demand
-        self._pe_prev, self._ve_prev = pe, ve
-        return AttitudeSetpoint(t=t + delay, euler=euler, thrust=thrust,
+        self.last_accel = np.array(demand)
+        self._pe_prev, self._ve_prev = np.array(pe), np.array(ve)
+        return AttitudeSetpoint(t=t + delay, euler=np.array([roll, pitch, yaw_cmd]),
+                                thrust=thrust,
                                 euler_rates_ff=np.array([*tilt_rate_ff, yaw_rate_ff]),
-                                yaw_enabled=sp.yaw_enabled, thrust_direction=direction)
+                                yaw_enabled=sp.yaw_enabled, thrust_direction=np.array(direction))
+
+
+def _clip_as_numpy(value: float, low: float, high: float) -> float:
+    """np.clip of one float (its comparisons, so that even the sign of a zero is the same)."""
+    value = value if value > low else low
+    return value if value < high else high
 
 
 class WaypointReference:

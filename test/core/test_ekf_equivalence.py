@@ -42,7 +42,7 @@ def test_update_equals_filterpy_extended_kalman_filter_bit_for_bit():
         hx = rng.standard_normal((8, 1))
         reference = ExtendedKalmanFilter(dim_x=12, dim_z=8)
         reference.x, reference.P = x.copy(), P.copy()
-        reference.update(z, HJacobian=lambda _x: H, Hx=lambda _x: hx, R=R,
+        reference.update(z, HJacobian=lambda _x, H=H: H, Hx=lambda _x, hx=hx: hx, R=R,
                          residual=lambda a, b: _wrap_residual(a, b, [0, 2]))
         x_new, P_new = ekf_update(x, P, _wrap_residual(z, hx, [0, 2]), H, R, np.eye(12),
                                   scipy.linalg.inv)

@@ -20,7 +20,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from quadftc_ros.core.airframe import Airframe
-from quadftc_ros.core.dynamics import params_from_airframe, rk4_step, rotor_inputs
+from quadftc_ros.core.dynamics import (
+    params_from_airframe,
+    period_integrator,
+    rk4_step,
+    rotor_inputs,
+)
 from quadftc_ros.core.motors import motor_targets, stage_decay_factors
 from quadftc_ros.core.sensors import SensorModel, SensorNoiseConfig
 from quadftc_ros.core.types import SensorSample, TouchdownReport, VehicleState
@@ -176,6 +181,8 @@ class Simulator:
         self._h = self.output_period / self._substeps
         self._decay = stage_decay_factors(self.airframe.motor_bandwidth, self._h,
                                           self._substeps)
+        self._decay_tuple = tuple(self._decay)
+        self._integrate = period_integrator()
         self._decay_period = math.exp(-self.airframe.motor_bandwidth * self.output_period)
         self._rng.bit_generator.state = self._rng_state
         self._sensors = SensorModel(cfg.noise, self._rng)
@@ -288,7 +295,16 @@ class Simulator:
         ground = self.config.ground_height
         w_end = None
         t_event = self._next_event_time()
-        for j in range(n):
+        done = False
+        if not self.on_ground and t_event >= (first + n) / rate - _TIME_EPS:
+            # No event in this period and in the air: the whole period in one (compiled)
+            # call; it equals the loop below to the bit. A touch of the ground falls back
+            # to the loop, which handles the contact.
+            x_end, done = self._integrate(params, x, h, self._decay_tuple, tuple(targets),
+                                          tuple(gaps), tuple(self._eff), n, ground)
+            if done:
+                x = x_end
+        for j in range(0 if done else n):
             t_a = (first + j) / rate
             t_b = (first + j + 1) / rate
             x_prev = x

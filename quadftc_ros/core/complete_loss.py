@@ -139,9 +139,9 @@ def lost_motor(effectiveness, threshold: float) -> int | None:
     """
     if effectiveness is None:
         return None
-    eff = np.asarray(effectiveness, dtype=float)
-    lost = np.flatnonzero(eff < threshold)
-    return int(lost[0]) if lost.size == 1 else None
+    lost = [i for i, e in enumerate(np.asarray(effectiveness, dtype=float).reshape(-1).tolist())
+            if e < threshold]
+    return lost[0] if len(lost) == 1 else None
 
 
 def primary_axis(motor: int, cone_deg: float) -> np.ndarray:

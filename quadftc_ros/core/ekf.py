@@ -521,8 +521,9 @@ class Estimator:
 
     def _h(self, x: np.ndarray) -> np.ndarray:
         """h(x): [phi, theta, psi, p, q, r, z, z_dot] (Eq 45 with body-rate gyro rows)."""
-        rates = body_rates_from_euler_rates(x[0], x[2], x[list(_RATE)])
-        return np.array([x[0], x[2], x[4], rates[0], rates[1], rates[2], x[_Z], x[_VZ]])
+        phi, dphi, theta, dtheta, psi, dpsi, z, vz = x[:8].tolist()
+        p, q, r = body_rates_from_euler_rates(phi, theta, (dphi, dtheta, dpsi)).tolist()
+        return np.array([phi, theta, psi, p, q, r, z, vz])
 
     def _h_jacobian(self, x: np.ndarray) -> np.ndarray:
         """dh/dx (8 x 12): identity rows except the gyro rows (W^-1 and its angle terms)."""
@@ -544,24 +545,29 @@ class Estimator:
 
     def _attitude_measurement(self, sample: SensorSample) -> np.ndarray:
         """The 8-vector z_a; NaN where a sensor component is missing or invalid."""
-        z = np.full(8, np.nan)
-        q = sample.attitude if isinstance(sample.attitude, np.ndarray) \
-            else np.asarray(sample.attitude, dtype=float)
+        angles = (math.nan, math.nan, math.nan)
+        q = np.asarray(sample.attitude, dtype=float)
         if q.shape == (4,):
             qw, qx, qy, qz = q.tolist()
             if all(math.isfinite(v) for v in (qw, qx, qy, qz)) \
                     and vector_norm((qw, qx, qy, qz)) > 1e-6:
-                z[0:3] = _euler_from_quat_normalized(qw, qx, qy, qz)
-        z[3:6] = np.asarray(sample.gyro, dtype=float)
-        z[6] = float(np.asarray(sample.position, dtype=float)[2])
-        z[7] = float(np.asarray(sample.velocity, dtype=float)[2])
-        return z
+                angles = _euler_from_quat_normalized(qw, qx, qy, qz)
+        gyro = np.asarray(sample.gyro, dtype=float)
+        if gyro.shape != (3,):
+            raise ValueError(f'gyro must have 3 entries, got shape {gyro.shape}')
+        return np.array([*angles, *gyro.tolist(),
+                         float(np.asarray(sample.position, dtype=float)[2]),
+                         float(np.asarray(sample.velocity, dtype=float)[2])])
 
-    def _onset_inflation(self, z: np.ndarray, rows: list[bool], H: np.ndarray) -> None:
-        """Torque-onset gate: inflate d on axes whose gyro innovation is too large."""
+    def _onset_inflation(self, z: np.ndarray, rows: list[bool], H: np.ndarray,
+                         hx: np.ndarray) -> None:
+        """Torque-onset gate: inflate d on axes whose gyro innovation is too large.
+
+        ``hx`` is h(x) of the current state (the caller's, the state is the same).
+        """
         cfg = self._config
         P = self._att.P
-        y = (z[3:6] - self._h(self._att.x[:, 0])[3:6]).tolist()
+        y = (z[3:6] - hx[3:6]).tolist()
         for axis in range(3):
             row = 3 + axis
             if not rows[row]:
@@ -660,8 +666,8 @@ class Estimator:
         att = self._att
         if complete or any(rows):
             H = self._h_jacobian(att.x[:, 0])
-            self._onset_inflation(z, rows, H)
             hx = self._h(att.x[:, 0])
+            self._onset_inflation(z, rows, H, hx)
             if complete:
                 y = _wrap_residual(z.reshape(-1, 1), hx.reshape(-1, 1), [0, 2])
                 R = self._att_R

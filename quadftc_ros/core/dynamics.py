@@ -28,6 +28,7 @@ Model choices (see docs/simulator.md):
 from __future__ import annotations
 
 import math
+import types
 from collections.abc import Sequence
 from typing import NamedTuple
 
@@ -88,161 +89,161 @@ def params_from_airframe(airframe: Airframe) -> DynamicsParams:
     )
 
 
-def _identity(function):
-    return function
+def rotor_inputs(params: DynamicsParams, speeds: Sequence[float],
+                 effectiveness: Sequence[float]) -> Inputs:
+    """Rotor speeds -> generalised inputs (Eqs 5-7 with the fault of Eqs 9-10).
 
+    Args:
+        params: from :func:`params_from_airframe`.
+        speeds: Omega_1..4 [rad/s], >= 0.
+        effectiveness: 1 - f_i per rotor [-] (f_i the loss).
 
-def _kernels(jit=_identity):
-    """The step functions, each passed through ``jit``.
+    Returns:
+        (u_z [N], u_phi [N m], u_theta [N m], u_psi [N m], Omega [rad/s]) with
+        u_z = sum T_i, u_phi = l (T2 - T4), u_theta = l (T3 - T1),
+        u_psi = k (T1 + T3 - T2 - T4), Omega = Omega1 - Omega2 + Omega3 - Omega4.
 
-    With the identity (the module's public functions) they are plain Python; with
-    numba.njit (core/compiled.py) the same source is compiled, and a compiled function
-    calls the compiled versions of the others. The arithmetic is plain IEEE float math in
-    both (no fast-math), so both give the same numbers to the bit (test_compiled checks it).
     """
-
-    @jit
-    def rotor_inputs(params: DynamicsParams, speeds: Sequence[float],
-                     effectiveness: Sequence[float]) -> Inputs:
-        """Rotor speeds -> generalised inputs (Eqs 5-7 with the fault of Eqs 9-10).
-
-        Args:
-            params: from :func:`params_from_airframe`.
-            speeds: Omega_1..4 [rad/s], >= 0.
-            effectiveness: 1 - f_i per rotor [-] (f_i the loss).
-
-        Returns:
-            (u_z [N], u_phi [N m], u_theta [N m], u_psi [N m], Omega [rad/s]) with
-            u_z = sum T_i, u_phi = l (T2 - T4), u_theta = l (T3 - T1),
-            u_psi = k (T1 + T3 - T2 - T4), Omega = Omega1 - Omega2 + Omega3 - Omega4.
-
-        """
-        w1, w2, w3, w4 = speeds
-        e1, e2, e3, e4 = effectiveness
-        b = params.thrust_coefficient
-        t1 = e1 * b * w1 * w1
-        t2 = e2 * b * w2 * w2
-        t3 = e3 * b * w3 * w3
-        t4 = e4 * b * w4 * w4
-        arm = params.arm_length
-        return (t1 + t2 + t3 + t4, arm * (t2 - t4), arm * (t3 - t1),
-                params.torque_ratio * (t1 + t3 - t2 - t4), w1 - w2 + w3 - w4)
+    w1, w2, w3, w4 = speeds
+    e1, e2, e3, e4 = effectiveness
+    b = params.thrust_coefficient
+    t1 = e1 * b * w1 * w1
+    t2 = e2 * b * w2 * w2
+    t3 = e3 * b * w3 * w3
+    t4 = e4 * b * w4 * w4
+    arm = params.arm_length
+    return (t1 + t2 + t3 + t4, arm * (t2 - t4), arm * (t3 - t1),
+            params.torque_ratio * (t1 + t3 - t2 - t4), w1 - w2 + w3 - w4)
 
 
-    @jit
-    def _rates(params: DynamicsParams, vx: float, vy: float, vz: float, qw: float, qx: float,
-               qy: float, qz: float, p: float, q: float, r: float,
-               w: Sequence[float]) -> tuple[float, ...]:
-        """Derivatives of (v, q, omega): everything in the state derivative but p_dot = v."""
-        (inv_m, g, kxm, kym, kzm, cx, cy, cz, iix, iiy, iiz, jx, jy, dx, dy, dz,
-         _b, _l, _k) = params
-        u_z, u_phi, u_theta, u_psi, omega = w
-        a = u_z * inv_m
-        # Body z axis expressed in the map: the third column of R(q) in Eq 1.
-        return (
-            a * 2.0 * (qx * qz + qw * qy) - kxm * vx,
-            a * 2.0 * (qy * qz - qw * qx) - kym * vy,
-            a * (1.0 - 2.0 * (qx * qx + qy * qy)) - g - kzm * vz,
-            -0.5 * (qx * p + qy * q + qz * r),
-            0.5 * (qw * p + qy * r - qz * q),
-            0.5 * (qw * q + qz * p - qx * r),
-            0.5 * (qw * r + qx * q - qy * p),
-            cx * q * r + u_phi * iix + jx * q * omega - dx * p * abs(p),
-            cy * p * r + u_theta * iiy - jy * p * omega - dy * q * abs(q),
-            cz * p * q + u_psi * iiz - dz * r * abs(r),
-        )
+def _rates(params: DynamicsParams, vx: float, vy: float, vz: float, qw: float, qx: float,
+           qy: float, qz: float, p: float, q: float, r: float,
+           w: Sequence[float]) -> tuple[float, ...]:
+    """Derivatives of (v, q, omega): everything in the state derivative but p_dot = v."""
+    (inv_m, g, kxm, kym, kzm, cx, cy, cz, iix, iiy, iiz, jx, jy, dx, dy, dz,
+     _b, _l, _k) = params
+    u_z, u_phi, u_theta, u_psi, omega = w
+    a = u_z * inv_m
+    # Body z axis expressed in the map: the third column of R(q) in Eq 1.
+    return (
+        a * 2.0 * (qx * qz + qw * qy) - kxm * vx,
+        a * 2.0 * (qy * qz - qw * qx) - kym * vy,
+        a * (1.0 - 2.0 * (qx * qx + qy * qy)) - g - kzm * vz,
+        -0.5 * (qx * p + qy * q + qz * r),
+        0.5 * (qw * p + qy * r - qz * q),
+        0.5 * (qw * q + qz * p - qx * r),
+        0.5 * (qw * r + qx * q - qy * p),
+        cx * q * r + u_phi * iix + jx * q * omega - dx * p * abs(p),
+        cy * p * r + u_theta * iiy - jy * p * omega - dy * q * abs(q),
+        cz * p * q + u_psi * iiz - dz * r * abs(r),
+    )
 
 
-    @jit
-    def rk4_step(params: DynamicsParams, x: Sequence[float], h: float, w_start: Sequence[float],
-                 w_mid: Sequence[float], w_end: Sequence[float]) -> State:
-        """One classical 4th-order Runge-Kutta step of length h [s], quaternion renormalised.
+def rk4_step(params: DynamicsParams, x: Sequence[float], h: float, w_start: Sequence[float],
+             w_mid: Sequence[float], w_end: Sequence[float]) -> State:
+    """One classical 4th-order Runge-Kutta step of length h [s], quaternion renormalised.
 
-        The inputs are time-varying within the step (the motor lag), so they are given at the
-        three RK4 stage times t, t + h/2 and t + h; the caller evaluates them exactly.
-        Written out in scalars (the derivative does not depend on the position, so the stages
-        carry only v, q, omega): this is the simulator's hot loop, ~3x faster than the generic
-        vector form, and equal to it to rounding (test_dynamics checks this).
-        """
-        px, py, pz, vx, vy, vz, qw, qx, qy, qz, p, q, r = x
-        h2 = 0.5 * h
-        ax1, ay1, az1, dw1, dx1, dy1, dz1, dp1, dq1, dr1 = _rates(
-            params, vx, vy, vz, qw, qx, qy, qz, p, q, r, w_start)
-        vx2, vy2, vz2 = vx + h2 * ax1, vy + h2 * ay1, vz + h2 * az1
-        ax2, ay2, az2, dw2, dx2, dy2, dz2, dp2, dq2, dr2 = _rates(
-            params, vx2, vy2, vz2, qw + h2 * dw1, qx + h2 * dx1, qy + h2 * dy1, qz + h2 * dz1,
-            p + h2 * dp1, q + h2 * dq1, r + h2 * dr1, w_mid)
-        vx3, vy3, vz3 = vx + h2 * ax2, vy + h2 * ay2, vz + h2 * az2
-        ax3, ay3, az3, dw3, dx3, dy3, dz3, dp3, dq3, dr3 = _rates(
-            params, vx3, vy3, vz3, qw + h2 * dw2, qx + h2 * dx2, qy + h2 * dy2, qz + h2 * dz2,
-            p + h2 * dp2, q + h2 * dq2, r + h2 * dr2, w_mid)
-        vx4, vy4, vz4 = vx + h * ax3, vy + h * ay3, vz + h * az3
-        ax4, ay4, az4, dw4, dx4, dy4, dz4, dp4, dq4, dr4 = _rates(
-            params, vx4, vy4, vz4, qw + h * dw3, qx + h * dx3, qy + h * dy3, qz + h * dz3,
-            p + h * dp3, q + h * dq3, r + h * dr3, w_end)
-        h6 = h / 6.0
-        qw += h6 * (dw1 + 2.0 * (dw2 + dw3) + dw4)
-        qx += h6 * (dx1 + 2.0 * (dx2 + dx3) + dx4)
-        qy += h6 * (dy1 + 2.0 * (dy2 + dy3) + dy4)
-        qz += h6 * (dz1 + 2.0 * (dz2 + dz3) + dz4)
-        inv = 1.0 / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
-        return (
-            px + h6 * (vx + 2.0 * (vx2 + vx3) + vx4),
-            py + h6 * (vy + 2.0 * (vy2 + vy3) + vy4),
-            pz + h6 * (vz + 2.0 * (vz2 + vz3) + vz4),
-            vx + h6 * (ax1 + 2.0 * (ax2 + ax3) + ax4),
-            vy + h6 * (ay1 + 2.0 * (ay2 + ay3) + ay4),
-            vz + h6 * (az1 + 2.0 * (az2 + az3) + az4),
-            qw * inv, qx * inv, qy * inv, qz * inv,
-            p + h6 * (dp1 + 2.0 * (dp2 + dp3) + dp4),
-            q + h6 * (dq1 + 2.0 * (dq2 + dq3) + dq4),
-            r + h6 * (dr1 + 2.0 * (dr2 + dr3) + dr4),
-        )
+    The inputs are time-varying within the step (the motor lag), so they are given at the
+    three RK4 stage times t, t + h/2 and t + h; the caller evaluates them exactly.
+    Written out in scalars (the derivative does not depend on the position, so the stages
+    carry only v, q, omega): this is the simulator's hot loop, ~3x faster than the generic
+    vector form, and equal to it to rounding (test_dynamics checks this).
+    """
+    px, py, pz, vx, vy, vz, qw, qx, qy, qz, p, q, r = x
+    h2 = 0.5 * h
+    ax1, ay1, az1, dw1, dx1, dy1, dz1, dp1, dq1, dr1 = _rates(
+        params, vx, vy, vz, qw, qx, qy, qz, p, q, r, w_start)
+    vx2, vy2, vz2 = vx + h2 * ax1, vy + h2 * ay1, vz + h2 * az1
+    ax2, ay2, az2, dw2, dx2, dy2, dz2, dp2, dq2, dr2 = _rates(
+        params, vx2, vy2, vz2, qw + h2 * dw1, qx + h2 * dx1, qy + h2 * dy1, qz + h2 * dz1,
+        p + h2 * dp1, q + h2 * dq1, r + h2 * dr1, w_mid)
+    vx3, vy3, vz3 = vx + h2 * ax2, vy + h2 * ay2, vz + h2 * az2
+    ax3, ay3, az3, dw3, dx3, dy3, dz3, dp3, dq3, dr3 = _rates(
+        params, vx3, vy3, vz3, qw + h2 * dw2, qx + h2 * dx2, qy + h2 * dy2, qz + h2 * dz2,
+        p + h2 * dp2, q + h2 * dq2, r + h2 * dr2, w_mid)
+    vx4, vy4, vz4 = vx + h * ax3, vy + h * ay3, vz + h * az3
+    ax4, ay4, az4, dw4, dx4, dy4, dz4, dp4, dq4, dr4 = _rates(
+        params, vx4, vy4, vz4, qw + h * dw3, qx + h * dx3, qy + h * dy3, qz + h * dz3,
+        p + h * dp3, q + h * dq3, r + h * dr3, w_end)
+    h6 = h / 6.0
+    qw += h6 * (dw1 + 2.0 * (dw2 + dw3) + dw4)
+    qx += h6 * (dx1 + 2.0 * (dx2 + dx3) + dx4)
+    qy += h6 * (dy1 + 2.0 * (dy2 + dy3) + dy4)
+    qz += h6 * (dz1 + 2.0 * (dz2 + dz3) + dz4)
+    inv = 1.0 / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+    return (
+        px + h6 * (vx + 2.0 * (vx2 + vx3) + vx4),
+        py + h6 * (vy + 2.0 * (vy2 + vy3) + vy4),
+        pz + h6 * (vz + 2.0 * (vz2 + vz3) + vz4),
+        vx + h6 * (ax1 + 2.0 * (ax2 + ax3) + ax4),
+        vy + h6 * (ay1 + 2.0 * (ay2 + ay3) + ay4),
+        vz + h6 * (az1 + 2.0 * (az2 + az3) + az4),
+        qw * inv, qx * inv, qy * inv, qz * inv,
+        p + h6 * (dp1 + 2.0 * (dp2 + dp3) + dp4),
+        q + h6 * (dq1 + 2.0 * (dq2 + dq3) + dq4),
+        r + h6 * (dr1 + 2.0 * (dr2 + dr3) + dr4),
+    )
 
-    @jit
-    def integrate_period(params, x, h, decay, targets, gaps, effectiveness, substeps, ground):
-        """``substeps`` RK4 steps of h [s] with the exact lag speeds at the stage times.
+def integrate_period(params, x, h, decay, targets, gaps, effectiveness, substeps, ground):
+    """``substeps`` RK4 steps of h [s] with the exact lag speeds at the stage times.
 
-        The simulator's inner loop for a period without a fault event, as one call: the
-        rotor speeds at stage m are c + g decay[m] (decay from motors.stage_decay_factors),
-        ``targets`` c and ``gaps`` g per rotor, the inputs at the end of a substep reused as
-        the start of the next. Returns (x, True) after the last substep, or (x, False) as
-        soon as a substep ends at or below ``ground`` [m] (the caller then handles the
-        contact from the start of the period).
-        """
-        c1, c2, c3, c4 = targets
-        g1, g2, g3, g4 = gaps
-        f = decay[0]
-        w_end = rotor_inputs(params, (c1 + g1 * f, c2 + g2 * f, c3 + g3 * f, c4 + g4 * f),
-                             effectiveness)
-        for j in range(substeps):
-            f = decay[2 * j + 1]
-            w_mid = rotor_inputs(params, (c1 + g1 * f, c2 + g2 * f, c3 + g3 * f,
-                                          c4 + g4 * f), effectiveness)
-            f = decay[2 * j + 2]
-            w_next = rotor_inputs(params, (c1 + g1 * f, c2 + g2 * f, c3 + g3 * f,
-                                           c4 + g4 * f), effectiveness)
-            x = rk4_step(params, x, h, w_end, w_mid, w_next)
-            w_end = w_next
-            if x[2] <= ground:
-                return x, False
-        return x, True
-
-    return rotor_inputs, _rates, rk4_step, integrate_period
+    The simulator's inner loop for a period without a fault event, as one call: the
+    rotor speeds at stage m are c + g decay[m] (decay from motors.stage_decay_factors),
+    ``targets`` c and ``gaps`` g per rotor, the inputs at the end of a substep reused as
+    the start of the next. Returns (x, True) after the last substep, or (x, False) as
+    soon as a substep ends at or below ``ground`` [m] (the caller then handles the
+    contact from the start of the period).
+    """
+    c1, c2, c3, c4 = targets
+    g1, g2, g3, g4 = gaps
+    f = decay[0]
+    w_end = rotor_inputs(params, (c1 + g1 * f, c2 + g2 * f, c3 + g3 * f, c4 + g4 * f),
+                         effectiveness)
+    for j in range(substeps):
+        f = decay[2 * j + 1]
+        w_mid = rotor_inputs(params, (c1 + g1 * f, c2 + g2 * f, c3 + g3 * f,
+                                      c4 + g4 * f), effectiveness)
+        f = decay[2 * j + 2]
+        w_next = rotor_inputs(params, (c1 + g1 * f, c2 + g2 * f, c3 + g3 * f,
+                                       c4 + g4 * f), effectiveness)
+        x = rk4_step(params, x, h, w_end, w_mid, w_next)
+        w_end = w_next
+        if x[2] <= ground:
+            return x, False
+    return x, True
 
 
-rotor_inputs, _rates, rk4_step, integrate_period = _kernels()
+#: Functions of the step that period_integrator compiles (each calls the others by name).
+_KERNEL_NAMES = ('rotor_inputs', '_rates', 'rk4_step', 'integrate_period')
 _compiled_period = None
 
 
 def period_integrator():
-    """integrate_period compiled with numba (core/compiled.py), or the Python one."""
+    """integrate_period compiled with numba (core/compiled.py), or the Python one.
+
+    The compiled functions are copies of this module's (same code objects) whose global
+    names resolve to each other's compiled versions, so one source serves both: the
+    plain-Python functions stay what every other caller uses. numba's arithmetic is plain
+    IEEE float math (no fast-math), so both give the same numbers to the bit
+    (test/core/test_compiled.py); the machine code is cached next to this file.
+    """
     global _compiled_period
     if _compiled_period is None:
         from quadftc_ros.core import compiled
 
         jit = compiled.jit()
-        _compiled_period = integrate_period if jit is None else _kernels(jit)[3]
+        if jit is None:
+            _compiled_period = integrate_period
+        else:
+            namespace = dict(globals())
+            for name in _KERNEL_NAMES:
+                function = globals()[name]
+                clone = types.FunctionType(function.__code__, namespace, function.__name__,
+                                           function.__defaults__)
+                clone.__qualname__, clone.__doc__ = function.__qualname__, function.__doc__
+                clone.__module__ = function.__module__
+                namespace[name] = jit(clone)
+            _compiled_period = namespace['integrate_period']
     return _compiled_period
 
 

@@ -1,9 +1,12 @@
-"""Closed-loop regression check: save the logs of two flights, or compare two saved sets.
+"""Closed-loop regression check: save the logs of five flights, or compare two saved sets.
 
-The flights are the control bench's nominal 20 s flight and its 30 % loss on motor 1 at
-t = 10 s (bench/control_scenarios.py ``run()``, EKF + FDI, noise on). Besides the
-ClosedLoop log, every EstimatedState (with its covariances) and every FaultEstimate is
-recorded, so that a change in a value no downstream stage uses still shows.
+The flights (``FLIGHTS``) are 20 s runs of bench/control_scenarios.py ``run()`` (EKF + FDI,
+noise on): the nominal flight, 30 % on motor 1 at t = 10 s, 70 % on motor 2 with the
+supervisor-like descent (three-rotor law, and without it: the NDI loop's spinning-frame
+branch), and the PID rate loop at 30 %. Besides the ClosedLoop log (which has the
+effectiveness the FDI gave), every EstimatedState with its covariances and the EKF's final
+state, covariances and counters are recorded, so that a change in a value no downstream
+stage uses still shows.
 
     python tools/closed_loop_logs.py save DIR        # with the tree under test first on sys.path
     python tools/closed_loop_logs.py compare DIR_A DIR_B

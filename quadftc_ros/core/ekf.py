@@ -4,7 +4,8 @@ Both are driven by the thrusts of the measured rotor speeds.
 
 Design (docs/estimation.md has the derivation and the choice of Q and R):
 
-* Attitude/altitude filter (filterpy ``ExtendedKalmanFilter``), 12 states::
+* Attitude/altitude filter (the EKF update of filterpy's ``ExtendedKalmanFilter``, written
+  out in ``ekf_update``), 12 states::
 
       x_a = [phi, phi_dot, theta, theta_dot, psi, psi_dot, z, z_dot,  d_p, d_q, d_r, d_z]
              ^ the paper's 8 states (Eq 44 order)                       ^ disturbances
@@ -29,9 +30,10 @@ Design (docs/estimation.md has the derivation and the choice of Q and R):
   takes the new acceleration. Outside such events the gyro is weighted by the model and
   the estimate is far smoother than the raw gyro.
 
-* Horizontal filter (filterpy ``KalmanFilter``), 6 states ``[x, vx, bx, y, vy, by]`` [m,
-  m/s, m/s^2, map]: driven by the thrust direction (Eq 1, nominal, from the attitude
-  filter), b the acceleration bias, corrected by GNSS position and velocity.
+* Horizontal filter (filterpy's ``KalmanFilter`` update, the same ``ekf_update``), 6 states
+  ``[x, vx, bx, y, vy, by]`` [m, m/s, m/s^2, map]: driven by the thrust direction (Eq 1,
+  nominal, from the attitude filter), b the acceleration bias, corrected by GNSS position
+  and velocity.
 """
 
 from __future__ import annotations
@@ -57,8 +59,8 @@ from quadftc_ros.core.frames import (
 from quadftc_ros.core.rotors import allocation_matrix
 from quadftc_ros.core.types import EstimatedState, SensorSample
 
-__all__ = ['EkfConfig', 'Estimator', 'load_ekf_config', 'ATTITUDE_STATE_NAMES',
-           'HORIZONTAL_STATE_NAMES']
+__all__ = ['EkfConfig', 'Estimator', 'load_ekf_config', 'ekf_update', 'output_covariances',
+           'ATTITUDE_STATE_NAMES', 'HORIZONTAL_STATE_NAMES']
 
 #: Order of the attitude/altitude filter state (the first eight are the paper's Eq 44).
 ATTITUDE_STATE_NAMES = ('phi', 'phi_dot', 'theta', 'theta_dot', 'psi', 'psi_dot', 'z',

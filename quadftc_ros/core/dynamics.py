@@ -28,13 +28,15 @@ Model choices (see docs/simulator.md):
 from __future__ import annotations
 
 import math
+import types
 from collections.abc import Sequence
 from typing import NamedTuple
 
 from quadftc_ros.core.airframe import Airframe
 
 __all__ = ['STATE_SIZE', 'DynamicsParams', 'params_from_airframe', 'rotor_inputs',
-           'derivative', 'rk4_step', 'normalize_state']
+           'derivative', 'rk4_step', 'normalize_state', 'integrate_period',
+           'period_integrator']
 
 #: Length of the flat state tuple.
 STATE_SIZE = 13
@@ -137,33 +139,6 @@ def _rates(params: DynamicsParams, vx: float, vy: float, vz: float, qw: float, q
     )
 
 
-def derivative(params: DynamicsParams, x: Sequence[float], w: Sequence[float]) -> State:
-    """x_dot = f(x, w): Eqs 1-4 with the attitude as a quaternion.
-
-    Args:
-        params: from :func:`params_from_airframe`.
-        x: the 13-float state (module docstring).
-        w: (u_z [N], u_phi, u_theta, u_psi [N m], Omega [rad/s]) from :func:`rotor_inputs`.
-
-    Returns:
-        The 13-float state derivative. Translational (Eq 1, map ENU):
-        v_dot = (u_z/m) R e3 - g e3 - (k/m) v; R e3 is the body z axis in the map (the
-        (sin psi sin phi + cos psi sin theta cos phi, ...) column of Eq 1). Rotational (Eq 2,
-        body): p_dot = (Iyy-Izz)/Ixx q r + u_phi/Ixx + J_T/Ixx q Omega - k_phi/Ixx p|p|, etc.
-        Kinematics: q_dot = 1/2 q (x) [0, omega].
-
-    """
-    return (x[3], x[4], x[5], *_rates(params, *x[3:13], w))
-
-
-def normalize_state(x: Sequence[float]) -> State:
-    """Renormalise the quaternion part of a state (integration drifts its norm)."""
-    qw, qx, qy, qz = x[6], x[7], x[8], x[9]
-    inv = 1.0 / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
-    return (x[0], x[1], x[2], x[3], x[4], x[5], qw * inv, qx * inv, qy * inv, qz * inv,
-            x[10], x[11], x[12])
-
-
 def rk4_step(params: DynamicsParams, x: Sequence[float], h: float, w_start: Sequence[float],
              w_mid: Sequence[float], w_end: Sequence[float]) -> State:
     """One classical 4th-order Runge-Kutta step of length h [s], quaternion renormalised.
@@ -208,3 +183,94 @@ def rk4_step(params: DynamicsParams, x: Sequence[float], h: float, w_start: Sequ
         q + h6 * (dq1 + 2.0 * (dq2 + dq3) + dq4),
         r + h6 * (dr1 + 2.0 * (dr2 + dr3) + dr4),
     )
+
+def integrate_period(params, x, h, decay, targets, gaps, effectiveness, substeps, ground):
+    """``substeps`` RK4 steps of h [s] with the exact lag speeds at the stage times.
+
+    The simulator's inner loop for a period without a fault event, as one call: the
+    rotor speeds at stage m are c + g decay[m] (decay from motors.stage_decay_factors),
+    ``targets`` c and ``gaps`` g per rotor, the inputs at the end of a substep reused as
+    the start of the next. Returns (x, True) after the last substep, or (x, False) as
+    soon as a substep ends at or below ``ground`` [m] (the caller then handles the
+    contact from the start of the period).
+    """
+    c1, c2, c3, c4 = targets
+    g1, g2, g3, g4 = gaps
+    f = decay[0]
+    w_end = rotor_inputs(params, (c1 + g1 * f, c2 + g2 * f, c3 + g3 * f, c4 + g4 * f),
+                         effectiveness)
+    for j in range(substeps):
+        f = decay[2 * j + 1]
+        w_mid = rotor_inputs(params, (c1 + g1 * f, c2 + g2 * f, c3 + g3 * f,
+                                      c4 + g4 * f), effectiveness)
+        f = decay[2 * j + 2]
+        w_next = rotor_inputs(params, (c1 + g1 * f, c2 + g2 * f, c3 + g3 * f,
+                                       c4 + g4 * f), effectiveness)
+        x = rk4_step(params, x, h, w_end, w_mid, w_next)
+        w_end = w_next
+        if x[2] <= ground:
+            return x, False
+    return x, True
+
+
+#: Functions of the step that period_integrator compiles (each calls the others by name).
+_KERNEL_NAMES = ('rotor_inputs', '_rates', 'rk4_step', 'integrate_period')
+_compiled_period = None
+
+
+def period_integrator():
+    """integrate_period compiled with numba (core/compiled.py), or the Python one.
+
+    The compiled functions are copies of this module's (same code objects) whose global
+    names resolve to each other's compiled versions, so one source serves both: the
+    plain-Python functions stay what every other caller uses. numba's arithmetic is plain
+    IEEE float math (no fast-math), so both give the same numbers to the bit
+    (test/core/test_compiled.py); the machine code is cached next to this file.
+    """
+    global _compiled_period
+    if _compiled_period is None:
+        from quadftc_ros.core import compiled
+
+        jit = compiled.jit()
+        if jit is None:
+            _compiled_period = integrate_period
+        else:
+            namespace = dict(globals())
+            for name in _KERNEL_NAMES:
+                function = globals()[name]
+                clone = types.FunctionType(function.__code__, namespace, function.__name__,
+                                           function.__defaults__)
+                clone.__qualname__, clone.__doc__ = function.__qualname__, function.__doc__
+                clone.__module__ = function.__module__
+                namespace[name] = jit(clone)
+            _compiled_period = namespace['integrate_period']
+    return _compiled_period
+
+
+def derivative(params: DynamicsParams, x: Sequence[float], w: Sequence[float]) -> State:
+    """x_dot = f(x, w): Eqs 1-4 with the attitude as a quaternion.
+
+    Args:
+        params: from :func:`params_from_airframe`.
+        x: the 13-float state (module docstring).
+        w: (u_z [N], u_phi, u_theta, u_psi [N m], Omega [rad/s]) from :func:`rotor_inputs`.
+
+    Returns:
+        The 13-float state derivative. Translational (Eq 1, map ENU):
+        v_dot = (u_z/m) R e3 - g e3 - (k/m) v; R e3 is the body z axis in the map (the
+        (sin psi sin phi + cos psi sin theta cos phi, ...) column of Eq 1). Rotational (Eq 2,
+        body): p_dot = (Iyy-Izz)/Ixx q r + u_phi/Ixx + J_T/Ixx q Omega - k_phi/Ixx p|p|, etc.
+        Kinematics: q_dot = 1/2 q (x) [0, omega].
+
+    """
+    return (x[3], x[4], x[5], *_rates(params, *x[3:13], w))
+
+
+def normalize_state(x: Sequence[float]) -> State:
+    """Renormalise the quaternion part of a state (integration drifts its norm)."""
+    qw, qx, qy, qz = x[6], x[7], x[8], x[9]
+    inv = 1.0 / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+    return (x[0], x[1], x[2], x[3], x[4], x[5], qw * inv, qx * inv, qy * inv, qz * inv,
+            x[10], x[11], x[12])
+
+

@@ -250,7 +250,8 @@ def run_scenario(scenario: Scenario, *, bag: Path | None, domain: int | None = N
                     monitor.wait_for_last_step(nodes, group, step_s,
                                                timeout_s=max(10.0, 2 * scenario.step_timeout_s))
                 problems = run_problems(monitor.mode_events,
-                                        [(f.t, f.motor) for f in scenario.faults])
+                                        [(f.t, f.motor) for f in scenario.faults],
+                                        monitor.applied_loss, step_s)
                 result.problems = problems
                 clean = reason in ('completed', 'landed') and not problems
                 result.reason = reason if not problems else f'{reason} with ' + '; '.join(

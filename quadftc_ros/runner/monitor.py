@@ -26,7 +26,7 @@ from quadftc_ros.bag.replay import stamp_ns
 from quadftc_ros.nodes.common import RELIABLE_QOS
 from quadftc_ros.runner.processes import ProcessGroup
 from quadftc_ros.runner.scenario import Scenario
-from quadftc_ros.runner.verdict import mode_event
+from quadftc_ros.runner.verdict import ModeEvent, parse_loss
 
 __all__ = ['GraphMonitor', 'missing_connections', 'set_remote_parameters', 'get_remote_parameters',
            'LAST_STEP_OUTPUTS']
@@ -145,7 +145,8 @@ class GraphMonitor:
         self.sim_time = 0.0
         self.clock_ns = 0  # latest /clock [ns]: the step the sim is at
         self.modes: list[str] = []
-        self.mode_events: list = []  # runner/verdict.ModeEvent of every mode message
+        self.mode_events: list[ModeEvent] = []  # every mode message, with its sim time
+        self.applied_loss: list[tuple[float, tuple[float, ...]]] = []  # /sim/status changes
         self.sim_status: dict[str, float | str] = {}
         self._landed_at: float | None = None
 
@@ -171,6 +172,11 @@ class GraphMonitor:
                     self.sim_status[kv.key] = float(kv.value)
                 except ValueError:
                     self.sim_status[kv.key] = kv.value
+        loss = parse_loss(self.sim_status.get('motor_loss'))
+        t = self.sim_status.get('t')
+        if loss is not None and isinstance(t, float) and (
+                not self.applied_loss or self.applied_loss[-1][1] != loss):
+            self.applied_loss.append((t, loss))
 
     def __exit__(self, *exc_info) -> None:
         self.node.destroy_node()
@@ -186,8 +192,7 @@ class GraphMonitor:
     def _on_mode(self, msg: String) -> None:
         if not self.modes or self.modes[-1] != msg.data:
             self.modes.append(msg.data)
-            self.mode_events.append(mode_event(self.sim_time, msg.data,
-                                               self.sim_status.get('motor_loss')))
+            self.mode_events.append(ModeEvent(self.sim_time, msg.data))
         if msg.data.startswith('LANDED') and self._landed_at is None:
             self._landed_at = self.sim_time
 

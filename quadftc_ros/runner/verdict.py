@@ -12,7 +12,7 @@ import re
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-__all__ = ['ModeEvent', 'mode_event', 'run_problems']
+__all__ = ['ModeEvent', 'parse_loss', 'run_problems']
 
 _MOTORS = re.compile(r'motors? ([1-4](?:, [1-4])*) loss')
 _TIMING = ' [timing: '
@@ -23,19 +23,16 @@ class ModeEvent:
     """One /aela/mode message as the runner received it.
 
     Attributes:
-        t: the runner's sim time when it arrived [s].
+        t: the runner's sim time when it arrived [s] (at or after the transition).
         text: 'MODE: reason'.
-        motor_loss: the simulator's applied loss per motor at that time (from /sim/status),
-            or None when no status had arrived yet.
 
     """
 
     t: float
     text: str
-    motor_loss: tuple[float, ...] | None
 
 
-def _parse_loss(text) -> tuple[float, ...] | None:
+def parse_loss(text) -> tuple[float, ...] | None:
     """/sim/status ``motor_loss`` ('0,0.4,0,0') -> floats, None if absent or malformed."""
     try:
         values = tuple(float(v) for v in str(text).split(','))
@@ -44,23 +41,22 @@ def _parse_loss(text) -> tuple[float, ...] | None:
     return values if len(values) == 4 else None
 
 
-def mode_event(t: float, text: str, motor_loss_text) -> ModeEvent:
-    """A ModeEvent from the raw values the monitor has at hand."""
-    return ModeEvent(t, text, _parse_loss(motor_loss_text) if motor_loss_text else None)
-
-
 def run_problems(events: Sequence[ModeEvent], scheduled: Sequence[tuple[float, int]],
+                 applied: Sequence[tuple[float, tuple[float, ...]]] = (),
                  ts: float = 0.01) -> list[str]:
     """The problems of a run, in order of first appearance (empty: a clean run).
 
-    A FAULT_DETECTED naming a motor that had no loss applied (per /sim/status) and no
-    scheduled fault at or before that time is a false alarm; any FAILSAFE is a problem;
-    a reason carrying a timing note says the graph missed its deadlines.
+    A FAULT_DETECTED naming a motor that no scheduled fault and no applied loss (as
+    /sim/status reported it, live injections included) had hit by then is a false alarm;
+    any FAILSAFE is a problem; a reason carrying a timing note says the graph missed its
+    deadlines. Judged after the run on the whole history, so the order in which the
+    runner happened to take the mode and status messages does not matter.
 
     Args:
         events: the mode messages of the run.
         scheduled: (t [s], motor 1..4) of every fault the scenario scheduled.
-        ts: the sim step [s] (a detection may come a few steps after its fault).
+        applied: (t [s], loss per motor) of every /sim/status the runner received.
+        ts: the sim step [s].
 
     """
     problems: list[str] = []
@@ -81,9 +77,9 @@ def run_problems(events: Sequence[ModeEvent], scheduled: Sequence[tuple[float, i
         found = _MOTORS.search(reason)
         motors = [int(m) for m in found.group(1).split(', ')] if found else []
         for motor in motors:
-            applied = event.motor_loss is not None and event.motor_loss[motor - 1] > 0.0
+            hit = any(loss[motor - 1] > 0.0 and t <= event.t + ts for t, loss in applied)
             planned = any(m == motor and t <= event.t + ts for t, m in scheduled)
-            if not (applied or planned):
+            if not (hit or planned):
                 add(f'false alarm on motor {motor} (reported at t={event.t:.2f} s with no '
                     'fault on it)')
     return problems

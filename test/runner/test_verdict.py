@@ -1,46 +1,54 @@
 """runner/verdict.py: a run with a FAILSAFE, a false alarm or deadline misses is not clean."""
 
-from quadftc_ros.runner.verdict import mode_event, run_problems
+from quadftc_ros.runner.verdict import ModeEvent, parse_loss, run_problems
 
-HEALTHY = '0,0,0,0'
+HEALTHY = (0.0, 0.0, 0.0, 0.0)
 
 
 def test_a_detected_scheduled_fault_is_a_clean_run():
-    events = [mode_event(0.0, 'NOMINAL: mission', HEALTHY),
-              mode_event(5.02, 'FAULT_DETECTED: motor 2 loss 39 %: reconfigure', '0,0.4,0,0'),
-              mode_event(5.5, 'RECONFIGURED: recovered', '0,0.4,0,0')]
-    assert run_problems(events, [(5.0, 2)]) == []
+    events = [ModeEvent(0.0, 'NOMINAL: mission'),
+              ModeEvent(5.02, 'FAULT_DETECTED: motor 2 loss 39 %: reconfigure'),
+              ModeEvent(5.5, 'RECONFIGURED: recovered')]
+    assert run_problems(events, [(5.0, 2)], [(0.0, HEALTHY), (5.0, (0, 0.4, 0, 0))]) == []
 
 
 def test_a_detection_on_a_motor_without_a_fault_is_a_false_alarm():
-    events = [mode_event(0.32, 'FAULT_DETECTED: motor 1 loss 16 %: land', HEALTHY)]
-    problems = run_problems(events, [(5.0, 2)])
+    events = [ModeEvent(0.32, 'FAULT_DETECTED: motor 1 loss 16 %: land')]
+    problems = run_problems(events, [(5.0, 2)], [(0.0, HEALTHY)])
     assert problems == ['false alarm on motor 1 (reported at t=0.32 s with no fault on it)']
 
 
-def test_the_status_may_lag_the_detection_by_a_step_for_a_scheduled_fault():
-    # /sim/status still says healthy when the mode arrives: the schedule decides.
-    events = [mode_event(5.0, 'FAULT_DETECTED: motor 2 loss 40 %: land', HEALTHY)]
-    assert run_problems(events, [(5.0, 2)]) == []
+def test_a_live_injection_counts_whatever_order_the_messages_were_taken_in():
+    # The status announcing the injected loss may be taken after the mode message: the
+    # verdict is made on the whole history at the end.
+    events = [ModeEvent(10.20, 'FAULT_DETECTED: motor 2 loss 40 %: land')]
+    applied = [(0.0, HEALTHY), (10.17, (0.0, 0.4, 0.0, 0.0))]
+    assert run_problems(events, [], applied) == []
 
 
-def test_a_live_injected_fault_is_known_from_the_applied_loss():
-    events = [mode_event(7.0, 'FAULT_DETECTED: motor 3 loss 30 %: land', '0,0,0.3,0')]
-    assert run_problems(events, []) == []
+def test_a_loss_applied_only_after_the_detection_does_not_excuse_it():
+    events = [ModeEvent(3.0, 'FAULT_DETECTED: motor 3 loss 30 %: land')]
+    assert run_problems(events, [], [(0.0, HEALTHY), (7.0, (0, 0, 0.3, 0))]) == [
+        'false alarm on motor 3 (reported at t=3.00 s with no fault on it)']
 
 
-def test_failsafe_and_timing_notes_are_problems_once_each():
+def test_failsafe_and_timing_notes_are_problems_once_per_kind():
     note = ' [timing: overloaded: 7 of the last 100 steps started more than a period late]'
-    events = [mode_event(1.0, 'NOMINAL: mission' + note, HEALTHY),
-              mode_event(1.2, 'FAILSAFE: no attitude_setpoint for 0.21 s' + note, HEALTHY),
-              mode_event(1.3, 'FAILSAFE: no attitude_setpoint for 0.31 s' + note, HEALTHY)]
+    events = [ModeEvent(1.0, 'NOMINAL: mission' + note),
+              ModeEvent(1.2, 'FAILSAFE: no attitude_setpoint for 0.21 s' + note),
+              ModeEvent(1.3, 'FAILSAFE: no attitude_setpoint for 0.31 s' + note)]
     problems = run_problems(events, [])
     assert problems[0].startswith('deadline misses (overloaded: 7 of the last 100')
     assert problems[1] == 'FAILSAFE (no attitude_setpoint for 0.21 s)'
-    assert len(problems) == 2  # one entry per kind, the first occurrence
+    assert len(problems) == 2
 
 
 def test_two_motors_in_one_detection_are_each_checked():
-    events = [mode_event(2.0, 'FAULT_DETECTED: motor 1, 3 loss 40 %: land', '0.4,0,0,0')]
-    assert run_problems(events, []) == [
+    events = [ModeEvent(2.0, 'FAULT_DETECTED: motor 1, 3 loss 40 %: land')]
+    assert run_problems(events, [], [(1.0, (0.4, 0, 0, 0))]) == [
         'false alarm on motor 3 (reported at t=2.00 s with no fault on it)']
+
+
+def test_the_status_loss_text_parses_or_is_none():
+    assert parse_loss('0,0.4,0,0') == (0.0, 0.4, 0.0, 0.0)
+    assert parse_loss('') is None and parse_loss('a,b') is None and parse_loss(None) is None

@@ -168,6 +168,7 @@ class FaultDetector:
         self._config = config
         self._airframe = airframe
         self._inertia = np.array(airframe.inertia, dtype=float)
+        self._allocation = allocation_matrix(airframe)
         self.reset()
 
     @property
@@ -210,11 +211,12 @@ class FaultDetector:
         self._prev_rates: np.ndarray | None = None
         self._prev_cmd_torque: np.ndarray | None = None
         self._speed_act: np.ndarray | None = None
-        # Stamped inputs only: the step the lag state is at (its start), the speeds it ran
-        # towards last, and its speed uncertainty after a hole in the wrench stream [rad/s].
+        # Stamped inputs (and hold_steps): the step the lag state is at (its start), the
+        # speeds it ran towards last, and a bound on the roll and pitch torques [N m] that
+        # the error of its rotor speeds can make (after a hole, or a possibly held command).
         self._lag_step: int | None = None
         self._lag_target: np.ndarray | None = None
-        self._speed_unc: np.ndarray | None = None
+        self._torque_unc: np.ndarray | None = None
         self._recent: list[np.ndarray] = []  # last command targets (hold_steps > 0)
         self._change: np.ndarray | None = None  # largest recent step change of them
         self._residual = np.full(3, np.nan)
@@ -396,10 +398,11 @@ class FaultDetector:
         """Bring the lag state over ``steps`` steps whose wrench never came.
 
         The motors are taken to run towards the midpoint of the speeds asked by the wrenches
-        on either side of the hole. The uncertainty this leaves: half their difference, and
-        for a hole of n steps (n - 1) times the largest recent step change of the commands
-        (the commands inside may leave that bracket), through the lag; it widens the
-        threshold until the lag has forgotten it (:meth:`_detect`).
+        on either side of the hole. The speed error this leaves: up to half their
+        difference, and for a hole of n steps (n - 1) times the largest recent step change
+        of the commands (the commands inside may leave that bracket), of either sign on each
+        motor; through the lag and Eq 7 it bounds a torque error that widens the threshold
+        until the lag has forgotten it (:meth:`_detect`).
         """
         if steps <= 0 or self._speed_act is None:
             return
@@ -408,13 +411,13 @@ class FaultDetector:
         before = self._lag_target if self._lag_target is not None else target
         middle = 0.5 * (before + target)
         decay = math.exp(-self._airframe.motor_bandwidth * span)
-        self._speed_act = middle + (self._speed_act - middle) * decay
         spread = 0.5 * np.abs(target - before)
         if self._change is not None:
             spread = spread + (steps - 1) * self._change
-        unknown = spread * (1.0 - decay)
-        self._speed_unc = unknown if self._speed_unc is None \
-            else self._speed_unc * decay + unknown
+        unknown = self._torque_bound(spread) * (1.0 - decay)
+        self._torque_unc = unknown if self._torque_unc is None \
+            else self._torque_unc * decay + unknown
+        self._speed_act = middle + (self._speed_act - middle) * decay
         if self._config.hold_steps > 0:
             self._recent.append(middle)
 
@@ -429,12 +432,27 @@ class FaultDetector:
         self._speed_act = end
         self._prev_cmd_torque = np.asarray(wrench.torque, dtype=float).copy()
 
+    def _torque(self, speed_change: np.ndarray) -> np.ndarray:
+        """Roll and pitch torques [N m] of a small change of the rotor speeds [rad/s].
+
+        Eq 7 of the thrust change 2 b Omega_i dOmega_i, linearised at the lag speeds.
+        """
+        thrust = 2.0 * self._airframe.thrust_coefficient * self._speed_act * speed_change
+        return (self._allocation @ thrust)[1:3]
+
+    def _torque_bound(self, speed_error: np.ndarray) -> np.ndarray:
+        """Largest |roll|, |pitch| torque [N m] of speed errors of any sign up to these."""
+        thrust = 2.0 * self._airframe.thrust_coefficient * self._speed_act * speed_error
+        return (np.abs(self._allocation) @ thrust)[1:3]
+
     def _record_target(self) -> np.ndarray | None:
-        """Note this step's command; the largest speed error [rad/s] of an older one.
+        """Note this step's command; the largest torque error [N m] of an older one.
 
         The lag model drives the motors towards the speeds of this step's command; with
-        ``hold_steps`` > 0 they may still be on any of the last ``hold_steps`` ones (None
-        without hold_steps or history).
+        ``hold_steps`` > 0 they may still be on any of the last ``hold_steps`` ones, all
+        four together (so a change of the collective thrust moves no roll or pitch torque).
+        Returns the largest |roll|, |pitch| torque of that target error over those
+        commands, or None without hold_steps or history.
         """
         steps = int(self._config.hold_steps)
         if steps <= 0:
@@ -444,38 +462,35 @@ class FaultDetector:
         del recent[:-steps - 1]
         if len(recent) < 2:
             return None
-        return np.max(np.abs(np.array(recent[:-1]) - self._lag_target), axis=0)
+        return np.max([np.abs(self._torque(older - self._lag_target))
+                       for older in recent[:-1]], axis=0)
 
     def _grow_uncertainty(self, dt: float, held: np.ndarray | None) -> None:
-        """Carry the lag state's speed uncertainty [rad/s] over a step of dt [s].
+        """Carry the lag state's torque-error bound [N m] over a step of dt [s].
 
         It decays through the lag, and a possibly held command adds to it.
         """
-        if self._speed_unc is None and held is None:
+        if self._torque_unc is None and held is None:
             return
         decay = math.exp(-self._airframe.motor_bandwidth * dt)
-        unc = np.zeros(4) if self._speed_unc is None else self._speed_unc * decay
+        unc = np.zeros(2) if self._torque_unc is None else self._torque_unc * decay
         if held is not None:
             unc = unc + held * (1.0 - decay)
-        self._speed_unc = unc if float(np.max(unc)) >= 1e-3 else None  # [rad/s]: forgotten
+        self._torque_unc = unc if float(np.max(unc)) >= 1e-6 else None  # forgotten
 
     def _uncertainty_widening(self, dt: float, held: np.ndarray | None) -> np.ndarray:
         """Roll/pitch residual [rad/s] that the lag model's input uncertainty can explain.
 
-        A speed error u_i at the start of the step shifts the mean thrust by about
-        2 b Omega_i u_i m1 (m1 the mean of exp(-w0 s) over the step), a target error h_i
-        over the step by 2 b Omega_i h_i (1 - m1); Eq 7 with absolute values bounds the
-        torque, Ts I^-1 turns it into a rate change.
+        A speed error of the lag state at the start of the step shifts the mean torque by
+        its torque times m1 (the mean of exp(-w0 s) over the step), a target error over the
+        step by its torque times 1 - m1; Ts I^-1 turns the torque into a rate change.
         """
-        af = self._airframe
-        a = af.motor_bandwidth * dt
+        a = self._airframe.motor_bandwidth * dt
         m1 = (1.0 - math.exp(-a)) / a
-        speed = np.zeros(4) if self._speed_unc is None else self._speed_unc * m1
+        torque = np.zeros(2) if self._torque_unc is None else self._torque_unc * m1
         if held is not None:
-            speed = speed + held * (1.0 - m1)
-        thrust_unc = 2.0 * af.thrust_coefficient * self._speed_act * speed
-        torque_unc = np.abs(allocation_matrix(af)) @ thrust_unc
-        return dt * torque_unc[1:3] / self._inertia[:2]
+            torque = torque + held * (1.0 - m1)
+        return dt * torque / self._inertia[:2]
 
     def _detect(self, t: float, dt: float, rates: np.ndarray, wrench: Wrench) -> None:
         """Residual, isolation and magnitude for one sample."""
@@ -493,7 +508,7 @@ class FaultDetector:
         threshold = np.array([cfg.p_threshold, cfg.q_threshold]) + \
             cfg.command_change_gain * change[:2]
         held = self._record_target()
-        if self._speed_unc is not None or held is not None:
+        if self._torque_unc is not None or held is not None:
             # Only after a hole in the wrench stream (stamps) or with hold_steps > 0.
             threshold = threshold + self._uncertainty_widening(dt, held)
             self._grow_uncertainty(dt, held)

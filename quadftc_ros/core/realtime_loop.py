@@ -23,7 +23,10 @@ One step k runs the stages in a fixed order of ticks (8 per step):
 
 A message sent at tick s with a delay of d steps is available from tick s + 8 d; a reader
 takes it the next time it runs. Without faults every stage finds the input of the expected
-step, so the run equals ClosedLoop's to the bit (tested).
+step, so a run without supervisor equals ClosedLoop's to the bit (tested). Two realtime
+differences remain by design: a supervisor computes on odom(k) before fdi_status(k) is in,
+so it uses fdi(k-1) (ClosedLoop: fdi(k)); and motors_armed travels down the setpoint chain
+as in the graph (ClosedLoop reads it from the setpoint of the step).
 """
 
 from __future__ import annotations

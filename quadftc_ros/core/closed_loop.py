@@ -34,6 +34,7 @@ from quadftc_ros.core.mixer import Mixer, MixerConfig
 from quadftc_ros.core.position_control import PositionControlConfig, PositionController
 from quadftc_ros.core.rate_control import make_rate_controller
 from quadftc_ros.core.simulator import SimConfig, Simulator
+from quadftc_ros.core.trim import hold_setpoint, trim_attitude_setpoint, trim_rate_setpoint
 from quadftc_ros.core.types import (
     AttitudeSetpoint,
     EstimatedState,
@@ -222,13 +223,11 @@ class ClosedLoop:
 
     def _trim(self, est: EstimatedState) -> None:
         """First step: every stage's trim output stamped k0 (as the nodes publish)."""
-        hover = self.airframe_nominal.weight
-        yaw = float(est.euler[2])
         if self._setpoint is None:
             self._setpoint = self.setpoint_fn(est.t) if self.setpoint_fn is not None \
-                else Setpoint(t=est.t, position=est.position.copy(), yaw=yaw)
-        self._att_sp = AttitudeSetpoint(t=est.t, euler=np.array([0.0, 0.0, yaw]), thrust=hover)
-        self._rate_sp = RateSetpoint(t=est.t, body_rates=np.zeros(3), thrust=hover)
+                else hold_setpoint(est.t, est)
+        self._att_sp = trim_attitude_setpoint(est.t, est, self.airframe_nominal)
+        self._rate_sp = trim_rate_setpoint(est.t, self.airframe_nominal)
 
     def step(self) -> None:
         """One output step of the whole loop (see the module docstring)."""

@@ -43,11 +43,10 @@ from quadftc_ros.core.complete_loss import rate_loop_and_mix
 from quadftc_ros.core.simulator import SimConfig
 from quadftc_ros.core.step_sync import ReadyStep, StepSync
 from quadftc_ros.core.transport_faults import TransportChannel, TransportFaultConfig
+from quadftc_ros.core.trim import hold_setpoint, trim_attitude_setpoint, trim_rate_setpoint
 from quadftc_ros.core.types import (
-    AttitudeSetpoint,
     EstimatedState,
     FaultEstimate,
-    RateSetpoint,
     SensorSample,
     Setpoint,
     Wrench,
@@ -235,8 +234,8 @@ class RealtimeLoop(ClosedLoop):
             return
         est = ready.primary
         t = est.t
-        hover = RateSetpoint(t=t, body_rates=np.zeros(3), thrust=self.airframe_nominal.weight)
-        sp, armed = self._value(ready, 'rate_setpoint') or (hover, True)
+        sp, armed = self._value(ready, 'rate_setpoint') or (
+            trim_rate_setpoint(t, self.airframe_nominal), True)
         fault = self._value(ready, 'fdi_status') or FaultEstimate(t=0.0)
         armed = armed and sp.thrust > 0.0
         wrench, speeds = rate_loop_and_mix(t, sp, est.euler, est.body_rates,
@@ -253,8 +252,7 @@ class RealtimeLoop(ClosedLoop):
         if not self._odom_ok(ready):
             return
         est = ready.primary
-        hold = AttitudeSetpoint(t=est.t, euler=np.array([0.0, 0.0, float(est.euler[2])]),
-                                thrust=self.airframe_nominal.weight)
+        hold = trim_attitude_setpoint(est.t, est, self.airframe_nominal)
         sp, armed = self._value(ready, 'attitude_setpoint') or (hold, True)
         out = self.attitude.update(est.t, est, sp)
         self._send('rate_setpoint', tick, ready.step + 1, (out, armed))
@@ -263,7 +261,7 @@ class RealtimeLoop(ClosedLoop):
         """What the position loop holds before any setpoint came (ClosedLoop's trim)."""
         if self.setpoint_fn is not None:
             return self.setpoint_fn(est.t)
-        return Setpoint(t=est.t, position=est.position.copy(), yaw=float(est.euler[2]))
+        return hold_setpoint(est.t, est)
 
     def _position(self, ready: ReadyStep, tick: int) -> None:
         if not self._odom_ok(ready):

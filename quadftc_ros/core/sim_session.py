@@ -97,6 +97,7 @@ class SimSession:
         self.own_step_answers = 0
         self._overrun_steps: deque[int] = deque()
         self._answered_step: int | None = None
+        self._realtime_step: int | None = None  # newest step a realtime command answered
         self._latency = np.zeros(LATENCY_SAMPLES)
         self._published_at: OrderedDict[int, float] = OrderedDict()
 
@@ -183,6 +184,11 @@ class SimSession:
             self.last_error = f'malformed motor command {values}'
             return False
         if self.mode == 'realtime':
+            if self._realtime_step is not None and step < self._realtime_step:
+                self.ignored_commands += 1  # out of order: an older step's command
+                self.last_error = f'command for step {step} after one for {self._realtime_step}'
+                return False
+            self._realtime_step = step
             self._command = values
             if step == self.simulator.step_index and self._answered_step != step:
                 # In time: the command for the step still current (the next one uses it).

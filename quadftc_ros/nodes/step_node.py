@@ -194,13 +194,16 @@ class StepNode(Node):
         # First, so that when a reset and the new step's inputs are ready together the
         # executor takes the episode change first.
         self.create_subscription(UInt32, '/sim/episode', self._on_episode, LATCHED_QOS)
-        qos = step_input_qos(self.lockstep)  # every sample in lockstep, newest in realtime
+        # The primary: every sample in lockstep, the newest only in realtime (a node that fell
+        # behind computes on the newest step). Secondaries always queue (depth 10): StepSync
+        # files them by step and takes the one a step needs, so a deeper queue costs no
+        # latency, while newest-only lost e.g. every wrench the FDI was too slow to take.
         self.create_subscription(self._primary.msg_type, self._primary.topic,
-                                 self._on_primary, qos, raw=True)
+                                 self._on_primary, step_input_qos(self.lockstep), raw=True)
         for item in self._secondary.values():
             self.create_subscription(item.msg_type, item.topic,
                                      lambda data, item=item: self._on_secondary(item, data),
-                                     qos, raw=True)
+                                     RELIABLE_QOS, raw=True)
         # A steady-clock timer serves only the stale-input timeout; it never paces work.
         self.create_timer(0.02, self._poll, clock=Clock(clock_type=ClockType.STEADY_TIME))
 

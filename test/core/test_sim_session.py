@@ -202,3 +202,12 @@ def test_a_new_episode_starts_after_every_stamp_of_the_old_one():
     session = _session()
     assert session.on_command(0, HOVER)
     assert session.next_episode_start() == session.step_index + 2
+
+
+def test_realtime_keeps_the_newest_step_command_when_they_arrive_out_of_order():
+    session = _session(mode='realtime')
+    session.on_command(5, [400.0] * 4)
+    session.on_command(4, [300.0] * 4)         # older step, arriving late: ignored
+    assert session.command == [400.0] * 4 and session.ignored_commands == 1
+    session.on_command(6, [410.0] * 4)
+    assert session.command == [410.0] * 4

@@ -15,6 +15,7 @@ __all__ = [
     'quat_from_euler', 'euler_from_quat', 'rotation_matrix_from_quat',
     'rotation_matrix_from_euler', 'quat_multiply', 'quat_normalize',
     'euler_rates_from_body_rates', 'body_rates_from_euler_rates', 'wrap_angle', 'vector_norm',
+    'map_to_body',
 ]
 
 
@@ -125,3 +126,19 @@ def body_rates_from_euler_rates(roll: float, pitch: float, euler_rates) -> np.nd
         cr * dpitch + sr * cp * dyaw,
         -sr * dpitch + cr * cp * dyaw,
     ])
+
+
+def map_to_body(q, v) -> tuple[float, float, float]:
+    """R(q)^T v: a map-frame vector [map] in body axes [base_link], as three floats.
+
+    Closed form (the rows of R^T are the body axes expressed in the map); the one formula
+    the sim's ground-truth twist is computed with (typed and wire encoders alike).
+    """
+    qw, qx, qy, qz = (float(c) for c in q)
+    vx, vy, vz = (float(c) for c in v)
+    return (((1 - 2 * (qy * qy + qz * qz)) * vx + 2 * (qx * qy + qw * qz) * vy
+             + 2 * (qx * qz - qw * qy) * vz),
+            (2 * (qx * qy - qw * qz) * vx + (1 - 2 * (qx * qx + qz * qz)) * vy
+             + 2 * (qy * qz + qw * qx) * vz),
+            (2 * (qx * qz + qw * qy) * vx + 2 * (qy * qz - qw * qx) * vy
+             + (1 - 2 * (qx * qx + qy * qy)) * vz))

@@ -28,6 +28,7 @@ from quadftc_ros.core.frames import (
     body_rates_from_euler_rates,
     euler_from_quat,
     euler_rates_from_body_rates,
+    map_to_body,
     quat_from_euler,
     rotation_matrix_from_quat,
 )
@@ -769,16 +770,8 @@ class SimOutputMessages:
         pose = self.ground_truth.pose.pose
         _set3(pose.position, position)
         _set_quaternion(pose.orientation, quaternion)
-        qw, qx, qy, qz = (float(v) for v in quaternion)
-        vx, vy, vz = (float(v) for v in velocity)
         twist = self.ground_truth.twist.twist
-        # R^T v: the rows of R^T are the body axes expressed in the map.
-        twist.linear.x = ((1 - 2 * (qy * qy + qz * qz)) * vx + 2 * (qx * qy + qw * qz) * vy
-                          + 2 * (qx * qz - qw * qy) * vz)
-        twist.linear.y = (2 * (qx * qy - qw * qz) * vx + (1 - 2 * (qx * qx + qz * qz)) * vy
-                          + 2 * (qy * qz + qw * qx) * vz)
-        twist.linear.z = (2 * (qx * qz + qw * qy) * vx + 2 * (qy * qz - qw * qx) * vy
-                          + (1 - 2 * (qx * qx + qy * qy)) * vz)
+        twist.linear.x, twist.linear.y, twist.linear.z = map_to_body(quaternion, velocity)
         _set3(twist.angular, body_rates)
 
 

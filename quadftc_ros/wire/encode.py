@@ -13,7 +13,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from quadftc_ros.core.frames import quat_from_euler, rotation_matrix_from_quat
+from quadftc_ros.core.frames import map_to_body, quat_from_euler, rotation_matrix_from_quat
 from quadftc_ros.core.types import (
     AttitudeSetpoint,
     EstimatedState,
@@ -374,14 +374,7 @@ class SimOutputEncoder:
             self.motor_speeds = _joint_state(t, '', MOTOR_NAMES, [], speeds)
         self.clock = head
         qw, qx, qy, qz = (float(c) for c in quaternion)
-        vx, vy, vz = (float(c) for c in velocity)
-        # R^T v as SimOutputMessages.fill computes it (same operations, same order).
-        linear_x = ((1 - 2 * (qy * qy + qz * qz)) * vx + 2 * (qx * qy + qw * qz) * vy
-                    + 2 * (qx * qz - qw * qy) * vz)
-        linear_y = (2 * (qx * qy - qw * qz) * vx + (1 - 2 * (qx * qx + qz * qz)) * vy
-                    + 2 * (qy * qz + qw * qx) * vz)
-        linear_z = (2 * (qx * qz + qw * qy) * vx + 2 * (qy * qz - qw * qx) * vy
-                    + (1 - 2 * (qx * qx + qy * qy)) * vz)
+        linear_x, linear_y, linear_z = map_to_body(quaternion, velocity)  # as the typed fill
         self.ground_truth = b''.join((
             head, self._map_base_link,
             _F7.pack(float(position[0]), float(position[1]), float(position[2]), qx, qy, qz,

@@ -65,6 +65,7 @@ class SimSession:
         last_error: reason the latest command was ignored ('' if none).
         latency_count: realtime loop-latency samples taken since the last reset.
         realtime_steps: steps taken in realtime since the last reset.
+        accepted_command_step: the step of the newest usable motor command (None before one).
         own_step_answers: realtime steps whose own command (stamped with that step) came
             back before the next step began, i.e. the command that steps them answers them.
 
@@ -97,6 +98,7 @@ class SimSession:
         self.own_step_answers = 0
         self._overrun_steps: deque[int] = deque()
         self._answered_step: int | None = None
+        self.accepted_command_step: int | None = None  # newest step a usable command had
         self._realtime_step: int | None = None  # newest step a realtime command answered
         self._latency = np.zeros(LATENCY_SAMPLES)
         self._published_at: OrderedDict[int, float] = OrderedDict()
@@ -189,6 +191,7 @@ class SimSession:
                 self.last_error = f'command for step {step} after one for {self._realtime_step}'
                 return False
             self._realtime_step = step
+            self.accepted_command_step = step
             self._command = values
             if step == self.simulator.step_index and self._answered_step != step:
                 # In time: the command for the step still current (the next one uses it).
@@ -205,6 +208,7 @@ class SimSession:
             self.last_error = f'command for step {step} while at step {current}'
             return False
         self._command = values
+        self.accepted_command_step = step
         if self.paused or self.ended:
             # Held: remember it, step as soon as the pause is released (or the end moved).
             self._early = (step, values)
@@ -287,6 +291,10 @@ class SimSession:
             'overruns': self.overruns, 'ignored_commands': self.ignored_commands,
             'latency_p50_ms': p50, 'latency_p99_ms': p99, 'latency_samples': self.latency_count,
             'recent_overruns': self.recent_overruns(),
+            # What the supervisor's watchdog watches of the motor commands: the stamp of the
+            # newest one the sim could use [s sim] (malformed or other-step ones don't count).
+            'command_accepted_t': (nan if self.accepted_command_step is None
+                                   else self.accepted_command_step * sim.output_period),
             'timing_problem': self.timing_problem(),
             'own_step_fraction': (self.own_step_answers / self.realtime_steps
                                   if self.realtime_steps else nan),

@@ -15,7 +15,12 @@ in common, written once:
 * the first step's trim outputs (``trim`` hook, called once per episode before compute);
 * episode resets on /sim/episode and the wall-time poll that serves only the timeouts;
 * the node's sim-time clock driven by the stamps it computes on instead of a /clock
-  subscription (one delivery per node per step saved; see ``StampClock``).
+  subscription (one delivery per node per step saved; see ``StampClock``);
+* a stamp window: a message stamped far from the node's current step is dropped and
+  counted, so that no single message can stall the node (``STAMP_WINDOW_S``);
+* the input report on /diagnostics every ``REPORT_STEPS`` steps: per input, the stamp of
+  the newest message the node accepted and what it dropped. The supervisor's watchdog
+  reads it: it watches what the consumers accept, not what anybody published.
 """
 
 from __future__ import annotations
@@ -27,6 +32,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.time import Time
@@ -41,10 +47,30 @@ from quadftc_ros.nodes.common import (
     declare_parameters,
     step_input_qos,
 )
-from quadftc_ros.wire import MessageError, stamp_ns
+from quadftc_ros.wire import MessageError, key_values_to_diagnostics, stamp_ns
 
 __all__ = ['StepInput', 'StepNode', 'InputContinuity', 'StampClock', 'write_node_statistics',
-           'STATS_DIR_VARIABLE']
+           'STATS_DIR_VARIABLE', 'REPORT_STEPS', 'STAMP_WINDOW_S', 'input_report_name',
+           'DIAGNOSTICS_TOPIC']
+
+#: The ROS 2 diagnostics topic (absolute, as diagnostic_updater publishes it).
+DIAGNOSTICS_TOPIC = '/diagnostics'
+#: Steps between two input reports of a node (10 Hz at 100 Hz): the watchdog's resolution
+#: is this plus one delivery, well inside its 0.2 s timeout.
+REPORT_STEPS = 10
+#: [s sim] A message stamped further than this from the node's current step (ahead or
+#: behind) is dropped: one bad stamp (+1000 s) stopped every odom-driven node for good,
+#: as the step synchroniser took it for the newest step. A second apart is 100 steps at
+#: 100 Hz, far more than any realtime lag the graph survives.
+STAMP_WINDOW_S = 1.0
+#: Consecutive out-of-window messages of one input, each following the previous, after
+#: which the node takes them as the new current time (a real jump, not one bad stamp).
+REANCHOR_MESSAGES = 3
+
+
+def input_report_name(node_name: str) -> str:
+    """Name of a node's input-report status on /diagnostics (node's fully qualified name)."""
+    return f'{node_name}: inputs'
 
 #: Environment variable naming a folder where nodes leave <node>.stats.json at exit (the
 #: runner sets it to the run's log folder; bench/graph_perf.py reads them).
@@ -106,6 +132,7 @@ class InputContinuity:
         duplicates: primary messages for a step already computed or pending.
         stale: computed steps that used a secondary not of the expected step.
         dropped: messages dropped as malformed (NaN, names, sizes), per input name.
+        out_of_window: messages dropped for a stamp outside ``STAMP_WINDOW_S``.
 
     """
 
@@ -115,6 +142,7 @@ class InputContinuity:
     duplicates: int = 0
     stale: int = 0
     dropped: dict[str, int] = field(default_factory=dict)
+    out_of_window: int = 0
     compute_s: float = 0.0
 
     def as_dict(self) -> dict[str, float]:
@@ -122,6 +150,7 @@ class InputContinuity:
         return {'computed': self.computed, 'gaps': self.gaps,
                 'missed_steps': self.missed_steps, 'duplicates': self.duplicates,
                 'stale': self.stale, 'dropped': sum(self.dropped.values()),
+                'out_of_window': self.out_of_window,
                 'compute_us_per_step': round(1e6 * self.compute_s / max(self.computed, 1), 1)}
 
 
@@ -191,6 +220,16 @@ class StepNode(Node):
         self._sync = self._make_sync()
         self._seen_secondary: set[str] = set()
         self.clock = StampClock(self)
+        # What the node accepted, per input label: newest stamp [s sim], drops and why.
+        self._labels = {item.name: item.name or item.topic.rsplit('/', 1)[-1]
+                        for item in (self._primary, *self._secondary.values())}
+        self._accepted: dict[str, float] = {}
+        self._last_drop: dict[str, str] = {}
+        self._window_steps = max(1, round(STAMP_WINDOW_S / self.period))
+        self._reference_step: int | None = None  # the node's current step (stamp window)
+        self._outside: dict[str, list[int]] = {}  # out-of-window run per input
+        self._report = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, RELIABLE_QOS)
+        self._report_name = input_report_name(self.get_fully_qualified_name())
         # First, so that when a reset and the new step's inputs are ready together the
         # executor takes the episode change first.
         self.create_subscription(UInt32, '/sim/episode', self._on_episode, LATCHED_QOS)
@@ -235,14 +274,11 @@ class StepNode(Node):
         """Compute and publish step ``step`` (through ``self.outputs``)."""
         raise NotImplementedError
 
-    def on_arrival(self, name: str, step: int) -> None:
-        """Every message of a per-step input as it arrives ('' = the primary).
-
-        Duplicates included, before decoding: a node's liveness watch.
-        """
-
     def on_dropped(self, name: str, error: Exception) -> None:
         """A message of input ``name`` was malformed and dropped ('' = the primary)."""
+
+    def on_accepted(self, name: str, step: int) -> None:
+        """A message of input ``name`` stamped ``step`` was decoded and taken ('' = primary)."""
 
     def input_enabled(self, name: str) -> bool:
         """Whether optional input ``name`` has a producer in this graph (by configuration).
@@ -300,8 +336,9 @@ class StepNode(Node):
         return step_index(stamp_ns(data), self.period)
 
     def _drop(self, item: StepInput, error: Exception) -> None:
-        key = item.name or 'primary'
+        key = self._labels[item.name]
         self.continuity.dropped[key] = self.continuity.dropped.get(key, 0) + 1
+        self._last_drop[key] = str(error)
         self.get_logger().warning(f'dropping {item.what or item.topic}: {error}',
                                   throttle_duration_sec=1.0)
         self.on_dropped(item.name, error)
@@ -314,6 +351,9 @@ class StepNode(Node):
             self.outputs.clear()
             self.started = False
             self._last_step = None
+            self._accepted.clear()
+            self._reference_step = None
+            self._outside.clear()
         # /sim/episode carries the episode's first step: anything stamped before it is of
         # the previous episode, still in flight at the reset, and never taken for this one.
         self._episode = self._episode_start = msg.data
@@ -327,7 +367,8 @@ class StepNode(Node):
             return
         if step < self._episode_start:
             return  # sent in the previous episode, arriving after the reset
-        self.on_arrival('', step)
+        if not self._in_window(item, step):
+            return
         if self.outputs.pass_on_duplicate(step, self.lockstep):
             self.continuity.duplicates += 1
             return  # the sim is republishing a step: passed on
@@ -336,6 +377,7 @@ class StepNode(Node):
         except MessageError as error:
             self._drop(item, error)
             return
+        self._accept(item, step)
         before = self._sync.duplicate_count
         self._sync.push_primary(step, value, time.monotonic())
         self.continuity.duplicates += self._sync.duplicate_count - before
@@ -346,11 +388,13 @@ class StepNode(Node):
             step = self._step_of(data)
             if step < self._episode_start:
                 return  # sent in the previous episode, arriving after the reset
-            self.on_arrival(item.name, step)
+            if not self._in_window(item, step):
+                return
             value = item.decode(data)
         except MessageError as error:
             self._drop(item, error)
             return
+        self._accept(item, step)
         if item.name not in self._seen_secondary:
             self._seen_secondary.add(item.name)
             if item.before_first is not None:
@@ -377,6 +421,82 @@ class StepNode(Node):
             except ValueError as error:
                 self.get_logger().error(f'step {ready.step}: {error}')
             self.continuity.compute_s += time.perf_counter() - began
+            if ready.step % REPORT_STEPS == 0:
+                self._publish_report(ready.step)
+
+    # --- stamp window and input report ----------------------------------------------------
+    def _in_window(self, item: StepInput, step: int) -> bool:
+        """False (message dropped, counted) for a stamp far from the node's current step.
+
+        The current step is the newest one the node accepted; before the first message of
+        an episode anything from the episode's start on is taken. REANCHOR_MESSAGES
+        consecutive out-of-window messages of one input, each within the window of the one
+        before, move the current step: the graph's time really jumped.
+        """
+        reference = self._reference_step
+        if reference is None or abs(step - reference) <= self._window_steps:
+            self._outside.pop(item.name, None)
+            return True
+        run = self._outside.setdefault(item.name, [])
+        if run and abs(step - run[-1]) > self._window_steps:
+            run.clear()
+        run.append(step)
+        if len(run) >= REANCHOR_MESSAGES:
+            self.get_logger().warning(
+                f'{item.what or item.topic}: stamps moved from step {reference} to {step}; '
+                'following them')
+            self._outside.clear()
+            self._reference_step = step
+            # Whatever the synchroniser holds belongs to the old time line (it may hold the
+            # one bad stamp this node followed first): start afresh from here.
+            self._sync.reset()
+            self.outputs.clear()
+            self._last_step = None
+            return True
+        self.continuity.out_of_window += 1
+        label = self._labels[item.name]
+        self.continuity.dropped[label] = self.continuity.dropped.get(label, 0) + 1
+        self._last_drop[label] = (f'stamp {(step - reference) * self.period:+.2f} s from '
+                                  f'the current step')
+        self.get_logger().warning(f'dropping {item.what or item.topic}: '
+                                  f'{self._last_drop[label]}', throttle_duration_sec=1.0)
+        return False
+
+    def _accept(self, item: StepInput, step: int) -> None:
+        label = self._labels[item.name]
+        t = round(step * self.period, 9)  # the stamp's time, without float noise
+        if t > self._accepted.get(label, -1.0):
+            self._accepted[label] = t
+        if self._reference_step is None or step > self._reference_step:
+            self._reference_step = step
+        self.on_accepted(item.name, step)
+
+    def input_report_values(self) -> dict[str, Any]:
+        """The input report's key/values (docs/architecture.md, "Input reports").
+
+        Per input label: ``<label>.accepted_t`` (stamp of the newest accepted message [s
+        sim], nan before the first), ``<label>.dropped`` (count) and, after a drop,
+        ``<label>.last_drop`` (why); then the node's continuity counters that repeat in
+        lockstep (wall-clock events such as republished duplicates are in the statistics).
+        """
+        counters = self.continuity
+        values: dict[str, Any] = {}
+        for label in self._labels.values():
+            values[f'{label}.accepted_t'] = self._accepted.get(label, float('nan'))
+            values[f'{label}.dropped'] = counters.dropped.get(label, 0)
+            if label in self._last_drop:
+                values[f'{label}.last_drop'] = self._last_drop[label]
+        values.update(computed=counters.computed, gaps=counters.gaps,
+                      missed_steps=counters.missed_steps, stale=counters.stale,
+                      out_of_window=counters.out_of_window)
+        return values
+
+    def _publish_report(self, step: int) -> None:
+        dropped = sum(self.continuity.dropped.values())
+        level, message = (1, f'{dropped} input messages dropped') if dropped else (0, 'ok')
+        self._report.publish(key_values_to_diagnostics(
+            step * self.period, self._report_name, level, message,
+            self.input_report_values(), hardware_id=self.get_fully_qualified_name()))
 
     def _count(self, step: int, stale: bool) -> None:
         counters = self.continuity

@@ -2,7 +2,10 @@
 
 odom(k) + fdi_status(k) (+ the camera frame of step k-1) -> /aela/setpoint stamped k+1, and
 /aela/mode (transient local) on every transition. /clock drives the watchdog when odom
-stops; the controller outputs are watched for silence and NaN. /aela/land orders a landing.
+stops; the watchdog watches what the consumers of the controller outputs accept (their
+input reports on /diagnostics, the sim's /sim/status), never what was published: a dropped
+message is not a failure, a consumer without usable input for the timeout is.
+/aela/land orders a landing.
 Parameter changes are validated at once and take effect at the next /sim/episode
 (marker_period at once; STARTUP_ONLY ones are refused).
 """
@@ -18,7 +21,7 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
-from sensor_msgs.msg import CameraInfo, Image, JointState
+from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import MultiDOFJointTrajectory
@@ -30,20 +33,17 @@ from quadftc_ros.core.trim import hold_setpoint
 from quadftc_ros.core.types import EstimatedState, FaultEstimate, Setpoint
 from quadftc_ros.core.world import load_world
 from quadftc_ros.nodes import conversions as conv
-from quadftc_ros.nodes.common import LATCHED_QOS, RELIABLE_QOS, run_node, step_input_qos
+from quadftc_ros.nodes.common import LATCHED_QOS, RELIABLE_QOS, run_node
 from quadftc_ros.nodes.control_common import OdomDrivenNode
-from quadftc_ros.nodes.step_node import StepInput
+from quadftc_ros.nodes.step_node import DIAGNOSTICS_TOPIC, StepInput, input_report_name
 from quadftc_ros.nodes.supervisor_params import STARTUP_ONLY, SUPERVISOR_PARAMETERS
 
 SMALL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2,
                        reliability=ReliabilityPolicy.RELIABLE)
-WATCHED_TOPICS = {'rate_setpoint': '/control/rate_setpoint',
-                  'attitude_setpoint': '/control/attitude_setpoint',
-                  'motor_command': '/control/motor_command'}
-#: How each watched output is checked: its consumer's own decoder (NaN/inf and names).
-_WATCH_DECODERS = {'rate_setpoint': wire.rate_setpoint_from_msg,
-                   'attitude_setpoint': wire.attitude_setpoint_from_msg,
-                   'motor_command': wire.speeds_from_joint_state}
+#: Watched controller output -> (its consumer node, the consumer's label of that input in
+#: its input report). The motor command's consumer is the sim (/sim/status).
+WATCHED_CONSUMERS = {'attitude_setpoint': ('attitude_controller', 'attitude_setpoint'),
+                     'rate_setpoint': ('rate_controller', 'rate_setpoint')}
 #: rosgraph_msgs/Clock on the wire: int32 sec, uint32 nanosec after the 4-byte CDR header.
 _CLOCK_STAMP = struct.Struct('<iI')
 #: The base's parameters are part of the supervisor's own table (supervisor_params).
@@ -71,11 +71,11 @@ class SupervisorNode(OdomDrivenNode):
                                  SMALL_QOS)
         # The watchdog's sim time while odom is missing: only the stamp is read.
         self.create_subscription(ClockMsg, '/clock', self._on_clock, RELIABLE_QOS, raw=True)
-        qos = step_input_qos(self.lockstep)
-        for name, topic in WATCHED_TOPICS.items():
-            self.create_subscription(JointState, topic,
-                                     lambda data, n=name: self._on_watched(n, data), qos,
-                                     raw=True)
+        namespace = self.get_namespace().rstrip('/')
+        self._reports = {input_report_name(f'{namespace}/{node}'): (name, label)
+                         for name, (node, label) in WATCHED_CONSUMERS.items()}
+        self.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, self._on_diagnostics,
+                                 RELIABLE_QOS, raw=True)
         # The simulator's deadline misses (10 Hz): shown in the mode's reason, not acted on.
         self.create_subscription(DiagnosticArray, '/sim/status', self._on_sim_status,
                                  RELIABLE_QOS)
@@ -107,7 +107,7 @@ class SupervisorNode(OdomDrivenNode):
         config = SupervisorConfig.from_dict(self._core_parameters(self.params), self.nominal)
         self.core = Supervisor(config, self.nominal, self.world)
         self.health = HealthReport()
-        self.arrived: dict[str, float] = {}  # wall time of each input's latest message
+        self.moved: dict[str, float] = {}  # wall time each watched input's stamp last moved
         self.camera = None
         self.frames: dict[int, np.ndarray] = {}  # camera frames by step
         self.published = 0
@@ -131,18 +131,40 @@ class SupervisorNode(OdomDrivenNode):
         return None
 
     # --- inputs ---------------------------------------------------------------------------
-    def on_arrival(self, name: str, step: int) -> None:
-        """Liveness of odom (the primary) and of the FDI, in sim and in wall time."""
-        key = name or 'odom'
-        if key == 'odom':
-            self.health.last_seen['odom'] = self.time_of(step)
-        self.arrived[key] = time.monotonic()
+    def on_accepted(self, name: str, step: int) -> None:
+        """Odometry the supervisor could use: the watchdog's odom input."""
+        if not name:
+            self._seen('odom', self.time_of(step))
 
     def on_dropped(self, name: str, error: Exception) -> None:
-        """A malformed odometry is a health problem (the watchdog acts on it)."""
+        """A malformed odometry is dropped; only its absence for the timeout is a failure."""
         if not name:
-            self.health.non_finite.add('odom')
-            self._watchdog(self.core.last_time or 0.0)
+            count = self.continuity.dropped.get('odom', 0)
+            self.health.dropped['odom'] = f'{count} dropped, last: {error}'
+
+    def _seen(self, name: str, t: float) -> None:
+        """Watched input ``name`` was accepted with stamp t [s sim] by its consumer."""
+        if t > self.health.last_seen.get(name, -math.inf):
+            self.health.last_seen[name] = t
+            self.moved[name] = time.monotonic()
+
+    def _on_diagnostics(self, data: bytes) -> None:
+        """The consumers' input reports: what they accepted of the controller outputs."""
+        for status_name, (name, label) in self._reports.items():
+            try:
+                values = wire.diagnostics_to_key_values(data, status_name)
+                accepted = float(values.get(f'{label}.accepted_t', 'nan'))
+                dropped = int(values.get(f'{label}.dropped', '0'))
+            except (wire.MessageError, ValueError):
+                continue  # not a report of ours (or a malformed one): nothing learnt
+            if not values or wire.stamp_ns(data) * 1e-9 < self.time_of(self._episode_start):
+                continue  # absent from this message, or of the previous episode
+            if math.isfinite(accepted):
+                self._seen(name, accepted)
+            if dropped:
+                consumer = status_name.split(':')[0]
+                why = values.get(f'{label}.last_drop', '')
+                self.health.dropped[name] = f'{dropped} dropped by {consumer}, last: {why}'
 
     def _on_info(self, msg: CameraInfo) -> None:
         try:
@@ -159,14 +181,6 @@ class SupervisorNode(OdomDrivenNode):
         except conv.MessageError as error:
             self.get_logger().warning(f'dropping image: {error}')
 
-    def _on_watched(self, name: str, data: bytes) -> None:
-        self.arrived[name] = time.monotonic()
-        try:
-            self.health.last_seen[name] = wire.stamp_ns(data) * 1e-9
-            _WATCH_DECODERS[name](data)
-        except wire.MessageError:
-            self.health.non_finite.add(name)
-
     def _on_clock(self, data: bytes) -> None:
         """Watchdog without odom: only publishes while odom is late by more than a step."""
         if len(data) < _CLOCK_STAMP.size + 4:
@@ -175,8 +189,7 @@ class SupervisorNode(OdomDrivenNode):
         self._watchdog(sec + nanosec * 1e-9)
 
     def _watchdog(self, t: float) -> None:
-        if t - self.health.last_seen.get('odom', -math.inf) <= 1.5 * self.period and (
-                'odom' not in self.health.non_finite):
+        if t - self.health.last_seen.get('odom', -math.inf) <= 1.5 * self.period:
             return
         self._silence()
         sp = self.core.tick(t, self.health)
@@ -186,6 +199,12 @@ class SupervisorNode(OdomDrivenNode):
 
     def _on_sim_status(self, msg: DiagnosticArray) -> None:
         values = conv.diagnostics_to_key_values(msg, 'sim')
+        try:
+            accepted = float(values.get('command_accepted_t', 'nan'))
+        except ValueError:
+            accepted = math.nan
+        if math.isfinite(accepted) and accepted >= self.time_of(self._episode_start):
+            self._seen('motor_command', accepted)
         if 'timing_problem' not in values or self.core.last_time is None:
             return
         self.core.report_timing(self.core.last_time, values['timing_problem'])
@@ -197,7 +216,7 @@ class SupervisorNode(OdomDrivenNode):
 
     def _silence(self) -> None:
         now = time.monotonic()
-        self.health.silent_for = {n: now - t for n, t in self.arrived.items()}
+        self.health.silent_for = {n: now - t for n, t in self.moved.items()}
 
     # --- the step ---------------------------------------------------------------------------
     def trim(self, step: int, est: EstimatedState) -> None:

@@ -59,6 +59,7 @@ from quadftc_ros.wire.cdr import (
 from quadftc_ros.wire.decode import (
     attitude_setpoint_from_msg,
     diagnostics_to_fault_estimate,
+    diagnostics_to_key_values,
     frame_id,
     imu_from_msg,
     odometry_to_estimated_state,
@@ -79,6 +80,7 @@ from quadftc_ros.wire.encode import (
     estimated_state_to_odometry,
     fault_estimate_to_diagnostics,
     joint_state_from_speeds,
+    key_values_to_diagnostics,
     rate_setpoint_to_msg,
     setpoint_to_trajectory,
     wrench_to_msg,
@@ -105,9 +107,9 @@ __all__ = [
     'odometry_to_estimated_state', 'imu_from_msg', 'point_from_msg', 'vector3_from_msg',
     'rotor_speeds_from_msg', 'sensor_sample_from_msgs', 'speeds_from_joint_state',
     'rate_setpoint_from_msg', 'attitude_setpoint_from_msg', 'trajectory_to_setpoint',
-    'diagnostics_to_fault_estimate', 'wrench_from_msg',
+    'diagnostics_to_fault_estimate', 'diagnostics_to_key_values', 'wrench_from_msg',
     # encoders
     'estimated_state_to_odometry', 'joint_state_from_speeds', 'wrench_to_msg',
     'rate_setpoint_to_msg', 'attitude_setpoint_to_msg', 'setpoint_to_trajectory',
-    'fault_estimate_to_diagnostics', 'SimOutputEncoder',
+    'fault_estimate_to_diagnostics', 'key_values_to_diagnostics', 'SimOutputEncoder',
 ]

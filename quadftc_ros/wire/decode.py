@@ -43,7 +43,7 @@ __all__ = ['stamp_ns', 'frame_id', 'step_from_stamp_ns', 'odometry_to_estimated_
            'imu_from_msg', 'point_from_msg', 'vector3_from_msg', 'rotor_speeds_from_msg',
            'sensor_sample_from_msgs', 'speeds_from_joint_state', 'rate_setpoint_from_msg',
            'attitude_setpoint_from_msg', 'trajectory_to_setpoint',
-           'diagnostics_to_fault_estimate', 'wrench_from_msg']
+           'diagnostics_to_fault_estimate', 'diagnostics_to_key_values', 'wrench_from_msg']
 
 NANOSECONDS_PER_SECOND = 1_000_000_000
 _LITTLE_ENDIAN_CDR = b'\x00\x01'
@@ -547,8 +547,11 @@ def _finite_value(values: dict[str, bytes], key: str, status_name: str,
     return value
 
 
-def _statuses(data: bytes, offset: int, count: int) -> list[tuple[int, str, dict]]:
-    """(level, name, {used key: raw value}) of each DiagnosticStatus, later keys winning.
+def _statuses(data: bytes, offset: int, count: int,
+              keys: tuple[str, ...] | None = _USED_KEYS) -> list[tuple[int, str, dict]]:
+    """(level, name, {key: raw value}) of each DiagnosticStatus, later keys winning.
+
+    Only ``keys`` are kept (all of them when None).
 
     The strings are walked inline (this is most of the message): a length running past
     the end makes the next read fail (struct.error, IndexError) or the end check below.
@@ -576,7 +579,7 @@ def _statuses(data: bytes, offset: int, count: int) -> list[tuple[int, str, dict
             offset += -offset & 3
             start = offset + 4
             offset = start + unpack(data, offset)[0]
-            if key in _USED_KEYS:
+            if keys is None or key in keys:
                 values[key] = data[start:offset]
         if offset > size:
             raise _truncated(data, start, offset - start)
@@ -616,3 +619,24 @@ def diagnostics_to_fault_estimate(data: bytes) -> FaultEstimate:
     return FaultEstimate(t=_time(sec, nanosec), effectiveness=np.array(effectiveness),
                          detected=np.array(detected, dtype=bool),
                          detected_at=np.array(detected_at))
+
+
+def diagnostics_to_key_values(data: bytes, name: str) -> dict[str, str]:
+    """The KeyValues of the status called ``name`` (empty dict when absent).
+
+    Raises:
+        MessageError: a malformed or truncated message.
+
+    """
+    _, _, offset = _header(data)
+    count, offset = _uint32(data, offset)
+    if offset + 17 * count > len(data):  # a status is at least 1 + 4 x 4 bytes
+        raise _truncated(data, offset, 17 * count)
+    try:
+        statuses = _statuses(data, offset, count, keys=None)
+    except (struct.error, IndexError) as error:
+        raise MessageError(f'malformed DiagnosticArray: {error}') from error
+    for _, status_name, values in statuses:
+        if status_name == name:
+            return {key: decode_string(raw) for key, raw in values.items()}
+    return {}

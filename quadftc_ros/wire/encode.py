@@ -42,7 +42,7 @@ from quadftc_ros.wire.names import (
 
 __all__ = ['estimated_state_to_odometry', 'joint_state_from_speeds', 'wrench_to_msg',
            'rate_setpoint_to_msg', 'attitude_setpoint_to_msg', 'setpoint_to_trajectory',
-           'fault_estimate_to_diagnostics', 'SimOutputEncoder']
+           'fault_estimate_to_diagnostics', 'key_values_to_diagnostics', 'SimOutputEncoder']
 
 NANOSECONDS_PER_SECOND = 1_000_000_000
 _F3 = float64_struct(3)
@@ -293,6 +293,27 @@ def fault_estimate_to_diagnostics(fault: FaultEstimate, hardware_id: str = 'quad
         for piece in extra_pieces:
             out += _ZEROS[-len(out) & 3]
             out += piece
+    return bytes(out)
+
+
+def key_values_to_diagnostics(t: float, name: str, level: int, message: str,
+                              values: dict, hardware_id: str = '') -> bytes:
+    """One DiagnosticStatus holding ``values`` as KeyValues (floats written with repr).
+
+    The bytes of conversions.key_values_to_diagnostics' message (stamp t [s sim], frame '').
+    """
+    out = bytearray(_head(t))
+    out += _FAULT_START[:-4]  # frame_id '' (the status count follows)
+    out += U32.pack(1)
+    out.append(int(level))
+    pieces = [encode_string(name), encode_string(message),
+              encode_string(hardware_id or name), U32.pack(len(values))]
+    for key, value in values.items():
+        pieces.append(encode_string(str(key)))
+        pieces.append(encode_string(repr(value) if isinstance(value, float) else str(value)))
+    for piece in pieces:
+        out += _ZEROS[-len(out) & 3]
+        out += piece
     return bytes(out)
 
 

@@ -271,7 +271,7 @@ def test_stale_odom_goes_to_failsafe_within_the_timeout():
     assert np.max(-np.array([s.velocity[2] for s in sps])) <= 0.5 + 1e-6
 
 
-def test_controller_nan_or_silence_goes_to_failsafe():
+def test_a_consumer_without_usable_input_goes_to_failsafe_after_the_timeout():
     sup = Supervisor(CONFIG, AIRFRAME)
     seen = {}
 
@@ -285,10 +285,20 @@ def test_controller_nan_or_silence_goes_to_failsafe():
     t_fs = next(t for t, m, _ in sup.transitions if m == FAILSAFE)
     assert t_fs == pytest.approx(2.2)
 
+    # The rate loop dropping NaN setpoints from t = 0.5 s: nothing for the timeout, then
+    # FAILSAFE, the drops named in the reason; never for the dropped messages themselves.
     sup = Supervisor(CONFIG, AIRFRAME)
-    fly(sup, 1.0, health=lambda t: HealthReport(non_finite={'attitude_setpoint'} if t > 0.5
-                                                else set()))
-    assert sup.mode == FAILSAFE and 'NaN' in sup.mode_reason
+
+    def dropping(t):
+        usable = min(t, 0.5)
+        return HealthReport(last_seen={'odom': t, 'rate_setpoint': usable},
+                            dropped={'rate_setpoint': '3 dropped, last: non-finite'}
+                            if t > 0.5 else {})
+
+    fly(sup, 1.0, health=dropping)
+    t_fs = next(t for t, m, _ in sup.transitions if m == FAILSAFE)
+    assert t_fs == pytest.approx(0.7)
+    assert 'no rate_setpoint for 0.20 s (3 dropped, last: non-finite)' in sup.mode_reason
 
 
 def test_nan_estimate_goes_to_failsafe_and_keeps_a_finite_setpoint():

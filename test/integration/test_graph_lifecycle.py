@@ -32,6 +32,9 @@ EVENT_TOPICS = ('/rosout', '/parameter_events')
 #: waits, overruns): they depend on the load by definition; every other key must repeat.
 WALL_CLOCK_KEYS = ('ignored_commands', 'timeouts', 'overruns', 'latency_p50_ms',
                    'latency_p99_ms', 'latency_samples')
+#: Topics with several publishers (every step-driven node's input report): the order in
+#: which two nodes' messages of one step arrive is not defined, their contents are.
+MULTI_PUBLISHER_TOPICS = ('/diagnostics',)
 #: Known not to repeat yet, and why (remove the entry with the fix): only the counts are
 #: compared.
 KNOWN_RACES: dict[str, str] = {}  # none left (the supervisor's camera frame race is fixed)
@@ -90,6 +93,8 @@ def test_same_seed_gives_the_same_bag_topic_by_topic_even_with_both_cores_busy(t
         a, b = quiet[topic][1], loaded[topic][1]
         if topic == '/sim/status':
             a, b = _without_wall_clock_keys(a), _without_wall_clock_keys(b)
+        if topic in MULTI_PUBLISHER_TOPICS:
+            a, b = sorted(a), sorted(b)
         if len(a) != len(b):
             mismatches.append(f'{topic}: {len(a)} messages idle, {len(b)} loaded')
             continue

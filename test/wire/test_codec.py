@@ -336,6 +336,36 @@ def test_fault_status_bytes(seed):
                       conv.fault_estimate_to_diagnostics(fault, hardware_id))
 
 
+def _key_values(rng: np.random.Generator) -> dict:
+    values = {_frame(rng): float(v) for v in rng.normal(0, 1e3, int(rng.integers(0, 5)))}
+    values[_frame(rng) + '_count'] = int(rng.integers(0, 10**6))
+    values[_frame(rng) + '_text'] = _frame(rng)
+    return values
+
+
+@pytest.mark.parametrize('seed', SEEDS)
+def test_key_value_status_bytes(seed):
+    rng = np.random.default_rng(seed)
+    for hardware_id in ('', _frame(rng)):
+        args = (_t(rng), _frame(rng), int(rng.integers(0, 4)), _frame(rng), _key_values(rng))
+        assert_wire_bytes(wire.key_values_to_diagnostics(*args, hardware_id=hardware_id),
+                          conv.key_values_to_diagnostics(*args, hardware_id=hardware_id))
+
+
+@pytest.mark.parametrize('seed', SEEDS)
+def test_key_values_decode_like_the_conversion(seed):
+    rng = np.random.default_rng(seed)
+    msg = conv.fault_estimate_to_diagnostics(_fault(rng), _frame(rng))
+    wanted = conv.key_values_to_diagnostics(_t(rng), 'node: inputs', 1, 'x', _key_values(rng))
+    msg.status.insert(int(rng.integers(5)), wanted.status[0])
+    data = serialize_message(msg)
+    for name in ('node: inputs', 'motor_3', 'absent'):
+        assert wire.diagnostics_to_key_values(data, name) == \
+            conv.diagnostics_to_key_values(msg, name)
+    with pytest.raises(wire.MessageError):
+        wire.diagnostics_to_key_values(data[:len(data) // 2], 'node: inputs')
+
+
 @pytest.mark.parametrize('seed', SEEDS)
 def test_sim_output_bytes_after_each_fill(seed):
     rng = np.random.default_rng(seed)

@@ -1,0 +1,122 @@
+"""Bad messages from outside the graph, in the full graph of real processes (issue 17).
+
+Each test flies the lockstep graph (sim, ekf, fdi, the three controllers, supervisor) in a
+hover, sends what a stray or broken process could send, and checks what the graph does:
+- NaN motor commands and NaN rate setpoints are dropped by their consumers, who say so in
+  their input reports; the supervisor's watchdog watches what the consumers accept, so a
+  few dropped messages are no FAILSAFE (they latched one before);
+- one odometry stamped 1000 s ahead is dropped by every reader (stamp window) and counted;
+  the chain keeps stepping (it stopped every odom-driven node for good before).
+"""
+
+from __future__ import annotations
+
+import math
+
+from diagnostic_msgs.msg import DiagnosticArray
+from nav_msgs.msg import Odometry
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+
+from quadftc_ros.nodes.conversions import diagnostics_to_key_values, time_from_stamp
+from quadftc_ros.nodes.step_node import input_report_name
+from quadftc_ros.wire.names import MOTOR_NAMES, RATE_SETPOINT_NAMES
+
+DEEP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000,
+                      reliability=ReliabilityPolicy.RELIABLE)
+MODE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+HOVER = [0.0, 0.0, 5.0]
+NODES = ('sim', 'ekf', 'fdi', 'rate_controller', 'attitude_controller', 'position_controller',
+         'supervisor')
+TS = 0.01  # [s] the graph's step
+
+
+def _start_hover(ros_graph) -> None:
+    ros_graph.start('sim', {'initial_position': HOVER, 'seed': 3, 'paused': True})
+    for name in NODES[1:-1]:
+        ros_graph.start(name)
+    ros_graph.start('supervisor', {'mission': {'waypoints': HOVER}})
+    ros_graph.wait_for_nodes(list(NODES), timeout_s=60.0)
+    ros_graph.release_sim()
+
+
+def _latest_report(reports: list, node: str) -> dict[str, str]:
+    name = input_report_name(f'/{node}')
+    for msg in reversed(reports):
+        values = diagnostics_to_key_values(msg, name)
+        if values:
+            return values
+    return {}
+
+
+def _sim_time(odom: list) -> float:
+    return time_from_stamp(odom[-1].header.stamp) if odom else -math.inf
+
+
+def _stamped(msg, t: float):
+    msg.header.stamp.sec = int(t)
+    msg.header.stamp.nanosec = int(round((t - int(t)) * 1e9))
+    return msg
+
+
+def test_nan_commands_and_setpoints_are_dropped_by_their_consumers_and_no_failsafe(ros_graph):
+    modes = ros_graph.collect('/aela/mode', String, MODE_QOS)
+    odom = ros_graph.collect('/ekf/odom', Odometry, DEEP_QOS)
+    reports = ros_graph.collect('/diagnostics', DiagnosticArray, DEEP_QOS)
+    status = ros_graph.collect('/sim/status', DiagnosticArray, DEEP_QOS)
+    stray_command = ros_graph.publisher('/control/motor_command', JointState)
+    stray_rate = ros_graph.publisher('/control/rate_setpoint', JointState)
+    _start_hover(ros_graph)
+    ros_graph.spin_until(lambda: _sim_time(odom) > 2.0, timeout_s=300.0, what='2 s of hover')
+    ros_graph.spin_for(1.0)  # the stray publishers matched by the nodes
+    t = _sim_time(odom)
+    for k in range(5):  # stamped with steps the graph is about to take
+        stray_command.publish(_stamped(JointState(
+            name=list(MOTOR_NAMES), velocity=[math.nan] * 4), t + (k + 2) * TS))
+    for k in range(3):
+        stray_rate.publish(_stamped(JointState(
+            name=list(RATE_SETPOINT_NAMES), position=[math.nan, 0.0, 0.0, 20.0, 1.0, 1.0]),
+            t + (k + 2) * TS))
+    ros_graph.spin_until(lambda: _sim_time(odom) > t + 2.0, timeout_s=300.0,
+                         what='2 s more of hover')
+    ros_graph.spin_for(0.5)
+    texts = [m.data for m in modes]
+    print('\n'.join(texts))
+    assert not any(text.startswith('FAILSAFE') for text in texts)
+    rate = _latest_report(reports, 'rate_controller')
+    print(rate)
+    assert int(rate['rate_setpoint.dropped']) == 3, rate
+    assert 'non-finite' in rate['rate_setpoint.last_drop'] or 'NaN' in \
+        rate['rate_setpoint.last_drop'], rate
+    assert float(rate['rate_setpoint.accepted_t']) >= t + 1.9  # still fed by its producer
+    sim = diagnostics_to_key_values(status[-1], 'sim')
+    assert int(sim['ignored_commands']) >= 5, sim
+    assert float(sim['command_accepted_t']) >= t + 1.9, sim
+
+
+def test_one_odometry_stamped_1000_s_ahead_is_dropped_and_the_chain_goes_on(ros_graph):
+    modes = ros_graph.collect('/aela/mode', String, MODE_QOS)
+    odom = ros_graph.collect('/ekf/odom', Odometry, DEEP_QOS)
+    truth = ros_graph.collect('/sim/ground_truth', Odometry, DEEP_QOS)  # the test's clock
+    reports = ros_graph.collect('/diagnostics', DiagnosticArray, DEEP_QOS)
+    stray = ros_graph.publisher('/ekf/odom', Odometry)
+    _start_hover(ros_graph)
+    ros_graph.spin_until(lambda: _sim_time(truth) > 2.0, timeout_s=300.0, what='2 s of hover')
+    ros_graph.spin_for(1.0)
+    genuine = odom[-1]
+    t = _sim_time(truth)
+    stray.publish(_stamped(genuine, t + 1000.0))  # a valid odometry, one bad stamp
+    ros_graph.spin_until(lambda: _sim_time(truth) > t + 2.0, timeout_s=120.0,
+                         what='the chain stepping on after the bad stamp')
+    ros_graph.spin_for(0.5)
+    for node in ('position_controller', 'attitude_controller', 'rate_controller', 'fdi',
+                 'supervisor'):
+        report = _latest_report(reports, node)
+        print(node, report)
+        assert int(report['out_of_window']) == 1, (node, report)
+        assert float(report['odom.accepted_t']) < t + 10.0, (node, report)
+        assert 'from the current step' in report['odom.last_drop']
+    assert not any(m.data.startswith('FAILSAFE') for m in modes)

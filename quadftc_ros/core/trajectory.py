@@ -175,17 +175,44 @@ class QuinticSegment:
 
         Returns arrays of shape (3,) for scalar t, (3, N) for an array of N times.
         """
+        if isinstance(t, (float, int)):
+            return self._sample_scalar(float(t), order)
         s = np.clip(np.asarray(t, dtype=float) - self.t0, 0.0, self.duration)
         c = self.coeffs
         powers = np.stack([s**j for j in range(6)])  # (6,) or (6, N)
         out = []
         for derivative in range(order + 1):
-            factor = np.array([math.perm(j, derivative) if j >= derivative else 0.0
-                               for j in range(6)])
             shifted = np.stack([s ** max(j - derivative, 0) for j in range(6)]) \
                 if derivative else powers
-            out.append((c * factor) @ shifted)
+            out.append(_derivative_coefficients(c, derivative) @ shifted)
         return out
+
+    def _sample_scalar(self, t: float, order: int) -> list[np.ndarray]:
+        """``sample`` at one time: the same arithmetic, without the array set-up.
+
+        The supervisor samples its plan twice a step; this path gives the same bits as the
+        array path (same coefficient products, same powers, the same matrix-vector product)
+        at a fraction of its cost (test_trajectory checks the equality).
+        """
+        s = min(max(t - self.t0, 0.0), self.duration)
+        powers = [s**j for j in range(6)]
+        cached = self.__dict__.get('_scaled')  # per segment; its coefficients never change
+        if cached is None:
+            cached = self._scaled = [_derivative_coefficients(self.coeffs, d)
+                                     for d in range(4)]
+        out = []
+        for derivative in range(order + 1):
+            shifted = powers if not derivative else \
+                [powers[max(j - derivative, 0)] for j in range(6)]
+            out.append(cached[derivative] @ np.array(shifted))
+        return out
+
+
+def _derivative_coefficients(coeffs: np.ndarray, derivative: int) -> np.ndarray:
+    """coeffs (3 x 6) times d^k/ds^k's factors j!/(j-k)! (zero for j < k)."""
+    factor = np.array([math.perm(j, derivative) if j >= derivative else 0.0
+                       for j in range(6)])
+    return coeffs * factor
 
 
 def _excess(seg: QuinticSegment, v_allow: np.ndarray, a_allow: np.ndarray,

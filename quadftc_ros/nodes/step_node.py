@@ -26,6 +26,7 @@ in common, written once:
 from __future__ import annotations
 
 import json
+import math
 import os
 import time
 from collections.abc import Callable, Sequence
@@ -471,18 +472,22 @@ class StepNode(Node):
             self._reference_step = step
         self.on_accepted(item.name, step)
 
-    def input_report_values(self) -> dict[str, Any]:
-        """The input report's key/values (docs/architecture.md, "Input reports").
+    def input_report_values(self, step: int) -> dict[str, Any]:
+        """The input report's key/values after computing ``step`` (docs/architecture.md).
 
-        Per input label: ``<label>.accepted_t`` (stamp of the newest accepted message [s
-        sim], nan before the first), ``<label>.dropped`` (count) and, after a drop,
-        ``<label>.last_drop`` (why); then the node's continuity counters that repeat in
-        lockstep (wall-clock events such as republished duplicates are in the statistics).
+        Per input label: ``<label>.accepted_t``, the stamp of the newest accepted message
+        up to the one this step needed [s sim] (nan before the first: a message of a later
+        step that happened to be in already is left out, so that lockstep reports repeat),
+        ``<label>.dropped`` (count) and, after a drop, ``<label>.last_drop`` (why); then the
+        node's continuity counters that repeat in lockstep (wall-clock events such as
+        republished duplicates are in the statistics file).
         """
         counters = self.continuity
         values: dict[str, Any] = {}
-        for label in self._labels.values():
-            values[f'{label}.accepted_t'] = self._accepted.get(label, float('nan'))
+        for item in (self._primary, *self._secondary.values()):
+            label = self._labels[item.name]
+            needed = round((step + item.offset) * self.period, 9)
+            values[f'{label}.accepted_t'] = min(self._accepted.get(label, math.nan), needed)
             values[f'{label}.dropped'] = counters.dropped.get(label, 0)
             if label in self._last_drop:
                 values[f'{label}.last_drop'] = self._last_drop[label]
@@ -496,7 +501,7 @@ class StepNode(Node):
         level, message = (1, f'{dropped} input messages dropped') if dropped else (0, 'ok')
         self._report.publish(key_values_to_diagnostics(
             step * self.period, self._report_name, level, message,
-            self.input_report_values(), hardware_id=self.get_fully_qualified_name()))
+            self.input_report_values(step), hardware_id=self.get_fully_qualified_name()))
 
     def _count(self, step: int, stale: bool) -> None:
         counters = self.continuity

@@ -171,3 +171,15 @@ def test_touchdown_detected_after_a_fall_while_the_plan_was_still_high():
     det = TouchdownDetector()
     hits = [det.update(0.01 * k, 0.0, 0.0, 5.0) for k in range(30)]
     assert not hits[10] and hits[-1]
+
+
+def test_sampling_at_one_time_gives_the_bits_of_the_array_path():
+    # The supervisor samples its plan twice a step through the scalar path: it must not
+    # change a single bit of what the array path (and so every campaign) computes.
+    rng = np.random.default_rng(11)
+    for _ in range(300):
+        seg = QuinticSegment.between(rng.uniform(0, 100), rng.uniform(0.2, 30),
+                                     *(rng.normal(0, 5, 3) for _ in range(6)))
+        for t in [*rng.uniform(seg.t0 - 1, seg.t_end + 1, 5), seg.t0, seg.t_end]:
+            for fast, slow in zip(seg.sample(float(t)), seg.sample(np.array(t)), strict=True):
+                assert np.array_equal(fast, slow)

@@ -127,8 +127,11 @@ def test_motor_2_loss_of_40_percent_is_reported_on_fdi_status(ros_graph):
     levels = {s.name: s.level for s in status[-1].status}
     assert levels == {'motor_1': DiagnosticStatus.OK, 'motor_2': DiagnosticStatus.WARN,
                       'motor_3': DiagnosticStatus.OK, 'motor_4': DiagnosticStatus.OK}
+    # /diagnostics also carries every node's input report: the FDI's statuses are those.
     ros_graph.spin_until(lambda: any(diagnostics_to_fault_estimate(m).detected[1]
-                                     for m in diagnostics), 10.0, 'detection on /diagnostics')
+                                     for m in diagnostics
+                                     if any(s.name == 'motor_2' for s in m.status)),
+                         10.0, 'detection on /diagnostics')
     # Latched: still reported, with the same detection time, a while later.
     n = len(status)
     ros_graph.spin_until(lambda: len(status) > n + 20, 30.0, 'more status')

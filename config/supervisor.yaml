@@ -23,6 +23,7 @@
     site_wait: 4.0                     # [s] hover for a site, then land in place
     health_timeout: 0.2                # [s sim] missing odom / controller output -> FAILSAFE
     health_wall_timeout: 0.2           # [s wall] ... and silent this long (0 = sim time only)
+    on_foreign_publisher: failsafe     # a second writer on a control/estimate topic: failsafe | report
     failsafe_descent_rate: 0.5         # [m/s]
     # --- plan clock: wait for a vehicle that falls behind its plan (three rotors drift)
     plan_slow_error: 0.5               # [m] horizontally behind the plan: it slows down

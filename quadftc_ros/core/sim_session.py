@@ -66,6 +66,7 @@ class SimSession:
         latency_count: realtime loop-latency samples taken since the last reset.
         realtime_steps: steps taken in realtime since the last reset.
         accepted_command_step: the step of the newest usable motor command (None before one).
+        foreign_publishers: '' or who else publishes motor commands (set by the node).
         own_step_answers: realtime steps whose own command (stamped with that step) came
             back before the next step began, i.e. the command that steps them answers them.
 
@@ -80,6 +81,7 @@ class SimSession:
         self.set_step_timeout(step_timeout)
         self.paused = paused
         self.end_time = 0.0
+        self.foreign_publishers = ''  # the node's single-writer check of the commands
         self._command = list(simulator.motor_command)
         self._wait_start: float | None = None
         self._next_due: float | None = None
@@ -299,6 +301,7 @@ class SimSession:
             'own_step_fraction': (self.own_step_answers / self.realtime_steps
                                   if self.realtime_steps else nan),
             'motor_loss': ','.join(f'{v:g}' for v in sim.motor_loss),
+            'foreign_publishers': self.foreign_publishers,
             'on_ground': sim.on_ground, 'touchdown': down is not None,
             'touchdown_t': down.t if down else nan,
             'touchdown_speed': down.vertical_speed if down else nan,

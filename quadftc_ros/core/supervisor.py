@@ -80,6 +80,10 @@ class SupervisorConfig:
         health_timeout: an input missing this long (sim time) -> FAILSAFE [s].
         health_wall_timeout: ... and silent this long in wall time [s] (0 = sim time only):
             tells a dead node from one lagging behind a busy machine.
+        on_foreign_publisher: 'failsafe' (default) or 'report': what a publisher that
+            breaks a single-writer topic's rule (quadftc_ros/topology.py) does. The graph
+            cannot tell its messages from the genuine ones, so by default it is a FAILSAFE;
+            'report' only notes it in the mode's reason (test benches that inject).
         failsafe_descent_rate: vertical speed of the failsafe descent [m/s].
         plan_slow_error, plan_stop_error: the plan's clock slows down once the vehicle is
             this far behind it horizontally [m] and stops at the second distance, so that a
@@ -116,6 +120,7 @@ class SupervisorConfig:
     site_wait: float = 4.0
     health_timeout: float = 0.2
     health_wall_timeout: float = 0.2
+    on_foreign_publisher: str = 'failsafe'
     failsafe_descent_rate: float = 0.5
     plan_slow_error: float = 0.5
     plan_stop_error: float = 1.5
@@ -168,7 +173,8 @@ class SupervisorConfig:
         top = {'ts', 'minor_loss', 'minor_loss_margin', 'major_loss', 'continue_on_moderate_fault',
                'max_faulty_motors', 'settle_rate', 'settle_speed', 'settle_time_min',
                'settle_time_max', 'low_altitude', 'immediate_radius', 'site_wait',
-               'health_timeout', 'health_wall_timeout', 'failsafe_descent_rate',
+               'health_timeout', 'health_wall_timeout', 'on_foreign_publisher',
+               'failsafe_descent_rate',
                'plan_slow_error', 'plan_stop_error', 'plan_wait_max', 'plan_rate_time',
                'mission_yaw', 'mission_end', 'cruise_speed', 'heading_rate',
                'takeoff_height', 'ground_z', 'rest_height'}
@@ -245,6 +251,8 @@ class SupervisorConfig:
             raise ValueError('max_faulty_motors must be >= 1')
         if self.mission_end not in ('hold', 'land'):
             raise ValueError("mission_end must be 'hold' or 'land'")
+        if self.on_foreign_publisher not in ('failsafe', 'report'):
+            raise ValueError("on_foreign_publisher must be 'failsafe' or 'report'")
         wp = np.asarray(self.waypoints, dtype=float)
         if wp.ndim != 2 or wp.shape[1] != 3 or len(wp) == 0 or not np.all(np.isfinite(wp)):
             raise ValueError('waypoints must be a non-empty N x 3 array of finite numbers')
@@ -265,6 +273,8 @@ class SupervisorConfig:
 
 #: How a timing problem is appended to the mode's reason ('... [timing: <problem>]').
 TIMING_NOTE = ' [timing: '
+#: How a foreign publisher is appended to the reason when only reported.
+FOREIGN_NOTE = ' [foreign publisher: '
 
 
 @dataclass
@@ -424,6 +434,7 @@ class Supervisor:
         self.transitions: list[tuple[float, str, str]] = []
         self.events: list[tuple[float, str]] = []
         self.timing_problem = ''
+        self.foreign_problem = ''
         self.tracker.reset()
         self.touchdown = TouchdownDetector(cfg.touchdown, ground_z=cfg.ground_z,
                                            rest_height=cfg.rest_height)
@@ -506,6 +517,9 @@ class Supervisor:
             self.plan_clock = max(t, self._trajectory.t_start)
 
     def _set_mode(self, t: float, mode: str, reason: str) -> None:
+        if self.foreign_problem and self.config.on_foreign_publisher == 'report' and \
+                FOREIGN_NOTE not in reason:
+            reason = f'{reason}{FOREIGN_NOTE}{self.foreign_problem}]'
         if self.timing_problem and TIMING_NOTE not in reason:
             reason = f'{reason}{TIMING_NOTE}{self.timing_problem}]'
         if mode == self.mode and reason == self.mode_reason:
@@ -523,8 +537,27 @@ class Supervisor:
         if problem == self.timing_problem:
             return
         self.timing_problem = problem
-        base = self.mode_reason.split(TIMING_NOTE)[0]
-        self._set_mode(t, self.mode, base)
+        self._set_mode(t, self.mode, self._base_reason())
+
+    def _base_reason(self) -> str:
+        return self.mode_reason.split(FOREIGN_NOTE)[0].split(TIMING_NOTE)[0]
+
+    def report_foreign(self, t: float, problem: str) -> None:
+        """A single-writer topic has a publisher that is not its writer (at sim time t [s]).
+
+        ``problem``: e.g. 'on /control/motor_command: /stray' ('' once it is gone). The
+        graph cannot tell that publisher's messages from the genuine ones (rclpy gives no
+        publisher identity per message: docs/reliability.md); with ``on_foreign_publisher:
+        failsafe`` this is a FAILSAFE (the vehicle descends in place), else it is appended
+        to the mode's reason like a timing problem, so every reader of /aela/mode sees it.
+        """
+        if problem == self.foreign_problem:
+            return
+        self.foreign_problem = problem
+        if problem and self.config.on_foreign_publisher == 'failsafe':
+            self._failsafe(t, f'foreign publisher {problem}')
+            return
+        self._set_mode(t, self.mode, self._base_reason())
 
     @property
     def last_time(self) -> float | None:
@@ -648,8 +681,8 @@ class Supervisor:
         self._last_good = est
         if image is not None and camera is not None:
             self._process_image(t, est, image, camera)
-        if not self._started:
-            self._start(t, est)
+        if not self._started and self.mode != FAILSAFE:
+            self._start(t, est)  # (a FAILSAFE before the first estimate stays one)
         else:
             self._advance_plan_clock(t, est)
         if self.mode == FAILSAFE:

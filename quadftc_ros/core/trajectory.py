@@ -209,7 +209,7 @@ class QuinticSegment:
 
 
 def _derivative_coefficients(coeffs: np.ndarray, derivative: int) -> np.ndarray:
-    """coeffs (3 x 6) times d^k/ds^k's factors j!/(j-k)! (zero for j < k)."""
+    """Coeffs (3 x 6) times d^k/ds^k's factors j!/(j-k)! (zero for j < k)."""
     factor = np.array([math.perm(j, derivative) if j >= derivative else 0.0
                        for j in range(6)])
     return coeffs * factor

@@ -29,6 +29,7 @@ from quadftc_ros.nodes.sim_params import (
     camera_from_parameters,
     sim_config_from_parameters,
 )
+from quadftc_ros.nodes.writer_check import CHECK_PERIOD_S, WriterCheck
 
 __all__ = ['SimNode', 'main']
 
@@ -55,6 +56,9 @@ class SimNode(Node):
                                  step_input_qos(self._values['mode'] == 'lockstep'), raw=True)
         self.create_service(Trigger, '/sim/reset', self._on_reset)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        # Who publishes the motor commands (only the rate controller may), twice a second.
+        self._writers = WriterCheck(self, ['/control/motor_command'])
+        self.create_timer(CHECK_PERIOD_S, self._check_writers, clock=self._steady)
         self._episode = 0
         self._timer = None
         self._pace_timer = None
@@ -98,6 +102,16 @@ class SimNode(Node):
         self._out.publish_step(self._session, self._camera, values['seed'],
                                values['status_period'], self._episode)
         self._session.outputs_published(self._out.last_publish)
+
+    def _check_writers(self) -> None:
+        """A foreign motor-command publisher: logged and in /sim/status at once."""
+        if not self._writers.check():
+            return
+        self._session.foreign_publishers = self._writers.text()
+        if self._session.foreign_publishers:
+            self.get_logger().error(f'foreign publisher {self._session.foreign_publishers}: '
+                                    'its commands cannot be told from the genuine ones')
+        self._publish_status()
 
     def _publish_status(self) -> None:
         self._out.publish_status(self._session, self._episode)

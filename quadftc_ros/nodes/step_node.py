@@ -48,6 +48,7 @@ from quadftc_ros.nodes.common import (
     declare_parameters,
     step_input_qos,
 )
+from quadftc_ros.nodes.writer_check import CHECK_PERIOD_S, WriterCheck
 from quadftc_ros.wire import MessageError, key_values_to_diagnostics, stamp_ns
 
 __all__ = ['StepInput', 'StepNode', 'InputContinuity', 'StampClock', 'write_node_statistics',
@@ -245,7 +246,12 @@ class StepNode(Node):
                                      lambda data, item=item: self._on_secondary(item, data),
                                      RELIABLE_QOS, raw=True)
         # A steady-clock timer serves only the stale-input timeout; it never paces work.
-        self.create_timer(0.02, self._poll, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(0.02, self._poll, clock=steady)
+        # Who publishes the inputs (topology.SINGLE_WRITERS), looked at twice a second.
+        self.writers = WriterCheck(self, [self._primary.topic] +
+                                   [item.topic for item in self._secondary.values()])
+        self.create_timer(CHECK_PERIOD_S, self._check_writers, clock=steady)
 
     # --- subclass hooks ---------------------------------------------------------------------
     def primary_input(self) -> StepInput:
@@ -493,12 +499,28 @@ class StepNode(Node):
                 values[f'{label}.last_drop'] = self._last_drop[label]
         values.update(computed=counters.computed, gaps=counters.gaps,
                       missed_steps=counters.missed_steps, stale=counters.stale,
-                      out_of_window=counters.out_of_window)
+                      out_of_window=counters.out_of_window,
+                      foreign_publishers=self.writers.text())
         return values
+
+    def _check_writers(self) -> None:
+        """A change in who publishes the inputs: logged, and reported at once."""
+        if not self.writers.check():
+            return
+        text = self.writers.text()
+        if text:
+            self.get_logger().error(f'foreign publisher {text}: its messages cannot be told '
+                                    'from the genuine ones')
+        else:
+            self.get_logger().info('every input has its own writer only again')
+        self._publish_report(self._last_step if self._last_step is not None
+                             else self._episode_start)
 
     def _publish_report(self, step: int) -> None:
         dropped = sum(self.continuity.dropped.values())
         level, message = (1, f'{dropped} input messages dropped') if dropped else (0, 'ok')
+        if self.writers.foreign:
+            level, message = 2, f'foreign publisher {self.writers.text()}'
         self._report.publish(key_values_to_diagnostics(
             step * self.period, self._report_name, level, message,
             self.input_report_values(step), hardware_id=self.get_fully_qualified_name()))

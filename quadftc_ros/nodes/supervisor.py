@@ -37,6 +37,8 @@ from quadftc_ros.nodes.common import LATCHED_QOS, RELIABLE_QOS, run_node
 from quadftc_ros.nodes.control_common import OdomDrivenNode
 from quadftc_ros.nodes.step_node import DIAGNOSTICS_TOPIC, StepInput, input_report_name
 from quadftc_ros.nodes.supervisor_params import STARTUP_ONLY, SUPERVISOR_PARAMETERS
+from quadftc_ros.nodes.writer_check import WriterCheck
+from quadftc_ros.topology import SINGLE_WRITERS
 
 SMALL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2,
                        reliability=ReliabilityPolicy.RELIABLE)
@@ -80,6 +82,8 @@ class SupervisorNode(OdomDrivenNode):
         self.create_subscription(DiagnosticArray, '/sim/status', self._on_sim_status,
                                  RELIABLE_QOS)
         self.create_service(Trigger, '/aela/land', self._on_land)
+        # The graph's safety monitor looks at every single-writer topic, not only its inputs.
+        self.writers = WriterCheck(self, SINGLE_WRITERS)
 
     def secondary_inputs(self) -> tuple[StepInput, ...]:
         """fdi_status(k), when the supervisor responds to the FDI."""
@@ -209,6 +213,14 @@ class SupervisorNode(OdomDrivenNode):
             return
         self.core.report_timing(self.core.last_time, values['timing_problem'])
         self._publish_modes()
+
+    def _check_writers(self) -> None:
+        """A foreign publisher anywhere in the chain: FAILSAFE, or noted (on_foreign_publisher)."""
+        super()._check_writers()
+        text = self.writers.text()
+        if text != self.core.foreign_problem:
+            self.core.report_foreign(self.core.last_time or 0.0, text)
+            self._publish_modes()
 
     def _on_land(self, request: Trigger.Request, response: Trigger.Response):
         response.success, response.message = self.core.request_landing()

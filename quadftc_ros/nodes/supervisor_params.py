@@ -39,6 +39,9 @@ SUPERVISOR_PARAMETERS = (
       '[s sim]', 0.01, 10.0),
     S('health_wall_timeout', 0.2, '... and silent this long in wall time [s] (0 = sim time '
       'only): a node lagging behind a busy machine still sends', 0.0, 60.0),
+    S('on_foreign_publisher', 'failsafe', "a publisher breaking a single-writer topic's "
+      "rule: 'failsafe' (descend in place) or 'report' (noted in the mode's reason)",
+      choices=('failsafe', 'report')),
     S('failsafe_descent_rate', 0.5, 'vertical speed of the failsafe descent [m/s]', 0.05, 5.0),
     S('plan_slow_error', 0.5, 'the plan slows down once the vehicle is this far behind it '
       '(horizontal) [m]', 0.01, 100.0),

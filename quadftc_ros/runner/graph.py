@@ -25,9 +25,10 @@ from quadftc_ros.runner.environment import executable_path, graph_environment, i
 from quadftc_ros.runner.processes import NodeCrashedError, ProcessGroup
 from quadftc_ros.runner.scenario import Scenario
 from quadftc_ros.runner.verdict import run_problems
+from quadftc_ros.topology import CHAIN_CONNECTIONS
 
 __all__ = ['RunResult', 'run_scenario', 'write_parameter_file', 'node_command',
-           'COMPOSE_PRESETS', 'parse_compose', 'container_command']
+           'COMPOSE_PRESETS', 'parse_compose', 'container_command', 'CHAIN_CONNECTIONS']
 
 #: Named process layouts for ``--compose`` (docs/architecture.md, "Performance").
 #: ``two-process``: the step's critical chain (sim -> ekf -> rate_controller -> sim) in one
@@ -40,18 +41,6 @@ COMPOSE_PRESETS: dict[str, tuple[tuple[str, ...], ...]] = {
                      'position_controller', 'supervisor'),),
 }
 
-#: (topic, nodes that must publish it, nodes that must subscribe to it) for the chain.
-CHAIN_CONNECTIONS = (
-    ('/sim/imu', ('sim',), ('ekf',)),
-    ('/ekf/odom', ('ekf',), ('rate_controller', 'attitude_controller', 'position_controller',
-                             'fdi', 'supervisor')),
-    ('/control/motor_command', ('rate_controller',), ('sim',)),
-    ('/control/rate_setpoint', ('attitude_controller',), ('rate_controller',)),
-    ('/control/attitude_setpoint', ('position_controller',), ('attitude_controller',)),
-    ('/aela/setpoint', ('supervisor',), ('position_controller',)),
-    ('/fdi/status', ('fdi',), ('rate_controller', 'supervisor')),
-    ('/control/wrench', ('rate_controller',), ('fdi',)),
-)
 
 
 @dataclass
@@ -252,6 +241,7 @@ def run_scenario(scenario: Scenario, *, bag: Path | None, domain: int | None = N
                 problems = run_problems(monitor.mode_events,
                                         [(f.t, f.motor) for f in scenario.faults],
                                         monitor.applied_loss, step_s)
+                problems += monitor.foreign_problems()
                 result.problems = problems
                 clean = reason in ('completed', 'landed') and not problems
                 result.reason = reason if not problems else f'{reason} with ' + '; '.join(

@@ -24,9 +24,11 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from quadftc_ros.bag.replay import stamp_ns
 from quadftc_ros.nodes.common import RELIABLE_QOS
+from quadftc_ros.nodes.writer_check import CHECK_PERIOD_S, WriterCheck
 from quadftc_ros.runner.processes import ProcessGroup
 from quadftc_ros.runner.scenario import Scenario
 from quadftc_ros.runner.verdict import ModeEvent, parse_loss
+from quadftc_ros.topology import SINGLE_WRITERS
 
 __all__ = ['GraphMonitor', 'missing_connections', 'set_remote_parameters', 'get_remote_parameters',
            'LAST_STEP_OUTPUTS']
@@ -149,6 +151,7 @@ class GraphMonitor:
         self.applied_loss: list[tuple[float, tuple[float, ...]]] = []  # /sim/status changes
         self.sim_status: dict[str, float | str] = {}
         self._landed_at: float | None = None
+        self.foreign: dict[str, set[str]] = {}  # every foreign publisher seen, per topic
 
     def __enter__(self) -> GraphMonitor:
         # The runner handles Ctrl-C itself (to stop the graph in order): no rclpy handler.
@@ -163,7 +166,23 @@ class GraphMonitor:
         self.node.create_subscription(String, '/aela/mode', self._on_mode, MODE_READER_QOS)
         self.node.create_subscription(DiagnosticArray, '/sim/status', self._on_sim_status,
                                       RELIABLE_QOS)
+        self.writers = WriterCheck(self.node, SINGLE_WRITERS)
+        self._next_writer_check = 0.0
         return self
+
+    def check_writers(self, now: float) -> None:
+        """Look for publishers breaking a single-writer rule (every CHECK_PERIOD_S)."""
+        if now < self._next_writer_check:
+            return
+        self._next_writer_check = now + CHECK_PERIOD_S
+        if self.writers.check():
+            for topic, names in self.writers.foreign.items():
+                self.foreign.setdefault(topic, set()).update(names)
+
+    def foreign_problems(self) -> list[str]:
+        """One problem line per topic that had a foreign publisher during the run."""
+        return [f'foreign publisher on {topic} ({", ".join(sorted(names))})'
+                for topic, names in sorted(self.foreign.items())]
 
     def _on_sim_status(self, msg: DiagnosticArray) -> None:
         for status in msg.status:
@@ -347,6 +366,7 @@ class GraphMonitor:
             rclpy.spin_once(self.node, timeout_sec=0.05)
             group.check()
             now = time.monotonic()
+            self.check_writers(now)
             if stop():
                 reason = 'interrupted'
                 break

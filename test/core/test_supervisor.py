@@ -500,3 +500,30 @@ def test_timing_trouble_is_named_in_the_mode_reason_and_changes_no_decision():
     assert noted_reasons[0][1] == NOMINAL and problem in noted_reasons[0][2]
     cleared = [t for t, _, r in noted.transitions if t >= 3.0 and '[timing: ' not in r]
     assert cleared and cleared[0] == pytest.approx(3.0)
+
+
+def test_a_foreign_publisher_is_a_failsafe_or_only_noted():
+    sup = Supervisor(CONFIG, AIRFRAME)
+    fly(sup, 1.0)
+    sup.report_foreign(1.0, 'on /control/motor_command: /stray')
+    assert sup.mode == FAILSAFE
+    assert sup.mode_reason.startswith('foreign publisher on /control/motor_command: /stray')
+
+    noting = Supervisor(SupervisorConfig.from_dict({'on_foreign_publisher': 'report'}),
+                        AIRFRAME)
+    fly(noting, 1.0)
+    mode = noting.mode
+    noting.report_foreign(1.0, 'on /ekf/odom: /stray')
+    assert noting.mode == mode and noting.mode_reason.endswith(
+        '[foreign publisher: on /ekf/odom: /stray]')
+    noting.report_foreign(1.5, '')  # gone again: the note goes
+    assert 'foreign' not in noting.mode_reason
+    with pytest.raises(ValueError, match='on_foreign_publisher'):
+        SupervisorConfig.from_dict({'on_foreign_publisher': 'ignore'})
+
+
+def test_a_failsafe_before_the_first_estimate_stays_one():
+    sup = Supervisor(CONFIG, AIRFRAME)
+    sup.report_foreign(0.0, 'on /control/wrench: /stray')
+    fly(sup, 1.0)
+    assert modes(sup) == [FAILSAFE]

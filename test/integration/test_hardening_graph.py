@@ -6,12 +6,19 @@ hover, sends what a stray or broken process could send, and checks what the grap
   their input reports; the supervisor's watchdog watches what the consumers accept, so a
   few dropped messages are no FAILSAFE (they latched one before);
 - one odometry stamped 1000 s ahead is dropped by every reader (stamp window) and counted;
-  the chain keeps stepping (it stopped every odom-driven node for good before).
+  the chain keeps stepping (it stopped every odom-driven node for good before);
+- a second publisher of the motor commands (zero speeds, answering each step first) is
+  reported by the sim, the supervisor and /diagnostics within a second and the supervisor
+  goes to FAILSAFE; the tests that inject on purpose set ``on_foreign_publisher: report``
+  (then it is only noted in the mode's reason).
 """
 
 from __future__ import annotations
 
 import math
+import subprocess
+import sys
+from pathlib import Path
 
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
@@ -21,6 +28,7 @@ from std_msgs.msg import String
 
 from quadftc_ros.nodes.conversions import diagnostics_to_key_values, time_from_stamp
 from quadftc_ros.nodes.step_node import input_report_name
+from quadftc_ros.runner.environment import graph_environment, isolated_domain
 from quadftc_ros.wire.names import MOTOR_NAMES, RATE_SETPOINT_NAMES
 
 DEEP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000,
@@ -32,13 +40,15 @@ HOVER = [0.0, 0.0, 5.0]
 NODES = ('sim', 'ekf', 'fdi', 'rate_controller', 'attitude_controller', 'position_controller',
          'supervisor')
 TS = 0.01  # [s] the graph's step
+QUADFTC = str(Path(sys.prefix) / 'bin' / 'quadftc')
 
 
-def _start_hover(ros_graph) -> None:
+def _start_hover(ros_graph, on_foreign: str = 'report') -> None:
     ros_graph.start('sim', {'initial_position': HOVER, 'seed': 3, 'paused': True})
     for name in NODES[1:-1]:
         ros_graph.start(name)
-    ros_graph.start('supervisor', {'mission': {'waypoints': HOVER}})
+    ros_graph.start('supervisor', {'mission': {'waypoints': HOVER},
+                                   'on_foreign_publisher': on_foreign})
     ros_graph.wait_for_nodes(list(NODES), timeout_s=60.0)
     ros_graph.release_sim()
 
@@ -86,6 +96,9 @@ def test_nan_commands_and_setpoints_are_dropped_by_their_consumers_and_no_failsa
     texts = [m.data for m in modes]
     print('\n'.join(texts))
     assert not any(text.startswith('FAILSAFE') for text in texts)
+    # The stray publishers are seen (and only noted, as configured for this test).
+    assert any('[foreign publisher: on /control/motor_command: /test_probe' in text
+               for text in texts), texts
     rate = _latest_report(reports, 'rate_controller')
     print(rate)
     assert int(rate['rate_setpoint.dropped']) == 3, rate
@@ -120,3 +133,62 @@ def test_one_odometry_stamped_1000_s_ahead_is_dropped_and_the_chain_goes_on(ros_
         assert float(report['odom.accepted_t']) < t + 10.0, (node, report)
         assert 'from the current step' in report['odom.last_drop']
     assert not any(m.data.startswith('FAILSAFE') for m in modes)
+
+
+def test_a_second_motor_command_publisher_is_reported_and_gives_failsafe(ros_graph):
+    modes = ros_graph.collect('/aela/mode', String, MODE_QOS)
+    truth = ros_graph.collect('/sim/ground_truth', Odometry, DEEP_QOS)
+    status = ros_graph.collect('/sim/status', DiagnosticArray, DEEP_QOS)
+    _start_hover(ros_graph, on_foreign='failsafe')
+    ros_graph.spin_until(lambda: _sim_time(truth) > 1.0, timeout_s=300.0, what='1 s of hover')
+    stray = ros_graph.publisher('/control/motor_command', JointState)
+    t_stray = _sim_time(truth)
+
+    def failsafe():
+        return next((m.data for m in modes if m.data.startswith('FAILSAFE')), None)
+
+    # A taker-over answers each step first with zero speeds (what was seen: the vehicle
+    # fell 2 m in 1 s). Sent until the supervisor reacts, at most 5 s of wall time.
+    deadline_steps = 0
+    while failsafe() is None and deadline_steps < 250:
+        stray.publish(_stamped(JointState(name=list(MOTOR_NAMES), velocity=[0.0] * 4),
+                               _sim_time(truth) + TS))
+        ros_graph.spin_for(0.02)
+        deadline_steps += 1
+    reason = failsafe()
+    print(reason, f'{_sim_time(truth) - t_stray:.2f} s of sim time after the stray started')
+    assert reason is not None
+    assert 'foreign publisher on /control/motor_command: /test_probe' in reason
+    sim = diagnostics_to_key_values(status[-1], 'sim')
+    assert '/test_probe' in sim['foreign_publishers'], sim
+
+
+STRAY = '''
+import time, rclpy
+from geometry_msgs.msg import WrenchStamped
+rclpy.init()
+node = rclpy.create_node('stray')
+node.create_publisher(WrenchStamped, '/control/wrench', 10)  # only there, sending nothing
+end = time.monotonic() + 120
+while time.monotonic() < end:
+    rclpy.spin_once(node, timeout_sec=0.1)
+'''
+
+
+def test_the_runner_summary_names_a_foreign_publisher_and_the_run_is_not_completed(tmp_path):
+    with isolated_domain() as domain:
+        env = graph_environment(domain)
+        stray = subprocess.Popen([sys.executable, '-c', STRAY], env=env)
+        try:
+            run = subprocess.run(
+                [QUADFTC, 'run', 'hover_fault', '--duration', '4', '--domain-id', str(domain),
+                 '--bag', str(tmp_path / 'run.mcap')], env=env, capture_output=True,
+                text=True, timeout=300)
+        finally:
+            stray.kill()
+            stray.wait()
+    print(run.stdout[-3000:], run.stderr[-2000:])
+    assert run.returncode == 1, run.stdout
+    assert 'foreign publisher on /control/wrench (/stray)' in run.stdout
+    assert 'FAILSAFE (foreign publisher on /control/wrench: /stray' in run.stdout
+    assert 'NOMINAL' not in run.stdout.split('modes (run):')[-1]  # it stays in FAILSAFE

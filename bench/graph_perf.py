@@ -38,7 +38,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from relay_chain import measure_relay_chain  # noqa: E402
 
-from quadftc_ros.runner.graph import parse_compose, run_scenario  # noqa: E402
+from quadftc_ros.runner.graph import (  # noqa: E402
+    check_rt_priority,
+    parse_compose,
+    run_scenario,
+)
 from quadftc_ros.runner.scenario import load_scenario  # noqa: E402
 
 CHAIN_HOPS = 3
@@ -56,14 +60,15 @@ def _node_statistics(log_dir: Path) -> dict[str, dict]:
 
 
 def _run(scenario_name: str, mode: str, duration_s: float, work: Path, label: str,
-         compose, record: bool):
+         compose, record: bool, rt_priority: int | None = None):
     scenario = load_scenario(scenario_name)
     scenario.mode = mode
     scenario.duration_s = duration_s
     scenario.end_on_landed = False
     log_dir = work / label
     bag = (work / f'{label}.mcap') if record else None
-    result = run_scenario(scenario, bag=bag, quiet=True, log_dir=log_dir, compose=compose)
+    result = run_scenario(scenario, bag=bag, quiet=True, log_dir=log_dir, compose=compose,
+                          rt_priority=rt_priority if mode == 'realtime' else None)
     return result, log_dir
 
 
@@ -108,14 +113,20 @@ def main(argv: list[str] | None = None) -> int:
                         'per node; e.g. two-process)')
     parser.add_argument('--layouts', default='', help="also measure these layouts' lockstep "
                         "CPU in the same run, e.g. 'separate,two-process'")
+    parser.add_argument('--rt-priority', type=int, default=None,
+                        help='realtime runs with the nodes SCHED_FIFO (quadftc run '
+                             '--rt-priority N)')
     args = parser.parse_args(argv)
     compose = parse_compose(args.compose) if args.compose else None
+    if args.rt_priority is not None:
+        check_rt_priority(args.rt_priority)
 
     work = Path(tempfile.mkdtemp(prefix='quadftc-graph-perf-'))
     limit = measure_relay_chain(CHAIN_HOPS, steps=2000, log_dir=work / 'relay')
     lockstep, log_dir = _run(args.scenario, 'lockstep', args.lockstep_s, work, 'lockstep',
                              compose, record=True)
     result = {'layout': args.compose or 'separate', 'chain_hops': CHAIN_HOPS,
+              'rt_priority': args.rt_priority,
               'limit_rtf': round(limit['rtf'], 3)}
     result.update(_lockstep_figures(lockstep, log_dir))
     result['lockstep_vs_limit'] = round(result['lockstep_rtf'] / result['limit_rtf'], 3)
@@ -132,7 +143,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.realtime_s > 0:
         started = time.monotonic()
         realtime, rt_dir = _run(args.scenario, 'realtime', args.realtime_s, work, 'realtime',
-                                compose, record=True)
+                                compose, record=True, rt_priority=args.rt_priority)
         rt = _realtime_figures(realtime, rt_dir)
         result.update({
             'realtime_latency_p50_ms': rt['p50'], 'realtime_latency_p99_ms': rt['p99'],
@@ -144,7 +155,8 @@ def main(argv: list[str] | None = None) -> int:
         burner = subprocess.Popen([sys.executable, '-c', BUSY_LOOP])
         try:
             loaded, loaded_dir = _run(args.scenario, 'realtime', args.loaded_s, work,
-                                      'loaded', compose, record=True)
+                                      'loaded', compose, record=True,
+                                      rt_priority=args.rt_priority)
         finally:
             burner.kill()
             burner.wait()

@@ -52,12 +52,14 @@ def _print_summary(bag: Path) -> None:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from quadftc_ros.runner.graph import parse_compose, run_scenario
+    from quadftc_ros.runner.graph import check_rt_priority, parse_compose, run_scenario
     from quadftc_ros.runner.scenario import ScenarioError, load_scenario
 
     try:
         scenario = load_scenario(args.scenario)
         compose = parse_compose(args.compose) if args.compose else None
+        if args.rt_priority is not None:
+            check_rt_priority(args.rt_priority)
     except (ScenarioError, ValueError) as error:
         print(f'quadftc run: {error}', file=sys.stderr)
         return 2
@@ -79,7 +81,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
               f'rate loop {run.rate_loop}, faults: {faults}', flush=True)
         result = run_scenario(run, bag=bag, domain=args.domain_id, quiet=args.quiet,
                               log_dir=Path(args.log_dir) / run.label.replace('/', '_')
-                              if args.log_dir else None, compose=compose)
+                              if args.log_dir else None, compose=compose,
+                              rt_priority=args.rt_priority)
         print(f'   ended: {result.reason} after {result.sim_time_s:.2f} s sim time in '
               f'{result.wall_time_s:.1f} s wall ({result.real_time_factor:.1f}x real time); '
               f'logs in {result.log_dir}', flush=True)
@@ -162,6 +165,10 @@ def main(argv: list[str] | None = None) -> int:
                      help="nodes sharing a process: 'two-process' (critical chain | outer "
                           "loops), 'one-process', or groups like sim+ekf,fdi+supervisor "
                           '(default: every node its own process)')
+    run.add_argument('--rt-priority', type=int, metavar='N',
+                     help='run the nodes SCHED_FIFO (realtime onboard use): the sim at N, '
+                          'ekf and rate loop at N-5, the others at N-10/N-15, the recorder '
+                          'at normal priority; N in [16, 99]')
     sub.add_parser('list', help='list the scenarios')
     sub.add_parser('analyze', help='metrics and plots of a bag (see quadftc analyze -h)',
                    add_help=False)

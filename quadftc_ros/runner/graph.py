@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 import signal
+import subprocess
 import sys
 import tempfile
 import time
@@ -28,7 +29,8 @@ from quadftc_ros.runner.verdict import run_problems
 from quadftc_ros.topology import CHAIN_CONNECTIONS
 
 __all__ = ['RunResult', 'run_scenario', 'write_parameter_file', 'node_command',
-           'COMPOSE_PRESETS', 'parse_compose', 'container_command', 'CHAIN_CONNECTIONS']
+           'COMPOSE_PRESETS', 'parse_compose', 'container_command', 'CHAIN_CONNECTIONS',
+           'rt_prefix', 'check_rt_priority', 'RT_PRIORITY_OFFSET']
 
 #: Named process layouts for ``--compose`` (docs/architecture.md, "Performance").
 #: ``two-process``: the step's critical chain (sim -> ekf -> rate_controller -> sim) in one
@@ -41,6 +43,39 @@ COMPOSE_PRESETS: dict[str, tuple[tuple[str, ...], ...]] = {
                      'position_controller', 'supervisor'),),
 }
 
+
+
+#: Real-time priority (SCHED_FIFO) of each node relative to ``--rt-priority N``: the
+#: simulator paces the steps, the critical chain (ekf, rate loop) answers them, the
+#: pipelined outer loops, FDI and supervisor come next; the recorder and the runner stay
+#: at normal priority (logging must never take time from the flight; the kernel's RT
+#: throttling keeps 5 % of each second for them in any case).
+RT_PRIORITY_OFFSET = {'sim': 0, 'ekf': -5, 'rate_controller': -5, 'attitude_controller': -10,
+                      'position_controller': -10, 'fdi': -10, 'supervisor': -15}
+RT_PRIORITY_RANGE = (16, 99)
+
+
+def rt_prefix(members: tuple[str, ...], rt_priority: int | None) -> list[str]:
+    """``chrt -f P`` for a process running ``members`` (nothing without an RT priority).
+
+    Set before exec, so every thread of the process (rclpy's and Fast DDS's) inherits it.
+    """
+    offsets = [RT_PRIORITY_OFFSET[m] for m in members if m in RT_PRIORITY_OFFSET]
+    if rt_priority is None or not offsets:
+        return []
+    return ['chrt', '-f', str(rt_priority + max(offsets))]
+
+
+def check_rt_priority(rt_priority: int) -> None:
+    """Raise ValueError when SCHED_FIFO at ``rt_priority`` is out of range or not allowed."""
+    low, high = RT_PRIORITY_RANGE
+    if not low <= rt_priority <= high:
+        raise ValueError(f'--rt-priority must be in [{low}, {high}], got {rt_priority}')
+    probe = subprocess.run(['chrt', '-f', str(rt_priority), 'true'], capture_output=True,
+                           text=True)
+    if probe.returncode != 0:
+        raise ValueError('SCHED_FIFO is not allowed here (needs CAP_SYS_NICE or an rtprio '
+                         f'limit, see docs/architecture.md): {probe.stderr.strip()}')
 
 
 @dataclass
@@ -154,11 +189,14 @@ def _write_json(path: Path, data: dict) -> None:
 def run_scenario(scenario: Scenario, *, bag: Path | None, domain: int | None = None,
                  log_dir: Path | None = None, quiet: bool = False,
                  discovery_timeout_s: float = 30.0, nodes: tuple[str, ...] | None = None,
-                 compose: tuple[tuple[str, ...], ...] | None = None) -> RunResult:
+                 compose: tuple[tuple[str, ...], ...] | None = None,
+                 rt_priority: int | None = None) -> RunResult:
     """Run ``scenario`` end to end; returns how it ended (never leaves a process behind).
 
     ``compose``: groups of nodes that share one process each (``parse_compose``); the
-    other nodes run as processes of their own (the default deployment).
+    other nodes run as processes of their own (the default deployment). ``rt_priority``:
+    run the graph's nodes SCHED_FIFO, the sim at this priority and the others below it
+    (``RT_PRIORITY_OFFSET``; check it first with ``check_rt_priority``).
     """
     log_dir = Path(log_dir or tempfile.mkdtemp(prefix=f'quadftc-{scenario.name}-'))
     log_dir.mkdir(parents=True, exist_ok=True)
@@ -206,12 +244,13 @@ def run_scenario(scenario: Scenario, *, bag: Path | None, domain: int | None = N
                              for node in nodes}
                 process_of: dict[str, str] = {}
                 for members in _processes(nodes, compose):
+                    prefix = rt_prefix(members, rt_priority)
                     if len(members) == 1:
                         name = members[0]
-                        group.start(name, node_command(name, overrides[name]))
+                        group.start(name, prefix + node_command(name, overrides[name]))
                     else:
                         name = '+'.join(members)
-                        group.start(name, container_command(members, overrides))
+                        group.start(name, prefix + container_command(members, overrides))
                     process_of.update({member: name for member in members})
                     if members == ('recorder',):
                         # Let the recorder subscribe before anything publishes.

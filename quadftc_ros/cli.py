@@ -58,18 +58,22 @@ def _cmd_run(args: argparse.Namespace) -> int:
     try:
         scenario = load_scenario(args.scenario)
         compose = parse_compose(args.compose) if args.compose else None
+        runs = scenario.expand()
+        if args.no_faults:
+            runs = [run.without_faults() for run in runs]
+        if args.mode:
+            for run in runs:
+                run.mode = args.mode
+        if args.duration is not None:
+            for run in runs:
+                run.duration_s = args.duration
+        for run in runs:
+            # Every run's node parameters, with the options applied, are checked by the
+            # nodes' rules before the first process starts (one line, exit 2).
+            run.node_parameters()
     except (ScenarioError, ValueError) as error:
         print(f'quadftc run: {error}', file=sys.stderr)
         return 2
-    runs = scenario.expand()
-    if args.no_faults:
-        runs = [run.without_faults() for run in runs]
-    if args.mode:
-        for run in runs:
-            run.mode = args.mode
-    if args.duration is not None:
-        for run in runs:
-            run.duration_s = args.duration
     exit_code = 0
     for run in runs:
         bag = None if args.no_bag else _bag_for(run.label, args.bag, len(runs) > 1)

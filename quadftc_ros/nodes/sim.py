@@ -18,7 +18,7 @@ from std_srvs.srv import Trigger
 from quadftc_ros import wire
 from quadftc_ros.core.airframe import load_airframe
 from quadftc_ros.core.sim_session import SimSession
-from quadftc_ros.core.simulator import Simulator, validate_motor_loss
+from quadftc_ros.core.simulator import Simulator
 from quadftc_ros.core.step_sync import step_index
 from quadftc_ros.core.world import load_world
 from quadftc_ros.nodes.common import declare_parameters, run_node, step_input_qos
@@ -27,6 +27,7 @@ from quadftc_ros.nodes.sim_params import (
     LIVE_PARAMETERS,
     SIM_PARAMETERS,
     camera_from_parameters,
+    check_sim_parameters,
     sim_config_from_parameters,
 )
 
@@ -132,14 +133,9 @@ class SimNode(Node):
         """Validate a parameter change as a whole; apply live ones, keep the rest for reset."""
         candidate = {**self._values, **changes}
         try:
-            world = load_world(candidate['world']) if 'world' in changes else self._world
-            sim_config_from_parameters(candidate, world.ground_z)
-            camera_from_parameters({**candidate, 'camera_period': 1.0}, world)
-            if 'motor_loss' in changes:
-                validate_motor_loss(list(changes['motor_loss']))
-            if 'airframe_file' in changes:
-                airframe = load_airframe(changes['airframe_file'] or None, 'truth')
-        except (ValueError, OSError, KeyError) as error:
+            # The same rule the runner applies to a scenario's overrides before a launch.
+            _, airframe = check_sim_parameters(candidate, changes, self._world)
+        except ValueError as error:
             return str(error)
         session = self._session
         if 'airframe_file' in changes:

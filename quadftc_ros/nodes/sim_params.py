@@ -3,18 +3,20 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Collection, Mapping
 from typing import Any
 
 import numpy as np
 
+from quadftc_ros.core.airframe import Airframe, load_airframe
 from quadftc_ros.core.camera import CameraConfig, DownwardCamera
 from quadftc_ros.core.sensors import SensorNoiseConfig
-from quadftc_ros.core.simulator import FaultEvent, SimConfig
-from quadftc_ros.core.world import World
+from quadftc_ros.core.simulator import FaultEvent, SimConfig, validate_motor_loss
+from quadftc_ros.core.world import World, load_world
 from quadftc_ros.nodes.common import ParamSpec
 
 __all__ = ['SIM_PARAMETERS', 'LIVE_PARAMETERS', 'sim_config_from_parameters',
-           'camera_from_parameters']
+           'camera_from_parameters', 'check_sim_parameters']
 
 S = ParamSpec
 #: Every parameter of `sim` (config/sim.yaml mirrors these defaults).
@@ -125,3 +127,39 @@ def camera_from_parameters(values: dict[str, Any], world: World) -> DownwardCame
     if config.period <= 0.0:
         return None
     return DownwardCamera(config, world, np.random.default_rng([int(values['seed']), 1]))
+
+
+def check_sim_parameters(values: Mapping[str, Any], changed: Collection[str] | None = None,
+                         world: World | None = None) -> tuple[World, Airframe | None]:
+    """The sim's whole-table rule: the parameter callback's and the runner's pre-launch check.
+
+    Each value must already have passed its own ParamSpec (type, range, length); this checks
+    what only the whole table can say: the fault schedule's arrays, the rates, the camera,
+    the world and airframe files.
+
+    Args:
+        values: the complete candidate table {name: value}.
+        changed: the names being changed (None: all of them, as before a launch); the world
+            and airframe files are loaded only when named, the motor loss checked only then.
+        world: the world in use, when ``world`` is not among ``changed``.
+
+    Returns:
+        (the world, the truth airframe if ``airframe_file`` was checked else None).
+
+    Raises:
+        ValueError: the reason (a missing file or key included).
+
+    """
+    names = set(values) if changed is None else set(changed)
+    try:
+        if world is None or 'world' in names:
+            world = load_world(values['world'])
+        sim_config_from_parameters(values, world.ground_z)
+        camera_from_parameters({**values, 'camera_period': 1.0}, world)
+        if 'motor_loss' in names:
+            validate_motor_loss(list(values['motor_loss']))
+        airframe = (load_airframe(values['airframe_file'] or None, 'truth')
+                    if 'airframe_file' in names else None)
+    except (OSError, KeyError) as error:
+        raise ValueError(str(error)) from error
+    return world, airframe

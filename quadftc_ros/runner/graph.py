@@ -271,6 +271,8 @@ def run_scenario(scenario: Scenario, *, bag: Path | None, domain: int | None = N
         result.exit_code = 3
         result.crashed = crash.name
         result.reason = f'node {crash.name} crashed with exit code {crash.returncode}'
+        # The sim time the run reached (GraphMonitor.check), which the end line reports.
+        result.sim_time_s = float(getattr(crash, 'sim_time_s', result.sim_time_s))
         print(f'\n{crash}', file=sys.stderr)
     except KeyboardInterrupt:
         result.reason = 'interrupted'

@@ -24,7 +24,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from quadftc_ros.bag.replay import stamp_ns
 from quadftc_ros.nodes.common import RELIABLE_QOS
-from quadftc_ros.runner.processes import ProcessGroup
+from quadftc_ros.runner.processes import NodeCrashedError, ProcessGroup
 from quadftc_ros.runner.scenario import Scenario
 from quadftc_ros.runner.verdict import ModeEvent, parse_loss
 
@@ -196,11 +196,28 @@ class GraphMonitor:
         if msg.data.startswith('LANDED') and self._landed_at is None:
             self._landed_at = self.sim_time
 
+    def check(self, group: ProcessGroup) -> None:
+        """``group.check()``; a crash it raises carries the sim time reached (``sim_time_s``).
+
+        That is the newest /clock the runner has taken, after taking any still queued: the
+        crash report says when in the run the node died, not the 0.00 s of a result that
+        was never filled in.
+        """
+        try:
+            group.check()
+        except NodeCrashedError as crash:
+            try:
+                rclpy.spin_once(self.node, timeout_sec=0.0)  # a /clock still queued
+            except Exception:  # noqa: BLE001 - the report matters more than the last sample
+                pass
+            crash.sim_time_s = self.sim_time
+            raise
+
     def _wait(self, done: Callable[[], bool], what: Callable[[], str], group: ProcessGroup,
               timeout_s: float, stop: Callable[[], bool]) -> None:
         deadline = time.monotonic() + timeout_s
         while not done():
-            group.check()
+            self.check(group)
             if stop():
                 raise KeyboardInterrupt
             if time.monotonic() > deadline:
@@ -247,7 +264,7 @@ class GraphMonitor:
             return gaps
         deadline = time.monotonic() + 5.0
         while unrecorded() and time.monotonic() < deadline:
-            group.check()
+            self.check(group)
             rclpy.spin_once(self.node, timeout_sec=0.05)
         left = unrecorded()
         if left:
@@ -311,7 +328,7 @@ class GraphMonitor:
         deadline = time.monotonic() + timeout_s
         try:
             while missing() and time.monotonic() < deadline:
-                group.check()
+                self.check(group)
                 rclpy.spin_once(self.node, timeout_sec=0.05)
         finally:
             for subscription in subscriptions:
@@ -345,7 +362,7 @@ class GraphMonitor:
         landed_end: float | None = None
         while True:
             rclpy.spin_once(self.node, timeout_sec=0.05)
-            group.check()
+            self.check(group)
             now = time.monotonic()
             if stop():
                 reason = 'interrupted'

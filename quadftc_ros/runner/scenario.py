@@ -9,21 +9,24 @@ recorded on its own.
 from __future__ import annotations
 
 import copy
+import difflib
 import importlib
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import yaml
 
-from quadftc_ros.core.airframe import default_config_dir
+from quadftc_ros.core.airframe import default_config_dir, load_node_parameters
 from quadftc_ros.core.rate_control import RATE_CONTROLLERS
 from quadftc_ros.core.sim_session import MODES
 from quadftc_ros.core.types import is_non_negative, is_positive
+from quadftc_ros.nodes.common import ParamSpec
 
 __all__ = ['FaultSpec', 'Scenario', 'load_scenario', 'scenario_path', 'ScenarioError',
-           'GRAPH_NODES']
+           'GRAPH_NODES', 'parameter_specs', 'declared_parameters', 'check_node_parameters']
 
 #: Every node of the graph, in start order (the simulator last: it drives the clock).
 GRAPH_NODES = ('recorder', 'ekf', 'fdi', 'rate_controller', 'attitude_controller',
@@ -139,7 +142,9 @@ class Scenario:
         for node_params in params.values():
             node_params.setdefault('use_sim_time', True)
         params['sim']['use_sim_time'] = False
-        return params
+        # Checked here, before any process starts, by the rules the nodes apply: a bad
+        # value is one line now instead of an rcl traceback or a node exiting mid-start.
+        return check_node_parameters(params, label=self.label)
 
 
 def scenario_path(name_or_path: str) -> Path:
@@ -173,8 +178,12 @@ _PARAMETER_TABLES = {
 _CONTROLLER_BASE = ('fdi', 'rate_controller', 'attitude_controller', 'position_controller')
 
 
-def declared_parameters(node: str) -> frozenset[str]:
-    """The parameter names a graph node declares (rclpy ignores any other override)."""
+#: rclpy declares it on every node (bool; sim time on or off).
+_USE_SIM_TIME = ParamSpec('use_sim_time', False, 'run on /clock (rclpy built-in)')
+
+
+def parameter_specs(node: str) -> dict[str, ParamSpec]:
+    """{name: ParamSpec} of every parameter a graph node declares (its name, type, range)."""
     module, attribute = _PARAMETER_TABLES[node]
     specs = list(getattr(importlib.import_module(module), attribute))
     if node in _CONTROLLER_BASE:
@@ -185,7 +194,107 @@ def declared_parameters(node: str) -> frozenset[str]:
         from quadftc_ros.nodes.step_node import StepNode
 
         specs += StepNode.base_parameters()
-    return frozenset({spec.name for spec in specs} | {'use_sim_time'})
+    return {spec.name: spec for spec in (*specs, _USE_SIM_TIME)}
+
+
+def declared_parameters(node: str) -> frozenset[str]:
+    """The parameter names a graph node declares (rclpy ignores any other override)."""
+    return frozenset(parameter_specs(node))
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _typed_value(spec: ParamSpec, value: Any) -> Any:
+    """``value`` in the ROS type of ``spec`` (its default's), else ValueError with the reason.
+
+    rclpy refuses a value of another type than the declared one, and rcl a list that mixes
+    types (``[0.2, 0, 0, 0]``): an integer where a double belongs is widened here (no
+    information lost), anything else (3.7 for an integer, a string for a number) refused.
+    """
+    default = spec.default
+    if isinstance(default, (list, tuple)):
+        if not isinstance(value, (list, tuple)):
+            raise ValueError(f'must be a list, got {value!r}')
+        kind = type(default[0]) if default else None
+        return [_typed_scalar(kind, item, f'[{i}] ') for i, item in enumerate(value)]
+    return _typed_scalar(type(default), value, '')
+
+
+def _typed_scalar(kind: type | None, value: Any, where: str) -> Any:
+    if kind is None:  # an empty default list: any one ROS type
+        return value
+    if kind is bool:
+        ok = isinstance(value, bool)
+        name = 'true or false'
+    elif kind is int:
+        ok = _is_number(value) and isinstance(value, int)
+        name = 'an integer'
+    elif kind is float:
+        ok = _is_number(value)
+        name = 'a number'
+        value = float(value) if ok else value
+    else:
+        ok = isinstance(value, str)
+        name = 'a string'
+    if not ok:
+        raise ValueError(f'{where}must be {name}, got {value!r}')
+    return value
+
+
+def check_node_parameters(params: dict[str, dict[str, Any]], label: str = 'scenario'
+                          ) -> dict[str, dict[str, Any]]:
+    """Validate per-node overrides against each node's declared table; typed copies.
+
+    Each override must be a parameter the node declares, of its type (integers widened to
+    doubles where a double belongs), in its range (``nodes.common.validate_value``, the rule
+    every node's on-set callback applies); the sim's overrides on top of config/sim.yaml
+    must also pass the sim's whole-table rule (``sim_params.check_sim_parameters``).
+
+    Raises:
+        ScenarioError: one line naming the node, the parameter and the reason.
+
+    """
+    from quadftc_ros.nodes.common import validate_value
+
+    checked: dict[str, dict[str, Any]] = {}
+    for node, overrides in params.items():
+        _require(node in _PARAMETER_TABLES,
+                 f'{label}: parameters for unknown node {node!r}; nodes: '
+                 f'{sorted(_PARAMETER_TABLES)}')
+        _require(isinstance(overrides, dict),
+                 f'{label}: parameters of {node} must be a mapping, got {overrides!r}')
+        specs = parameter_specs(node)
+        checked[node] = {}
+        for name, value in overrides.items():
+            spec = specs.get(name)
+            _require(spec is not None, f'{label}: {node} has no parameter {name!r}'
+                                       f'{_did_you_mean(name, specs)}')
+            try:
+                typed = _typed_value(spec, value)
+            except ValueError as error:
+                raise ScenarioError(f'{label}: {node} parameter {name} {error}') from None
+            reason = validate_value(spec, typed)
+            _require(reason is None, f'{label}: {node} parameter {reason}')
+            checked[node][name] = typed
+    if 'sim' in checked:
+        from quadftc_ros.nodes.sim_params import check_sim_parameters
+
+        table = {name: spec.default for name, spec in parameter_specs('sim').items()}
+        table.update(load_node_parameters('sim'))
+        table.update(checked['sim'])
+        try:
+            check_sim_parameters(table)
+        except ValueError as error:
+            raise ScenarioError(f'{label}: sim parameters: {error}') from None
+    return checked
+
+
+def _did_you_mean(name: str, known: Iterable[str]) -> str:
+    """'; did you mean 'x'?' for the closest known name, or ''."""
+    close = difflib.get_close_matches(name, list(known), n=1)
+    return f"; did you mean {close[0]!r}?" if close else ''
 
 
 def _require_seconds(value: float, what: str, allow_zero: bool = False) -> None:
@@ -206,49 +315,101 @@ def _build(name: str, raw: dict[str, Any], variant: str = '') -> Scenario:
         raise ScenarioError(f'{name}: {error}') from error
 
 
+#: The keys a scenario (or a variant, with ``name``) may have.
+SCENARIO_KEYS = frozenset({'description', 'duration_s', 'mode', 'seed', 'world',
+                           'initial_position', 'initial_yaw', 'noise', 'faults', 'rate_loop',
+                           'fdi', 'mission', 'end', 'parameters', 'variants', 'step_timeout_s'})
+
+
+def _number(value: Any, what: str) -> float:
+    """A YAML number (int or float, not a bool or a string) as a float [its unit]."""
+    _require(_is_number(value), f'{what} must be a number, got {value!r}')
+    return float(value)
+
+
+def _integer(value: Any, what: str) -> int:
+    """A YAML integer: 2.9 is refused, never truncated to 2 (nor true taken for 1)."""
+    _require(_is_number(value) and isinstance(value, int),
+             f'{what} must be an integer, got {value!r}')
+    return int(value)
+
+
+def _boolean(value: Any, what: str) -> bool:
+    """A YAML true/false: the string 'false' would be truthy."""
+    _require(isinstance(value, bool), f'{what} must be true or false, got {value!r}')
+    return value
+
+
+def _string(value: Any, what: str) -> str:
+    _require(isinstance(value, str), f'{what} must be a string, got {value!r}')
+    return value
+
+
+def _mapping(value: Any, what: str) -> dict[str, Any]:
+    """A YAML mapping (absent or empty: {})."""
+    if value is None:
+        return {}
+    _require(isinstance(value, dict), f'{what} must be a mapping, got {value!r}')
+    return dict(value)
+
+
 def _build_checked(name: str, raw: dict[str, Any], variant: str) -> Scenario:
-    known = {'description', 'duration_s', 'mode', 'seed', 'world', 'initial_position',
-             'initial_yaw', 'noise', 'faults', 'rate_loop', 'fdi', 'mission', 'end',
-             'parameters', 'variants', 'step_timeout_s'}
-    unknown = set(raw) - known
-    _require(not unknown, f'{name}: unknown keys {sorted(unknown)}')
+    unknown = sorted(set(raw) - SCENARIO_KEYS)
+    if unknown:
+        raise ScenarioError(f'{name}: unknown keys {unknown}'
+                            f'{_did_you_mean(unknown[0], SCENARIO_KEYS)}')
     faults = []
-    for item in raw.get('faults') or []:
+    fault_items = raw.get('faults') or []
+    _require(isinstance(fault_items, list), f'{name}: faults must be a list of '
+                                            f'{{t, motor, loss}}, got {fault_items!r}')
+    for item in fault_items:
         _require(isinstance(item, dict) and {'t', 'motor', 'loss'} <= set(item),
                  f'{name}: each fault needs t, motor, loss (got {item})')
-        fault = FaultSpec(float(item['t']), int(item['motor']), float(item['loss']))
+        stray = sorted(set(item) - {'t', 'motor', 'loss'})
+        _require(not stray, f'{name}: a fault has only t, motor, loss (got {stray})')
+        fault = FaultSpec(_number(item['t'], f'{name}: fault t'),
+                          _integer(item['motor'], f'{name}: fault motor'),
+                          _number(item['loss'], f'{name}: fault loss'))
         _require(fault.t >= 0.0 and math.isfinite(fault.t), f'{name}: fault time {fault.t}')
         _require(1 <= fault.motor <= 4, f'{name}: fault motor must be 1..4, got {fault.motor}')
         _require(0.0 <= fault.loss <= 1.0, f'{name}: fault loss must be in [0, 1]')
         faults.append(fault)
-    end = raw.get('end') or {}
+    end = _mapping(raw.get('end'), f'{name}: end')
+    stray = sorted(set(end) - {'on_landed', 'settle_s'})
+    _require(not stray, f'{name}: end has only on_landed, settle_s (got {stray})')
+    position = raw.get('initial_position', [0.0, 0.0, 2.0])
+    _require(isinstance(position, (list, tuple)) and len(position) == 3,
+             f'{name}: initial_position needs 3 values, got {position!r}')
+    parameters = _mapping(raw.get('parameters'), f'{name}: parameters')
+    variants = raw.get('variants') or []
+    _require(isinstance(variants, list) and all(isinstance(v, dict) for v in variants),
+             f'{name}: variants must be a list of mappings')
     scenario = Scenario(
         name=name,
-        description=str(raw.get('description', '')),
-        duration_s=float(raw.get('duration_s', 30.0)),
-        mode=str(raw.get('mode', 'lockstep')),
-        seed=int(raw.get('seed', 1)),
-        world=str(raw.get('world', 'open_field')),
-        initial_position=tuple(float(v) for v in raw.get('initial_position', (0, 0, 2))),
-        initial_yaw=float(raw.get('initial_yaw', 0.0)),
-        noise=bool(raw.get('noise', True)),
+        description=_string(raw.get('description', ''), f'{name}: description'),
+        duration_s=_number(raw.get('duration_s', 30.0), f'{name}: duration_s'),
+        mode=_string(raw.get('mode', 'lockstep'), f'{name}: mode'),
+        seed=_integer(raw.get('seed', 1), f'{name}: seed'),
+        world=_string(raw.get('world', 'open_field'), f'{name}: world'),
+        initial_position=tuple(_number(v, f'{name}: initial_position') for v in position),
+        initial_yaw=_number(raw.get('initial_yaw', 0.0), f'{name}: initial_yaw'),
+        noise=_boolean(raw.get('noise', True), f'{name}: noise'),
         faults=faults,
-        rate_loop=str(raw.get('rate_loop', 'adaptive_ndi')),
-        fdi_enabled=bool(raw.get('fdi', True)),
-        mission=dict(raw.get('mission') or {}),
-        end_on_landed=bool(end.get('on_landed', True)),
-        settle_after_landed_s=float(end.get('settle_s', 1.0)),
-        step_timeout_s=float(raw.get('step_timeout_s', 3.0)),
-        parameters={k: dict(v) for k, v in (raw.get('parameters') or {}).items()},
+        rate_loop=_string(raw.get('rate_loop', 'adaptive_ndi'), f'{name}: rate_loop'),
+        fdi_enabled=_boolean(raw.get('fdi', True), f'{name}: fdi'),
+        mission=_mapping(raw.get('mission'), f'{name}: mission'),
+        end_on_landed=_boolean(end.get('on_landed', True), f'{name}: end.on_landed'),
+        settle_after_landed_s=_number(end.get('settle_s', 1.0), f'{name}: end.settle_s'),
+        step_timeout_s=_number(raw.get('step_timeout_s', 3.0), f'{name}: step_timeout_s'),
+        parameters={k: _mapping(v, f'{name}: parameters.{k}') for k, v in parameters.items()},
         variant=variant,
-        variants=[] if variant else list(raw.get('variants') or []),
+        variants=[] if variant else list(variants),
     )
     _require_seconds(scenario.duration_s, f'{name}: duration_s')
     _require_seconds(scenario.step_timeout_s, f'{name}: step_timeout_s')
     _require_seconds(scenario.settle_after_landed_s, f'{name}: end.settle_s', allow_zero=True)
     _require(scenario.mode in MODES, f'{name}: mode must be one of {MODES}')
     _require(scenario.rate_loop in RATE_LOOPS, f'{name}: rate_loop must be one of {RATE_LOOPS}')
-    _require(len(scenario.initial_position) == 3, f'{name}: initial_position needs 3 values')
     _require(all(math.isfinite(v) for v in (*scenario.initial_position, scenario.initial_yaw)),
              f'{name}: initial_position and initial_yaw must be finite')
     # A misspelt key would be an override rclpy silently ignores: refuse it here.
@@ -256,13 +417,10 @@ def _build_checked(name: str, raw: dict[str, Any], variant: str) -> Scenario:
     stray = sorted(k for k in scenario.mission
                    if (k if k.startswith('mission.') else f'mission.{k}') not in supervisor)
     _require(not stray, f'{name}: unknown mission keys {stray}')
-    for node, overrides in scenario.parameters.items():
-        _require(node in _PARAMETER_TABLES,
-                 f'{name}: parameters for unknown node {node!r}; nodes: '
-                 f'{sorted(_PARAMETER_TABLES)}')
-        stray = sorted(set(overrides) - declared_parameters(node))
-        _require(not stray, f'{name}: {node} has no parameters {stray}')
     scenario._raw = copy.deepcopy({k: v for k, v in raw.items() if k != 'variants'})
+    # Every node parameter the run implies (the `parameters` overrides included: names,
+    # types, ranges) by the nodes' own rules, now: not as an rcl traceback at launch.
+    scenario.node_parameters()
     return scenario
 
 
@@ -276,15 +434,33 @@ def load_scenario(name_or_path: str) -> Scenario:
         name_or_path, variant = name_or_path.rsplit('/', 1)
     path = scenario_path(name_or_path)
     try:
-        raw = yaml.safe_load(path.read_text()) or {}
+        raw = yaml.safe_load(path.read_text(encoding='utf-8'))
+    except (OSError, UnicodeDecodeError) as error:
+        raise ScenarioError(f'{path}: cannot read: {error}') from error
     except yaml.YAMLError as error:
-        raise ScenarioError(f'{path}: {error}') from error
-    _require(isinstance(raw, dict), f'{path}: a scenario is a mapping')
+        raise ScenarioError(f'{path}: not valid YAML: {_one_line(error)}') from error
+    # An empty file would fly the defaults: what was meant is unknown, so refuse it.
+    _require(raw is not None and raw != {},
+             f'{path}: empty scenario (expected a mapping with keys such as duration_s, '
+             f'faults, mission)')
+    _require(isinstance(raw, dict),
+             f'{path}: a scenario is a mapping of keys, got {type(raw).__name__}')
     scenario = _build(path.stem, raw)
+    # Every variant is built (and so checked) now: a bad third run must not start after
+    # the first two have flown.
+    runs = scenario.expand()
     if variant is None:
         return scenario
-    for run in scenario.expand():
+    for run in runs:
         if run.variant == variant:
             return run
-    names = [run.variant for run in scenario.expand() if run.variant]
+    names = [run.variant for run in runs if run.variant]
     raise ScenarioError(f'{path.stem} has no variant {variant!r}; variants: {names}')
+
+
+def _one_line(error: Exception) -> str:
+    """A YAML error on one line: its problem and where (PyYAML spreads it over several)."""
+    mark = getattr(error, 'problem_mark', None)
+    problem = getattr(error, 'problem', None) or str(error)
+    where = f' at line {mark.line + 1}, column {mark.column + 1}' if mark is not None else ''
+    return f'{problem}{where}'

@@ -60,15 +60,16 @@ def test_fdi_off_runs_without_the_fdi_node():
     ({'rate_loop': 'lqr'}, 'rate_loop must be one of'),
     ({'duration': 3}, 'unknown keys'),
     # Wrong types and values are reasons too, never a traceback out of the CLI.
-    ({'duration_s': 'abc'}, 'bad: could not convert'),
+    ({'duration_s': 'abc'}, "bad: duration_s must be a number, got 'abc'"),
     ({'duration_s': float('inf')}, 'duration_s must be a finite number'),
     ({'initial_position': 5}, 'bad: '),
     ({'initial_position': [0.0, float('nan'), 2.0]}, 'must be finite'),
     ({'end': {'settle_s': float('nan')}}, 'settle_s must be a finite number'),
-    ({'faults': [{'t': 'soon', 'motor': 1, 'loss': 0.1}]}, 'bad: could not convert'),
+    ({'faults': [{'t': 'soon', 'motor': 1, 'loss': 0.1}]}, 'bad: fault t must be a number'),
     # A misspelt override would be silently ignored by rclpy.
     ({'mission': {'waypionts': [0.0, 0.0, 5.0]}}, 'unknown mission keys'),
-    ({'parameters': {'sim': {'gyro_noise': 0.1}}}, 'sim has no parameters'),
+    ({'parameters': {'sim': {'gyro_noise': 0.1}}},
+     "sim has no parameter 'gyro_noise'; did you mean 'gyro_noise_std'"),
     ({'parameters': {'simulator': {'seed': 2}}}, 'unknown node'),
 ])
 def test_bad_scenarios_are_rejected_with_a_reason(raw, message):

@@ -21,10 +21,18 @@ from rcl_interfaces.msg import (
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
+
+from quadftc_ros.core.param_files import (
+    ParamsFileError,
+    check_params_files,
+    params_file_arguments,
+    read_params_file,
+)
 
 __all__ = ['RELIABLE_QOS', 'LATEST_QOS', 'step_input_qos', 'LATCHED_QOS', 'StepOutputs',
            'ParamSpec', 'declare_parameters', 'run_node', 'run_nodes',
@@ -248,6 +256,21 @@ def terminate_with_parent() -> None:
         os.kill(os.getpid(), signal.SIGTERM)
 
 
+def _read_params_files(argv: Sequence[str]) -> dict[str, dict] | None:
+    """{path: sections} of the command line's --params-file files; None (said why) if bad."""
+    try:
+        return {path: read_params_file(path) for path in params_file_arguments(argv)}
+    except ParamsFileError as error:
+        print(f'[{os.path.basename(sys.argv[0])}] error: {error}', file=sys.stderr)
+        return None
+
+
+def _first_line(error: Exception) -> str:
+    """The rcl message without its source locations ('..., at /project/src/parse.c:782')."""
+    text = str(error).splitlines()[0] if str(error) else type(error).__name__
+    return text.split(', at /')[0]
+
+
 def run_node(node_factory: Callable[[], Node], args: Sequence[str] | None = None,
              executor: str | Callable[[Node], str] | None = None) -> int:
     """The Jazzy ``main`` of one node: init -> spin -> destroy_node -> shutdown; exit code.
@@ -283,7 +306,16 @@ def run_nodes(node_factories: Sequence[Callable[[], Node]], args: Sequence[str] 
     if choice not in ('events', 'single_threaded'):
         print(f'unknown executor {choice!r}: events | single_threaded', file=sys.stderr)
         return 2
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    # rcl would turn a bad --params-file into a traceback, or ignore it: check it first.
+    params_files = _read_params_files(sys.argv if args is None else args)
+    if params_files is None:
+        return 2
+    try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    except _rclpy.RCLError as error:  # what the check above did not foresee: one line still
+        print(f'[{os.path.basename(sys.argv[0])}] error: {_first_line(error)}',
+              file=sys.stderr)
+        return 2
     stop: list[int] = []
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda signum, _frame: stop.append(signum))
@@ -293,6 +325,10 @@ def run_nodes(node_factories: Sequence[Callable[[], Node]], args: Sequence[str] 
     try:
         for factory in node_factories:
             nodes.append(factory())
+        # Every key of a section naming one of these nodes must be a parameter it declares.
+        check_params_files(params_files, {
+            node.get_fully_qualified_name(): set(node.list_parameters([], 0).names)
+            for node in nodes})
         if callable(executor):
             choice = executor(nodes[0])
         spinner = EventsExecutor() if choice == 'events' else SingleThreadedExecutor()

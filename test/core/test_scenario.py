@@ -99,3 +99,118 @@ def test_every_parameter_the_runner_sets_is_declared_by_its_node():
     for run in load_scenario('emergency_landing').expand():
         for node, values in run.node_parameters().items():
             assert set(values) <= declared_parameters(node), (node, set(values))
+
+
+@pytest.mark.parametrize('raw, message', [
+    # Truncation would fly another fault or another noise sequence than the file says.
+    ({'faults': [{'t': 1.0, 'motor': 2.9, 'loss': 0.1}]}, 'fault motor must be an integer, '
+                                                         'got 2.9'),
+    ({'seed': 3.7}, 'seed must be an integer, got 3.7'),
+    ({'seed': True}, 'seed must be an integer, got True'),
+    ({'noise': 'false'}, "noise must be true or false, got 'false'"),
+    ({'fdi': 0}, 'fdi must be true or false'),
+    ({'world': 5}, 'world must be a string'),
+    ({'mission': [1, 2]}, 'mission must be a mapping'),
+    ({'variants': 'loss30'}, 'variants must be a list of mappings'),
+    ({'faults': [{'t': 1.0, 'motor': 1, 'loss': 0.1, 'los': 0.2}]}, 'only t, motor, loss'),
+    ({'end': {'on_land': True}}, 'end has only on_landed, settle_s'),
+    ({'duraton_s': 3.0}, "unknown keys \\['duraton_s'\\]; did you mean 'duration_s'"),
+])
+def test_scenario_values_are_taken_only_in_their_own_type(raw, message):
+    with pytest.raises(ScenarioError, match=message):
+        _build('bad', raw)
+
+
+@pytest.mark.parametrize('text', ['', '# nothing but a comment\n', '{}\n'])
+def test_an_empty_scenario_file_is_refused_naming_the_file(tmp_path, text):
+    path = tmp_path / 'empty.yaml'
+    path.write_text(text)
+    with pytest.raises(ScenarioError, match=f'{path}: empty scenario'):
+        load_scenario(str(path))
+
+
+def test_a_scenario_with_a_syntax_error_is_one_line(tmp_path):
+    path = tmp_path / 'broken.yaml'
+    path.write_text('duration_s: [1, 2\n')
+    with pytest.raises(ScenarioError, match=f'{path}: not valid YAML: .* at line 2') as error:
+        load_scenario(str(path))
+    assert '\n' not in str(error.value)
+
+
+@pytest.mark.parametrize('overrides, message', [
+    # The sim node's own rules, applied before any process starts.
+    ({'sim': {'motor_loss': [2.0, 0, 0, 0]}}, 'sim parameter motor_loss must be <= 1.0, '
+                                              'got 2.0'),
+    ({'sim': {'motor_loss': [0.1, 0.1]}}, 'motor_loss must have 4 elements'),
+    ({'sim': {'seed': 3.7}}, 'sim parameter seed must be an integer, got 3.7'),
+    ({'sim': {'noise_enabled': 'yes'}}, 'noise_enabled must be true or false'),
+    ({'sim': {'camera_fov_deg': 'wide'}}, "camera_fov_deg must be a number, got 'wide'"),
+    ({'sim': {'physics_rate_hz': 1234.0}}, 'sim parameters: .*integer multiple'),
+    ({'sim': {'fault_times': [1.0], 'fault_motors': [2, 3], 'fault_losses': [0.1]}},
+     'sim parameters: fault_times, fault_motors and fault_losses must have equal lengths'),
+    ({'sim': {'airframe_file': '/no/such/airframe.yaml'}}, 'sim parameters: cannot read'),
+    ({'rate_controller': {'rate_controller': 'lqr'}}, "must be one of .* got 'lqr'"),
+    ({'ekf': {'input_timeout': 0.0}}, 'ekf parameter input_timeout must be >= 0.01'),
+    ({'supervisor': {'free_band': [110.5, 195]}}, r'free_band \[0\] must be an integer'),
+    ({'sim': {'sede': 3}}, "sim has no parameter 'sede'; did you mean 'seed'"),
+])
+def test_every_node_parameter_override_is_checked_by_the_node_rules(overrides, message):
+    with pytest.raises(ScenarioError, match=message) as error:
+        _build('bad', {'parameters': overrides})
+    assert '\n' not in str(error.value)
+
+
+def test_a_world_nobody_has_is_refused_before_launch():
+    with pytest.raises(ScenarioError, match='bad: sim parameters: no world file'):
+        _build('bad', {'world': 'atlantis'})
+
+
+def test_integers_where_doubles_belong_are_written_as_doubles(tmp_path):
+    # rcl refuses a list mixing 0.2 and 0 (and rclpy an integer for a double): the runner
+    # writes what the scenario means, in the declared type, and rcl parses the file.
+    import rclpy
+    from rclpy.context import Context
+
+    from quadftc_ros.runner.graph import write_parameter_file
+
+    scenario = _build('ok', {'parameters': {'sim': {'motor_loss': [0.2, 0, 0, 0]}},
+                             'mission': {'waypoints': [0, 0, 2], 'cruise_speed_mps': 1}})
+    params = scenario.node_parameters()
+    assert params['sim']['motor_loss'] == [0.2, 0.0, 0.0, 0.0]
+    assert all(isinstance(v, float) for v in params['sim']['motor_loss'])
+    assert params['supervisor']['mission.waypoints'] == [0.0, 0.0, 2.0]
+    assert isinstance(params['supervisor']['mission.cruise_speed_mps'], float)
+    path = write_parameter_file(tmp_path / 'sim.params.yaml', 'sim', params['sim'])
+    context = Context()
+    rclpy.init(args=['--ros-args', '--params-file', str(path)], context=context)
+    rclpy.shutdown(context=context)
+
+
+def test_a_bad_variant_is_refused_when_the_scenario_loads(tmp_path):
+    # Not when its turn comes, after the runs before it have flown.
+    path = tmp_path / 'three.yaml'
+    path.write_text('duration_s: 5.0\nvariants:\n  - {name: a, seed: 1}\n'
+                    '  - {name: b, seed: 2}\n  - {name: c, seed: 2.5}\n')
+    with pytest.raises(ScenarioError, match='seed must be an integer, got 2.5'):
+        load_scenario(str(path))
+
+
+def test_run_refuses_a_bad_override_before_any_process_starts(tmp_path, capsys):
+    from quadftc_ros import cli
+
+    path = tmp_path / 'override.yaml'
+    path.write_text('duration_s: 2.0\nparameters:\n  sim:\n    motor_loss: [2.0, 0, 0, 0]\n')
+    assert cli.main(['run', str(path), '--no-bag', '--log-dir', str(tmp_path / 'logs')]) == 2
+    out = capsys.readouterr()
+    lines = out.err.strip().splitlines()
+    assert lines == ['quadftc run: override: sim parameter motor_loss must be <= 1.0, got 2.0']
+    assert 'ROS_DOMAIN_ID' not in out.out  # the runner never started
+    assert not (tmp_path / 'logs').exists()
+
+
+def test_run_checks_its_own_options_against_the_nodes_rules(capsys):
+    # --duration beyond the sim's end_time range: refused before launch, not a node exit.
+    from quadftc_ros import cli
+
+    assert cli.main(['run', 'hover_fault', '--no-bag', '--duration', '2e9']) == 2
+    assert 'sim parameter end_time must be <= 1000000000.0' in capsys.readouterr().err

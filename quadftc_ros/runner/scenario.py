@@ -12,7 +12,7 @@ import copy
 import difflib
 import importlib
 import math
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -135,16 +135,27 @@ class Scenario:
         for key, value in self.mission.items():
             params['supervisor'][f'mission.{key}' if not key.startswith('mission') else key] \
                 = value
+        # Which scenario key each derived value comes from, for the error message.
+        sources = {('sim', name): key for name, key in _SIM_SOURCES.items()}
+        sources.update({(node, 'input_timeout'): 'step_timeout_s' for node in params})
         for node, overrides in self.parameters.items():
             if node not in params:
                 raise ScenarioError(f'{self.name}: parameters for unknown node {node!r}')
             params[node].update(overrides)
+            for name in overrides:
+                sources.pop((node, name), None)
         for node_params in params.values():
             node_params.setdefault('use_sim_time', True)
         params['sim']['use_sim_time'] = False
         # Checked here, before any process starts, by the rules the nodes apply: a bad
         # value is one line now instead of an rcl traceback or a node exiting mid-start.
-        return check_node_parameters(params, label=self.label)
+        return check_node_parameters(params, label=self.label, sources=sources)
+
+
+#: sim parameter -> the scenario key it is derived from.
+_SIM_SOURCES = {'end_time': 'duration_s', 'seed': 'seed', 'initial_position': 'initial_position',
+                'initial_yaw': 'initial_yaw', 'world': 'world',
+                'step_timeout': 'step_timeout_s', 'mode': 'mode'}
 
 
 def scenario_path(name_or_path: str) -> Path:
@@ -243,7 +254,8 @@ def _typed_scalar(kind: type | None, value: Any, where: str) -> Any:
     return value
 
 
-def check_node_parameters(params: dict[str, dict[str, Any]], label: str = 'scenario'
+def check_node_parameters(params: dict[str, dict[str, Any]], label: str = 'scenario',
+                          sources: Mapping[tuple[str, str], str] | None = None
                           ) -> dict[str, dict[str, Any]]:
     """Validate per-node overrides against each node's declared table; typed copies.
 
@@ -252,11 +264,17 @@ def check_node_parameters(params: dict[str, dict[str, Any]], label: str = 'scena
     every node's on-set callback applies); the sim's overrides on top of config/sim.yaml
     must also pass the sim's whole-table rule (``sim_params.check_sim_parameters``).
 
+    ``sources``: {(node, parameter): the scenario key it comes from}, named in the error.
+
     Raises:
         ScenarioError: one line naming the node, the parameter and the reason.
 
     """
     from quadftc_ros.nodes.common import validate_value
+
+    def origin(node: str, name: str) -> str:
+        key = (sources or {}).get((node, name))
+        return f' (from {key})' if key else ''
 
     checked: dict[str, dict[str, Any]] = {}
     for node, overrides in params.items():
@@ -274,9 +292,10 @@ def check_node_parameters(params: dict[str, dict[str, Any]], label: str = 'scena
             try:
                 typed = _typed_value(spec, value)
             except ValueError as error:
-                raise ScenarioError(f'{label}: {node} parameter {name} {error}') from None
+                raise ScenarioError(f'{label}: {node} parameter {name} {error}'
+                                    f'{origin(node, name)}') from None
             reason = validate_value(spec, typed)
-            _require(reason is None, f'{label}: {node} parameter {reason}')
+            _require(reason is None, f'{label}: {node} parameter {reason}{origin(node, name)}')
             checked[node][name] = typed
     if 'sim' in checked:
         from quadftc_ros.nodes.sim_params import check_sim_parameters

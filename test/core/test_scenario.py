@@ -160,6 +160,18 @@ def test_every_node_parameter_override_is_checked_by_the_node_rules(overrides, m
     assert '\n' not in str(error.value)
 
 
+@pytest.mark.parametrize('raw, message', [
+    ({'initial_yaw': 4.0}, r'sim parameter initial_yaw must be <= 3.14\d+, got 4.0 \(from '
+                           r'initial_yaw\)'),
+    ({'step_timeout_s': 100.0}, r'input_timeout must be <= 60.0, got 100.0 \(from '
+                                r'step_timeout_s\)'),
+    ({'mission': {'cruise_speed_mps': 100}}, 'mission.cruise_speed_mps must be <= 30.0'),
+])
+def test_a_derived_parameter_out_of_its_node_range_names_the_scenario_key(raw, message):
+    with pytest.raises(ScenarioError, match=message):
+        _build('bad', raw)
+
+
 def test_a_world_nobody_has_is_refused_before_launch():
     with pytest.raises(ScenarioError, match='bad: sim parameters: no world file'):
         _build('bad', {'world': 'atlantis'})

@@ -6,9 +6,14 @@ no rclpy here, so the table is importable by tests and tools.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from typing import Any
+
+from quadftc_ros.core.airframe import Airframe, load_airframe
+from quadftc_ros.core.supervisor import SupervisorConfig
 from quadftc_ros.nodes.common import ParamSpec
 
-__all__ = ['SUPERVISOR_PARAMETERS', 'STARTUP_ONLY']
+__all__ = ['SUPERVISOR_PARAMETERS', 'STARTUP_ONLY', 'check_supervisor_parameters']
 
 S = ParamSpec
 SUPERVISOR_PARAMETERS = (
@@ -109,3 +114,28 @@ SUPERVISOR_PARAMETERS = (
 #: Fixed for the node's life: the wiring and the step clock (use_fdi decides whether each
 #: step waits for /fdi/status, read by the input sync as well as the core).
 STARTUP_ONLY = ('airframe_file', 'ts', 'lockstep', 'world', 'use_fdi')
+
+
+def check_supervisor_parameters(values: Mapping[str, Any], nominal: Airframe | None = None
+                                ) -> SupervisorConfig:
+    """The supervisor's whole-table rule: its table through SupervisorConfig.from_dict.
+
+    What the node checks at start-up and on each change (waypoints in triples, band and
+    threshold orders, ...), for the runner to apply to a scenario's values before launch.
+
+    Args:
+        values: the complete table {name: value}; names outside SUPERVISOR_PARAMETERS (the
+            node's shell keys, e.g. odom_topic) are left out, as the node leaves them out.
+        nominal: the nominal airframe; default: the one ``airframe_file`` names.
+
+    Raises:
+        ValueError: the reason.
+
+    """
+    names = {spec.name for spec in SUPERVISOR_PARAMETERS}
+    core = {k: v for k, v in values.items() if k in names}
+    try:
+        airframe = nominal or load_airframe(values.get('airframe_file') or None, 'nominal')
+    except (OSError, KeyError) as error:
+        raise ValueError(str(error)) from error
+    return SupervisorConfig.from_dict(core, airframe)

@@ -261,8 +261,9 @@ def check_node_parameters(params: dict[str, dict[str, Any]], label: str = 'scena
 
     Each override must be a parameter the node declares, of its type (integers widened to
     doubles where a double belongs), in its range (``nodes.common.validate_value``, the rule
-    every node's on-set callback applies); the sim's overrides on top of config/sim.yaml
-    must also pass the sim's whole-table rule (``sim_params.check_sim_parameters``).
+    every node's on-set callback applies); the sim's and the supervisor's overrides on top
+    of their config/<node>.yaml must also pass the node's whole-table rule
+    (``sim_params.check_sim_parameters``, ``supervisor_params.check_supervisor_parameters``).
 
     ``sources``: {(node, parameter): the scenario key it comes from}, named in the error.
 
@@ -297,16 +298,21 @@ def check_node_parameters(params: dict[str, dict[str, Any]], label: str = 'scena
             reason = validate_value(spec, typed)
             _require(reason is None, f'{label}: {node} parameter {reason}{origin(node, name)}')
             checked[node][name] = typed
-    if 'sim' in checked:
-        from quadftc_ros.nodes.sim_params import check_sim_parameters
+    # The whole-table rules the nodes apply at start-up, on defaults + config + overrides.
+    from quadftc_ros.nodes.sim_params import check_sim_parameters
+    from quadftc_ros.nodes.supervisor_params import check_supervisor_parameters
 
-        table = {name: spec.default for name, spec in parameter_specs('sim').items()}
-        table.update(load_node_parameters('sim'))
-        table.update(checked['sim'])
+    for node, rule in (('sim', check_sim_parameters),
+                       ('supervisor', check_supervisor_parameters)):
+        if node not in checked:
+            continue
+        table = {name: spec.default for name, spec in parameter_specs(node).items()}
+        table.update(load_node_parameters(node))
+        table.update(checked[node])
         try:
-            check_sim_parameters(table)
+            rule(table)
         except ValueError as error:
-            raise ScenarioError(f'{label}: sim parameters: {error}') from None
+            raise ScenarioError(f'{label}: {node} parameters: {error}') from None
     return checked
 
 

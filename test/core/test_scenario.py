@@ -153,6 +153,9 @@ def test_a_scenario_with_a_syntax_error_is_one_line(tmp_path):
     ({'ekf': {'input_timeout': 0.0}}, 'ekf parameter input_timeout must be >= 0.01'),
     ({'supervisor': {'free_band': [110.5, 195]}}, r'free_band \[0\] must be an integer'),
     ({'sim': {'sede': 3}}, "sim has no parameter 'sede'; did you mean 'seed'"),
+    # The supervisor's whole-table rule (SupervisorConfig.from_dict), as at its start-up.
+    ({'supervisor': {'minor_loss': 0.6}}, 'supervisor parameters: need 0 <= minor_loss <= '
+                                          'major_loss'),
 ])
 def test_every_node_parameter_override_is_checked_by_the_node_rules(overrides, message):
     with pytest.raises(ScenarioError, match=message) as error:
@@ -170,6 +173,12 @@ def test_every_node_parameter_override_is_checked_by_the_node_rules(overrides, m
 def test_a_derived_parameter_out_of_its_node_range_names_the_scenario_key(raw, message):
     with pytest.raises(ScenarioError, match=message):
         _build('bad', raw)
+
+
+def test_a_mission_the_supervisor_would_refuse_at_start_up_is_refused_before_launch():
+    with pytest.raises(ScenarioError, match='bad: supervisor parameters: waypoints must be a '
+                                            'flat list of x, y, z triples'):
+        _build('bad', {'mission': {'waypoints': [0.0, 0.0]}})
 
 
 def test_a_world_nobody_has_is_refused_before_launch():

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import struct
 import zlib
+from dataclasses import dataclass
 from typing import BinaryIO
 
 import lz4.frame
@@ -23,7 +24,7 @@ try:  # Python >= 3.14 ships zstd; the venv has the backport
 except ImportError:  # pragma: no cover - depends on the interpreter
     from backports import zstd as _zstd  # type: ignore[import-not-found,no-redef]
 
-__all__ = ['MAGIC', 'McapFile']
+__all__ = ['MAGIC', 'McapFile', 'McapMark']
 
 MAGIC = b'\x89MCAP0\r\n'
 _OP_HEADER, _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE = 0x01, 0x02, 0x03, 0x04, 0x05
@@ -50,6 +51,23 @@ def _string_map(items: dict[str, str]) -> bytes:
 
 def _record(opcode: int, content: bytes) -> bytes:
     return struct.pack('<BQ', opcode, len(content)) + content
+
+
+@dataclass(frozen=True)
+class McapMark:
+    """The writer's state at a point where the file ended after a complete chunk.
+
+    `McapFile.rewind` goes back to it after a failed write, so that the summary written
+    then indexes exactly the chunks that reached the file.
+    """
+
+    position: int                 # file offset after the last complete chunk [bytes]
+    chunks: int                   # chunk index entries
+    metadata: int                 # metadata index entries
+    counts: tuple[tuple[int, int], ...]   # (channel id, messages) in those chunks
+    message_count: int
+    start: int | None
+    end: int
 
 
 class McapFile:
@@ -93,6 +111,34 @@ class McapFile:
         self._chunk_index_entries: dict[int, list[int]] = {}
         self._chunk_start: int | None = None
         self._chunk_end = 0
+
+    @property
+    def position(self) -> int:
+        """Bytes handed to the stream so far."""
+        return self._position
+
+    def mark(self) -> McapMark:
+        """The state now; call it right after `close_chunk` (nothing open or pending)."""
+        return McapMark(self._position, len(self._chunk_index), len(self._metadata_index),
+                        tuple(self._counts.items()), self._message_count, self._start,
+                        self._end)
+
+    def rewind(self, mark: McapMark) -> None:
+        """Forget everything after ``mark``: chunks, metadata, the open chunk, counts.
+
+        The caller truncates the stream to ``mark.position`` (the bytes after it are what
+        a failed write left half done). Schemas and channels stay registered: the summary
+        lists them, and a channel without messages is valid MCAP.
+        """
+        self._position = mark.position
+        del self._chunk_index[mark.chunks:]
+        del self._metadata_index[mark.metadata:]
+        counts = dict(mark.counts)
+        self._counts = {cid: counts.get(cid, 0) for cid in self._counts}
+        self._message_count = mark.message_count
+        self._start, self._end = mark.start, mark.end
+        self._pending = bytearray()
+        self._new_chunk()
 
     def start(self, profile: str, library: str) -> None:
         """Magic and header record."""

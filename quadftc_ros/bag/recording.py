@@ -11,11 +11,19 @@ from __future__ import annotations
 import json
 import os
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from quadftc_ros.bag.replay import stamp_ns
-from quadftc_ros.bag.writer import BagWriter, BagWriterError, QosProfileDict, qos_profile
+from quadftc_ros.bag.writer import (
+    BagStorageError,
+    BagWriter,
+    BagWriterError,
+    QosProfileDict,
+    StorageFailure,
+    qos_profile,
+)
 
 __all__ = ['ALWAYS_RECORDED', 'EVENT_TOPICS', 'REPUBLISH_WINDOW', 'Recording', 'TopicSelector',
            'TopicStats', 'canonical_cdr', 'subscription_qos']
@@ -91,7 +99,8 @@ class TopicStats:
     Attributes:
         received: messages handed to the recorder; written: appended to the bag;
         republished: not written because they repeat one already written (same stamp,
-        same bytes: a lockstep republish); failed: rejected by the writer; gaps: messages
+        same bytes: a lockstep republish); failed: rejected by the writer, or received
+        after a storage failure stopped the recording; gaps: messages
         missing between received publication sequence numbers (lost in DDS before the
         recorder saw them; only counted while the topic has a single publisher, where the
         numbers are one series).
@@ -159,21 +168,37 @@ class Recording:
         summary_file: optional path of a JSON summary written by `close`.
         drop_republished: record a republished message once (see REPUBLISH_WINDOW); False
             writes every message received.
+        on_failure: called once, with the failure, when a storage error (disk full,
+            read-only, I/O error) stops the recording; messages after it are counted as
+            ``failed`` and not written.
 
     """
 
     writer: BagWriter
     summary_file: Path | None = None
     drop_republished: bool = True
+    on_failure: Callable[[StorageFailure], None] | None = None
     stats: dict[str, TopicStats] = field(default_factory=dict)
     _channels: dict[str, int] = field(default_factory=dict)
     _types: dict[str, str] = field(default_factory=dict)
     _summary: dict[str, object] | None = None
+    _failure: StorageFailure | None = None
+    _failed_at_ns: int | None = None
 
     @property
     def closed(self) -> bool:
         """True once `close` wrote the summary."""
         return self._summary is not None
+
+    @property
+    def failure(self) -> StorageFailure | None:
+        """The storage failure that stopped the recording (None while it records)."""
+        return self._failure
+
+    @property
+    def failed_at_ns(self) -> int | None:
+        """Log time of the message whose write met the failure [ns], if it stopped."""
+        return self._failed_at_ns
 
     @property
     def topics(self) -> list[str]:
@@ -212,6 +237,9 @@ class Recording:
         """
         stats = self.stats.setdefault(topic, TopicStats())
         stats.received += 1
+        if self._failure is not None:
+            stats.failed += 1  # stopped: nothing more reaches the (full, broken) disk
+            return False
         if publication_sequence is not None and publication_sequence > 0:
             last = stats.last_sequence
             if single_publisher and last is not None and publication_sequence > last + 1:
@@ -232,6 +260,16 @@ class Recording:
             if publish_time_ns is not None and publish_time_ns < 0:
                 publish_time_ns = None
             self.writer.write(channel, max(0, int(log_time_ns)), data, publish_time_ns)
+        except BagStorageError as err:
+            # Disk full, read-only, I/O error: the recording stops here, the caller goes on
+            # (the flight must not depend on its log). The writer kept its complete chunks.
+            # This message was appended; it went down with the chunk being written, which
+            # the report counts as the failure's messages_lost (in dropped).
+            self._failure, self._failed_at_ns = err.failure, int(log_time_ns)
+            stats.written += 1
+            if self.on_failure is not None:
+                self.on_failure(err.failure)
+            return False
         except BagWriterError:
             stats.failed += 1
             return False
@@ -251,6 +289,13 @@ class Recording:
             return self._summary
         report = self.writer.summary().as_dict()
         report.update(self.totals())
+        failure = self._failure or self.writer.failure
+        report['complete'] = failure is None
+        report['recording_error'] = failure.as_dict() if failure is not None else None
+        if failure is not None:
+            report['failed_at_s'] = (self._failed_at_ns or 0) * 1e-9
+            # Written to the writer but in the chunk the failure cut off: lost too.
+            report['dropped'] = int(report['dropped']) + failure.messages_lost
         report['per_topic'] = {
             topic: {'received': s.received, 'written': s.written,
                     'republished': s.republished, 'failed': s.failed, 'gaps': s.gaps,
@@ -261,8 +306,12 @@ class Recording:
     def close(self) -> dict[str, object]:
         """Close the bag (summary + index) and return the report; idempotent."""
         if self._summary is None:
-            self.writer.close()
-            self._summary = None
+            try:
+                self.writer.close()
+            except BagStorageError as err:  # the closing writes met the failure
+                self._failure = err.failure
+                if self.on_failure is not None:
+                    self.on_failure(err.failure)
             report = self.report()
             if self.summary_file is not None:
                 path = Path(self.summary_file)

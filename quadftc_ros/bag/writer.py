@@ -20,10 +20,16 @@ rosbag2 directory ``PATH/`` holding ``PATH_0.mcap`` and ``metadata.yaml`` (what 
 Every complete chunk is flushed to the operating system as soon as it is written, so a
 writer killed with SIGKILL leaves a file whose chunks up to the last complete one are
 readable (`reader.BagReader`, `reader.recover`).
+
+A storage failure (``OSError`` from the file: ENOSPC, EROFS, EIO, EFBIG, ...) raises
+`BagStorageError` once and leaves the writer stopped: the file is cut back to its last
+complete chunk, a summary and footer are written if the disk takes them (else the file
+stays a truncated-but-readable bag), and `failure` says why and how much was kept.
 """
 
 from __future__ import annotations
 
+import errno
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -33,8 +39,9 @@ import yaml
 from quadftc_ros.bag.mcap_file import McapFile
 from quadftc_ros.bag.msgdefs import full_definition, normalize_type_name, type_hash
 
-__all__ = ['BagSummary', 'BagWriter', 'BagWriterError', 'QosProfileDict', 'bag_file_path',
-           'metadata_yaml', 'qos_profile', 'qos_profiles_yaml']
+__all__ = ['BagStorageError', 'BagSummary', 'BagWriter', 'BagWriterError', 'QosProfileDict',
+           'StorageFailure', 'bag_file_path', 'metadata_yaml', 'qos_profile',
+           'qos_profiles_yaml']
 
 #: rosbag2 metadata format version written (Jazzy writes 9).
 ROSBAG2_METADATA_VERSION = 9
@@ -46,6 +53,97 @@ _COMPRESSION = {'lz4': 'lz4', 'zstd': 'zstd', 'none': ''}
 
 class BagWriterError(RuntimeError):
     """The bag cannot be written as asked (bad path, unknown topic, closed writer)."""
+
+
+@dataclass(frozen=True)
+class StorageFailure:
+    """Why a bag stopped being written, and what it holds.
+
+    Attributes:
+        reason: one line, e.g. ``no space left on device (ENOSPC) writing /x/run.mcap``.
+        errno_name: ``ENOSPC``, ``EIO``, ... ('' when the error carried no errno).
+        messages_kept: messages in the chunks that reached the file (readable).
+        bytes_kept: size of the file once cut back to its last complete chunk [bytes]
+            (without the summary, when one could be added).
+        closed_cleanly: True when summary, index and footer were written after the cut
+            (the bag is complete and indexed); False: readable up to its last chunk only.
+        messages_lost: messages accepted by the writer but not in the file (the chunk
+            being written when the error came).
+
+    """
+
+    reason: str
+    errno_name: str
+    messages_kept: int
+    bytes_kept: int
+    closed_cleanly: bool
+    messages_lost: int
+
+    def as_dict(self) -> dict[str, object]:
+        """JSON-friendly form."""
+        return {'reason': self.reason, 'errno': self.errno_name,
+                'messages_kept': self.messages_kept, 'bytes_kept': self.bytes_kept,
+                'closed_cleanly': self.closed_cleanly, 'messages_lost': self.messages_lost}
+
+
+class BagStorageError(BagWriterError):
+    """The file system refused a write (disk full, read-only, I/O error, size limit).
+
+    Raised once, by the call that met the error; the writer is stopped afterwards (further
+    writes raise it again) and ``failure`` describes the outcome.
+    """
+
+    def __init__(self, failure: StorageFailure) -> None:
+        super().__init__(failure.reason)
+        self.failure = failure
+
+
+def describe_os_error(err: OSError, path: os.PathLike | str) -> tuple[str, str]:
+    """(one-line reason, errno name) for an OSError met writing ``path``.
+
+    E.g. ``('/x/run.mcap: no space left on device (ENOSPC)', 'ENOSPC')``.
+    """
+    name = errno.errorcode.get(err.errno, '') if err.errno is not None else ''
+    text = (err.strerror or str(err) or type(err).__name__).lower()
+    return (f'{path}: {text} ({name})' if name else f'{path}: {text}'), name
+
+
+#: The system calls the sink uses (module names, so that a core test can make them fail
+#: the way a full or dying disk does).
+_os_write = os.write
+_os_fsync = os.fsync
+
+
+class _FileSink:
+    """A write buffer over a raw file descriptor that can be dropped after a failed flush.
+
+    Python's buffered writer keeps the bytes of a failed flush and tries them again on
+    every later write and on close(), so a full disk would fail each call and the close.
+    This one appends to memory and hands the bytes to ``os.write`` on `flush`; after an
+    error the writer discards the rest, cuts the file back to its last complete chunk and
+    closes it.
+    """
+
+    def __init__(self, fd: int) -> None:
+        self.fd = fd
+        self._buffer = bytearray()
+
+    def write(self, data: bytes) -> int:
+        self._buffer += data
+        return len(data)
+
+    def flush(self) -> None:
+        data, done = bytes(self._buffer), 0
+        self._buffer.clear()
+        try:
+            while done < len(data):
+                done += _os_write(self.fd, data[done:])  # a short write: the rest again
+        except BaseException:
+            self._buffer[:0] = data[done:]  # what did not reach the file
+            raise
+
+    def discard(self) -> None:
+        self._buffer.clear()
 
 
 def _duration(ns: int) -> dict[str, int]:
@@ -214,13 +312,27 @@ class BagWriter:
             self.file_path.parent.mkdir(parents=True, exist_ok=True)
             if self._directory:
                 (self.path / 'metadata.yaml').unlink(missing_ok=True)
-            self._file = open(self.file_path, 'wb')  # noqa: SIM115 (closed in close())
+            fd = os.open(self.file_path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
         except OSError as err:
-            raise BagWriterError(f'cannot write {self.file_path}: {err}') from err
+            raise BagWriterError(f'cannot write {describe_os_error(err, self.file_path)[0]}'
+                                 ) from err
+        self._file = _FileSink(fd)
         self._ros_distro = ros_distro
         self._writer = McapFile(self._file, compression=_COMPRESSION[compression],
                                 chunk_size=chunk_size)
         self._writer.start(profile='ros2', library='quadftc_ros bag writer')
+        try:
+            # The header goes to the file at once: a full or read-only disk is refused
+            # here, before the run, rather than at the first chunk.
+            self._file.flush()
+        except OSError as err:
+            os.close(fd)
+            reason, _ = describe_os_error(err, self.file_path)
+            raise BagWriterError(f'cannot write {reason}') from err
+        self._mark = self._writer.mark()
+        self._kept = 0             # messages in chunks that reached the file
+        self._kept_counts: dict[str, int] = {}
+        self._failure: StorageFailure | None = None
         self._schemas: dict[str, int] = {}
         self._topics: dict[str, _Topic] = {}
         self._by_channel: dict[int, _Topic] = {}
@@ -238,6 +350,11 @@ class BagWriter:
     def message_count(self) -> int:
         """Messages written so far."""
         return self._count
+
+    @property
+    def failure(self) -> StorageFailure | None:
+        """Why writing stopped (disk full, I/O error, ...); None while all is well."""
+        return self._failure
 
     def add_topic(self, topic: str, type_name: str,
                   offered_qos: list[QosProfileDict] | None = None) -> int:
@@ -315,49 +432,130 @@ class BagWriter:
         if wrote_chunk:
             # Push the complete chunk to the OS at once: a SIGKILL then cannot leave it in
             # our user-space buffer.
+            self._flush_chunk()
+
+    def _flush_chunk(self) -> None:
+        """Hand the buffered chunk to the file; on an OSError stop (BagStorageError)."""
+        try:
             self._file.flush()
+        except OSError as err:
+            raise BagStorageError(self._fail(err)) from err
+        self._mark = self._writer.mark()
+        self._kept = self._count
+        self._kept_counts = {t.topic: t.count for t in self._topics.values()}
+
+    def _fail(self, err: OSError) -> StorageFailure:
+        """Stop after a storage error: cut to the last complete chunk, try to close.
+
+        The bytes after the last complete chunk are a half-written record: they are cut
+        (which also gives a full disk back the space they took) and the summary, index and
+        footer of the chunks before are written if the file system takes them. If it does
+        not, the file is cut again and stays a truncated bag, readable to its last chunk.
+        """
+        reason, name = describe_os_error(err, self.file_path)
+        fd, mark = self._file.fd, self._mark
+        self._file.discard()
+        self._writer.rewind(mark)
+        clean = False
+        try:
+            os.ftruncate(fd, mark.position)
+            os.lseek(fd, mark.position, os.SEEK_SET)
+            self._write_end(fsync=True)
+            clean = True
+        except OSError:
+            self._file.discard()
+            try:
+                os.ftruncate(fd, mark.position)
+            except OSError:
+                pass  # a dying disk: what reached it before stays readable
+        try:
+            os.close(fd)
+        except OSError:
+            pass
+        self._failure = StorageFailure(reason, name, self._kept, mark.position, clean,
+                                       self._count - self._kept)
+        self._closed = True
+        return self._failure
+
+    def _write_end(self, *, fsync: bool) -> None:
+        """The rosbag2 metadata record, the summary and the footer, flushed (and synced).
+
+        Counts are those of the file's chunks: after a failure, the kept ones.
+        """
+        self._writer.add_metadata('rosbag2', {
+            'serialized_metadata': metadata_yaml(self._topic_table(), document=False,
+                                                 **self._common()),
+            'ros_distro': self._ros_distro})
+        self._writer.finish()
+        self._file.flush()
+        if fsync:
+            _os_fsync(self._file.fd)
+
+    def _counts(self) -> dict[str, int]:
+        """Messages per topic in the file (after a failure: in its complete chunks)."""
+        if self._failure is None and self._kept == self._count:
+            return {t.topic: t.count for t in self._topics.values()}
+        return {t.topic: self._kept_counts.get(t.topic, 0) for t in self._topics.values()}
+
+    def _common(self) -> dict[str, object]:
+        if self._failure is None and self._kept == self._count:
+            start, end, count = self._start_ns or 0, self._end_ns, self._count
+        else:  # the chunks that reached the file
+            start, end, count = self._mark.start or 0, self._mark.end, self._kept
+        return dict(file_name=self.file_path.name, start_ns=start,
+                    duration_ns=max(0, end - start), message_count=count,
+                    ros_distro=self._ros_distro)
 
     def summary(self) -> BagSummary:
-        """Counts so far (or final, once closed)."""
-        size = self.file_path.stat().st_size if self.file_path.exists() else 0
+        """Counts so far (or final, once closed; after a failure: what the file holds)."""
+        try:
+            size = self.file_path.stat().st_size
+        except OSError:
+            size = 0
+        common = self._common()
         return BagSummary(
-            path=self.path, file=self.file_path, message_count=self._count,
-            counts={t.topic: t.count for t in self._topics.values()},
-            start_ns=self._start_ns or 0, end_ns=self._end_ns, bytes_written=size,
+            path=self.path, file=self.file_path, message_count=int(common['message_count']),
+            counts=self._counts(), start_ns=int(common['start_ns']),
+            end_ns=int(common['start_ns']) + int(common['duration_ns']), bytes_written=size,
             closed=self._closed, topics={t.topic: t.type_name for t in self._topics.values()})
 
     def _topic_table(self) -> list[dict[str, object]]:
+        counts = self._counts()
         return [{'name': t.topic, 'type': t.type_name, 'qos': t.qos, 'type_hash': t.type_hash,
-                 'count': t.count} for t in self._topics.values()]
+                 'count': counts[t.topic]} for t in self._topics.values()]
 
     def close(self) -> BagSummary:
         """Write the ``rosbag2`` metadata record, the summary and index, and close the file.
 
-        Idempotent: later calls return the same summary.
+        Idempotent: later calls return the same summary (also after a storage failure).
+
+        Raises:
+            BagStorageError: the file system refused the closing writes; the bag is then
+                cut back to its last complete chunk (see `failure`).
+
         """
         if self._closed:
             return self.summary()
-        start = self._start_ns or 0
-        duration = max(0, self._end_ns - start)
-        common = dict(file_name=self.file_path.name, start_ns=start, duration_ns=duration,
-                      message_count=self._count, ros_distro=self._ros_distro)
-        self._writer.add_metadata('rosbag2', {
-            'serialized_metadata': metadata_yaml(self._topic_table(), document=False,
-                                                 **common),
-            'ros_distro': self._ros_distro})
-        self._writer.finish()
-        self._file.flush()
-        os.fsync(self._file.fileno())
-        self._file.close()
+        self._writer.close_chunk()
+        try:
+            self._file.flush()  # the last chunk first: it is kept even if the end fails
+            self._mark, self._kept = self._writer.mark(), self._count
+            self._kept_counts = {t.topic: t.count for t in self._topics.values()}
+            self._write_end(fsync=True)
+        except OSError as err:
+            raise BagStorageError(self._fail(err)) from err
+        os.close(self._file.fd)
         self._closed = True
         if self._directory:
             tmp = self.path / 'metadata.yaml.tmp'
-            tmp.write_text(metadata_yaml(self._topic_table(), document=True, **common),
+            tmp.write_text(metadata_yaml(self._topic_table(), document=True, **self._common()),
                            encoding='utf-8')
             tmp.replace(self.path / 'metadata.yaml')
         return self.summary()
 
     def _check_open(self) -> None:
+        if self._failure is not None:
+            raise BagStorageError(self._failure)
         if self._closed:
             raise BagWriterError(f'{self.path} is closed')
 

@@ -8,24 +8,31 @@ the recorder takes anyway (with use_sim_time, rclpy would add a second, deserial
 subscription per node: the recorder switches that off). A republished message (lockstep:
 same stamp, same bytes) is written once. SIGINT or SIGTERM take every message still
 queued, then close the bag with its summary and index and print the received/written counts.
+A full disk, a read-only file system or an I/O error stops the recording, not the node: one
+error line, one ERROR status on /diagnostics (reason, messages and bytes kept), no more
+writes; the bag keeps its complete chunks (bag/writer.py).
 """
 
 from __future__ import annotations
 
 import json
 import os
+import signal
 import sys
 import time
 from importlib import import_module
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from quadftc_ros.bag import BagWriter, BagWriterError
 from quadftc_ros.bag.recording import ALWAYS_RECORDED, Recording, TopicSelector, subscription_qos
 from quadftc_ros.bag.replay import stamp_ns
+from quadftc_ros.bag.writer import StorageFailure
 from quadftc_ros.nodes.common import ParamSpec, declare_parameters, run_node
 from quadftc_ros.nodes.conversions import qos_from_profile_dict, qos_to_profile_dict
 
@@ -59,6 +66,30 @@ PARAMS = (
 )
 
 
+#: The recorder's status on /diagnostics: latched (transient local) so that a monitor that
+#: subscribes late still sees why the recording stopped.
+DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                             reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+#: The DiagnosticStatus name of the recorder's status.
+STATUS_NAME = 'recorder: bag'
+
+
+def storage_failure_status(failure: StorageFailure, path: str, at_s: float) -> DiagnosticStatus:
+    """The ERROR status saying why the recording stopped and what the bag kept."""
+    values = {'path': path, 'errno': failure.errno_name,
+              'messages_kept': str(failure.messages_kept),
+              'bytes_kept': str(failure.bytes_kept),
+              'messages_lost': str(failure.messages_lost),
+              'closed_cleanly': str(failure.closed_cleanly).lower(),
+              'stopped_at_s': f'{at_s:.3f}'}
+    return DiagnosticStatus(
+        level=DiagnosticStatus.ERROR, name=STATUS_NAME, hardware_id=path,
+        message=f'recording stopped: {failure.reason}; kept {failure.messages_kept} '
+                f'messages, {failure.bytes_kept} B',
+        values=[KeyValue(key=k, value=v) for k, v in values.items()])
+
+
 def _message_class(type_name: str):
     pkg, kind, name = type_name.split('/')
     return getattr(import_module(f'{pkg}.{kind}'), name)
@@ -69,6 +100,9 @@ class Recorder(Node):
 
     def __init__(self) -> None:
         super().__init__('recorder')
+        # A file-size limit (RLIMIT_FSIZE) is a storage error like a full disk: take it as
+        # EFBIG from write() instead of the default SIGXFSZ, which kills the process.
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
         self._p = declare_parameters(self, PARAMS, self._on_change)
         if self._p['nice']:
             # This thread only: the DDS threads (started with the participant) keep their
@@ -84,7 +118,11 @@ class Recorder(Node):
         except BagWriterError as err:
             raise ValueError(str(err)) from err
         self.recording = Recording(writer, self._p['summary_file'] or None,
-                                   drop_republished=self._p['drop_republished'])
+                                   drop_republished=self._p['drop_republished'],
+                                   on_failure=self._on_storage_failure)
+        self._diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics',
+                                                  DIAGNOSTICS_QOS)
+        self._stopped = False
         self._subs: dict[str, object] = {}
         # (subscription, callback, takes message info) of every raw reader, for the drain.
         self._readers: list[tuple[object, object, bool]] = []
@@ -124,7 +162,25 @@ class Recorder(Node):
             self._timer.timer_period_ns = int(changes['discovery_period'] * 1e9)
         return None
 
+    def _on_storage_failure(self, failure: StorageFailure) -> None:
+        """The recording stopped (disk full, I/O error): say so once, keep the node up."""
+        if self._stopped:
+            return
+        self._stopped = True
+        at_s = (self.recording.failed_at_ns or self._log_time()) * 1e-9
+        status = storage_failure_status(failure, str(self.recording.writer.path), at_s)
+        self.get_logger().error(status.message)
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(at_s * 1e9), 10**9)
+        self._diagnostics.publish(msg)
+
     def _discover(self) -> None:
+        if self._stopped:
+            # No new topics after a storage failure. The readers stay (destroying them
+            # while the executor dispatches to them is not safe); their messages are only
+            # counted.
+            self._timer.cancel()
+            return
         for topic, types in self.get_topic_names_and_types():
             if topic in self._subs:
                 if self._p['executor'] != 'events':  # only the gap check needs the count
@@ -202,13 +258,14 @@ class Recorder(Node):
         """Close the bag and log/print the summary; idempotent."""
         report = self.recording.close()
         line = {k: report[k] for k in ('path', 'message_count', 'received', 'written',
-                                       'republished', 'dropped', 'bytes_written')}
+                                       'republished', 'dropped', 'bytes_written',
+                                       'recording_error')}
         print(f'[recorder] closed {json.dumps(line)}', file=sys.stderr, flush=True)
         return report
 
     def destroy_node(self) -> None:
         """Close the bag before the node goes (also on SIGINT/SIGTERM via run_node)."""
-        if not self.recording.closed:
+        if not self.recording.closed and not self._stopped:
             self.destroy_timer(self._timer)  # no new topics now
             self.drain()
         self.close()

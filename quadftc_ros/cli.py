@@ -70,6 +70,15 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.duration is not None:
         for run in runs:
             run.duration_s = args.duration
+    if not args.no_bag:
+        from quadftc_ros.bag.writer import BagWriterError, check_writable
+
+        for run in runs:  # before any flight: a bag that cannot be written is refused
+            try:
+                check_writable(_bag_for(run.label, args.bag, len(runs) > 1))
+            except BagWriterError as error:
+                print(f'quadftc run: {error}', file=sys.stderr)
+                return 2
     exit_code = 0
     for run in runs:
         bag = None if args.no_bag else _bag_for(run.label, args.bag, len(runs) > 1)
@@ -85,6 +94,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
               f'logs in {result.log_dir}', flush=True)
         if result.modes:
             print('   modes: ' + ' -> '.join(m.split(':')[0] for m in result.modes))
+        if result.recording_error:
+            # The flight's verdict above stands; the bag is incomplete (exit code 5).
+            print(f'   recording stopped: {result.recording_error}', flush=True)
         if bag is not None and bag.exists():
             print(f'   bag: {bag} ({bag.stat().st_size / 1e6:.1f} MB)')
             _print_summary(bag)

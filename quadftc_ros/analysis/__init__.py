@@ -9,12 +9,16 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import struct
 import sys
 from collections.abc import Sequence
+
+from mcap.exceptions import McapError
 
 from quadftc_ros.analysis.metrics import compute_metrics, fault_truth
 from quadftc_ros.analysis.plots import FIGURES, plot_runs
 from quadftc_ros.analysis.series import Run, load_run
+from quadftc_ros.bag.reader import BagReadError
 
 __all__ = ['FIGURES', 'Run', 'compute_metrics', 'fault_truth', 'format_table', 'load_run',
            'main', 'plot_runs']
@@ -101,22 +105,31 @@ def main(argv: Sequence[str] | None = None) -> int:
     for bag in args.bags:
         try:
             runs.append(load_run(bag))
-        except (OSError, RuntimeError, ValueError) as err:
-            print(f'quadftc analyze: cannot read {bag}: {err}', file=sys.stderr)
+        except BagReadError as err:  # not a bag, no readable chunk: its one line says why
+            print(f'quadftc analyze: cannot read: {err}', file=sys.stderr)
             return 2
+        except (OSError, RuntimeError, ValueError, KeyError, IndexError, EOFError,
+                struct.error, McapError) as err:
+            # A bag whose messages do not decode as their schemas say.
+            text = str(err).splitlines()[0] if str(err) else type(err).__name__
+            print(f'quadftc analyze: cannot read {bag}: {text}', file=sys.stderr)
+            return 2
+        if runs[-1].loss:
+            print(f'warning: {bag}: {runs[-1].loss}', file=sys.stderr)
     results = [compute_metrics(run, window_s=args.window) for run in runs]
     labels = [run.label for run in runs]
     if len(set(labels)) != len(labels):
         labels = [f'{i + 1}:{label}' for i, label in enumerate(labels)]
     figures = [str(p) for p in plot_runs(runs, args.plots)] if args.plots else []
     if args.json:
-        doc = {'runs': [_json_safe(r) for r in results], 'plots': figures}
+        doc = {'runs': [_json_safe(r) for r in results], 'plots': figures,
+               'warnings': {str(run.path): run.loss for run in runs if run.loss}}
         print(json.dumps(doc, indent=2))
     else:
         print(format_table(results, labels))
         for run in runs:
             if not run.complete:
-                print(f'note: {run.path} is truncated (read up to its last complete chunk)')
+                print(f'note: {run.path} is partly readable: {run.loss or "truncated"}')
         for path in figures:
             print(f'plot: {path}')
     return 0

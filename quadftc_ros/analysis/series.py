@@ -93,6 +93,7 @@ class Run:
     modes: list[tuple[float, str]] = field(default_factory=list)
     fault_parameters: list[tuple[float, str, str, object]] = field(default_factory=list)
     complete: bool = True
+    loss: str = ''  # what a partly readable bag lost (BagReader.loss); '' when whole
 
     @property
     def label(self) -> str:
@@ -186,6 +187,7 @@ def load_run(path: str | os.PathLike) -> Run:
     run.modes = sorted(((to_sim(t), text) for t, text in run.modes), key=lambda m: m[0])
     run.fault_parameters = [(to_sim(t), *rest) for t, *rest in run.fault_parameters]
     run.complete = reader.complete
+    run.loss = reader.loss
     return run
 
 

@@ -5,6 +5,10 @@
 - ``filter IN OUT [--exclude T ...] [--topics T ...]``: copy a subset of topics;
 - ``dir BAG.mcap DIR``: a rosbag2 directory view (metadata.yaml + link) for readers that
   need one (rosbags' AnyReader).
+
+A file that is not an MCAP bag (missing, empty, text, too short, MCAP magic and garbage) or
+has no readable chunk: exit 2 and one line saying why. A partly readable bag (truncated, a
+corrupt chunk) is read up to its last good chunk with a warning naming what was lost.
 """
 
 from __future__ import annotations
@@ -20,6 +24,8 @@ from quadftc_ros.bag.writer import BagWriterError
 
 def _info(path: str) -> int:
     reader = BagReader(path).scan()
+    if reader.loss:
+        print(f'warning: {reader.file_path}: {reader.loss}', file=sys.stderr)
     print(f'file:      {reader.file_path}')
     print(f'complete:  {reader.complete}' + ('' if reader.complete else f' ({reader.error})'))
     print(f'chunks:    {reader.chunk_count}')
@@ -33,8 +39,10 @@ def _info(path: str) -> int:
 
 
 def _filter(src: str, dst: str, topics: list[str], exclude: list[str], overwrite: bool) -> int:
-    summary, _ = copy_bag(src, dst, include=topics or None, exclude=exclude,
-                          overwrite=overwrite)
+    summary, why = copy_bag(src, dst, include=topics or None, exclude=exclude,
+                            overwrite=overwrite)
+    if why:
+        print(f'warning: {src}: {why}', file=sys.stderr)
     print(json.dumps(summary.as_dict()))
     return 0
 
@@ -71,7 +79,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(rosbag2_directory(args.bag, args.directory))
         return 0
     except (BagReadError, BagWriterError, OSError) as err:
-        print(f'error: {err}', file=sys.stderr)
+        # One line, no traceback: not a bag, no readable chunk, an unwritable output.
+        print(f'error: {err}'.splitlines()[0], file=sys.stderr)
         return 2
 
 

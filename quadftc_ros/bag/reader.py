@@ -9,6 +9,7 @@ incomplete record. `recover` rewrites such a file into a complete, indexed bag.
 from __future__ import annotations
 
 import os
+import struct
 import zlib
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
@@ -28,6 +29,7 @@ try:  # Python >= 3.14 ships zstd; the venv has the backport
 except ImportError:  # pragma: no cover - depends on the interpreter
     from backports import zstd as _zstd  # type: ignore[import-not-found,no-redef]
 
+from quadftc_ros.bag.mcap_file import MAGIC
 from quadftc_ros.bag.writer import BagSummary, BagWriter, bag_file_path, metadata_yaml
 
 __all__ = ['BagMessage', 'BagReader', 'BagReadError', 'TopicInfo', 'copy_bag', 'recover',
@@ -35,7 +37,28 @@ __all__ = ['BagMessage', 'BagReader', 'BagReadError', 'TopicInfo', 'copy_bag', '
 
 
 class BagReadError(RuntimeError):
-    """The path is not a readable MCAP bag (missing, not MCAP, corrupt before any data)."""
+    """The path is not a readable MCAP bag (missing, not MCAP, no readable chunk).
+
+    The message is one line naming the path and why (what the command-line tools print).
+    """
+
+
+def _check_mcap_file(path: Path) -> None:
+    """Refuse a file that cannot be an MCAP bag: empty, too short, without the magic."""
+    try:
+        size = path.stat().st_size
+        with open(path, 'rb') as handle:
+            head = handle.read(len(MAGIC))
+    except OSError as err:
+        raise BagReadError(f'{path}: cannot read: {err.strerror or err}') from err
+    if size == 0:
+        raise BagReadError(f'{path} is empty (0 bytes): not an MCAP bag')
+    if head != MAGIC[:len(head)]:
+        kind = 'text' if all(32 <= b < 127 or b in b'\t\r\n' for b in head) else 'data'
+        raise BagReadError(f'{path} is not an MCAP bag: it starts with {kind} {head[:8]!r}, '
+                           'not the MCAP magic')
+    if size < 2 * len(MAGIC):
+        raise BagReadError(f'{path} is {size} bytes: too short for an MCAP bag')
 
 
 @dataclass(frozen=True)
@@ -84,6 +107,10 @@ class _ScanState:
     complete: bool = False
     error: str = ''
     chunks: int = 0
+    messages: int = 0
+    good_end: int = 0     # file offset after the last record read whole [bytes]
+    first_data: int = 0   # file offset of the first record after the header [bytes]
+    size: int = 0         # file size [bytes]
 
 
 def _decompress(chunk: Chunk) -> bytes:
@@ -135,11 +162,13 @@ class BagReader:
         path: the ``.mcap`` file, or a directory holding one (``metadata.yaml`` optional).
 
     Raises:
-        BagReadError: when no MCAP file is found.
+        BagReadError: when the path is missing, a directory without an MCAP file, or a
+            file that is not MCAP (empty, too short, no MCAP magic); `messages` raises it
+            when the file has no readable chunk.
 
     After a full pass over `messages` (or `scan`), `topics`, `complete`, `error` and
-    `metadata` describe the file: ``complete`` is False for a truncated file, and
-    ``error`` says where reading stopped.
+    `metadata` describe the file: ``complete`` is False for a truncated file, ``error``
+    says where reading stopped and `loss` how much was lost (one line for a warning).
 
     """
 
@@ -151,8 +180,11 @@ class BagReader:
             if not found:
                 raise BagReadError(f'no .mcap file in {path}')
             path = found[0]
-        if not path.is_file():
+        if not path.exists():
             raise BagReadError(f'{path} does not exist')
+        if not path.is_file():
+            raise BagReadError(f'{path} is not a file or a bag directory')
+        _check_mcap_file(path)
         self.file_path = path
         self._state = _ScanState()
 
@@ -170,6 +202,25 @@ class BagReader:
     def metadata(self) -> dict[str, dict[str, str]]:
         """MCAP metadata records by name (``rosbag2``: serialized_metadata, ros_distro)."""
         return dict(self._state.metadata)
+
+    @property
+    def loss(self) -> str:
+        """After a pass: what a partly readable file lost, as one line ('' when complete).
+
+        E.g. ``read 15684 of ~31400 messages: file truncated after chunk 19 (1664114 of
+        3328227 B unreadable)``. The total is estimated from the bytes per message of
+        the part read (the lost part cannot be counted: it is gone or corrupt).
+        """
+        state = self._state
+        if state.complete or not state.error:
+            return ''
+        lost = max(0, state.size - state.good_end)
+        read_bytes = max(1, state.good_end - state.first_data)
+        estimate = state.messages + round(state.messages * lost / read_bytes)
+        how = 'truncated' if 'ends inside a record' in state.error \
+            or 'EOFError' in state.error else 'corrupt'
+        return (f'read {state.messages} of ~{estimate} messages: file {how} after chunk '
+                f'{state.chunks} ({lost} of {state.size} B unreadable; {state.error})')
 
     @property
     def chunk_count(self) -> int:
@@ -203,12 +254,17 @@ class BagReader:
         Args:
             topics: only these topics (all when None).
 
-        Stops quietly at the first incomplete or corrupt record; see `complete`/`error`.
+        Stops at the first incomplete or corrupt record (see `complete`, `error`, `loss`).
+
+        Raises:
+            BagReadError: at the end, when the file held no readable chunk and no message
+                (MCAP magic followed by garbage, a recorder killed before its first chunk).
 
         """
         wanted = set(topics) if topics is not None else None
         self._state = state = _ScanState()
         with open(self.file_path, 'rb') as handle:
+            state.size = os.fstat(handle.fileno()).st_size
             reader = StreamReader(handle, emit_chunks=True)
             records = reader.records
             while True:
@@ -216,21 +272,30 @@ class BagReader:
                     record = next(records)
                 except StopIteration:
                     break
-                except (McapError, EOFError, ValueError, OSError, KeyError) as err:
-                    state.error = f'stopped at byte {handle.tell()}: {type(err).__name__} {err}'
+                except (McapError, EOFError, ValueError, OSError, KeyError, struct.error,
+                        MemoryError, OverflowError) as err:
+                    detail = f'{type(err).__name__} {err}'.strip()
+                    if detail == 'EndOfFile':
+                        detail = 'the file ends inside a record'
+                    state.error = f'stopped at byte {handle.tell()}: {detail}'
                     break
+                if not state.first_data:
+                    state.first_data = len(MAGIC)
                 if isinstance(record, Chunk):
                     try:
                         inner = _chunk_records(record)
-                    except (McapError, BagReadError, RuntimeError, ValueError) as err:
+                    except (McapError, BagReadError, RuntimeError, ValueError, struct.error,
+                            EOFError) as err:
                         state.error = f'corrupt chunk: {err}'
                         break
                     state.chunks += 1
+                    state.good_end = handle.tell()
                     for item in inner:
                         message = self._absorb(item, state)
                         if message is not None and (wanted is None or message.topic in wanted):
                             yield message
                     continue
+                state.good_end = handle.tell()
                 if isinstance(record, Metadata):
                     state.metadata[record.name] = dict(record.metadata)
                 elif isinstance(record, Statistics):
@@ -240,6 +305,9 @@ class BagReader:
                 message = self._absorb(record, state)
                 if message is not None and (wanted is None or message.topic in wanted):
                     yield message
+        if not state.complete and state.messages == 0 and state.chunks == 0:
+            raise BagReadError(f'{self.file_path}: no readable chunk '
+                               f'({state.error or "the file ends after its header"})')
 
     @staticmethod
     def _absorb(record: object, state: _ScanState) -> BagMessage | None:
@@ -252,6 +320,7 @@ class BagReader:
             if channel is None:
                 return None  # a message before its channel: not from a valid writer
             state.counts[record.channel_id] = state.counts.get(record.channel_id, 0) + 1
+            state.messages += 1
             schema = state.schemas.get(channel.schema_id)
             return BagMessage(channel.topic, schema.name if schema else '', record.log_time,
                               record.publish_time, record.data)
@@ -301,9 +370,12 @@ def copy_bag(src: str | os.PathLike, dst: str | os.PathLike, *,
                     message.topic, info.type_name, info.qos_profiles())
             writer.write(channels[message.topic], message.log_time_ns, message.data,
                          message.publish_time_ns)
-    finally:
-        summary = writer.close()
-    return summary, reader.error
+    except BagReadError:
+        writer.close()
+        writer.file_path.unlink(missing_ok=True)  # no empty "copy" of a file that is no bag
+        raise
+    summary = writer.close()
+    return summary, reader.loss or reader.error
 
 
 def rosbag2_directory(mcap_file: str | os.PathLike, directory: str | os.PathLike) -> Path:

@@ -315,9 +315,13 @@ class Recording:
             report = self.report()
             if self.summary_file is not None:
                 path = Path(self.summary_file)
-                path.parent.mkdir(parents=True, exist_ok=True)
-                tmp = path.with_suffix(path.suffix + '.tmp')
-                tmp.write_text(json.dumps(report, indent=2, sort_keys=True), encoding='utf-8')
-                os.replace(tmp, path)
+                try:
+                    path.parent.mkdir(parents=True, exist_ok=True)
+                    tmp = path.with_suffix(path.suffix + '.tmp')
+                    tmp.write_text(json.dumps(report, indent=2, sort_keys=True),
+                                   encoding='utf-8')
+                    os.replace(tmp, path)
+                except OSError as err:  # e.g. on the disk that filled: the report stands
+                    report['summary_file_error'] = str(err)
             self._summary = report
         return self._summary

@@ -109,6 +109,7 @@ class ReplayPlan:
     frames: list[Frame]
     topics: dict[str, tuple[str, list[dict]]]
     has_clock: bool
+    loss: str = ''  # what a partly readable bag lost (BagReader.loss); '' when whole
 
     @property
     def message_count(self) -> int:
@@ -134,6 +135,7 @@ def load_plan(path: str | os.PathLike, *, include: Iterable[str] = (),
 
     Raises:
         ValueError: on an unknown order, or when remapping merges two different types.
+        quadftc_ros.bag.BagReadError: the path is not an MCAP bag or has no readable chunk.
 
     """
     if order not in ('stamp', 'log'):
@@ -175,7 +177,7 @@ def load_plan(path: str | os.PathLike, *, include: Iterable[str] = (),
     for frame in ordered:
         # Within an instant the clock goes first, so that receivers' sim time is current.
         frame.messages.sort(key=lambda m: m.type_name != 'rosgraph_msgs/msg/Clock')
-    return ReplayPlan(ordered, topics, has_clock)
+    return ReplayPlan(ordered, topics, has_clock, reader.loss)
 
 
 class _LogToSimTime:

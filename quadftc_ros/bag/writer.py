@@ -29,8 +29,10 @@ stays a truncated-but-readable bag), and `failure` says why and how much was kep
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import os
+import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -40,7 +42,7 @@ from quadftc_ros.bag.mcap_file import McapFile
 from quadftc_ros.bag.msgdefs import full_definition, normalize_type_name, type_hash
 
 __all__ = ['BagStorageError', 'BagSummary', 'BagWriter', 'BagWriterError', 'QosProfileDict',
-           'StorageFailure', 'bag_file_path', 'metadata_yaml', 'qos_profile',
+           'StorageFailure', 'bag_file_path', 'check_writable', 'metadata_yaml', 'qos_profile',
            'qos_profiles_yaml']
 
 #: rosbag2 metadata format version written (Jazzy writes 9).
@@ -191,6 +193,37 @@ def bag_file_path(path: str | os.PathLike) -> Path:
     if path.suffix == '.mcap':
         return path
     return path / f'{path.name}_0.mcap'
+
+
+def check_writable(path: str | os.PathLike) -> None:
+    """Refuse, before a run, a bag path whose folder cannot take the file.
+
+    Creates the folder if needed and writes (then removes) one 4 KiB probe file in it: a
+    read-only file system, a folder without write permission or a disk already full are
+    found here, with one line, rather than by the recorder mid-run.
+
+    Raises:
+        BagWriterError: one line, e.g. ``cannot write /x: read-only file system (EROFS)``.
+
+    """
+    path = Path(path)
+    if path.suffix == '.mcap' and path.is_dir():
+        raise BagWriterError(f'cannot write {path}: it is a directory')
+    folder = bag_file_path(path).parent
+    probe = None
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(dir=folder, prefix='.quadftc-write-test-')
+        try:
+            os.write(fd, bytes(4096))
+        finally:
+            os.close(fd)
+    except OSError as err:
+        raise BagWriterError(f'cannot write {describe_os_error(err, folder)[0]}') from err
+    finally:
+        if probe is not None:
+            with contextlib.suppress(OSError):
+                os.unlink(probe)
 
 
 @dataclass

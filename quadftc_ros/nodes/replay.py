@@ -64,8 +64,12 @@ class Replay(Node):
         try:
             plan = load_plan(p['bag'], include=[t for t in p['topics'] if t], exclude=clean,
                              remap=parse_remaps(p['remap']), order=p['order'])
-        except (BagReadError, ValueError, OSError) as err:
+        except BagReadError as err:  # its one line names the path and why
+            raise ValueError(f'cannot replay: {err}') from err
+        except (ValueError, OSError) as err:
             raise ValueError(f'cannot replay {p["bag"]!r}: {err}') from err
+        if plan.loss:
+            self.get_logger().warning(f'{p["bag"]}: {plan.loss}')
         clock = p['clock'] if p['clock'] != 'auto' else (
             'recorded' if plan.has_clock else 'generated')
         skip_recorded_clock = clock in ('generated', 'none')

@@ -27,7 +27,13 @@ from quadftc_ros.runner.scenario import Scenario
 from quadftc_ros.runner.verdict import run_problems
 
 __all__ = ['RunResult', 'run_scenario', 'write_parameter_file', 'node_command',
-           'COMPOSE_PRESETS', 'parse_compose', 'container_command']
+           'COMPOSE_PRESETS', 'parse_compose', 'container_command', 'RECORDING_INCOMPLETE',
+           'recording_problem']
+
+#: Exit code of a run whose flight ended clean (it would have been 0) but whose recording
+#: stopped early (disk full, I/O error, recorder died): the flight's verdict stands, and a
+#: script that goes on to analyse the bag learns it is incomplete (docs/reliability.md).
+RECORDING_INCOMPLETE = 5
 
 #: Named process layouts for ``--compose`` (docs/architecture.md, "Performance").
 #: ``two-process``: the step's critical chain (sim -> ekf -> rate_controller -> sim) in one
@@ -69,6 +75,7 @@ class RunResult:
     log_dir: Path | None = None
     run_wall_s: float = 0.0  # wall time from the sim's release to the end (no start-up)
     problems: list[str] = field(default_factory=list)  # runner/verdict.run_problems
+    recording_error: str | None = None  # why the bag is incomplete (None: recorded fully)
 
     @property
     def real_time_factor(self) -> float:
@@ -156,6 +163,55 @@ def _processes(nodes: tuple[str, ...], compose: tuple[tuple[str, ...], ...] | No
     return recorder + [g for g in singles if g != ('recorder',)] + groups
 
 
+def recording_problem(summary_file: Path, exit_code: int | None,
+                      log_path: Path | None = None) -> str | None:
+    """Why a run's recording is incomplete, from the recorder's summary and exit; or None.
+
+    Args:
+        summary_file: the recorder's JSON summary (``summary_file`` parameter).
+        exit_code: the recorder process's exit code (None: not known).
+        log_path: the recorder's log, whose ``[recorder] closed {...}`` line stands in for
+            a summary file that could not be written (e.g. on the same full disk).
+
+    """
+    import json
+
+    try:
+        report = json.loads(Path(summary_file).read_text())
+    except (OSError, ValueError):
+        report = None
+    if report is None and log_path is not None:
+        try:
+            closed = [line.split(' closed ', 1)[1] for line in
+                      Path(log_path).read_text(errors='replace').splitlines()
+                      if line.startswith('[recorder] closed ')]
+            report = json.loads(closed[-1]) if closed else None
+        except (OSError, ValueError):
+            report = None
+    if isinstance(report, dict) and report.get('recording_error'):
+        error = report['recording_error']
+        return (f"{error.get('reason')}; at {float(report.get('failed_at_s', 0.0)):.2f} s "
+                f"sim time; kept {error.get('messages_kept')} messages, "
+                f"{error.get('bytes_kept')} B"
+                + ('' if error.get('closed_cleanly') else
+                   ' (not closed: readable to its last complete chunk)'))
+    if report is None or exit_code not in (0, None):
+        return (f'recorder exited with code {exit_code} without closing the bag (readable to '
+                'its last complete chunk; python -m quadftc_ros.bag recover makes it whole)')
+    return None
+
+
+def _recorder_error_line(log_path: Path, returncode: int) -> str:
+    """The recorder's own one-line start-up error (``[recorder] error: ...``) from its log."""
+    try:
+        lines = log_path.read_text(errors='replace').splitlines()
+    except OSError:
+        lines = []
+    found = [line.split('error:', 1)[1].strip() for line in lines
+             if line.startswith('[recorder] error:')]
+    return found[-1] if found else f'the recorder exited with code {returncode} at start'
+
+
 def _write_json(path: Path, data: dict) -> None:
     import json
 
@@ -175,12 +231,18 @@ def run_scenario(scenario: Scenario, *, bag: Path | None, domain: int | None = N
     log_dir.mkdir(parents=True, exist_ok=True)
     params = scenario.node_parameters()
     nodes = tuple(nodes or scenario.nodes())
+    recorder_summary = log_dir / 'recorder.summary.json'
     if bag is not None:
-        bag = Path(bag).resolve()
+        # Not resolve(): a link is the user's choice of where the data goes. The recorder
+        # replaces an old bag itself (overwrite) and refuses an unwritable path at start.
+        bag = Path(os.path.abspath(bag))
         bag.parent.mkdir(parents=True, exist_ok=True)
-        if bag.exists():
-            bag.unlink()
         params['recorder']['output'] = str(bag)
+        params['recorder']['overwrite'] = True
+        if not params['recorder'].get('summary_file'):
+            params['recorder']['summary_file'] = str(recorder_summary)
+        recorder_summary = Path(params['recorder']['summary_file'])
+        recorder_summary.unlink(missing_ok=True)
     if bag is None:
         nodes = tuple(n for n in nodes if n != 'recorder')
     params['sim']['paused'] = True  # released once the whole chain is connected
@@ -237,6 +299,10 @@ def run_scenario(scenario: Scenario, *, bag: Path | None, domain: int | None = N
                 if 'recorder' in nodes:
                     monitor.wait_for_recorder(group, discovery_timeout_s,
                                               lambda: interrupted['flag'])
+                if process_of.get('recorder') == 'recorder':
+                    # From here a recorder that stops (disk full, a bug, a kill) costs the
+                    # recording, not the flight: the summary says so at the end.
+                    group.expected_exit.add('recorder')
                 monitor.release_sim()
                 released = time.monotonic()
                 step_s = 1.0 / float(params['sim'].get(
@@ -266,12 +332,27 @@ def run_scenario(scenario: Scenario, *, bag: Path | None, domain: int | None = N
                 first = process_of.get('sim', 'sim')
                 order = [first] + [p for p in dict.fromkeys(process_of.values())
                                    if p not in (first, 'recorder')]
-                group.stop_all(order=order)
+                codes = group.stop_all(order=order)
+                if 'recorder' in process_of:
+                    result.recording_error = recording_problem(
+                        recorder_summary, codes.get(process_of['recorder']),
+                        log_dir / f"{process_of['recorder']}.log")
+                if result.recording_error and result.exit_code == 0:
+                    result.exit_code = RECORDING_INCOMPLETE
     except NodeCrashedError as crash:
-        result.exit_code = 3
-        result.crashed = crash.name
-        result.reason = f'node {crash.name} crashed with exit code {crash.returncode}'
-        print(f'\n{crash}', file=sys.stderr)
+        if crash.name == 'recorder':
+            # Only possible before the release (expected to exit after): the recorder
+            # refused its bag path (unwritable folder, full disk). One line, no flight.
+            refusal = _recorder_error_line(log_dir / 'recorder.log', crash.returncode)
+            result.exit_code = 2
+            result.reason = f'recording refused: {refusal}'
+            result.recording_error = refusal
+            print(f'quadftc run: cannot record: {refusal}', file=sys.stderr)
+        else:
+            result.exit_code = 3
+            result.crashed = crash.name
+            result.reason = f'node {crash.name} crashed with exit code {crash.returncode}'
+            print(f'\n{crash}', file=sys.stderr)
     except KeyboardInterrupt:
         result.reason = 'interrupted'
         result.exit_code = 130

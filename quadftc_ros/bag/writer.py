@@ -210,6 +210,11 @@ def check_writable(path: str | os.PathLike) -> None:
     if path.suffix == '.mcap' and path.is_dir():
         raise BagWriterError(f'cannot write {path}: it is a directory')
     folder = bag_file_path(path).parent
+    for above in (folder, *folder.parents):
+        if above.exists():
+            if not above.is_dir():
+                raise BagWriterError(f'cannot write {path}: {above} is not a directory')
+            break
     probe = None
     try:
         folder.mkdir(parents=True, exist_ok=True)

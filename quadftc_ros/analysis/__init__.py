@@ -128,8 +128,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     else:
         print(format_table(results, labels))
         for run in runs:
-            if not run.complete:
-                print(f'note: {run.path} is partly readable: {run.loss or "truncated"}')
+            if not run.complete and not run.loss:  # else the warning above said it
+                print(f'note: {run.path} is not closed (read up to its last complete chunk)')
         for path in figures:
             print(f'plot: {path}')
     return 0

@@ -111,6 +111,7 @@ class _ScanState:
     good_end: int = 0     # file offset after the last record read whole [bytes]
     first_data: int = 0   # file offset of the first record after the header [bytes]
     size: int = 0         # file size [bytes]
+    stopped_at: int = 0   # file offset where reading stopped early [bytes]
 
 
 def _decompress(chunk: Chunk) -> bytes:
@@ -217,8 +218,11 @@ class BagReader:
         lost = max(0, state.size - state.good_end)
         read_bytes = max(1, state.good_end - state.first_data)
         estimate = state.messages + round(state.messages * lost / read_bytes)
-        how = 'truncated' if 'ends inside a record' in state.error \
-            or 'EOFError' in state.error else 'corrupt'
+        if lost == 0:  # cut at a record boundary (a writer stopped by its disk, killed)
+            return (f'read {state.messages} messages: the file ends after chunk '
+                    f'{state.chunks} without its summary (not closed; no data lost in it)')
+        # Read to the end of the file: it was cut short; stopped before: bad bytes.
+        how = 'truncated' if state.stopped_at >= state.size else 'corrupt'
         return (f'read {state.messages} of ~{estimate} messages: file {how} after chunk '
                 f'{state.chunks} ({lost} of {state.size} B unreadable; {state.error})')
 
@@ -276,8 +280,11 @@ class BagReader:
                         MemoryError, OverflowError) as err:
                     detail = f'{type(err).__name__} {err}'.strip()
                     if detail == 'EndOfFile':
-                        detail = 'the file ends inside a record'
-                    state.error = f'stopped at byte {handle.tell()}: {detail}'
+                        detail = ('the file ends inside a record'
+                                  if state.size > max(state.good_end, len(MAGIC)) else
+                                  'the file ends without its summary and footer')
+                    state.stopped_at = handle.tell()
+                    state.error = f'stopped at byte {state.stopped_at}: {detail}'
                     break
                 if not state.first_data:
                     state.first_data = len(MAGIC)
@@ -286,6 +293,7 @@ class BagReader:
                         inner = _chunk_records(record)
                     except (McapError, BagReadError, RuntimeError, ValueError, struct.error,
                             EOFError) as err:
+                        state.stopped_at = state.good_end
                         state.error = f'corrupt chunk: {err}'
                         break
                     state.chunks += 1

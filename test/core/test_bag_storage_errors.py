@@ -123,6 +123,9 @@ def test_a_dying_disk_eio_leaves_the_bag_readable_to_its_last_complete_chunk(tmp
     count, reader = _read_back(path)
     assert count == failure.messages_kept > 0
     assert not reader.complete
+    assert reader.loss == (f'read {count} messages: the file ends after chunk '
+                           f'{reader.chunk_count} without its summary (not closed; no data '
+                           'lost in it)')
 
 
 def test_after_a_storage_error_the_writer_raises_the_same_error_and_changes_nothing(

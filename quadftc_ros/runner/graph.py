@@ -346,7 +346,6 @@ def run_scenario(scenario: Scenario, *, bag: Path | None, domain: int | None = N
             refusal = _recorder_error_line(log_dir / 'recorder.log', crash.returncode)
             result.exit_code = 2
             result.reason = f'recording refused: {refusal}'
-            result.recording_error = refusal
             print(f'quadftc run: cannot record: {refusal}', file=sys.stderr)
         else:
             result.exit_code = 3

@@ -169,3 +169,46 @@ def test_a_read_only_folder_is_refused_before_the_flight_with_one_line(tmp_path,
         f'quadftc run: cannot write {tiny_disk}: read-only file system (EROFS)']
     assert 'ROS_DOMAIN_ID' not in done.stdout  # no graph was started
     assert time.monotonic() - started < 30
+
+
+@pytest.mark.skipif(not os.path.exists('/dev/full'), reason='needs /dev/full')
+def test_a_run_whose_bag_is_on_a_full_disk_is_refused_with_one_line(tmp_path):
+    link = tmp_path / 'full.mcap'  # the folder is fine, the file itself cannot be written
+    link.symlink_to('/dev/full')
+    with isolated_domain() as domain:
+        done = _run(tmp_path, link, domain, 3.0)
+    assert done.returncode == 2, done.stdout + done.stderr
+    assert done.stderr.strip().splitlines() == [
+        f'quadftc run: cannot record: cannot write {link}: no space left on device (ENOSPC)']
+    assert 'ended: recording refused' in done.stdout
+
+
+def test_a_recorder_killed_mid_flight_costs_the_recording_not_the_flight(tmp_path):
+    bag = tmp_path / 'b.mcap'
+    with isolated_domain() as domain:
+        run = subprocess.Popen(
+            [QUADFTC, 'run', 'hover_fault', '--duration', '8', '--bag', str(bag),
+             '--domain-id', str(domain), '--quiet', '--log-dir', str(tmp_path / 'logs')],
+            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        try:
+            deadline, recorder = time.monotonic() + 120, None
+            while recorder is None and time.monotonic() < deadline:
+                sims = [p for p, cmd in processes_on_domain(domain)
+                        if 'lib/quadftc_ros/sim ' in cmd + ' ']
+                found = [p for p, cmd in processes_on_domain(domain)
+                         if 'lib/quadftc_ros/recorder ' in cmd + ' ']
+                if sims and found and bag.exists() and bag.stat().st_size > 100_000:
+                    recorder = found[0]  # flying: a first chunk is in the bag
+                time.sleep(0.1)
+            assert recorder is not None, 'the run did not start recording'
+            subprocess.run(['kill', '-9', str(recorder)], check=True)
+            output, _ = run.communicate(timeout=240)
+        finally:
+            if run.poll() is None:
+                run.kill()
+            for pid, _ in processes_on_domain(domain):
+                subprocess.run(['kill', '-9', str(pid)], check=False)
+    assert run.returncode == RECORDING_INCOMPLETE, output
+    assert 'ended: completed after 8.00 s sim time' in output
+    assert 'recording stopped: recorder exited with code -9' in output
+    assert BagReader(bag).scan().chunk_count > 0  # readable to its last complete chunk

@@ -97,7 +97,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         if result.recording_error:
             # The flight's verdict above stands; the bag is incomplete (exit code 5).
             print(f'   recording stopped: {result.recording_error}', flush=True)
-        if bag is not None and bag.exists():
+        if bag is not None and (bag.is_dir() or (bag.is_file() and bag.stat().st_size)):
             print(f'   bag: {bag} ({bag.stat().st_size / 1e6:.1f} MB)')
             _print_summary(bag)
         if result.exit_code != 0 and exit_code == 0:

@@ -62,7 +62,7 @@ class StorageFailure:
     """Why a bag stopped being written, and what it holds.
 
     Attributes:
-        reason: one line, e.g. ``no space left on device (ENOSPC) writing /x/run.mcap``.
+        reason: one line, e.g. ``/x/run.mcap: no space left on device (ENOSPC)``.
         errno_name: ``ENOSPC``, ``EIO``, ... ('' when the error carried no errno).
         messages_kept: messages in the chunks that reached the file (readable).
         bytes_kept: size of the file once cut back to its last complete chunk [bytes]
@@ -371,6 +371,7 @@ class BagWriter:
         self._kept = 0             # messages in chunks that reached the file
         self._kept_counts: dict[str, int] = {}
         self._failure: StorageFailure | None = None
+        self._salvaging = False    # in _fail: writing the end of the kept chunks
         self._schemas: dict[str, int] = {}
         self._topics: dict[str, _Topic] = {}
         self._by_channel: dict[int, _Topic] = {}
@@ -494,7 +495,7 @@ class BagWriter:
         fd, mark = self._file.fd, self._mark
         self._file.discard()
         self._writer.rewind(mark)
-        clean = False
+        self._salvaging, clean = True, False
         try:
             os.ftruncate(fd, mark.position)
             os.lseek(fd, mark.position, os.SEEK_SET)
@@ -531,12 +532,17 @@ class BagWriter:
 
     def _counts(self) -> dict[str, int]:
         """Messages per topic in the file (after a failure: in its complete chunks)."""
-        if self._failure is None and self._kept == self._count:
+        if not self._cut_back:
             return {t.topic: t.count for t in self._topics.values()}
         return {t.topic: self._kept_counts.get(t.topic, 0) for t in self._topics.values()}
 
+    @property
+    def _cut_back(self) -> bool:
+        # Failed (or closing after a failure): the file holds the kept chunks only.
+        return self._failure is not None or self._salvaging
+
     def _common(self) -> dict[str, object]:
-        if self._failure is None and self._kept == self._count:
+        if not self._cut_back:
             start, end, count = self._start_ns or 0, self._end_ns, self._count
         else:  # the chunks that reached the file
             start, end, count = self._mark.start or 0, self._mark.end, self._kept

@@ -216,3 +216,15 @@ def test_a_folder_that_cannot_hold_files_is_refused_at_start(tmp_path):
     blocker.write_text('x')
     with pytest.raises(BagWriterError, match='cannot write'):
         BagWriter(blocker / 'run.mcap')
+
+
+def test_summary_mid_recording_counts_every_message_so_far(tmp_path):
+    writer = BagWriter(tmp_path / 'run.mcap', chunk_size=CHUNK)
+    channel = writer.add_topic('/t', 'std_msgs/msg/String')
+    rng = np.random.default_rng(9)
+    for k in range(10):  # all still in the open chunk
+        writer.write(channel, k * STEP_NS, _payload(rng, k))
+    summary = writer.summary()
+    assert summary.message_count == 10 and summary.counts == {'/t': 10}
+    assert summary.end_ns == 9 * STEP_NS
+    assert writer.close().message_count == 10

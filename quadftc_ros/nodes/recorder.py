@@ -260,6 +260,8 @@ class Recorder(Node):
         line = {k: report[k] for k in ('path', 'message_count', 'received', 'written',
                                        'republished', 'dropped', 'bytes_written',
                                        'recording_error')}
+        if 'failed_at_s' in report:  # the runner reads this line if the summary file failed
+            line['failed_at_s'] = report['failed_at_s']
         print(f'[recorder] closed {json.dumps(line)}', file=sys.stderr, flush=True)
         return report
 

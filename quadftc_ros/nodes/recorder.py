@@ -120,8 +120,6 @@ class Recorder(Node):
         self.recording = Recording(writer, self._p['summary_file'] or None,
                                    drop_republished=self._p['drop_republished'],
                                    on_failure=self._on_storage_failure)
-        self._diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics',
-                                                  DIAGNOSTICS_QOS)
         self._stopped = False
         self._subs: dict[str, object] = {}
         # (subscription, callback, takes message info) of every raw reader, for the drain.
@@ -172,6 +170,10 @@ class Recorder(Node):
         self.get_logger().error(status.message)
         msg = DiagnosticArray(status=[status])
         msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(at_s * 1e9), 10**9)
+        # Created only now, so a healthy recording has no /diagnostics channel of its own
+        # in the bag; latched, so subscribers that match after the publish still get it.
+        self._diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics',
+                                                  DIAGNOSTICS_QOS)
         self._diagnostics.publish(msg)
 
     def _discover(self) -> None:

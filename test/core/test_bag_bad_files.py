@@ -136,3 +136,13 @@ def test_partly_readable_bag_warns_in_analyze_and_the_bag_tool(tmp_path, capsys)
     assert bag_tool(['recover', str(cut), str(tmp_path / 'fixed.mcap')]) == 0
     assert 'truncated after chunk' in capsys.readouterr().out
     assert BagReader(tmp_path / 'fixed.mcap').scan().complete
+
+
+def test_replay_planning_of_a_truncated_bag_carries_the_loss_for_the_node_to_warn(tmp_path):
+    full = _good_bag(tmp_path / 'full.mcap').read_bytes()
+    cut = tmp_path / 'cut.mcap'
+    cut.write_bytes(full[:len(full) // 2 + 777])
+    plan = load_plan(cut, order='log')
+    assert 'truncated after chunk' in plan.loss
+    assert plan.loss.startswith(f'read {plan.message_count} of ~')
+    assert load_plan(tmp_path / 'full.mcap', order='log').loss == ''

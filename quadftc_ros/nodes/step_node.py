@@ -231,6 +231,7 @@ class StepNode(Node):
         self._reference_step: int | None = None  # the node's current step (stamp window)
         self._outside: dict[str, list[int]] = {}  # out-of-window run per input
         self._report = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, RELIABLE_QOS)
+        self._report_block: int | None = None  # step // REPORT_STEPS of the latest report
         self._report_name = input_report_name(self.get_fully_qualified_name())
         # First, so that when a reset and the new step's inputs are ready together the
         # executor takes the episode change first.
@@ -359,6 +360,7 @@ class StepNode(Node):
             self.started = False
             self._last_step = None
             self._accepted.clear()
+            self._report_block = None
             self._reference_step = None
             self._outside.clear()
         # /sim/episode carries the episode's first step: anything stamped before it is of
@@ -428,7 +430,11 @@ class StepNode(Node):
             except ValueError as error:
                 self.get_logger().error(f'step {ready.step}: {error}')
             self.continuity.compute_s += time.perf_counter() - began
-            if ready.step % REPORT_STEPS == 0:
+            # The first step computed in each block of REPORT_STEPS: in lockstep step 10j
+            # (repeatable); in realtime a node that skips steps still reports each block.
+            block = ready.step // REPORT_STEPS
+            if block != self._report_block:
+                self._report_block = block
                 self._publish_report(ready.step)
 
     # --- stamp window and input report ----------------------------------------------------

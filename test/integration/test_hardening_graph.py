@@ -159,8 +159,11 @@ def test_a_second_motor_command_publisher_is_reported_and_gives_failsafe(ros_gra
     print(reason, f'{_sim_time(truth) - t_stray:.2f} s of sim time after the stray started')
     assert reason is not None
     assert 'foreign publisher on /control/motor_command: /test_probe' in reason
-    sim = diagnostics_to_key_values(status[-1], 'sim')
-    assert '/test_probe' in sim['foreign_publishers'], sim
+    # The sim looks at the graph on its own schedule (twice a second): its status says so
+    # within a second.
+    ros_graph.spin_until(
+        lambda: status and '/test_probe' in diagnostics_to_key_values(
+            status[-1], 'sim').get('foreign_publishers', ''), 5.0, 'the sim naming the stray')
 
 
 STRAY = '''

@@ -376,7 +376,7 @@ class StepNode(Node):
             return
         if step < self._episode_start:
             return  # sent in the previous episode, arriving after the reset
-        if not self._in_window(item, step):
+        if not self._in_window(item, step, data):
             return
         if self.outputs.pass_on_duplicate(step, self.lockstep):
             self.continuity.duplicates += 1
@@ -438,13 +438,15 @@ class StepNode(Node):
                 self._publish_report(ready.step)
 
     # --- stamp window and input report ----------------------------------------------------
-    def _in_window(self, item: StepInput, step: int) -> bool:
+    def _in_window(self, item: StepInput, step: int, data: bytes | None = None) -> bool:
         """False (message dropped, counted) for a stamp far from the node's current step.
 
         The current step is the newest one the node accepted; before the first message of
         an episode anything from the episode's start on is taken. REANCHOR_MESSAGES
-        consecutive out-of-window messages of one input, each within the window of the one
-        before, move the current step: the graph's time really jumped.
+        consecutive out-of-window messages of the primary input (``data`` given), each
+        well-formed and within the window of the one before, move the current step: the
+        graph's time really jumped. Secondaries never move it, so that a stray publisher
+        of one input cannot take a node onto its time line.
         """
         reference = self._reference_step
         if reference is None or abs(step - reference) <= self._window_steps:
@@ -453,7 +455,12 @@ class StepNode(Node):
         run = self._outside.setdefault(item.name, [])
         if run and abs(step - run[-1]) > self._window_steps:
             run.clear()
-        run.append(step)
+        if data is not None:
+            try:
+                item.decode(data)
+                run.append(step)
+            except MessageError:
+                run.clear()
         if len(run) >= REANCHOR_MESSAGES:
             self.get_logger().warning(
                 f'{item.what or item.topic}: stamps moved from step {reference} to {step}; '

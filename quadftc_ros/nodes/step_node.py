@@ -231,6 +231,7 @@ class StepNode(Node):
         self._reference_step: int | None = None  # the node's current step (stamp window)
         self._outside: dict[str, list[int]] = {}  # out-of-window run per input
         self._report = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, RELIABLE_QOS)
+        self._report_block: int | None = None  # step // REPORT_STEPS of the latest report
         self._report_name = input_report_name(self.get_fully_qualified_name())
         # First, so that when a reset and the new step's inputs are ready together the
         # executor takes the episode change first.
@@ -359,6 +360,7 @@ class StepNode(Node):
             self.started = False
             self._last_step = None
             self._accepted.clear()
+            self._report_block = None
             self._reference_step = None
             self._outside.clear()
         # /sim/episode carries the episode's first step: anything stamped before it is of
@@ -374,7 +376,7 @@ class StepNode(Node):
             return
         if step < self._episode_start:
             return  # sent in the previous episode, arriving after the reset
-        if not self._in_window(item, step):
+        if not self._in_window(item, step, data):
             return
         if self.outputs.pass_on_duplicate(step, self.lockstep):
             self.continuity.duplicates += 1
@@ -428,17 +430,23 @@ class StepNode(Node):
             except ValueError as error:
                 self.get_logger().error(f'step {ready.step}: {error}')
             self.continuity.compute_s += time.perf_counter() - began
-            if ready.step % REPORT_STEPS == 0:
+            # The first step computed in each block of REPORT_STEPS: in lockstep step 10j
+            # (repeatable); in realtime a node that skips steps still reports each block.
+            block = ready.step // REPORT_STEPS
+            if block != self._report_block:
+                self._report_block = block
                 self._publish_report(ready.step)
 
     # --- stamp window and input report ----------------------------------------------------
-    def _in_window(self, item: StepInput, step: int) -> bool:
+    def _in_window(self, item: StepInput, step: int, data: bytes | None = None) -> bool:
         """False (message dropped, counted) for a stamp far from the node's current step.
 
         The current step is the newest one the node accepted; before the first message of
         an episode anything from the episode's start on is taken. REANCHOR_MESSAGES
-        consecutive out-of-window messages of one input, each within the window of the one
-        before, move the current step: the graph's time really jumped.
+        consecutive out-of-window messages of the primary input (``data`` given), each
+        well-formed and within the window of the one before, move the current step: the
+        graph's time really jumped. Secondaries never move it, so that a stray publisher
+        of one input cannot take a node onto its time line.
         """
         reference = self._reference_step
         if reference is None or abs(step - reference) <= self._window_steps:
@@ -447,7 +455,12 @@ class StepNode(Node):
         run = self._outside.setdefault(item.name, [])
         if run and abs(step - run[-1]) > self._window_steps:
             run.clear()
-        run.append(step)
+        if data is not None:
+            try:
+                item.decode(data)
+                run.append(step)
+            except MessageError:
+                run.clear()
         if len(run) >= REANCHOR_MESSAGES:
             self.get_logger().warning(
                 f'{item.what or item.topic}: stamps moved from step {reference} to {step}; '

@@ -2,6 +2,11 @@
 
 Stamps are exact: sim time t [s] <-> builtin_interfaces/Time via integer nanoseconds, so that
 a lockstep step index k = round(t / Ts) survives the round trip.
+
+Frames: builders write, and readers require, the frames of quadftc_ros/wire/names.py
+(``FRAMES``, ``CHILD_FRAMES``: REP-103 ``map`` and ``base_link``), the same table the wire
+codec uses; a message in another frame is a MessageError (names.frame_error) checked before
+anything else in it.
 """
 
 from __future__ import annotations
@@ -43,6 +48,7 @@ from quadftc_ros.core.types import (
     Wrench,
 )
 from quadftc_ros.wire.errors import MessageError
+from quadftc_ros.wire.names import CHILD_FRAMES, FRAMES, require_frame
 
 __all__ = [
     'stamp_from_time', 'time_from_stamp', 'step_from_stamp',
@@ -153,7 +159,7 @@ def speeds_from_joint_state(msg: JointState, names=MOTOR_NAMES) -> tuple[float, 
 # --- odometry -------------------------------------------------------------------------------
 
 def odometry_from_state(t: float, position, velocity_map, quaternion, body_rates,
-                        frame_id: str = 'map', child_frame_id: str = 'base_link',
+                        frame_id: str | None = None, child_frame_id: str | None = None,
                         pose_covariance=None, twist_covariance=None) -> Odometry:
     """State -> nav_msgs/Odometry: pose in ``frame_id``, twist in ``child_frame_id`` (body).
 
@@ -163,12 +169,14 @@ def odometry_from_state(t: float, position, velocity_map, quaternion, body_rates
         velocity_map: [m/s, map] (rotated into the body frame, as nav_msgs requires).
         quaternion: [w, x, y, z] body -> map.
         body_rates: [rad/s, FLU].
-        frame_id: pose frame.
-        child_frame_id: twist frame (the body).
+        frame_id: pose frame (None: FRAMES['odometry'], map).
+        child_frame_id: twist frame, the body (None: CHILD_FRAMES['odometry'], base_link).
         pose_covariance: 6x6 or None.
         twist_covariance: 6x6 or None.
 
     """
+    frame_id = FRAMES['odometry'] if frame_id is None else frame_id
+    child_frame_id = CHILD_FRAMES['odometry'] if child_frame_id is None else child_frame_id
     msg = Odometry()
     msg.header.stamp = stamp_from_time(t)
     msg.header.frame_id = frame_id
@@ -189,7 +197,15 @@ def odometry_from_state(t: float, position, velocity_map, quaternion, body_rates
 
 def state_from_odometry(msg: Odometry) -> tuple[float, np.ndarray, np.ndarray, np.ndarray,
                                                 np.ndarray]:
-    """Odometry -> (t [s], position [m, map], velocity [m/s, map], quaternion, rates [rad/s])."""
+    """Odometry -> (t [s], position [m, map], velocity [m/s, map], quaternion, rates [rad/s]).
+
+    Raises:
+        MessageError: frame_id not map, child_frame_id not base_link (FRAMES, CHILD_FRAMES),
+            a zero or non-finite orientation quaternion.
+
+    """
+    require_frame('odometry', msg.header.frame_id)
+    require_frame('odometry', msg.child_frame_id, 'child_frame_id')
     pose = msg.pose.pose
     position = np.array([pose.position.x, pose.position.y, pose.position.z])
     quaternion = _quaternion_array(pose.orientation)
@@ -229,11 +245,14 @@ def odometry_to_estimated_state(msg: Odometry) -> EstimatedState:
 
 def imu_from_sample(sample: SensorSample, gyro_variance: float = 0.0,
                     accel_variance: float = 0.0, attitude_variance: float = 0.0,
-                    frame_id: str = 'base_link') -> Imu:
-    """SensorSample -> sensor_msgs/Imu (orientation = attitude measurement), diag covariances."""
+                    frame_id: str | None = None) -> Imu:
+    """SensorSample -> sensor_msgs/Imu (orientation = attitude measurement), diag covariances.
+
+    frame_id: None = FRAMES['imu'] (base_link).
+    """
     msg = Imu()
     msg.header.stamp = stamp_from_time(sample.t)
-    msg.header.frame_id = frame_id
+    msg.header.frame_id = FRAMES['imu'] if frame_id is None else frame_id
     msg.orientation = _quaternion_msg(sample.attitude)
     msg.angular_velocity = _vector3(sample.gyro)
     msg.linear_acceleration = _vector3(sample.accel)
@@ -249,20 +268,20 @@ def imu_from_sample(sample: SensorSample, gyro_variance: float = 0.0,
     return msg
 
 
-def point_stamped(t: float, xyz, frame_id: str = 'map') -> PointStamped:
-    """Position [m] -> PointStamped."""
+def point_stamped(t: float, xyz, frame_id: str | None = None) -> PointStamped:
+    """Position [m] -> PointStamped (frame_id None: FRAMES['position'], map)."""
     msg = PointStamped()
     msg.header.stamp = stamp_from_time(t)
-    msg.header.frame_id = frame_id
+    msg.header.frame_id = FRAMES['position'] if frame_id is None else frame_id
     msg.point.x, msg.point.y, msg.point.z = (float(v) for v in xyz)
     return msg
 
 
-def vector3_stamped(t: float, vector, frame_id: str = 'map') -> Vector3Stamped:
-    """3-vector -> Vector3Stamped."""
+def vector3_stamped(t: float, vector, frame_id: str | None = None) -> Vector3Stamped:
+    """3-vector -> Vector3Stamped (frame_id None: FRAMES['velocity'], map)."""
     msg = Vector3Stamped()
     msg.header.stamp = stamp_from_time(t)
-    msg.header.frame_id = frame_id
+    msg.header.frame_id = FRAMES['velocity'] if frame_id is None else frame_id
     msg.vector = _vector3(vector)
     return msg
 
@@ -271,11 +290,16 @@ def sensor_sample_from_msgs(imu: Imu, position: PointStamped, velocity: Vector3S
                             motor_speeds: JointState) -> SensorSample:
     """The sim's four sensor messages of one step -> SensorSample.
 
-    NaNs are kept for the EKF to reject; a wrong motor name set raises MessageError.
+    NaNs are kept for the EKF to reject; a wrong motor name set raises MessageError, and so
+    does a frame other than FRAMES' for the imu, then the position, then the velocity (the
+    order the wire decoder finds them in).
     """
     _, speeds = speeds_from_joint_state(motor_speeds) if all(
         math.isfinite(v) for v in motor_speeds.velocity) else (
         0.0, np.array(list(motor_speeds.velocity), dtype=float))
+    require_frame('imu', imu.header.frame_id)
+    require_frame('position', position.header.frame_id)
+    require_frame('velocity', velocity.header.frame_id)
     return SensorSample(
         t=time_from_stamp(imu.header.stamp),
         gyro=_array3(imu.angular_velocity),
@@ -289,18 +313,22 @@ def sensor_sample_from_msgs(imu: Imu, position: PointStamped, velocity: Vector3S
 
 # --- wrench ---------------------------------------------------------------------------------
 
-def wrench_to_msg(wrench: Wrench, frame_id: str = 'base_link') -> WrenchStamped:
-    """Wrench -> WrenchStamped: force.z = u_z [N], torque = (u_phi, u_theta, u_psi) [N m]."""
+def wrench_to_msg(wrench: Wrench, frame_id: str | None = None) -> WrenchStamped:
+    """Wrench -> WrenchStamped: force.z = u_z [N], torque = (u_phi, u_theta, u_psi) [N m].
+
+    frame_id: None = FRAMES['wrench'] (base_link).
+    """
     msg = WrenchStamped()
     msg.header.stamp = stamp_from_time(wrench.t)
-    msg.header.frame_id = frame_id
+    msg.header.frame_id = FRAMES['wrench'] if frame_id is None else frame_id
     msg.wrench.force.z = float(wrench.thrust)
     msg.wrench.torque = _vector3(wrench.torque)
     return msg
 
 
 def wrench_from_msg(msg: WrenchStamped) -> Wrench:
-    """WrenchStamped -> Wrench; MessageError on a NaN/inf."""
+    """WrenchStamped -> Wrench; MessageError in a frame other than base_link, on a NaN/inf."""
+    require_frame('wrench', msg.header.frame_id)
     thrust, torque = float(msg.wrench.force.z), _array3(msg.wrench.torque)
     _require_finite('wrench', thrust, torque)
     return Wrench(t=time_from_stamp(msg.header.stamp), thrust=thrust, torque=torque)
@@ -328,12 +356,18 @@ def _setpoint_joint_state(t: float, frame_id: str, names, axes, thrust: float, a
 
 def rate_setpoint_to_msg(sp: RateSetpoint, armed: bool = True) -> JointState:
     """RateSetpoint -> JointState (names roll_rate, pitch_rate, yaw_rate, thrust, flags)."""
-    return _setpoint_joint_state(sp.t, 'base_link', RATE_SETPOINT_NAMES, sp.body_rates,
-                                 sp.thrust, armed, sp.yaw_enabled, sp.thrust_direction)
+    return _setpoint_joint_state(sp.t, FRAMES['rate setpoint'], RATE_SETPOINT_NAMES,
+                                 sp.body_rates, sp.thrust, armed, sp.yaw_enabled,
+                                 sp.thrust_direction)
 
 
 def rate_setpoint_from_msg(msg: JointState) -> tuple[RateSetpoint, bool]:
-    """JointState -> (RateSetpoint, motors_armed); MessageError on a NaN/inf."""
+    """JointState -> (RateSetpoint, motors_armed).
+
+    MessageError in a frame other than base_link (FRAMES['rate setpoint']), on missing
+    names or a NaN/inf.
+    """
+    require_frame('rate setpoint', msg.header.frame_id)
     table = _named_values(msg, 'position', RATE_SETPOINT_NAMES[:4])
     _require_finite('rate setpoint', [table[name] for name in RATE_SETPOINT_NAMES[:4]])
     sp = RateSetpoint(t=time_from_stamp(msg.header.stamp),
@@ -358,15 +392,21 @@ def _thrust_direction(table: dict[str, float]) -> np.ndarray | None:
 
 def attitude_setpoint_to_msg(sp: AttitudeSetpoint, armed: bool = True) -> JointState:
     """AttitudeSetpoint -> JointState (names roll, pitch, yaw, thrust, flags; velocity = ff)."""
-    msg = _setpoint_joint_state(sp.t, 'map', ATTITUDE_SETPOINT_NAMES, sp.euler, sp.thrust,
-                                armed, sp.yaw_enabled, sp.thrust_direction)
+    msg = _setpoint_joint_state(sp.t, FRAMES['attitude setpoint'], ATTITUDE_SETPOINT_NAMES,
+                                sp.euler, sp.thrust, armed, sp.yaw_enabled,
+                                sp.thrust_direction)
     feed_forward = [float(v) for v in sp.euler_rates_ff]
     msg.velocity = feed_forward + [0.0] * (len(msg.name) - len(feed_forward))
     return msg
 
 
 def attitude_setpoint_from_msg(msg: JointState) -> tuple[AttitudeSetpoint, bool]:
-    """JointState -> (AttitudeSetpoint, motors_armed); MessageError on a NaN/inf."""
+    """JointState -> (AttitudeSetpoint, motors_armed).
+
+    MessageError in a frame other than map (FRAMES['attitude setpoint']), on missing names
+    or a NaN/inf.
+    """
+    require_frame('attitude setpoint', msg.header.frame_id)
     table = _named_values(msg, 'position', ATTITUDE_SETPOINT_NAMES[:4])
     feed_forward = np.zeros(3)
     if len(msg.velocity) == len(msg.name):
@@ -399,7 +439,7 @@ def setpoint_to_trajectory(sp: Setpoint) -> MultiDOFJointTrajectory:
     """
     msg = MultiDOFJointTrajectory()
     msg.header.stamp = stamp_from_time(sp.t)
-    msg.header.frame_id = 'map'
+    msg.header.frame_id = FRAMES['setpoint']
     msg.joint_names = list(SETPOINT_JOINTS)
     point = MultiDOFJointTrajectoryPoint()
     pose = Transform()
@@ -417,7 +457,11 @@ def setpoint_to_trajectory(sp: Setpoint) -> MultiDOFJointTrajectory:
 
 
 def trajectory_to_setpoint(msg: MultiDOFJointTrajectory) -> Setpoint:
-    """MultiDOFJointTrajectory (first point) -> Setpoint; MessageError if malformed."""
+    """MultiDOFJointTrajectory (first point) -> Setpoint.
+
+    MessageError in a frame other than map (FRAMES['setpoint']), or if malformed.
+    """
+    require_frame('setpoint', msg.header.frame_id)
     if not msg.points or not msg.joint_names or msg.joint_names[0] != 'base_link':
         raise MessageError('setpoint needs at least one point and joint base_link first')
     point = msg.points[0]

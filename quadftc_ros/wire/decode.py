@@ -4,7 +4,9 @@ Every decoder returns what its namesake in nodes/conversions.py returns for
 ``deserialize_message(data, type)`` (the same values, bit for bit, and the same checks,
 raising MessageError where it raises it). Bytes that are not a complete message of the type
 (truncated, wrong encapsulation) raise MessageError too, where rclpy would raise its
-RMWError.
+RMWError. A message whose frame the graph defines (wire/names.py ``FRAMES``) is checked
+first: another header.frame_id (or child_frame_id) is a MessageError with the message of
+names.frame_error, the same as the conversions'.
 """
 
 from __future__ import annotations
@@ -33,13 +35,17 @@ from quadftc_ros.wire.cdr import HEADER_SIZE, STAMP, U32, decode_string, float64
 from quadftc_ros.wire.errors import MessageError
 from quadftc_ros.wire.names import (
     ATTITUDE_SETPOINT_NAMES,
+    CHILD_FRAMES,
+    FRAMES,
     MOTOR_NAMES,
     RATE_SETPOINT_NAMES,
     SETPOINT_JOINTS,
     THRUST_DIRECTION_NAMES,
+    frame_error,
 )
 
-__all__ = ['stamp_ns', 'frame_id', 'step_from_stamp_ns', 'odometry_to_estimated_state',
+__all__ = ['stamp_ns', 'frame_id', 'frame_checked', 'step_from_stamp_ns',
+           'odometry_to_estimated_state',
            'imu_from_msg', 'point_from_msg', 'vector3_from_msg', 'rotor_speeds_from_msg',
            'sensor_sample_from_msgs', 'speeds_from_joint_state', 'rate_setpoint_from_msg',
            'attitude_setpoint_from_msg', 'trajectory_to_setpoint',
@@ -86,6 +92,34 @@ def _header(data: bytes) -> tuple[int, int, int]:
     return sec, nanosec, end
 
 
+@lru_cache(maxsize=64)
+def _string_payload(text: str) -> bytes:
+    """A string's CDR payload as every encoder writes it: UTF-8 and the terminating NUL."""
+    return text.encode() + b'\x00'
+
+
+def _check_frame(raw: bytes, kind: str, field: str = 'frame_id') -> None:
+    """MessageError unless the string payload ``raw`` reads as the frame of ``kind``.
+
+    The payload compared whole first (what the graph's encoders write); otherwise it is read
+    as rclpy reads it (cut at the first NUL, replacement decoding), so that a frame the typed
+    path accepts is accepted here too and a rejected one is named in the same words.
+    """
+    expected = (CHILD_FRAMES if field == 'child_frame_id' else FRAMES)[kind]
+    if raw == _string_payload(expected):
+        return
+    received = decode_string(raw)
+    if received != expected:
+        raise frame_error(kind, received, field)
+
+
+def _framed_header(data: bytes, kind: str) -> tuple[int, int, int]:
+    """_header, then header.frame_id checked against the frame of ``kind``."""
+    sec, nanosec, end = _header(data)
+    _check_frame(data[16:end], kind)
+    return sec, nanosec, end
+
+
 # Alignment to 4 relative to byte 4 is alignment to 4 of the absolute offset: -offset & 3.
 
 def _block(data: bytes, offset: int, size: int) -> int:
@@ -115,18 +149,6 @@ def _string(data: bytes, offset: int) -> tuple[bytes, int]:
     if end > len(data):
         raise _truncated(data, start, end - start)
     return data[start:end], end
-
-
-def _skip_string(data: bytes, offset: int) -> int:
-    """Offset after a string at or after ``offset``."""
-    offset += -offset & 3
-    start = offset + 4
-    if start > len(data):
-        raise _truncated(data, offset, 4)
-    end = start + _unpack_u32(data, offset)[0]
-    if end > len(data):
-        raise _truncated(data, start, end - start)
-    return end
 
 
 def _doubles(data: bytes, offset: int) -> tuple[tuple[float, ...], int]:
@@ -230,17 +252,36 @@ def frame_id(data: bytes) -> str:
     return decode_string(data[16:end])
 
 
+def frame_checked(kind: str):
+    """A decoder that returns the bytes as they are once their header frame is that of ``kind``.
+
+    For a node that keeps a message's bytes to decode them later (the EKF's sensors): a
+    message in another frame is then dropped on arrival (MessageError, frame_error), not
+    found at the step. ``kind`` is a key of wire/names.py FRAMES (KeyError otherwise).
+    """
+    FRAMES[kind]  # an unknown kind fails here, not at the first message
+
+    def check(data: bytes) -> bytes:
+        _framed_header(data, kind)
+        return data
+
+    check.__name__ = check.__qualname__ = f'frame_checked_{kind.replace(" ", "_")}'
+    return check
+
+
 # --- odometry -------------------------------------------------------------------------------
 
 def odometry_to_estimated_state(data: bytes) -> EstimatedState:
     """/ekf/odom (nav_msgs/Odometry) -> EstimatedState (valid = False when any field is NaN).
 
     Raises:
-        MessageError: a zero or non-finite orientation quaternion.
+        MessageError: frame_id not map or child_frame_id not base_link (FRAMES), a zero
+            or non-finite orientation quaternion.
 
     """
-    sec, nanosec, offset = _header(data)
-    offset = _skip_string(data, offset)  # child_frame_id
+    sec, nanosec, offset = _framed_header(data, 'odometry')
+    child, offset = _string(data, offset)
+    _check_frame(child, 'odometry', 'child_frame_id')
     offset = _block(data, offset, 85 * 8)
     f = _F85.unpack_from(data, offset)
     quaternion = np.array((f[6], f[3], f[4], f[5]))
@@ -273,8 +314,9 @@ def imu_from_msg(data: bytes) -> tuple[float, np.ndarray, np.ndarray, np.ndarray
     """/sim/imu (sensor_msgs/Imu) -> (t [s], gyro [rad/s, FLU], accel [m/s^2, FLU], attitude).
 
     The attitude is the orientation field as [w, x, y, z] (body -> map); NaNs are kept.
+    MessageError for a frame_id other than base_link (FRAMES['imu']).
     """
-    sec, nanosec, offset = _header(data)
+    sec, nanosec, offset = _framed_header(data, 'imu')
     offset = _block(data, offset, _IMU_SIZE)
     x, y, z, w = _F4.unpack_from(data, offset)
     gyro = np.array(_F3.unpack_from(data, offset + _IMU_GYRO))
@@ -282,28 +324,37 @@ def imu_from_msg(data: bytes) -> tuple[float, np.ndarray, np.ndarray, np.ndarray
     return _time(sec, nanosec), gyro, accel, np.array((w, x, y, z))
 
 
-def _stamped_vector(data: bytes) -> tuple[float, np.ndarray]:
-    sec, nanosec, offset = _header(data)
+def _stamped_vector(data: bytes, kind: str) -> tuple[float, np.ndarray]:
+    sec, nanosec, offset = _framed_header(data, kind)
     offset = _block(data, offset, 24)
     return _time(sec, nanosec), np.array(_F3.unpack_from(data, offset))
 
 
 def point_from_msg(data: bytes) -> tuple[float, np.ndarray]:
-    """/sim/position (geometry_msgs/PointStamped) -> (t [s], position [m, map])."""
-    return _stamped_vector(data)
+    """/sim/position (geometry_msgs/PointStamped) -> (t [s], position [m, map]).
+
+    MessageError for a frame_id other than map (FRAMES['position']).
+    """
+    return _stamped_vector(data, 'position')
 
 
 def vector3_from_msg(data: bytes) -> tuple[float, np.ndarray]:
-    """/sim/velocity (geometry_msgs/Vector3Stamped) -> (t [s], velocity [m/s, map])."""
-    return _stamped_vector(data)
+    """/sim/velocity (geometry_msgs/Vector3Stamped) -> (t [s], velocity [m/s, map]).
+
+    MessageError for a frame_id other than map (FRAMES['velocity']).
+    """
+    return _stamped_vector(data, 'velocity')
 
 
 _MOTOR_BLOCK = _name_block(MOTOR_NAMES)
 
 
-def _joint_state(data: bytes, *expected: _NameBlock):
-    """(sec, nanosec, names, position, velocity) of a sensor_msgs/JointState."""
-    sec, nanosec, offset = _header(data)
+def _joint_state(data: bytes, *expected: _NameBlock, kind: str | None = None):
+    """(sec, nanosec, names, position, velocity) of a sensor_msgs/JointState.
+
+    ``kind`` given: its header frame is checked first (FRAMES; motor speeds have none).
+    """
+    sec, nanosec, offset = _header(data) if kind is None else _framed_header(data, kind)
     names, offset = _strings(data, offset, *expected)
     position, offset = _doubles(data, offset)
     velocity, offset = _doubles(data, offset)
@@ -359,13 +410,14 @@ def sensor_sample_from_msgs(imu: bytes, position: bytes, velocity: bytes,
                             motor_speeds: bytes) -> SensorSample:
     """The sim's four sensor messages of one step -> SensorSample (t from the IMU stamp).
 
-    NaNs are kept for the EKF to reject; a wrong motor name set raises MessageError.
+    NaNs are kept for the EKF to reject; a wrong motor name set raises MessageError, and so
+    does a frame other than FRAMES' for the imu, then the position, then the velocity.
     """
     speeds = rotor_speeds_from_msg(motor_speeds)
     t, gyro, accel, attitude = imu_from_msg(imu)
     return SensorSample(t=t, gyro=gyro, accel=accel, attitude=attitude,
-                        position=_stamped_vector(position)[1],
-                        velocity=_stamped_vector(velocity)[1], rotor_speeds=speeds)
+                        position=_stamped_vector(position, 'position')[1],
+                        velocity=_stamped_vector(velocity, 'velocity')[1], rotor_speeds=speeds)
 
 
 # --- checks ---------------------------------------------------------------------------------
@@ -388,8 +440,13 @@ def _all_finite(values) -> bool:
 # --- wrench ---------------------------------------------------------------------------------
 
 def wrench_from_msg(data: bytes) -> Wrench:
-    """WrenchStamped -> Wrench (thrust = force.z [N], torque [N m]); MessageError on NaN/inf."""
-    sec, nanosec, offset = _header(data)
+    """WrenchStamped -> Wrench (thrust = force.z [N], torque [N m]).
+
+    Raises:
+        MessageError: frame_id not base_link (FRAMES['wrench']), a NaN/inf.
+
+    """
+    sec, nanosec, offset = _framed_header(data, 'wrench')
     offset = _block(data, offset, 48)
     f = _F6.unpack_from(data, offset)
     torque = np.array(f[3:6])
@@ -426,8 +483,14 @@ def _flags(table: dict[str, float]) -> tuple[bool, bool]:
 
 
 def rate_setpoint_from_msg(data: bytes) -> tuple[RateSetpoint, bool]:
-    """JointState -> (RateSetpoint, motors_armed); MessageError on a NaN/inf or a bad name set."""
-    sec, nanosec, names, position, _ = _joint_state(data, *_RATE_BLOCKS)
+    """JointState -> (RateSetpoint, motors_armed).
+
+    Raises:
+        MessageError: frame_id not base_link (FRAMES['rate setpoint']), a NaN/inf, a bad
+            name set.
+
+    """
+    sec, nanosec, names, position, _ = _joint_state(data, *_RATE_BLOCKS, kind='rate setpoint')
     table = _named_values(names, position, 'position', RATE_SETPOINT_NAMES[:4])
     values = [table[name] for name in RATE_SETPOINT_NAMES[:4]]
     if not _all_finite(values):
@@ -440,8 +503,14 @@ def rate_setpoint_from_msg(data: bytes) -> tuple[RateSetpoint, bool]:
 
 
 def attitude_setpoint_from_msg(data: bytes) -> tuple[AttitudeSetpoint, bool]:
-    """JointState -> (AttitudeSetpoint, motors_armed); MessageError on a NaN/inf or bad names."""
-    sec, nanosec, names, position, velocity = _joint_state(data, *_ATTITUDE_BLOCKS)
+    """JointState -> (AttitudeSetpoint, motors_armed).
+
+    Raises:
+        MessageError: frame_id not map (FRAMES['attitude setpoint']), a NaN/inf, bad names.
+
+    """
+    sec, nanosec, names, position, velocity = _joint_state(data, *_ATTITUDE_BLOCKS,
+                                                           kind='attitude setpoint')
     table = _named_values(names, position, 'position', ATTITUDE_SETPOINT_NAMES[:4])
     values = [table[name] for name in ATTITUDE_SETPOINT_NAMES[:4]]
     rates = (0.0, 0.0, 0.0)
@@ -479,11 +548,12 @@ def trajectory_to_setpoint(data: bytes) -> Setpoint:
     """MultiDOFJointTrajectory (first point) -> Setpoint.
 
     Raises:
-        MessageError: no point, base_link not the first joint, no transform, a NaN/inf in
-            the position, velocity, acceleration or heading.
+        MessageError: frame_id not map (FRAMES['setpoint']), no point, base_link not the
+            first joint, no transform, a NaN/inf in the position, velocity, acceleration or
+            heading.
 
     """
-    sec, nanosec, offset = _header(data)
+    sec, nanosec, offset = _framed_header(data, 'setpoint')
     joint_names, offset = _strings(data, offset, _SETPOINT_BLOCK)
     points, offset = _uint32(data, offset)
     first = None

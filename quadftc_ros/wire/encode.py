@@ -4,6 +4,8 @@ Every encoder returns the bytes a typed publisher puts on the wire for the messa
 namesake in nodes/conversions.py builds: the same values bit for bit, zero padding, exact
 length (rclpy's serialize_message differs only in its padding bytes, which it leaves
 uninitialised, and in trailing slack: it sizes its buffer by Fast-CDR's upper estimate).
+Frames come from wire/names.py FRAMES / CHILD_FRAMES, read at each call (a frame_id
+argument, where there is one, overrides them), as the decoders check them.
 """
 
 from __future__ import annotations
@@ -34,6 +36,8 @@ from quadftc_ros.wire.cdr import (
 )
 from quadftc_ros.wire.names import (
     ATTITUDE_SETPOINT_NAMES,
+    CHILD_FRAMES,
+    FRAMES,
     MOTOR_NAMES,
     RATE_SETPOINT_NAMES,
     SETPOINT_JOINTS,
@@ -84,9 +88,14 @@ def _covariance_bytes(matrix) -> bytes:
 # --- odometry -------------------------------------------------------------------------------
 
 def _odometry(t: float, position, velocity_map, quaternion, body_rates, pose_covariance=None,
-              twist_covariance=None, frame_id: str = 'map',
-              child_frame_id: str = 'base_link') -> bytes:
-    """conversions.odometry_from_state as bytes (twist rotated into the body frame)."""
+              twist_covariance=None, frame_id: str | None = None,
+              child_frame_id: str | None = None) -> bytes:
+    """conversions.odometry_from_state as bytes (twist rotated into the body frame).
+
+    The frames default to FRAMES['odometry'] (map) and CHILD_FRAMES['odometry'] (base_link).
+    """
+    frame_id = FRAMES['odometry'] if frame_id is None else frame_id
+    child_frame_id = CHILD_FRAMES['odometry'] if child_frame_id is None else child_frame_id
     qw, qx, qy, qz = (float(c) for c in quaternion)
     velocity_body = (rotation_matrix_from_quat((qw, qx, qy, qz)).T
                      @ np.asarray(velocity_map, dtype=float))
@@ -160,21 +169,26 @@ def _setpoint_joint_state(t: float, frame_id: str, names, axes, thrust: float, a
 
 def rate_setpoint_to_msg(sp: RateSetpoint, armed: bool = True) -> bytes:
     """RateSetpoint -> JointState (names roll_rate, pitch_rate, yaw_rate, thrust, flags)."""
-    return _setpoint_joint_state(sp.t, 'base_link', RATE_SETPOINT_NAMES, sp.body_rates,
+    return _setpoint_joint_state(sp.t, FRAMES['rate setpoint'], RATE_SETPOINT_NAMES,
+                                 sp.body_rates,
                                  sp.thrust, armed, sp.yaw_enabled, sp.thrust_direction)
 
 
 def attitude_setpoint_to_msg(sp: AttitudeSetpoint, armed: bool = True) -> bytes:
     """AttitudeSetpoint -> JointState (names roll, pitch, yaw, thrust, flags; velocity = ff)."""
-    return _setpoint_joint_state(sp.t, 'map', ATTITUDE_SETPOINT_NAMES, sp.euler, sp.thrust,
-                                 armed, sp.yaw_enabled, sp.thrust_direction,
-                                 sp.euler_rates_ff)
+    return _setpoint_joint_state(sp.t, FRAMES['attitude setpoint'], ATTITUDE_SETPOINT_NAMES,
+                                 sp.euler, sp.thrust, armed, sp.yaw_enabled,
+                                 sp.thrust_direction, sp.euler_rates_ff)
 
 
 # --- wrench ---------------------------------------------------------------------------------
 
-def wrench_to_msg(wrench: Wrench, frame_id: str = 'base_link') -> bytes:
-    """Wrench -> WrenchStamped: force.z = u_z [N], torque = (u_phi, u_theta, u_psi) [N m]."""
+def wrench_to_msg(wrench: Wrench, frame_id: str | None = None) -> bytes:
+    """Wrench -> WrenchStamped: force.z = u_z [N], torque = (u_phi, u_theta, u_psi) [N m].
+
+    frame_id: None = FRAMES['wrench'] (base_link).
+    """
+    frame_id = FRAMES['wrench'] if frame_id is None else frame_id
     torque = wrench.torque
     return b''.join((_head(wrench.t), _strings_then_doubles(frame_id),
                      _F6.pack(0.0, 0.0, float(wrench.thrust), float(torque[0]),
@@ -183,12 +197,13 @@ def wrench_to_msg(wrench: Wrench, frame_id: str = 'base_link') -> bytes:
 
 # --- trajectory setpoint --------------------------------------------------------------------
 
-def _trajectory_layout() -> FixedLayout:
+@lru_cache(maxsize=8)
+def _trajectory_layout(frame_id: str) -> FixedLayout:
     """One point, joints base_link + two flags; varying: stamp, pose, flags, first twists."""
     writer = CdrWriter()
     fields = [(writer.offset, STAMP)]
     writer.stamp(0, 0)
-    writer.string('map')
+    writer.string(frame_id)
     writer.string_sequence(SETPOINT_JOINTS)
     writer.uint32(1)  # points
     writer.uint32(3)  # transforms: translation x y z, rotation x y z w
@@ -211,14 +226,11 @@ def _trajectory_layout() -> FixedLayout:
     return FixedLayout(writer.buffer, fields)
 
 
-_TRAJECTORY = _trajectory_layout()
-
-
 def setpoint_to_trajectory(sp: Setpoint) -> bytes:
     """Setpoint -> MultiDOFJointTrajectory with one point (conversions.setpoint_to_trajectory)."""
     _, qx, qy, qz = quaternion = quat_from_euler(0.0, 0.0, sp.yaw)
     position, velocity, acceleration = sp.position, sp.velocity, sp.acceleration
-    return _TRAJECTORY.pack(
+    return _trajectory_layout(FRAMES['setpoint']).pack(
         _stamp(sp.t),
         (float(position[0]), float(position[1]), float(position[2]), float(qx), float(qy),
          float(qz), float(quaternion[0])),
@@ -343,9 +355,12 @@ class SimOutputEncoder:
         self._attitude_covariance = _diagonal3(attitude_variance)
         self._gyro_covariance = _diagonal3(gyro_variance)
         self._accel_covariance = _diagonal3(accel_variance)
-        self._base_link = _strings_then_doubles('base_link')
-        self._map = _strings_then_doubles('map')
-        self._map_base_link = _strings_then_doubles('map', 'base_link')
+        # The frames as FRAMES says at construction (conversions.SimOutputMessages likewise).
+        self._imu_frame = _strings_then_doubles(FRAMES['imu'])
+        self._position_frame = _strings_then_doubles(FRAMES['position'])
+        self._velocity_frame = _strings_then_doubles(FRAMES['velocity'])
+        self._odometry_frames = _strings_then_doubles(FRAMES['odometry'],
+                                                      CHILD_FRAMES['odometry'])
         four = _joint_state_layout('', MOTOR_NAMES, 0, 4, 0)
         (_, _), (speeds_offset, _) = four.fields
         self._speeds_middle = four.template[12:speeds_offset]
@@ -375,7 +390,7 @@ class SimOutputEncoder:
         head = _head(t)
         gyro, accel, attitude = sample.gyro, sample.accel, sample.attitude
         self.imu = b''.join((
-            head, self._base_link,
+            head, self._imu_frame,
             _F4.pack(float(attitude[1]), float(attitude[2]), float(attitude[3]),
                      float(attitude[0])),
             self._attitude_covariance,
@@ -383,9 +398,9 @@ class SimOutputEncoder:
             _F3.pack(float(accel[0]), float(accel[1]), float(accel[2])),
             self._accel_covariance))
         p, v = sample.position, sample.velocity
-        self.position = b''.join((head, self._map,
+        self.position = b''.join((head, self._position_frame,
                                   _F3.pack(float(p[0]), float(p[1]), float(p[2]))))
-        self.velocity = b''.join((head, self._map,
+        self.velocity = b''.join((head, self._velocity_frame,
                                   _F3.pack(float(v[0]), float(v[1]), float(v[2]))))
         speeds = [float(s) for s in rotor_speeds]
         if len(speeds) == 4:
@@ -397,7 +412,7 @@ class SimOutputEncoder:
         qw, qx, qy, qz = (float(c) for c in quaternion)
         linear_x, linear_y, linear_z = map_to_body(quaternion, velocity)  # as the typed fill
         self.ground_truth = b''.join((
-            head, self._map_base_link,
+            head, self._odometry_frames,
             _F7.pack(float(position[0]), float(position[1]), float(position[2]), qx, qy, qz,
                      qw),
             _ZERO_COVARIANCE,

@@ -6,13 +6,18 @@ Fast-CDR's upper estimate, so its bytes are also canonicalised through an indepe
 implementation (rosbags: read back at the codec's length, which it checks, and written
 again with zero padding); the codec must equal that exactly, which is what a typed publisher
 sends. Decoders are checked for bit-equal results against the conversion of
-deserialize_message, fed rclpy's bytes (dirty padding and trailing slack included).
+deserialize_message, fed rclpy's bytes (dirty padding and trailing slack included), and for
+the same MessageError text where the conversion raises one. Messages whose frame the graph
+defines (wire/names.py FRAMES) are decoded in a tf-prefixed variant of those frames
+(``prefixed_frames``): the right frames for both paths, of every length modulo 4 so that
+every alignment of what follows is seen, and a check that both read the one table.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+import re
 import string
 import struct
 
@@ -39,6 +44,7 @@ from quadftc_ros.core.types import (
     Wrench,
 )
 from quadftc_ros.nodes import conversions as conv
+from quadftc_ros.wire import names
 
 STORE = get_typestore(Stores.ROS2_JAZZY)
 SEEDS = [0, 1, 2, 3]
@@ -93,8 +99,31 @@ def _typed(data: bytes, msg_type):
 
 
 def _frame(rng: np.random.Generator) -> str:
-    """A frame id of 0..9 characters: every alignment of what follows it."""
+    """A frame id (or any name) of 0..9 characters: every alignment of what follows it.
+
+    Only where the graph defines no frame (motor speeds, diagnostics) or for encoders given
+    an explicit frame: a checked decoder rejects it (see prefixed_frames).
+    """
     return ''.join(rng.choice(list(string.ascii_lowercase + '_/'), int(rng.integers(0, 10))))
+
+
+@pytest.fixture
+def prefixed_frames(monkeypatch):
+    """A function of an rng that sets FRAMES / CHILD_FRAMES to a random tf prefix's frames.
+
+    Prefixes of 0..7 letters: ``map`` becomes 3 or 5..11 characters, ``base_link`` 9 or
+    11..17, every length modulo 4. The tables are changed in place (as a namespaced vehicle
+    would), for the builders, encoders and both decoders at once; restored after the test.
+    """
+    def apply(rng: np.random.Generator) -> str:
+        prefix = ''.join(rng.choice(list(string.ascii_lowercase), int(rng.integers(0, 8))))
+        frames, children = names.frames_with_prefix(prefix)
+        for kind, frame in frames.items():
+            monkeypatch.setitem(names.FRAMES, kind, frame)
+        for kind, frame in children.items():
+            monkeypatch.setitem(names.CHILD_FRAMES, kind, frame)
+        return prefix
+    return apply
 
 
 def _t(rng: np.random.Generator) -> float:
@@ -165,12 +194,13 @@ def _assert_decodes_like_conversion(decode, convert, msg) -> None:
 
 
 def _assert_same_error(decode, convert, msg, match: str | None = None) -> None:
-    """Both paths raise MessageError for ``msg`` (and the codec's message matches too)."""
+    """Both paths raise MessageError for ``msg`` with the same text (matching ``match``)."""
     data = serialize_message(msg)
-    with pytest.raises(wire.MessageError, match=match):
+    with pytest.raises(wire.MessageError, match=match) as typed_error:
         convert(_typed(data, type(msg)))
-    with pytest.raises(wire.MessageError, match=match):
+    with pytest.raises(wire.MessageError, match=match) as wire_error:
         decode(data)
+    assert str(wire_error.value) == str(typed_error.value)
 
 
 # --- contract -------------------------------------------------------------------------------
@@ -236,12 +266,24 @@ def test_writer_aligns_after_the_header_and_reader_reads_back():
 
 
 def test_reader_decodes_strings_as_rclpy_does():
+    # The frame check reads the frame as rclpy does: 'map' however it is terminated is
+    # accepted by both paths, anything else rejected by both in the same words.
     for raw, text in ((b'ab\x00', 'ab'), (b'a\x00b\x00', 'a'), (b'ab', 'ab'), (b'', ''),
-                      (b'\xff\x00', '\ufffd')):
+                      (b'\xff\x00', '\ufffd'), (b'map\x00', 'map'), (b'map', 'map'),
+                      (b'map\x00junk\x00', 'map'), (b'map\x00\x00', 'map'),
+                      (b'ma\x00p\x00', 'ma'), (b'\xffmap\x00', '\ufffdmap')):
         data = wire.ENCAPSULATION + struct.pack('<iII', 1, 2, len(raw)) + raw
         data += bytes(wire.padding(len(data), 8)) + struct.pack('<3d', 1.0, 2.0, 3.0)
         typed = _typed(data, PointStamped)
         assert wire.frame_id(data) == text == typed.header.frame_id
+        if text != 'map':
+            with pytest.raises(wire.MessageError) as typed_error:
+                names.require_frame('position', typed.header.frame_id)
+            with pytest.raises(wire.MessageError) as wire_error:
+                wire.point_from_msg(data)
+            assert str(wire_error.value) == str(typed_error.value)
+            assert repr(text) in str(wire_error.value)
+            continue
         assert_same(wire.point_from_msg(data),
                     (conv.time_from_stamp(typed.header.stamp), np.array([1.0, 2.0, 3.0])))
 
@@ -391,10 +433,10 @@ def test_sim_output_bytes_after_each_fill(seed):
 # --- decoders: values and errors ------------------------------------------------------------
 
 @pytest.mark.parametrize('seed', SEEDS)
-def test_odometry_decodes_like_the_conversion(seed):
+def test_odometry_decodes_like_the_conversion(seed, prefixed_frames):
     rng = np.random.default_rng(seed)
-    msg = conv.estimated_state_to_odometry(_estimate(rng))
-    msg.header.frame_id, msg.child_frame_id = _frame(rng), _frame(rng)
+    prefixed_frames(rng)
+    msg = conv.estimated_state_to_odometry(_estimate(rng))  # in FRAMES' (prefixed) frames
     _assert_decodes_like_conversion(wire.odometry_to_estimated_state,
                                     conv.odometry_to_estimated_state, msg)
     msg.pose.pose.orientation.x *= 3.0  # not normalised
@@ -415,13 +457,14 @@ def test_odometry_with_a_bad_quaternion_is_an_error(quaternion):
 
 
 def _sensor_messages(rng: np.random.Generator, speeds=None):
+    """The sim's four sensor messages, in FRAMES' frames (motor speeds: any frame)."""
     sample = _sample(rng)
-    imu = conv.imu_from_sample(sample, *rng.uniform(0, 1e-2, 3), frame_id=_frame(rng))
-    position = conv.point_stamped(sample.t, sample.position, frame_id=_frame(rng))
-    velocity = conv.vector3_stamped(sample.t, sample.velocity, frame_id=_frame(rng))
+    imu = conv.imu_from_sample(sample, *rng.uniform(0, 1e-2, 3))
+    position = conv.point_stamped(sample.t, sample.position)
+    velocity = conv.vector3_stamped(sample.t, sample.velocity)
     motors = conv.joint_state_from_speeds(sample.t, sample.rotor_speeds if speeds is None
                                           else speeds)
-    motors.header.frame_id = _frame(rng)
+    motors.header.frame_id = _frame(rng)  # no frame is defined for rotor speeds: unchecked
     return imu, position, velocity, motors
 
 
@@ -432,8 +475,9 @@ def _decode_sensors(messages):
 
 
 @pytest.mark.parametrize('seed', SEEDS)
-def test_sensor_sample_decodes_like_the_conversion(seed):
+def test_sensor_sample_decodes_like_the_conversion(seed, prefixed_frames):
     rng = np.random.default_rng(seed)
+    prefixed_frames(rng)
     messages = _sensor_messages(rng)
     assert_same(*_decode_sensors(messages))
     imu, position, velocity, motors = messages
@@ -447,8 +491,10 @@ def test_sensor_sample_decodes_like_the_conversion(seed):
 
 
 @pytest.mark.parametrize('seed', SEEDS)
-def test_per_sensor_decoders_give_the_sample_fields(seed):
-    messages = _sensor_messages(np.random.default_rng(seed))
+def test_per_sensor_decoders_give_the_sample_fields(seed, prefixed_frames):
+    rng = np.random.default_rng(seed)
+    prefixed_frames(rng)
+    messages = _sensor_messages(rng)
     data = [serialize_message(msg) for msg in messages]
     sample = wire.sensor_sample_from_msgs(*data)
     assert_same(wire.imu_from_msg(data[0]),
@@ -503,11 +549,11 @@ def test_bad_motor_speeds_are_an_error(change, match):
 
 
 @pytest.mark.parametrize('seed', SEEDS)
-def test_rate_setpoint_decodes_like_the_conversion(seed):
+def test_rate_setpoint_decodes_like_the_conversion(seed, prefixed_frames):
     rng = np.random.default_rng(seed)
+    prefixed_frames(rng)
     for direction in (False, True):
         msg = conv.rate_setpoint_to_msg(_rate(rng, direction), bool(rng.integers(2)))
-        msg.header.frame_id = _frame(rng)
         _assert_decodes_like_conversion(wire.rate_setpoint_from_msg,
                                         conv.rate_setpoint_from_msg, msg)
         msg.name = list(reversed(msg.name))  # any order, through the generic parse
@@ -516,6 +562,7 @@ def test_rate_setpoint_decodes_like_the_conversion(seed):
                                         conv.rate_setpoint_from_msg, msg)
     minimal = JointState(name=['thrust', 'roll_rate', 'yaw_rate', 'pitch_rate'],
                          position=list(rng.normal(size=4)))  # flags default to true
+    minimal.header.frame_id = names.FRAMES['rate setpoint']
     _assert_decodes_like_conversion(wire.rate_setpoint_from_msg, conv.rate_setpoint_from_msg,
                                     minimal)
 
@@ -541,11 +588,11 @@ def test_bad_rate_setpoints_are_an_error(change, match):
 
 
 @pytest.mark.parametrize('seed', SEEDS)
-def test_attitude_setpoint_decodes_like_the_conversion(seed):
+def test_attitude_setpoint_decodes_like_the_conversion(seed, prefixed_frames):
     rng = np.random.default_rng(seed)
+    prefixed_frames(rng)
     for direction in (False, True):
         msg = conv.attitude_setpoint_to_msg(_attitude(rng, direction), bool(rng.integers(2)))
-        msg.header.frame_id = _frame(rng)
         _assert_decodes_like_conversion(wire.attitude_setpoint_from_msg,
                                         conv.attitude_setpoint_from_msg, msg)
         msg.velocity = list(msg.velocity)[:2]  # feed-forward ignored unless sized like names
@@ -570,10 +617,10 @@ def test_bad_attitude_setpoints_are_an_error(change, match):
 
 
 @pytest.mark.parametrize('seed', SEEDS)
-def test_trajectory_decodes_like_the_conversion(seed):
+def test_trajectory_decodes_like_the_conversion(seed, prefixed_frames):
     rng = np.random.default_rng(seed)
+    prefixed_frames(rng)
     msg = conv.setpoint_to_trajectory(_setpoint(rng))
-    msg.header.frame_id = _frame(rng)
     _assert_decodes_like_conversion(wire.trajectory_to_setpoint, conv.trajectory_to_setpoint,
                                     msg)
     second = conv.setpoint_to_trajectory(_setpoint(rng)).points[0]
@@ -616,6 +663,7 @@ def test_bad_trajectories_are_an_error(change, match):
 def test_a_bare_trajectory_point_decodes_like_the_conversion():
     # One transform and nothing else: the flags and the twists take their defaults.
     msg = MultiDOFJointTrajectory(joint_names=list(conv.SETPOINT_JOINTS))
+    msg.header.frame_id = 'map'
     msg.points = [MultiDOFJointTrajectoryPoint(transforms=[Transform()])]
     _assert_decodes_like_conversion(wire.trajectory_to_setpoint, conv.trajectory_to_setpoint,
                                     msg)
@@ -674,9 +722,10 @@ def test_bad_fault_statuses_are_an_error(change, match):
 
 
 @pytest.mark.parametrize('seed', SEEDS)
-def test_wrench_decodes_like_the_conversion(seed):
+def test_wrench_decodes_like_the_conversion(seed, prefixed_frames):
     rng = np.random.default_rng(seed)
-    msg = conv.wrench_to_msg(_wrench(rng), _frame(rng))
+    prefixed_frames(rng)
+    msg = conv.wrench_to_msg(_wrench(rng))
     msg.wrench.force.x = 1.0  # ignored
     _assert_decodes_like_conversion(wire.wrench_from_msg, conv.wrench_from_msg, msg)
 
@@ -759,12 +808,15 @@ def test_truncated_or_foreign_bytes_are_an_error(decode, data):
 def test_bytes_of_other_point_types_decode_too():
     # PointStamped and Vector3Stamped share one layout.
     msg = Vector3Stamped()
+    msg.header.frame_id = 'map'
     msg.vector.x, msg.vector.y, msg.vector.z = 1.0, 2.0, 3.0
     assert_same(wire.point_from_msg(serialize_message(msg))[1], np.array([1.0, 2.0, 3.0]))
     imu = Imu()
+    imu.header.frame_id = 'base_link'
     imu.orientation.w = 0.5
     assert_same(wire.imu_from_msg(serialize_message(imu))[3], np.array([0.5, 0.0, 0.0, 0.0]))
     odom = Odometry()
+    odom.header.frame_id, odom.child_frame_id = 'map', 'base_link'
     odom.pose.pose.orientation.w = 1.0
     assert wire.odometry_to_estimated_state(serialize_message(odom)).valid
     assert wire.frame_id(serialize_message(WrenchStamped())) == ''

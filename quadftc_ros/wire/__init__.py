@@ -16,6 +16,12 @@ differs from those only where it does not write: its alignment padding is uninit
 heap memory, and its length is Fast-CDR's upper estimate (a few bytes of trailing slack on
 messages with float64 sequences, JointState and the like).
 
+Frames: every message whose frame the graph defines carries the one of names.FRAMES /
+CHILD_FRAMES (REP-103 ``map``, ``base_link``), which the encoders write and both decoder
+sets require; a message in another frame is a MessageError (names.frame_error), checked
+before the rest of the message. ``frame_checked(kind)`` does that check alone for a node
+that keeps a message's bytes for later.
+
 Layout rules (XCDR1 = plain CDR, little-endian, as rmw_fastrtps writes it):
 
 * The message starts with the encapsulation header ``00 01 00 00`` (CDR_LE, options 0).
@@ -60,6 +66,7 @@ from quadftc_ros.wire.decode import (
     attitude_setpoint_from_msg,
     diagnostics_to_fault_estimate,
     diagnostics_to_key_values,
+    frame_checked,
     frame_id,
     imu_from_msg,
     odometry_to_estimated_state,
@@ -88,21 +95,29 @@ from quadftc_ros.wire.encode import (
 from quadftc_ros.wire.errors import MessageError
 from quadftc_ros.wire.names import (
     ATTITUDE_SETPOINT_NAMES,
+    BODY_FRAME,
+    CHILD_FRAMES,
+    FRAMES,
     MOTOR_NAMES,
     RATE_SETPOINT_NAMES,
     SETPOINT_JOINTS,
     THRUST_DIRECTION_NAMES,
+    WORLD_FRAME,
+    frame_error,
+    frames_with_prefix,
+    require_frame,
 )
 
 __all__ = [
-    # errors and names
+    # errors, names and frames
     'MessageError', 'MOTOR_NAMES', 'RATE_SETPOINT_NAMES', 'THRUST_DIRECTION_NAMES',
-    'ATTITUDE_SETPOINT_NAMES', 'SETPOINT_JOINTS',
+    'ATTITUDE_SETPOINT_NAMES', 'SETPOINT_JOINTS', 'WORLD_FRAME', 'BODY_FRAME', 'FRAMES',
+    'CHILD_FRAMES', 'frames_with_prefix', 'frame_error', 'require_frame',
     # CDR primitives
     'ENCAPSULATION', 'CdrReader', 'CdrWriter', 'FixedLayout', 'padding', 'encode_string',
     'decode_string',
-    # stamps
-    'stamp_ns', 'step_from_stamp_ns', 'frame_id',
+    # stamps and frames
+    'stamp_ns', 'step_from_stamp_ns', 'frame_id', 'frame_checked',
     # decoders
     'odometry_to_estimated_state', 'imu_from_msg', 'point_from_msg', 'vector3_from_msg',
     'rotor_speeds_from_msg', 'sensor_sample_from_msgs', 'speeds_from_joint_state',

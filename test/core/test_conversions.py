@@ -1,4 +1,4 @@
-"""Message conversions: exact stamps, frames, round trips (message types only, no DDS)."""
+"""Message conversions: exact stamps, frames (written and required), round trips (no DDS)."""
 
 import math
 
@@ -16,6 +16,7 @@ from quadftc_ros.core.types import (
     Wrench,
 )
 from quadftc_ros.nodes import conversions as conv
+from quadftc_ros.wire.names import FRAMES
 
 
 @pytest.mark.parametrize('step', [0, 1, 7, 999, 123_456_789])
@@ -170,3 +171,62 @@ def test_nan_in_any_setpoint_or_wrench_is_a_message_error():
                          (trajectory, conv.trajectory_to_setpoint)):
         with pytest.raises(conv.MessageError, match='non-finite'):
             convert(msg)
+
+
+def test_builders_write_the_rep103_frames():
+    est = EstimatedState(t=0.1, position=np.zeros(3), velocity=np.zeros(3), euler=np.zeros(3),
+                         euler_rates=np.zeros(3), body_rates=np.zeros(3))
+    odom = conv.estimated_state_to_odometry(est)
+    assert (odom.header.frame_id, odom.child_frame_id) == ('map', 'base_link')
+    frames = {
+        'rate setpoint': conv.rate_setpoint_to_msg(RateSetpoint(t=0.1, body_rates=np.zeros(3),
+                                                                  thrust=1.0)),
+        'attitude setpoint': conv.attitude_setpoint_to_msg(AttitudeSetpoint(
+            t=0.1, euler=np.zeros(3), thrust=1.0)),
+        'setpoint': conv.setpoint_to_trajectory(Setpoint(t=0.1, position=np.zeros(3))),
+        'wrench': conv.wrench_to_msg(Wrench(t=0.1, thrust=1.0, torque=np.zeros(3))),
+        'position': conv.point_stamped(0.1, [0.0, 0.0, 0.0]),
+        'velocity': conv.vector3_stamped(0.1, [0.0, 0.0, 0.0]),
+    }
+    for kind, msg in frames.items():
+        assert msg.header.frame_id == FRAMES[kind], kind
+    assert [frames[k].header.frame_id for k in ('rate setpoint', 'attitude setpoint',
+                                                'setpoint', 'wrench')] == [
+        'base_link', 'map', 'map', 'base_link']
+
+
+def test_a_spoofed_setpoint_frame_is_a_message_error_naming_both_frames():
+    # Issue 17: a /aela/setpoint with frame_id 'spoof' was flown (5.4 m in mode NOMINAL).
+    msg = conv.setpoint_to_trajectory(Setpoint(t=1.0, position=np.array([5.0, 0.0, 2.0])))
+    msg.header.frame_id = 'spoof'
+    with pytest.raises(conv.MessageError,
+                       match="setpoint message in the wrong frame: frame_id 'spoof', "
+                             "expected 'map'"):
+        conv.trajectory_to_setpoint(msg)
+    rate = conv.rate_setpoint_to_msg(RateSetpoint(t=1.0, body_rates=np.zeros(3),
+                                                   thrust=15.0))
+    rate.header.frame_id = 'map'  # the world frame where body rates are wanted
+    with pytest.raises(conv.MessageError, match="frame_id 'map', expected 'base_link'"):
+        conv.rate_setpoint_from_msg(rate)
+    attitude = conv.attitude_setpoint_to_msg(AttitudeSetpoint(t=1.0, euler=np.zeros(3),
+                                                                    thrust=15.0))
+    attitude.header.frame_id = 'base_link'
+    with pytest.raises(conv.MessageError, match="attitude setpoint.*expected 'map'"):
+        conv.attitude_setpoint_from_msg(attitude)
+    wrench = conv.wrench_to_msg(Wrench(t=1.0, thrust=15.0, torque=np.zeros(3)), 'map')
+    with pytest.raises(conv.MessageError, match="wrench.*'map', expected 'base_link'"):
+        conv.wrench_from_msg(wrench)
+
+
+def test_odometry_in_another_frame_or_child_frame_is_a_message_error():
+    q = quat_from_euler(0.0, 0.0, 0.3)
+    good = conv.odometry_from_state(1.0, [1, 2, 3], [0, 0, 0], q, [0, 0, 0])
+    assert conv.state_from_odometry(good)[0] == 1.0
+    for frame, child, match in (('odom', 'base_link', "frame_id 'odom', expected 'map'"),
+                                ('map', 'map', "child_frame_id 'map', expected 'base_link'"),
+                                ('', '', "frame_id '', expected 'map'")):
+        msg = conv.odometry_from_state(1.0, [1, 2, 3], [0, 0, 0], q, [0, 0, 0], frame, child)
+        with pytest.raises(conv.MessageError, match=match):
+            conv.state_from_odometry(msg)
+        with pytest.raises(conv.MessageError, match=match):
+            conv.odometry_to_estimated_state(msg)

@@ -45,6 +45,10 @@ def test_refilled_messages_equal_freshly_built_ones():
                                rtol=1e-14, atol=1e-15)
     assert twist.angular == ref_twist.angular
     assert stamp_nanoseconds(messages.clock.clock) == 12_340_000_000
+    # The frames the EKF's and the analysis' readers require (wire/names.py FRAMES).
+    assert messages.imu.header.frame_id == 'base_link'
+    assert messages.position.header.frame_id == messages.velocity.header.frame_id == 'map'
+    assert (got.header.frame_id, got.child_frame_id) == ('map', 'base_link')
 
 
 def test_mono8_image_round_trip_and_camera_info():

@@ -737,6 +737,208 @@ def test_a_non_finite_wrench_is_an_error(field, value):
     _assert_same_error(wire.wrench_from_msg, conv.wrench_from_msg, msg, 'non-finite')
 
 
+# --- frames ---------------------------------------------------------------------------------
+
+def _odometry_msg() -> Odometry:
+    return conv.estimated_state_to_odometry(_estimate(np.random.default_rng(11)))
+
+
+# kind -> wire decoder, conversion, a good message in FRAMES' frames
+FRAMED = {
+    'odometry': (wire.odometry_to_estimated_state, conv.odometry_to_estimated_state,
+                 _odometry_msg),
+    'rate setpoint': (wire.rate_setpoint_from_msg, conv.rate_setpoint_from_msg, _rate_msg),
+    'attitude setpoint': (wire.attitude_setpoint_from_msg, conv.attitude_setpoint_from_msg,
+                          lambda: conv.attitude_setpoint_to_msg(AttitudeSetpoint(
+                              t=1.0, euler=np.array([0.1, 0.2, 0.3]), thrust=15.0))),
+    'setpoint': (wire.trajectory_to_setpoint, conv.trajectory_to_setpoint, _trajectory),
+    'wrench': (wire.wrench_from_msg, conv.wrench_from_msg,
+               lambda: conv.wrench_to_msg(Wrench(t=1.0, thrust=15.0, torque=np.zeros(3)))),
+}
+BAD_FRAMES = ('spoof', '', 'Map', 'map/', '/base_link', 'base_link ', 'uav1/map')
+
+
+def _other_frame(frame: str) -> str:
+    """The other REP-103 frame: a message in the body frame where the world is wanted."""
+    return names.BODY_FRAME if frame == names.WORLD_FRAME else names.WORLD_FRAME
+
+
+def _frame_match(kind: str, field: str, received: str, expected: str) -> str:
+    return re.escape(f"{kind} message in the wrong frame: {field} {received!r}, "
+                     f"expected {expected!r}")
+
+
+def test_every_framed_kind_has_a_rep103_frame_and_its_encoders_write_it():
+    assert set(names.FRAMES) == {*FRAMED, 'imu', 'position', 'velocity'}
+    assert set(names.FRAMES.values()) | set(names.CHILD_FRAMES.values()) == {'map',
+                                                                              'base_link'}
+    rng = np.random.default_rng(12)
+    rate, attitude, sp, wrench = _rate(rng, True), _attitude(rng, True), _setpoint(rng), \
+        _wrench(rng)
+    written = {
+        'odometry': (wire.estimated_state_to_odometry(_estimate(rng)),
+                     conv.estimated_state_to_odometry(_estimate(rng))),
+        'rate setpoint': (wire.rate_setpoint_to_msg(rate), conv.rate_setpoint_to_msg(rate)),
+        'attitude setpoint': (wire.attitude_setpoint_to_msg(attitude),
+                              conv.attitude_setpoint_to_msg(attitude)),
+        'setpoint': (wire.setpoint_to_trajectory(sp), conv.setpoint_to_trajectory(sp)),
+        'wrench': (wire.wrench_to_msg(wrench), conv.wrench_to_msg(wrench)),
+    }
+    sample = _sample(rng)
+    args = (sample.t, sample, _vec(rng), _vec(rng), quat_from_euler(*_euler(rng)), _vec(rng),
+            sample.rotor_speeds)
+    encoded = wire.SimOutputEncoder().fill(*args)
+    typed = conv.SimOutputMessages()
+    typed.fill(*args)
+    written.update(imu=(encoded[0], typed.imu), position=(encoded[1], typed.position),
+                   velocity=(encoded[2], typed.velocity))
+    for kind, (data, msg) in written.items():
+        assert wire.frame_id(data) == msg.header.frame_id == names.FRAMES[kind], kind
+    truth = _typed(encoded[5], Odometry)
+    assert (truth.header.frame_id, truth.child_frame_id) == ('map', 'base_link')
+    assert _typed(written['odometry'][0], Odometry).child_frame_id == 'base_link'
+    assert written['odometry'][1].child_frame_id == 'base_link'
+
+
+@pytest.mark.parametrize('bad', BAD_FRAMES + ('other',))
+@pytest.mark.parametrize('kind', list(FRAMED))
+def test_a_message_in_another_frame_is_the_same_error_in_both_decoders(kind, bad):
+    decode, convert, build = FRAMED[kind]
+    msg = build()
+    expected = names.FRAMES[kind]
+    bad = _other_frame(expected) if bad == 'other' else bad
+    msg.header.frame_id = bad
+    _assert_same_error(decode, convert, msg, _frame_match(kind, 'frame_id', bad, expected))
+
+
+@pytest.mark.parametrize('bad', BAD_FRAMES + ('map',))
+def test_odometry_with_another_child_frame_is_the_same_error_in_both_decoders(bad):
+    msg = _odometry_msg()
+    msg.child_frame_id = bad
+    _assert_same_error(wire.odometry_to_estimated_state, conv.odometry_to_estimated_state,
+                       msg, _frame_match('odometry', 'child_frame_id', bad, 'base_link'))
+    msg.header.frame_id = 'spoof'  # the header's frame is checked first
+    _assert_same_error(wire.odometry_to_estimated_state, conv.odometry_to_estimated_state,
+                       msg, _frame_match('odometry', 'frame_id', 'spoof', 'map'))
+
+
+def test_the_frame_is_checked_before_the_rest_of_the_message():
+    # A spoofed message is named as such even when it is malformed otherwise too.
+    rate = _rate_msg()
+    rate.header.frame_id = 'spoof'
+    rate.position[0] = NAN
+    _assert_same_error(wire.rate_setpoint_from_msg, conv.rate_setpoint_from_msg, rate,
+                       'wrong frame')
+    trajectory = _trajectory()
+    trajectory.header.frame_id = 'spoof'
+    trajectory.joint_names = ['body']
+    _assert_same_error(wire.trajectory_to_setpoint, conv.trajectory_to_setpoint, trajectory,
+                       'wrong frame')
+    odometry = _odometry_msg()
+    odometry.child_frame_id = 'spoof'
+    odometry.pose.pose.orientation.w = NAN
+    _assert_same_error(wire.odometry_to_estimated_state, conv.odometry_to_estimated_state,
+                       odometry, 'child_frame_id')
+
+
+@pytest.mark.parametrize('which', [0, 1, 2])
+@pytest.mark.parametrize('bad', ['spoof', '', 'other'])
+def test_sensors_in_another_frame_are_the_same_error_in_both_decoders(which, bad):
+    kind = ('imu', 'position', 'velocity')[which]
+    messages = _sensor_messages(np.random.default_rng(13))
+    expected = names.FRAMES[kind]
+    bad = _other_frame(expected) if bad == 'other' else bad
+    messages[which].header.frame_id = bad
+    data = [serialize_message(msg) for msg in messages]
+    match = _frame_match(kind, 'frame_id', bad, expected)
+    with pytest.raises(wire.MessageError, match=match) as typed_error:
+        conv.sensor_sample_from_msgs(*[_typed(d, type(m)) for d, m in zip(data, messages,
+                                                                           strict=True)])
+    with pytest.raises(wire.MessageError, match=match) as wire_error:
+        wire.sensor_sample_from_msgs(*data)
+    assert str(wire_error.value) == str(typed_error.value)
+    single = (wire.imu_from_msg, wire.point_from_msg, wire.vector3_from_msg)[which]
+    with pytest.raises(wire.MessageError, match=match):
+        single(data[which])
+    messages[3].header.frame_id = 'spoof'  # rotor speeds have no frame: still the same error
+    with pytest.raises(wire.MessageError, match=match):
+        wire.sensor_sample_from_msgs(*data[:3], serialize_message(messages[3]))
+
+
+def test_sensor_frames_are_checked_in_one_order_in_both_decoders():
+    messages = _sensor_messages(np.random.default_rng(14))
+    for msg in messages[:3]:
+        msg.header.frame_id = 'spoof'
+    while messages:
+        data = [serialize_message(msg) for msg in messages]
+        with pytest.raises(wire.MessageError) as typed_error:
+            conv.sensor_sample_from_msgs(*[_typed(d, type(m)) for d, m in zip(
+                data, messages, strict=True)])
+        with pytest.raises(wire.MessageError) as wire_error:
+            wire.sensor_sample_from_msgs(*data)
+        assert str(wire_error.value) == str(typed_error.value)
+        first_bad = next(i for i, m in enumerate(messages[:3]) if m.header.frame_id == 'spoof')
+        assert ('imu', 'position', 'velocity')[first_bad] in str(wire_error.value)
+        messages[first_bad].header.frame_id = names.FRAMES[('imu', 'position',
+                                                            'velocity')[first_bad]]
+        if first_bad == 2:
+            break
+    messages[3].name[0] = 'motor_x'  # the motor names are checked before any frame
+    messages[0].header.frame_id = 'spoof'
+    data = [serialize_message(msg) for msg in messages]
+    with pytest.raises(wire.MessageError, match='motor_1'):
+        wire.sensor_sample_from_msgs(*data)
+    with pytest.raises(wire.MessageError, match='motor_1'):
+        conv.sensor_sample_from_msgs(*[_typed(d, type(m)) for d, m in zip(data, messages,
+                                                                           strict=True)])
+
+
+def test_motor_speeds_and_fault_statuses_have_no_frame_to_check():
+    speeds = conv.joint_state_from_speeds(1.0, [1.0, 2.0, 3.0, 4.0])
+    speeds.header.frame_id = 'spoof'
+    _assert_decodes_like_conversion(wire.speeds_from_joint_state, conv.speeds_from_joint_state,
+                                    speeds)
+    status = _fault_msg()
+    status.header.frame_id = 'spoof'
+    _assert_decodes_like_conversion(wire.diagnostics_to_fault_estimate,
+                                    conv.diagnostics_to_fault_estimate, status)
+
+
+def test_a_frame_checked_input_keeps_its_bytes_and_drops_another_frame():
+    messages = _sensor_messages(np.random.default_rng(15))
+    for which, kind in enumerate(('imu', 'position', 'velocity')):
+        check = wire.frame_checked(kind)
+        data = serialize_message(messages[which])
+        assert check(data) is data
+        messages[which].header.frame_id = 'spoof'
+        with pytest.raises(wire.MessageError,
+                           match=_frame_match(kind, 'frame_id', 'spoof', names.FRAMES[kind])):
+            check(serialize_message(messages[which]))
+        with pytest.raises(wire.MessageError, match='truncated'):
+            check(data[:14])
+    with pytest.raises(KeyError):
+        wire.frame_checked('motor speeds')
+
+
+def test_tf_prefixed_frames_and_a_changed_table_apply_to_both_paths(monkeypatch):
+    assert names.frames_with_prefix('') == (names.FRAMES, names.CHILD_FRAMES)
+    frames, children = names.frames_with_prefix('/uav1/')
+    assert frames['setpoint'] == 'uav1/map' and frames['imu'] == 'uav1/base_link'
+    assert children == {'odometry': 'uav1/base_link'}
+    plain = serialize_message(_trajectory())  # built in 'map'
+    monkeypatch.setitem(names.FRAMES, 'setpoint', frames['setpoint'])
+    match = _frame_match('setpoint', 'frame_id', 'map', 'uav1/map')
+    with pytest.raises(wire.MessageError, match=match):
+        wire.trajectory_to_setpoint(plain)
+    with pytest.raises(wire.MessageError, match=match):
+        conv.trajectory_to_setpoint(_typed(plain, MultiDOFJointTrajectory))
+    sp = _setpoint(np.random.default_rng(16))
+    assert_wire_bytes(wire.setpoint_to_trajectory(sp), conv.setpoint_to_trajectory(sp))
+    assert wire.frame_id(wire.setpoint_to_trajectory(sp)) == 'uav1/map'
+    assert_same(wire.trajectory_to_setpoint(wire.setpoint_to_trajectory(sp)),
+                conv.trajectory_to_setpoint(conv.setpoint_to_trajectory(sp)))
+
+
 # --- round trips and malformed bytes --------------------------------------------------------
 
 @pytest.mark.parametrize('seed', SEEDS)

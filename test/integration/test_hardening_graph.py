@@ -29,7 +29,7 @@ from std_msgs.msg import String
 from quadftc_ros.nodes.conversions import diagnostics_to_key_values, time_from_stamp
 from quadftc_ros.nodes.step_node import input_report_name
 from quadftc_ros.runner.environment import graph_environment, isolated_domain
-from quadftc_ros.wire.names import MOTOR_NAMES, RATE_SETPOINT_NAMES
+from quadftc_ros.wire.names import FRAMES, MOTOR_NAMES, RATE_SETPOINT_NAMES
 
 DEEP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000,
                       reliability=ReliabilityPolicy.RELIABLE)
@@ -86,10 +86,11 @@ def test_nan_commands_and_setpoints_are_dropped_by_their_consumers_and_no_failsa
     for k in range(5):  # stamped with steps the graph is about to take
         stray_command.publish(_stamped(JointState(
             name=list(MOTOR_NAMES), velocity=[math.nan] * 4), t + (k + 2) * TS))
-    for k in range(3):
-        stray_rate.publish(_stamped(JointState(
-            name=list(RATE_SETPOINT_NAMES), position=[math.nan, 0.0, 0.0, 20.0, 1.0, 1.0]),
-            t + (k + 2) * TS))
+    for k in range(3):  # in the rate setpoint's frame: dropped for the NaN, not the frame
+        rate = JointState(name=list(RATE_SETPOINT_NAMES),
+                          position=[math.nan, 0.0, 0.0, 20.0, 1.0, 1.0])
+        rate.header.frame_id = FRAMES['rate setpoint']
+        stray_rate.publish(_stamped(rate, t + (k + 2) * TS))
     ros_graph.spin_until(lambda: _sim_time(odom) > t + 2.0, timeout_s=300.0,
                          what='2 s more of hover')
     ros_graph.spin_for(0.5)

@@ -94,10 +94,18 @@ class EkfNode(StepNode):
         return StepInput('', JointState, '/sim/motor_speeds', _keep, what='motor speeds')
 
     def secondary_inputs(self) -> tuple[StepInput, ...]:
-        """imu(k), position(k), velocity(k)."""
-        return (StepInput('imu', Imu, '/sim/imu', _keep),
-                StepInput('position', PointStamped, '/sim/position', _keep),
-                StepInput('velocity', Vector3Stamped, '/sim/velocity', _keep))
+        """imu(k), position(k), velocity(k), kept as bytes once their frame is checked.
+
+        A message in another frame is dropped on arrival (counted in the input report) and
+        the step uses the sim's own; kept unchecked, one arriving after the sim's own took
+        its place (a secondary's newest copy is the one used), the step's sample was then
+        rejected at the compute (no odom for that step) and the drop counted nowhere.
+        """
+        return (StepInput('imu', Imu, '/sim/imu', wire.frame_checked('imu')),
+                StepInput('position', PointStamped, '/sim/position',
+                          wire.frame_checked('position')),
+                StepInput('velocity', Vector3Stamped, '/sim/velocity',
+                          wire.frame_checked('velocity')))
 
     @staticmethod
     def _config(params: dict[str, Any]) -> EkfConfig:

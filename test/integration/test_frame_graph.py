@@ -80,7 +80,10 @@ class _Hover:
         graph.start('sim', {'initial_position': HOVER, 'seed': 3, 'paused': True})
         for name in NODES[1:-1]:
             graph.start(name)
-        graph.start('supervisor', {'mission': {'waypoints': HOVER}})
+        # The stray publisher is a foreign one (issue 17.1, single writers): noted, not a
+        # FAILSAFE, so that what is checked here is what its readers do with its messages.
+        graph.start('supervisor', {'mission': {'waypoints': HOVER},
+                                   'on_foreign_publisher': 'report'})
         graph.wait_for_nodes(list(NODES), timeout_s=60.0)
         graph.release_sim()
         graph.spin_until(lambda: _sim_time(self.truth) > 2.0, timeout_s=300.0,
@@ -101,7 +104,7 @@ class _Hover:
                          what=f'{seconds} s more of hover')
         graph.spin_for(0.5)
 
-    def assert_hover_held(self, k: int) -> None:
+    def assert_hover_held(self, k: int, topic: str) -> None:
         after = [state_from_odometry(m)[1] for m in self.truth
                  if time_from_stamp(m.header.stamp) > k * TS]
         drift = max(float(np.linalg.norm(p - np.array(HOVER))) for p in after)
@@ -111,6 +114,7 @@ class _Hover:
         print('\n'.join(texts))
         assert texts and texts[-1].startswith('NOMINAL')
         assert not any(text.startswith('FAILSAFE') for text in texts)
+        assert any(f'foreign publisher: on {topic}: /test_probe' in text for text in texts)
 
     def report(self, node: str) -> dict[str, str]:
         report = _latest_report(self.reports, node)
@@ -133,7 +137,7 @@ def test_a_setpoint_in_a_spoofed_frame_is_dropped_and_the_hover_holds(ros_graph)
         "setpoint message in the wrong frame: frame_id 'spoof', expected 'map'"), report
     assert int(report['out_of_window']) == 0, report
     assert float(report['setpoint.accepted_t']) >= k * TS + 1.9, report  # the supervisor's
-    hover.assert_hover_held(k)
+    hover.assert_hover_held(k, '/aela/setpoint')
 
 
 def test_imu_samples_in_a_spoofed_frame_are_dropped_on_arrival_and_no_step_is_lost(ros_graph):
@@ -155,4 +159,4 @@ def test_imu_samples_in_a_spoofed_frame_are_dropped_on_arrival_and_no_step_is_lo
     assert int(report['gaps']) == 0 and int(report['missed_steps']) == 0, report
     sim = diagnostics_to_key_values(hover.status[-1], 'sim')
     assert int(sim['timeouts']) == timeouts, sim  # no step waited for a missing odometry
-    hover.assert_hover_held(k)
+    hover.assert_hover_held(k, '/sim/imu')

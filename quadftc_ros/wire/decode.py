@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import struct
+from collections.abc import Callable
 from functools import lru_cache
 
 import numpy as np
@@ -252,7 +253,7 @@ def frame_id(data: bytes) -> str:
     return decode_string(data[16:end])
 
 
-def frame_checked(kind: str):
+def frame_checked(kind: str) -> Callable[[bytes], bytes]:
     """A decoder that returns the bytes as they are once their header frame is that of ``kind``.
 
     For a node that keeps a message's bytes to decode them later (the EKF's sensors): a

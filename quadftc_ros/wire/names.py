@@ -8,10 +8,12 @@ body FLU ``base_link``. ``FRAMES`` maps a message kind to the frame_id its heade
 and ``CHILD_FRAMES`` to its child_frame_id (nav_msgs/Odometry only). Encoders write them
 and decoders reject any other with ``MessageError``: a message in another frame is a
 malformed message (issue 17: a setpoint with frame_id ``spoof`` used to be flown). Both
-read the mappings at every call, so a tf prefix for a namespaced vehicle (``uav1/map``,
-``uav1/base_link``) is a change of these values in one place, e.g. from
-``frames_with_prefix``. Messages without a defined frame (motor speeds and commands,
-diagnostics) are not listed and not checked.
+read the mappings at every call (the sim's encoders at construction), so a tf prefix for a
+namespaced vehicle (``uav1/map``, ``uav1/base_link``) is a change of these values in one
+place, made in place so that every importer sees it: ``FRAMES.update(frames[0])`` and
+``CHILD_FRAMES.update(frames[1])`` with ``frames = frames_with_prefix('uav1')``. Messages
+without a defined frame (motor speeds and commands, diagnostics) are not listed and not
+checked; the camera's ``camera`` and the markers' ``map`` are not decoded by the graph.
 """
 
 from __future__ import annotations

@@ -6,13 +6,18 @@ Fast-CDR's upper estimate, so its bytes are also canonicalised through an indepe
 implementation (rosbags: read back at the codec's length, which it checks, and written
 again with zero padding); the codec must equal that exactly, which is what a typed publisher
 sends. Decoders are checked for bit-equal results against the conversion of
-deserialize_message, fed rclpy's bytes (dirty padding and trailing slack included).
+deserialize_message, fed rclpy's bytes (dirty padding and trailing slack included), and for
+the same MessageError text where the conversion raises one. Messages whose frame the graph
+defines (wire/names.py FRAMES) are decoded in a tf-prefixed variant of those frames
+(``prefixed_frames``): the right frames for both paths, of every length modulo 4 so that
+every alignment of what follows is seen, and a check that both read the one table.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+import re
 import string
 import struct
 
@@ -39,6 +44,7 @@ from quadftc_ros.core.types import (
     Wrench,
 )
 from quadftc_ros.nodes import conversions as conv
+from quadftc_ros.wire import names
 
 STORE = get_typestore(Stores.ROS2_JAZZY)
 SEEDS = [0, 1, 2, 3]
@@ -93,8 +99,31 @@ def _typed(data: bytes, msg_type):
 
 
 def _frame(rng: np.random.Generator) -> str:
-    """A frame id of 0..9 characters: every alignment of what follows it."""
+    """A frame id (or any name) of 0..9 characters: every alignment of what follows it.
+
+    Only where the graph defines no frame (motor speeds, diagnostics) or for encoders given
+    an explicit frame: a checked decoder rejects it (see prefixed_frames).
+    """
     return ''.join(rng.choice(list(string.ascii_lowercase + '_/'), int(rng.integers(0, 10))))
+
+
+@pytest.fixture
+def prefixed_frames(monkeypatch):
+    """A function of an rng that sets FRAMES / CHILD_FRAMES to a random tf prefix's frames.
+
+    Prefixes of 0..7 letters: ``map`` becomes 3 or 5..11 characters, ``base_link`` 9 or
+    11..17, every length modulo 4. The tables are changed in place (as a namespaced vehicle
+    would), for the builders, encoders and both decoders at once; restored after the test.
+    """
+    def apply(rng: np.random.Generator) -> str:
+        prefix = ''.join(rng.choice(list(string.ascii_lowercase), int(rng.integers(0, 8))))
+        frames, children = names.frames_with_prefix(prefix)
+        for kind, frame in frames.items():
+            monkeypatch.setitem(names.FRAMES, kind, frame)
+        for kind, frame in children.items():
+            monkeypatch.setitem(names.CHILD_FRAMES, kind, frame)
+        return prefix
+    return apply
 
 
 def _t(rng: np.random.Generator) -> float:
@@ -165,12 +194,13 @@ def _assert_decodes_like_conversion(decode, convert, msg) -> None:
 
 
 def _assert_same_error(decode, convert, msg, match: str | None = None) -> None:
-    """Both paths raise MessageError for ``msg`` (and the codec's message matches too)."""
+    """Both paths raise MessageError for ``msg`` with the same text (matching ``match``)."""
     data = serialize_message(msg)
-    with pytest.raises(wire.MessageError, match=match):
+    with pytest.raises(wire.MessageError, match=match) as typed_error:
         convert(_typed(data, type(msg)))
-    with pytest.raises(wire.MessageError, match=match):
+    with pytest.raises(wire.MessageError, match=match) as wire_error:
         decode(data)
+    assert str(wire_error.value) == str(typed_error.value)
 
 
 # --- contract -------------------------------------------------------------------------------
@@ -236,12 +266,24 @@ def test_writer_aligns_after_the_header_and_reader_reads_back():
 
 
 def test_reader_decodes_strings_as_rclpy_does():
+    # The frame check reads the frame as rclpy does: 'map' however it is terminated is
+    # accepted by both paths, anything else rejected by both in the same words.
     for raw, text in ((b'ab\x00', 'ab'), (b'a\x00b\x00', 'a'), (b'ab', 'ab'), (b'', ''),
-                      (b'\xff\x00', '\ufffd')):
+                      (b'\xff\x00', '\ufffd'), (b'map\x00', 'map'), (b'map', 'map'),
+                      (b'map\x00junk\x00', 'map'), (b'map\x00\x00', 'map'),
+                      (b'ma\x00p\x00', 'ma'), (b'\xffmap\x00', '\ufffdmap')):
         data = wire.ENCAPSULATION + struct.pack('<iII', 1, 2, len(raw)) + raw
         data += bytes(wire.padding(len(data), 8)) + struct.pack('<3d', 1.0, 2.0, 3.0)
         typed = _typed(data, PointStamped)
         assert wire.frame_id(data) == text == typed.header.frame_id
+        if text != 'map':
+            with pytest.raises(wire.MessageError) as typed_error:
+                names.require_frame('position', typed.header.frame_id)
+            with pytest.raises(wire.MessageError) as wire_error:
+                wire.point_from_msg(data)
+            assert str(wire_error.value) == str(typed_error.value)
+            assert repr(text) in str(wire_error.value)
+            continue
         assert_same(wire.point_from_msg(data),
                     (conv.time_from_stamp(typed.header.stamp), np.array([1.0, 2.0, 3.0])))
 
@@ -391,10 +433,10 @@ def test_sim_output_bytes_after_each_fill(seed):
 # --- decoders: values and errors ------------------------------------------------------------
 
 @pytest.mark.parametrize('seed', SEEDS)
-def test_odometry_decodes_like_the_conversion(seed):
+def test_odometry_decodes_like_the_conversion(seed, prefixed_frames):
     rng = np.random.default_rng(seed)
-    msg = conv.estimated_state_to_odometry(_estimate(rng))
-    msg.header.frame_id, msg.child_frame_id = _frame(rng), _frame(rng)
+    prefixed_frames(rng)
+    msg = conv.estimated_state_to_odometry(_estimate(rng))  # in FRAMES' (prefixed) frames
     _assert_decodes_like_conversion(wire.odometry_to_estimated_state,
                                     conv.odometry_to_estimated_state, msg)
     msg.pose.pose.orientation.x *= 3.0  # not normalised
@@ -415,13 +457,14 @@ def test_odometry_with_a_bad_quaternion_is_an_error(quaternion):
 
 
 def _sensor_messages(rng: np.random.Generator, speeds=None):
+    """The sim's four sensor messages, in FRAMES' frames (motor speeds: any frame)."""
     sample = _sample(rng)
-    imu = conv.imu_from_sample(sample, *rng.uniform(0, 1e-2, 3), frame_id=_frame(rng))
-    position = conv.point_stamped(sample.t, sample.position, frame_id=_frame(rng))
-    velocity = conv.vector3_stamped(sample.t, sample.velocity, frame_id=_frame(rng))
+    imu = conv.imu_from_sample(sample, *rng.uniform(0, 1e-2, 3))
+    position = conv.point_stamped(sample.t, sample.position)
+    velocity = conv.vector3_stamped(sample.t, sample.velocity)
     motors = conv.joint_state_from_speeds(sample.t, sample.rotor_speeds if speeds is None
                                           else speeds)
-    motors.header.frame_id = _frame(rng)
+    motors.header.frame_id = _frame(rng)  # no frame is defined for rotor speeds: unchecked
     return imu, position, velocity, motors
 
 
@@ -432,8 +475,9 @@ def _decode_sensors(messages):
 
 
 @pytest.mark.parametrize('seed', SEEDS)
-def test_sensor_sample_decodes_like_the_conversion(seed):
+def test_sensor_sample_decodes_like_the_conversion(seed, prefixed_frames):
     rng = np.random.default_rng(seed)
+    prefixed_frames(rng)
     messages = _sensor_messages(rng)
     assert_same(*_decode_sensors(messages))
     imu, position, velocity, motors = messages
@@ -447,8 +491,10 @@ def test_sensor_sample_decodes_like_the_conversion(seed):
 
 
 @pytest.mark.parametrize('seed', SEEDS)
-def test_per_sensor_decoders_give_the_sample_fields(seed):
-    messages = _sensor_messages(np.random.default_rng(seed))
+def test_per_sensor_decoders_give_the_sample_fields(seed, prefixed_frames):
+    rng = np.random.default_rng(seed)
+    prefixed_frames(rng)
+    messages = _sensor_messages(rng)
     data = [serialize_message(msg) for msg in messages]
     sample = wire.sensor_sample_from_msgs(*data)
     assert_same(wire.imu_from_msg(data[0]),
@@ -503,11 +549,11 @@ def test_bad_motor_speeds_are_an_error(change, match):
 
 
 @pytest.mark.parametrize('seed', SEEDS)
-def test_rate_setpoint_decodes_like_the_conversion(seed):
+def test_rate_setpoint_decodes_like_the_conversion(seed, prefixed_frames):
     rng = np.random.default_rng(seed)
+    prefixed_frames(rng)
     for direction in (False, True):
         msg = conv.rate_setpoint_to_msg(_rate(rng, direction), bool(rng.integers(2)))
-        msg.header.frame_id = _frame(rng)
         _assert_decodes_like_conversion(wire.rate_setpoint_from_msg,
                                         conv.rate_setpoint_from_msg, msg)
         msg.name = list(reversed(msg.name))  # any order, through the generic parse
@@ -516,6 +562,7 @@ def test_rate_setpoint_decodes_like_the_conversion(seed):
                                         conv.rate_setpoint_from_msg, msg)
     minimal = JointState(name=['thrust', 'roll_rate', 'yaw_rate', 'pitch_rate'],
                          position=list(rng.normal(size=4)))  # flags default to true
+    minimal.header.frame_id = names.FRAMES['rate setpoint']
     _assert_decodes_like_conversion(wire.rate_setpoint_from_msg, conv.rate_setpoint_from_msg,
                                     minimal)
 
@@ -541,11 +588,11 @@ def test_bad_rate_setpoints_are_an_error(change, match):
 
 
 @pytest.mark.parametrize('seed', SEEDS)
-def test_attitude_setpoint_decodes_like_the_conversion(seed):
+def test_attitude_setpoint_decodes_like_the_conversion(seed, prefixed_frames):
     rng = np.random.default_rng(seed)
+    prefixed_frames(rng)
     for direction in (False, True):
         msg = conv.attitude_setpoint_to_msg(_attitude(rng, direction), bool(rng.integers(2)))
-        msg.header.frame_id = _frame(rng)
         _assert_decodes_like_conversion(wire.attitude_setpoint_from_msg,
                                         conv.attitude_setpoint_from_msg, msg)
         msg.velocity = list(msg.velocity)[:2]  # feed-forward ignored unless sized like names
@@ -570,10 +617,10 @@ def test_bad_attitude_setpoints_are_an_error(change, match):
 
 
 @pytest.mark.parametrize('seed', SEEDS)
-def test_trajectory_decodes_like_the_conversion(seed):
+def test_trajectory_decodes_like_the_conversion(seed, prefixed_frames):
     rng = np.random.default_rng(seed)
+    prefixed_frames(rng)
     msg = conv.setpoint_to_trajectory(_setpoint(rng))
-    msg.header.frame_id = _frame(rng)
     _assert_decodes_like_conversion(wire.trajectory_to_setpoint, conv.trajectory_to_setpoint,
                                     msg)
     second = conv.setpoint_to_trajectory(_setpoint(rng)).points[0]
@@ -616,6 +663,7 @@ def test_bad_trajectories_are_an_error(change, match):
 def test_a_bare_trajectory_point_decodes_like_the_conversion():
     # One transform and nothing else: the flags and the twists take their defaults.
     msg = MultiDOFJointTrajectory(joint_names=list(conv.SETPOINT_JOINTS))
+    msg.header.frame_id = 'map'
     msg.points = [MultiDOFJointTrajectoryPoint(transforms=[Transform()])]
     _assert_decodes_like_conversion(wire.trajectory_to_setpoint, conv.trajectory_to_setpoint,
                                     msg)
@@ -674,9 +722,10 @@ def test_bad_fault_statuses_are_an_error(change, match):
 
 
 @pytest.mark.parametrize('seed', SEEDS)
-def test_wrench_decodes_like_the_conversion(seed):
+def test_wrench_decodes_like_the_conversion(seed, prefixed_frames):
     rng = np.random.default_rng(seed)
-    msg = conv.wrench_to_msg(_wrench(rng), _frame(rng))
+    prefixed_frames(rng)
+    msg = conv.wrench_to_msg(_wrench(rng))
     msg.wrench.force.x = 1.0  # ignored
     _assert_decodes_like_conversion(wire.wrench_from_msg, conv.wrench_from_msg, msg)
 
@@ -686,6 +735,208 @@ def test_a_non_finite_wrench_is_an_error(field, value):
     msg = conv.wrench_to_msg(Wrench(t=0.0, thrust=15.0, torque=np.zeros(3)))
     getattr(msg.wrench, field).z = value
     _assert_same_error(wire.wrench_from_msg, conv.wrench_from_msg, msg, 'non-finite')
+
+
+# --- frames ---------------------------------------------------------------------------------
+
+def _odometry_msg() -> Odometry:
+    return conv.estimated_state_to_odometry(_estimate(np.random.default_rng(11)))
+
+
+# kind -> wire decoder, conversion, a good message in FRAMES' frames
+FRAMED = {
+    'odometry': (wire.odometry_to_estimated_state, conv.odometry_to_estimated_state,
+                 _odometry_msg),
+    'rate setpoint': (wire.rate_setpoint_from_msg, conv.rate_setpoint_from_msg, _rate_msg),
+    'attitude setpoint': (wire.attitude_setpoint_from_msg, conv.attitude_setpoint_from_msg,
+                          lambda: conv.attitude_setpoint_to_msg(AttitudeSetpoint(
+                              t=1.0, euler=np.array([0.1, 0.2, 0.3]), thrust=15.0))),
+    'setpoint': (wire.trajectory_to_setpoint, conv.trajectory_to_setpoint, _trajectory),
+    'wrench': (wire.wrench_from_msg, conv.wrench_from_msg,
+               lambda: conv.wrench_to_msg(Wrench(t=1.0, thrust=15.0, torque=np.zeros(3)))),
+}
+BAD_FRAMES = ('spoof', '', 'Map', 'map/', '/base_link', 'base_link ', 'uav1/map')
+
+
+def _other_frame(frame: str) -> str:
+    """The other REP-103 frame: a message in the body frame where the world is wanted."""
+    return names.BODY_FRAME if frame == names.WORLD_FRAME else names.WORLD_FRAME
+
+
+def _frame_match(kind: str, field: str, received: str, expected: str) -> str:
+    return re.escape(f"{kind} message in the wrong frame: {field} {received!r}, "
+                     f"expected {expected!r}")
+
+
+def test_every_framed_kind_has_a_rep103_frame_and_its_encoders_write_it():
+    assert set(names.FRAMES) == {*FRAMED, 'imu', 'position', 'velocity'}
+    assert set(names.FRAMES.values()) | set(names.CHILD_FRAMES.values()) == {'map',
+                                                                              'base_link'}
+    rng = np.random.default_rng(12)
+    rate, attitude, sp, wrench = _rate(rng, True), _attitude(rng, True), _setpoint(rng), \
+        _wrench(rng)
+    written = {
+        'odometry': (wire.estimated_state_to_odometry(_estimate(rng)),
+                     conv.estimated_state_to_odometry(_estimate(rng))),
+        'rate setpoint': (wire.rate_setpoint_to_msg(rate), conv.rate_setpoint_to_msg(rate)),
+        'attitude setpoint': (wire.attitude_setpoint_to_msg(attitude),
+                              conv.attitude_setpoint_to_msg(attitude)),
+        'setpoint': (wire.setpoint_to_trajectory(sp), conv.setpoint_to_trajectory(sp)),
+        'wrench': (wire.wrench_to_msg(wrench), conv.wrench_to_msg(wrench)),
+    }
+    sample = _sample(rng)
+    args = (sample.t, sample, _vec(rng), _vec(rng), quat_from_euler(*_euler(rng)), _vec(rng),
+            sample.rotor_speeds)
+    encoded = wire.SimOutputEncoder().fill(*args)
+    typed = conv.SimOutputMessages()
+    typed.fill(*args)
+    written.update(imu=(encoded[0], typed.imu), position=(encoded[1], typed.position),
+                   velocity=(encoded[2], typed.velocity))
+    for kind, (data, msg) in written.items():
+        assert wire.frame_id(data) == msg.header.frame_id == names.FRAMES[kind], kind
+    truth = _typed(encoded[5], Odometry)
+    assert (truth.header.frame_id, truth.child_frame_id) == ('map', 'base_link')
+    assert _typed(written['odometry'][0], Odometry).child_frame_id == 'base_link'
+    assert written['odometry'][1].child_frame_id == 'base_link'
+
+
+@pytest.mark.parametrize('bad', BAD_FRAMES + ('other',))
+@pytest.mark.parametrize('kind', list(FRAMED))
+def test_a_message_in_another_frame_is_the_same_error_in_both_decoders(kind, bad):
+    decode, convert, build = FRAMED[kind]
+    msg = build()
+    expected = names.FRAMES[kind]
+    bad = _other_frame(expected) if bad == 'other' else bad
+    msg.header.frame_id = bad
+    _assert_same_error(decode, convert, msg, _frame_match(kind, 'frame_id', bad, expected))
+
+
+@pytest.mark.parametrize('bad', BAD_FRAMES + ('map',))
+def test_odometry_with_another_child_frame_is_the_same_error_in_both_decoders(bad):
+    msg = _odometry_msg()
+    msg.child_frame_id = bad
+    _assert_same_error(wire.odometry_to_estimated_state, conv.odometry_to_estimated_state,
+                       msg, _frame_match('odometry', 'child_frame_id', bad, 'base_link'))
+    msg.header.frame_id = 'spoof'  # the header's frame is checked first
+    _assert_same_error(wire.odometry_to_estimated_state, conv.odometry_to_estimated_state,
+                       msg, _frame_match('odometry', 'frame_id', 'spoof', 'map'))
+
+
+def test_the_frame_is_checked_before_the_rest_of_the_message():
+    # A spoofed message is named as such even when it is malformed otherwise too.
+    rate = _rate_msg()
+    rate.header.frame_id = 'spoof'
+    rate.position[0] = NAN
+    _assert_same_error(wire.rate_setpoint_from_msg, conv.rate_setpoint_from_msg, rate,
+                       'wrong frame')
+    trajectory = _trajectory()
+    trajectory.header.frame_id = 'spoof'
+    trajectory.joint_names = ['body']
+    _assert_same_error(wire.trajectory_to_setpoint, conv.trajectory_to_setpoint, trajectory,
+                       'wrong frame')
+    odometry = _odometry_msg()
+    odometry.child_frame_id = 'spoof'
+    odometry.pose.pose.orientation.w = NAN
+    _assert_same_error(wire.odometry_to_estimated_state, conv.odometry_to_estimated_state,
+                       odometry, 'child_frame_id')
+
+
+@pytest.mark.parametrize('which', [0, 1, 2])
+@pytest.mark.parametrize('bad', ['spoof', '', 'other'])
+def test_sensors_in_another_frame_are_the_same_error_in_both_decoders(which, bad):
+    kind = ('imu', 'position', 'velocity')[which]
+    messages = _sensor_messages(np.random.default_rng(13))
+    expected = names.FRAMES[kind]
+    bad = _other_frame(expected) if bad == 'other' else bad
+    messages[which].header.frame_id = bad
+    data = [serialize_message(msg) for msg in messages]
+    match = _frame_match(kind, 'frame_id', bad, expected)
+    with pytest.raises(wire.MessageError, match=match) as typed_error:
+        conv.sensor_sample_from_msgs(*[_typed(d, type(m)) for d, m in zip(data, messages,
+                                                                           strict=True)])
+    with pytest.raises(wire.MessageError, match=match) as wire_error:
+        wire.sensor_sample_from_msgs(*data)
+    assert str(wire_error.value) == str(typed_error.value)
+    single = (wire.imu_from_msg, wire.point_from_msg, wire.vector3_from_msg)[which]
+    with pytest.raises(wire.MessageError, match=match):
+        single(data[which])
+    messages[3].header.frame_id = 'spoof'  # rotor speeds have no frame: still the same error
+    with pytest.raises(wire.MessageError, match=match):
+        wire.sensor_sample_from_msgs(*data[:3], serialize_message(messages[3]))
+
+
+def test_sensor_frames_are_checked_in_one_order_in_both_decoders():
+    messages = _sensor_messages(np.random.default_rng(14))
+    for msg in messages[:3]:
+        msg.header.frame_id = 'spoof'
+    while messages:
+        data = [serialize_message(msg) for msg in messages]
+        with pytest.raises(wire.MessageError) as typed_error:
+            conv.sensor_sample_from_msgs(*[_typed(d, type(m)) for d, m in zip(
+                data, messages, strict=True)])
+        with pytest.raises(wire.MessageError) as wire_error:
+            wire.sensor_sample_from_msgs(*data)
+        assert str(wire_error.value) == str(typed_error.value)
+        first_bad = next(i for i, m in enumerate(messages[:3]) if m.header.frame_id == 'spoof')
+        assert ('imu', 'position', 'velocity')[first_bad] in str(wire_error.value)
+        messages[first_bad].header.frame_id = names.FRAMES[('imu', 'position',
+                                                            'velocity')[first_bad]]
+        if first_bad == 2:
+            break
+    messages[3].name[0] = 'motor_x'  # the motor names are checked before any frame
+    messages[0].header.frame_id = 'spoof'
+    data = [serialize_message(msg) for msg in messages]
+    with pytest.raises(wire.MessageError, match='motor_1'):
+        wire.sensor_sample_from_msgs(*data)
+    with pytest.raises(wire.MessageError, match='motor_1'):
+        conv.sensor_sample_from_msgs(*[_typed(d, type(m)) for d, m in zip(data, messages,
+                                                                           strict=True)])
+
+
+def test_motor_speeds_and_fault_statuses_have_no_frame_to_check():
+    speeds = conv.joint_state_from_speeds(1.0, [1.0, 2.0, 3.0, 4.0])
+    speeds.header.frame_id = 'spoof'
+    _assert_decodes_like_conversion(wire.speeds_from_joint_state, conv.speeds_from_joint_state,
+                                    speeds)
+    status = _fault_msg()
+    status.header.frame_id = 'spoof'
+    _assert_decodes_like_conversion(wire.diagnostics_to_fault_estimate,
+                                    conv.diagnostics_to_fault_estimate, status)
+
+
+def test_a_frame_checked_input_keeps_its_bytes_and_drops_another_frame():
+    messages = _sensor_messages(np.random.default_rng(15))
+    for which, kind in enumerate(('imu', 'position', 'velocity')):
+        check = wire.frame_checked(kind)
+        data = serialize_message(messages[which])
+        assert check(data) is data
+        messages[which].header.frame_id = 'spoof'
+        with pytest.raises(wire.MessageError,
+                           match=_frame_match(kind, 'frame_id', 'spoof', names.FRAMES[kind])):
+            check(serialize_message(messages[which]))
+        with pytest.raises(wire.MessageError, match='truncated'):
+            check(data[:14])
+    with pytest.raises(KeyError):
+        wire.frame_checked('motor speeds')
+
+
+def test_tf_prefixed_frames_and_a_changed_table_apply_to_both_paths(monkeypatch):
+    assert names.frames_with_prefix('') == (names.FRAMES, names.CHILD_FRAMES)
+    frames, children = names.frames_with_prefix('/uav1/')
+    assert frames['setpoint'] == 'uav1/map' and frames['imu'] == 'uav1/base_link'
+    assert children == {'odometry': 'uav1/base_link'}
+    plain = serialize_message(_trajectory())  # built in 'map'
+    monkeypatch.setitem(names.FRAMES, 'setpoint', frames['setpoint'])
+    match = _frame_match('setpoint', 'frame_id', 'map', 'uav1/map')
+    with pytest.raises(wire.MessageError, match=match):
+        wire.trajectory_to_setpoint(plain)
+    with pytest.raises(wire.MessageError, match=match):
+        conv.trajectory_to_setpoint(_typed(plain, MultiDOFJointTrajectory))
+    sp = _setpoint(np.random.default_rng(16))
+    assert_wire_bytes(wire.setpoint_to_trajectory(sp), conv.setpoint_to_trajectory(sp))
+    assert wire.frame_id(wire.setpoint_to_trajectory(sp)) == 'uav1/map'
+    assert_same(wire.trajectory_to_setpoint(wire.setpoint_to_trajectory(sp)),
+                conv.trajectory_to_setpoint(conv.setpoint_to_trajectory(sp)))
 
 
 # --- round trips and malformed bytes --------------------------------------------------------
@@ -759,12 +1010,15 @@ def test_truncated_or_foreign_bytes_are_an_error(decode, data):
 def test_bytes_of_other_point_types_decode_too():
     # PointStamped and Vector3Stamped share one layout.
     msg = Vector3Stamped()
+    msg.header.frame_id = 'map'
     msg.vector.x, msg.vector.y, msg.vector.z = 1.0, 2.0, 3.0
     assert_same(wire.point_from_msg(serialize_message(msg))[1], np.array([1.0, 2.0, 3.0]))
     imu = Imu()
+    imu.header.frame_id = 'base_link'
     imu.orientation.w = 0.5
     assert_same(wire.imu_from_msg(serialize_message(imu))[3], np.array([0.5, 0.0, 0.0, 0.0]))
     odom = Odometry()
+    odom.header.frame_id, odom.child_frame_id = 'map', 'base_link'
     odom.pose.pose.orientation.w = 1.0
     assert wire.odometry_to_estimated_state(serialize_message(odom)).valid
     assert wire.frame_id(serialize_message(WrenchStamped())) == ''

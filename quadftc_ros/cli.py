@@ -61,6 +61,18 @@ def _cmd_run(args: argparse.Namespace) -> int:
     except (ScenarioError, ValueError) as error:
         print(f'quadftc run: {error}', file=sys.stderr)
         return 2
+    from quadftc_ros.nodes.dds_profile import (
+        RUNNER_ENCLAVE,
+        SECURITY_REFUSED_EXIT_CODE,
+        prepare_command,
+    )
+
+    # Loopback DDS for the runner's own node and (graph_environment) every node; with
+    # ROS_SECURITY_ENABLE=true, refused here in one line before any node is started.
+    refusal = prepare_command(RUNNER_ENCLAVE)
+    if refusal is not None:
+        print(f'quadftc run: refused to start: {refusal}', file=sys.stderr)
+        return SECURITY_REFUSED_EXIT_CODE
     runs = scenario.expand()
     if args.no_faults:
         runs = [run.without_faults() for run in runs]
@@ -105,14 +117,22 @@ def _cmd_fault(args: argparse.Namespace) -> int:
     import rclpy
     from rclpy.node import Node
 
+    from quadftc_ros.nodes.dds_profile import (
+        ENCLAVE_PREFIX,
+        SECURITY_REFUSED_EXIT_CODE,
+        prepare_command,
+    )
     from quadftc_ros.runner.monitor import get_remote_parameters, set_remote_parameters
 
     if args.domain_id is not None:
         os.environ['ROS_DOMAIN_ID'] = str(args.domain_id)
-    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     if not 1 <= args.motor <= 4:
         print('quadftc fault: --motor must be 1..4', file=sys.stderr)
         return 2
+    refusal = prepare_command(f'{ENCLAVE_PREFIX}/fault')  # loopback DDS; security or refuse
+    if refusal is not None:
+        print(f'quadftc fault: refused to start: {refusal}', file=sys.stderr)
+        return SECURITY_REFUSED_EXIT_CODE
     rclpy.init(args=[])
     node = Node('quadftc_fault')
     try:

@@ -37,6 +37,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile
 
 from quadftc_ros.nodes.common import RELIABLE_QOS
+from quadftc_ros.nodes.dds_profile import apply_loopback_profile
 from quadftc_ros.runner.environment import graph_environment, isolated_domain
 from quadftc_ros.runner.graph import CHAIN_CONNECTIONS, node_command, write_parameter_file
 from quadftc_ros.runner.monitor import (
@@ -49,8 +50,11 @@ from quadftc_ros.runner.processes import NodeProcess, ProcessGroup
 __all__ = ['RosGraph', 'ros_graph']
 
 # The in-test nodes (RosGraph's probe, a test's own) discover on loopback too, as the graph's
-# processes do (graph_environment), unless the environment names another range.
+# processes do (graph_environment), unless the environment names another range; and their
+# sockets are on 127.0.0.1 like the nodes' (the loopback Fast DDS profile). At import: the
+# profile is read when the test process creates its first participant.
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+apply_loopback_profile(os.environ)
 
 
 class RosGraph:

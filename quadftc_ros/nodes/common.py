@@ -21,10 +21,12 @@ from rcl_interfaces.msg import (
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
+
+from quadftc_ros.nodes import dds_profile
 
 __all__ = ['RELIABLE_QOS', 'LATEST_QOS', 'step_input_qos', 'LATCHED_QOS', 'StepOutputs',
            'ParamSpec', 'declare_parameters', 'run_node', 'run_nodes',
@@ -266,6 +268,11 @@ def run_node(node_factory: Callable[[], Node], args: Sequence[str] | None = None
     in a callback instead would be logged by the executor as a fatal exception. A node that
     fails to construct (e.g. an invalid parameter) prints the reason and exits 2.
 
+    Before ``rclpy.init`` the process's DDS set-up is applied (nodes/dds_profile.py): Fast
+    DDS bound to 127.0.0.1 when discovery is loopback-only, and with
+    ``ROS_SECURITY_ENABLE=true`` security enforced or the process refused: one line on
+    stderr and exit code 78 (docs/security.md).
+
     """
     return run_nodes([node_factory], args, executor)
 
@@ -283,7 +290,11 @@ def run_nodes(node_factories: Sequence[Callable[[], Node]], args: Sequence[str] 
     if choice not in ('events', 'single_threaded'):
         print(f'unknown executor {choice!r}: events | single_threaded', file=sys.stderr)
         return 2
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    # rclpy.init after the DDS set-up: loopback profile, and security enforced or refused.
+    args, refusal, held = dds_profile.init_rclpy(args)
+    if refusal is not None:
+        print(f'[{dds_profile.process_label(args)}] error: {refusal}', file=sys.stderr)
+        return dds_profile.SECURITY_REFUSED_EXIT_CODE
     stop: list[int] = []
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda signum, _frame: stop.append(signum))
@@ -293,6 +304,7 @@ def run_nodes(node_factories: Sequence[Callable[[], Node]], args: Sequence[str] 
     try:
         for factory in node_factories:
             nodes.append(factory())
+        held.release()  # the secure start-up worked: what rcl said goes out as usual
         if callable(executor):
             choice = executor(nodes[0])
         spinner = EventsExecutor() if choice == 'events' else SingleThreadedExecutor()
@@ -323,11 +335,21 @@ def run_nodes(node_factories: Sequence[Callable[[], Node]], args: Sequence[str] 
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ValueError, ParameterException) as error:
+        held.release()
         # A bad start-up value (ours, or rclpy's range/type check of an override).
         name = nodes[-1].get_name() if nodes else os.path.basename(sys.argv[0])
         print(f'[{name}] error: {error}', file=sys.stderr)
         code = 2
+    except _rclpy.RCLError as error:
+        # The first node creates the DDS participant: where the rmw refuses security.
+        refusal = None if nodes else dds_profile.security_failure(error, args)
+        held.release(show=refusal is None)
+        if refusal is None:
+            raise
+        print(f'[{dds_profile.process_label(args)}] error: {refusal}', file=sys.stderr)
+        code = dds_profile.SECURITY_REFUSED_EXIT_CODE
     finally:
+        held.release()
         for node in reversed(nodes):
             node.destroy_node()
         rclpy.try_shutdown()

@@ -1,4 +1,4 @@
-"""Environment for a graph of node processes: loopback discovery, own domain, ament prefix."""
+"""Environment for a graph of node processes: loopback DDS, own domain, ament prefix."""
 
 from __future__ import annotations
 
@@ -10,6 +10,8 @@ from collections.abc import Iterator
 from pathlib import Path
 
 from domain_coordinator import domain_id as reserve_domain_id
+
+from quadftc_ros.nodes.dds_profile import RUNNER_ENCLAVE, apply_loopback_profile
 
 __all__ = ['graph_environment', 'isolated_domain', 'venv_prefix', 'executable_path']
 
@@ -32,12 +34,19 @@ def executable_path(name: str, prefix: Path | None = None) -> Path:
 def graph_environment(domain: int, base: dict[str, str] | None = None) -> dict[str, str]:
     """Child environment: ROS_DOMAIN_ID, discovery, Fast DDS, this install's ament prefix.
 
-    Discovery is LOCALHOST unless the caller's environment already names another range.
+    Discovery is LOCALHOST unless the caller's environment already names another range,
+    and then Fast DDS is bound to 127.0.0.1 by the package's loopback profile unless the
+    caller has a profiles file of their own (nodes/dds_profile.py; each node applies the
+    same rule itself, so this only makes it visible in the child's environment).
     """
     env = dict(os.environ if base is None else base)
     env['ROS_DOMAIN_ID'] = str(domain)
     env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     env.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
+    apply_loopback_profile(env)
+    if env.get('ROS_SECURITY_ENCLAVE_OVERRIDE') == RUNNER_ENCLAVE:
+        # The runner's own enclave (cli.py): each node takes its own (/quadftc_ros/<node>).
+        del env['ROS_SECURITY_ENCLAVE_OVERRIDE']
     prefix = str(venv_prefix())
     paths = [p for p in env.get('AMENT_PREFIX_PATH', '').split(os.pathsep) if p]
     if prefix not in paths:

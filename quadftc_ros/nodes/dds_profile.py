@@ -33,17 +33,19 @@ import tempfile
 from collections.abc import MutableMapping, Sequence
 from pathlib import Path
 
-__all__ = ['PROFILE_VARIABLE', 'PROFILE_VARIABLES', 'SECURITY_REFUSED_EXIT_CODE', 'ENCLAVE_PREFIX',
-           'RUNNER_ENCLAVE', 'loopback_profile_path', 'loopback_only', 'apply_loopback_profile',
+__all__ = ['PROFILE_VARIABLE', 'PROFILE_VARIABLES', 'SWITCH_VARIABLE',
+           'SECURITY_REFUSED_EXIT_CODE', 'ENCLAVE_PREFIX', 'RUNNER_ENCLAVE',
+           'loopback_profile_path', 'loopback_only', 'apply_loopback_profile',
            'security_requested', 'security_refusal', 'prepare_security', 'enclave_for',
-           'security_failure', 'prepare_process', 'process_label', 'try_security',
-           'prepare_command', 'StartupStderr', 'init_rclpy']
+           'security_failure', 'prepare_process', 'process_label', 'StartupStderr',
+           'init_rclpy', 'try_security', 'prepare_command']
 
 #: What Fast DDS 2.x reads (Jazzy's rmw_fastrtps_cpp links Fast DDS 2.14).
 PROFILE_VARIABLE = 'FASTRTPS_DEFAULT_PROFILES_FILE'
 #: Fast DDS 3 reads the second name; a user who sets either one has a profile of their own.
-#: Set to an empty string, either one also turns the loopback profile off.
 PROFILE_VARIABLES = (PROFILE_VARIABLE, 'FASTDDS_DEFAULT_PROFILES_FILE')
+#: ``off`` leaves Fast DDS's built-in transports in place (measurements, debugging).
+SWITCH_VARIABLE = 'QUADFTC_DDS_PROFILE'
 #: EX_CONFIG (sysexits.h): security was requested and cannot be had.
 SECURITY_REFUSED_EXIT_CODE = 78
 #: Enclaves of this package's processes live under this prefix in the keystore.
@@ -87,13 +89,14 @@ def loopback_only(env: MutableMapping[str, str]) -> bool:
 def apply_loopback_profile(env: MutableMapping[str, str]) -> bool:
     """Bind Fast DDS to 127.0.0.1 in ``env`` when discovery is loopback-only; True if applied.
 
-    Leaves ``env`` unchanged when the user set a profiles file (or emptied the variable to
-    opt out), or asked for a wider range (SUBNET, static peers): they get the normal
-    transports. Idempotent: an environment this function already changed is left alone.
-    Must run before the process creates its first DDS participant (Fast DDS reads the file
-    once per process).
+    Leaves ``env`` unchanged when the user set a profiles file, asked for a wider range
+    (SUBNET, static peers: they get the normal transports) or set
+    ``QUADFTC_DDS_PROFILE=off``. Idempotent: an environment this function already changed
+    is left alone. Must run before the process creates its first DDS participant (Fast DDS
+    reads the file once per process).
     """
-    if any(name in env for name in PROFILE_VARIABLES) or not loopback_only(env):
+    if (any(name in env for name in PROFILE_VARIABLES) or not loopback_only(env)
+            or env.get(SWITCH_VARIABLE) == 'off'):
         return False
     env[PROFILE_VARIABLE] = str(loopback_profile_path())
     # The profile does the confining; rmw_fastrtps' LOCALHOST branch would add a 0.0.0.0

@@ -46,7 +46,8 @@ def test_the_deprecated_localhost_only_switch_counts_as_loopback_and_is_dropped(
     {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST', 'ROS_STATIC_PEERS': '10.0.0.7'},
     {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST', PROFILE_VARIABLE: '/my/profile.xml'},
     {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST', 'FASTDDS_DEFAULT_PROFILES_FILE': '/p.xml'},
-    {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST', PROFILE_VARIABLE: ''},  # the opt-out
+    {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST', PROFILE_VARIABLE: ''},
+    {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST', 'QUADFTC_DDS_PROFILE': 'off'},  # opt-out
 ])
 def test_a_wider_range_or_the_users_own_profile_is_left_alone(env):
     before = dict(env)

@@ -4,6 +4,7 @@ What the profile says, refusals, Enforce, enclaves. Pure environment logic: no D
 sockets and the refusing nodes are checked with real processes in test/integration).
 """
 
+import os
 import xml.etree.ElementTree as ET
 
 import pytest
@@ -64,6 +65,17 @@ def test_the_runner_environment_carries_the_profile_unless_the_caller_says_other
     # The runner's own enclave is not handed on: each node takes /quadftc_ros/<node>.
     secure = graph_environment(42, base={'ROS_SECURITY_ENCLAVE_OVERRIDE': RUNNER_ENCLAVE})
     assert 'ROS_SECURITY_ENCLAVE_OVERRIDE' not in secure
+
+
+def test_the_runners_own_node_gets_the_profile_with_the_range_it_is_handed(monkeypatch):
+    # run_scenario copies the child environment's range (SYSTEM_DEFAULT) into os.environ for
+    # its monitor node: the profile must come with it, or that would be Fast DDS's defaults.
+    for name in (*dds_profile.PROFILE_VARIABLES, 'QUADFTC_DDS_PROFILE'):
+        monkeypatch.setenv(name, '')  # so that the undo restores what was there before
+        monkeypatch.delenv(name)
+    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    env = graph_environment(42)
+    assert os.environ[PROFILE_VARIABLE] == env[PROFILE_VARIABLE]
 
 
 def test_the_profile_allows_only_shared_memory_and_udp_on_127_0_0_1():

@@ -9,16 +9,24 @@ as ``ros2 run quadftc_ros fdi`` in a user's shell would be: its own start-up
 node process and of the test process are read from /proc/<pid>/net/* (by the socket inodes
 in /proc/<pid>/fd) and from `ss -uanp` / `ss -tanp`: all on 127.0.0.1, none on 0.0.0.0 or
 another interface, and each node still maps Fast DDS shared-memory segments (the same-host
-fast path is kept).
+fast path is kept). And the same for ``quadftc run``: the runner process and the seven
+node processes it starts.
 """
 
 import os
+import subprocess
+import sys
+import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
+from process_audit import processes_on_domain
 from socket_audit import proc_sockets, shared_memory_files, ss_sockets
 
 from quadftc_ros.nodes.dds_profile import PROFILE_VARIABLES
+from quadftc_ros.runner.environment import isolated_domain
+
+CLI = 'import sys; from quadftc_ros.cli import main; sys.exit(main())'
 
 HOVER_Z = 2.0
 NODES = ('sim', 'ekf', 'fdi', 'rate_controller', 'attitude_controller', 'position_controller')
@@ -71,3 +79,32 @@ def test_every_socket_of_a_flying_graph_is_on_loopback(ros_graph):
         if name != 'test process':
             assert shared_memory_files(pid), f'{name}: no Fast DDS shared-memory segment'
     assert not listed_by_ss or set(listed_by_ss) == set(pids)  # ss saw every process
+
+
+def test_the_runner_and_every_process_it_starts_stay_on_loopback(tmp_path):
+    # `quadftc run` as a user types it: the runner's own node and its seven children.
+    with isolated_domain() as domain:
+        command = [sys.executable, '-c', CLI, 'run', 'hover_fault', '--no-bag', '--quiet',
+                   '--duration', '1', '--domain-id', str(domain), '--log-dir', str(tmp_path)]
+        runner = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                  text=True)
+        seen: dict[int, list] = {}
+        try:
+            deadline = time.monotonic() + 240.0
+            while runner.poll() is None and time.monotonic() < deadline:
+                for pid, _ in [*processes_on_domain(domain), (runner.pid, 'runner')]:
+                    try:
+                        sockets = proc_sockets(pid)
+                    except OSError:  # ended meanwhile
+                        continue
+                    if sockets:
+                        seen[pid] = sockets
+                time.sleep(0.3)
+        finally:
+            if runner.poll() is None:
+                runner.kill()
+            output = runner.communicate()[0]
+    assert runner.returncode == 0, output
+    assert runner.pid in seen and len(seen) >= 8, (seen, output)  # runner + seven nodes
+    elsewhere = {pid: [s for s in sockets if s[1] != '127.0.0.1'] for pid, sockets in seen.items()}
+    assert not any(elsewhere.values()), elsewhere

@@ -53,6 +53,11 @@
                     </locator>
                 </initialPeersList>
                 <!-- Where this participant listens for them (no multicast listener). -->
+                <!-- No defaultUnicastLocatorList: given one, Fast DDS announces only those
+                     locators for user data, so shared memory went unused and every sample
+                     took UDP (lost under load, a lockstep run no longer bit-identical).
+                     Left to the transports, user data gets shared memory plus UDP on the
+                     allowlisted 127.0.0.1. -->
                 <metatrafficUnicastLocatorList>
                     <locator>
                         <udpv4>
@@ -61,14 +66,6 @@
                     </locator>
                 </metatrafficUnicastLocatorList>
             </builtin>
-            <!-- Where it listens for user data that does not come through shared memory. -->
-            <defaultUnicastLocatorList>
-                <locator>
-                    <udpv4>
-                        <address>127.0.0.1</address>
-                    </udpv4>
-                </locator>
-            </defaultUnicastLocatorList>
         </rtps>
     </participant>
 </profiles>

@@ -95,7 +95,10 @@ def test_the_profile_allows_only_shared_memory_and_udp_on_127_0_0_1():
     used = [t.text for t in rtps.iterfind('f:userTransports/f:transport_id', NS)]
     assert sorted(used) == sorted(transports)
     addresses = [a.text for a in rtps.iter(f'{{{NS["f"]}}}address')]
-    assert len(addresses) == 3 and set(addresses) == {'127.0.0.1'}  # peers, meta, default
+    assert addresses == ['127.0.0.1', '127.0.0.1']  # initial peers, metatraffic unicast
+    # A default unicast list would take user data off shared memory (Fast DDS then announces
+    # only the listed locators).
+    assert rtps.find('f:defaultUnicastLocatorList', NS) is None
 
 
 @pytest.mark.parametrize('env, expected', [

@@ -8,7 +8,7 @@ import shutil
 import subprocess
 from pathlib import Path
 
-__all__ = ['proc_sockets', 'ss_sockets', 'shared_memory_files']
+__all__ = ['proc_sockets', 'ss_sockets', 'shared_memory_ports']
 
 _TABLES = ('udp', 'udp6', 'tcp', 'tcp6')
 
@@ -66,7 +66,11 @@ def ss_sockets(pid: int) -> list[tuple[str, str, int]] | None:
     return found
 
 
-def shared_memory_files(pid: int) -> set[str]:
-    """Fast DDS shared-memory segments and port files mapped or open in ``pid``."""
+def shared_memory_ports(pid: int) -> set[str]:
+    """Fast DDS shared-memory *port* files mapped in ``pid``: channels it delivers through.
+
+    A participant maps its own segment as soon as the SHM transport exists; a port file
+    (``fastrtps_port<N>``) only when shared memory is announced and used for user data.
+    """
     maps = Path(f'/proc/{pid}/maps').read_text()
-    return set(re.findall(r'/dev/shm/fastrtps_\S+', maps))
+    return set(re.findall(r'/dev/shm/fastrtps_port\d+', maps))

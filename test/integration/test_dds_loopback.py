@@ -8,9 +8,10 @@ as ``ros2 run quadftc_ros fdi`` in a user's shell would be: its own start-up
 (nodes/dds_profile.py) must apply the loopback profile. Then the UDP and TCP sockets of each
 node process and of the test process are read from /proc/<pid>/net/* (by the socket inodes
 in /proc/<pid>/fd) and from `ss -uanp` / `ss -tanp`: all on 127.0.0.1, none on 0.0.0.0 or
-another interface, and each node still maps Fast DDS shared-memory segments (the same-host
-fast path is kept). And the same for ``quadftc run``: the runner process and the seven
-node processes it starts.
+another interface, and each node has Fast DDS shared-memory ports mapped: its user data
+still goes through shared memory (the same-host fast path; a profile that listed a
+default unicast locator once sent it all over UDP instead). And the same for
+``quadftc run``: the runner process and the seven node processes it starts.
 """
 
 import os
@@ -21,7 +22,7 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
 from process_audit import processes_on_domain
-from socket_audit import proc_sockets, shared_memory_files, ss_sockets
+from socket_audit import proc_sockets, shared_memory_ports, ss_sockets
 
 from quadftc_ros.nodes.dds_profile import PROFILE_VARIABLES
 from quadftc_ros.runner.environment import isolated_domain
@@ -77,7 +78,7 @@ def test_every_socket_of_a_flying_graph_is_on_loopback(ros_graph):
             elsewhere = [s for s in listed if s[1] != '127.0.0.1']
             assert not elsewhere, f'ss: {name} (pid {pid}) has sockets off loopback: {elsewhere}'
         if name != 'test process':
-            assert shared_memory_files(pid), f'{name}: no Fast DDS shared-memory segment'
+            assert shared_memory_ports(pid), f'{name}: user data does not use shared memory'
     assert not listed_by_ss or set(listed_by_ss) == set(pids)  # ss saw every process
 
 

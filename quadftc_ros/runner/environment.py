@@ -42,19 +42,21 @@ def graph_environment(domain: int, base: dict[str, str] | None = None) -> dict[s
     and then Fast DDS is bound to 127.0.0.1 by the package's loopback profile unless the
     caller has a profiles file of their own (nodes/dds_profile.py; each node applies the
     same rule itself, so this only makes it visible in the child's environment). Built from
-    ``os.environ`` (no ``base``), the profile is also set in ``os.environ`` for the caller's
-    own node.
+    ``os.environ`` (no ``base``), the profile and range are also set in ``os.environ``, for
+    the caller's own node.
     """
     env = dict(os.environ if base is None else base)
     env['ROS_DOMAIN_ID'] = str(domain)
     env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     env.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
-    if apply_loopback_profile(env) and base is None and PROFILE_VARIABLE not in os.environ:
-        # The caller's own node (the runner's monitor: run_scenario copies the discovery
-        # range of this environment into os.environ) joins the graph with the same
-        # transports; without the profile, the range handed to it would mean Fast DDS's
-        # defaults. run_scenario restores os.environ after the run.
-        os.environ[PROFILE_VARIABLE] = env[PROFILE_VARIABLE]
+    if apply_loopback_profile(env) and base is None:
+        # The caller's own node (the runner's monitor, a benchmark's probe) joins the graph
+        # with the same transports. run_scenario copies the range into os.environ anyway,
+        # and SYSTEM_DEFAULT without the profile would mean Fast DDS's defaults; it
+        # restores os.environ after the run.
+        for name in (PROFILE_VARIABLE, 'ROS_AUTOMATIC_DISCOVERY_RANGE'):
+            os.environ[name] = env[name]
+        os.environ.pop('ROS_LOCALHOST_ONLY', None)
     if env.get('ROS_SECURITY_ENCLAVE_OVERRIDE') == RUNNER_ENCLAVE:
         # The runner's own enclave (cli.py): each node takes its own (/quadftc_ros/<node>).
         del env['ROS_SECURITY_ENCLAVE_OVERRIDE']

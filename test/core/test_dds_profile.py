@@ -70,12 +70,13 @@ def test_the_runner_environment_carries_the_profile_unless_the_caller_says_other
 def test_the_runners_own_node_gets_the_profile_with_the_range_it_is_handed(monkeypatch):
     # run_scenario copies the child environment's range (SYSTEM_DEFAULT) into os.environ for
     # its monitor node: the profile must come with it, or that would be Fast DDS's defaults.
-    for name in (*dds_profile.PROFILE_VARIABLES, 'QUADFTC_DDS_PROFILE'):
+    for name in (*dds_profile.PROFILE_VARIABLES, 'QUADFTC_DDS_PROFILE', 'ROS_LOCALHOST_ONLY'):
         monkeypatch.setenv(name, '')  # so that the undo restores what was there before
         monkeypatch.delenv(name)
     monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     env = graph_environment(42)
     assert os.environ[PROFILE_VARIABLE] == env[PROFILE_VARIABLE]
+    assert os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'SYSTEM_DEFAULT'
 
 
 def test_the_profile_allows_only_shared_memory_and_udp_on_127_0_0_1():

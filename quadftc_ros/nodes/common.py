@@ -24,7 +24,6 @@ from rclpy.experimental import EventsExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
 from quadftc_ros.core.param_files import (
@@ -33,6 +32,7 @@ from quadftc_ros.core.param_files import (
     params_file_arguments,
     read_params_file,
 )
+from quadftc_ros.nodes import dds_profile
 
 __all__ = ['RELIABLE_QOS', 'LATEST_QOS', 'step_input_qos', 'LATCHED_QOS', 'StepOutputs',
            'ParamSpec', 'declare_parameters', 'run_node', 'run_nodes',
@@ -289,6 +289,11 @@ def run_node(node_factory: Callable[[], Node], args: Sequence[str] | None = None
     in a callback instead would be logged by the executor as a fatal exception. A node that
     fails to construct (e.g. an invalid parameter) prints the reason and exits 2.
 
+    Before ``rclpy.init`` the process's DDS set-up is applied (nodes/dds_profile.py): Fast
+    DDS bound to 127.0.0.1 when discovery is loopback-only, and with
+    ``ROS_SECURITY_ENABLE=true`` security enforced or the process refused: one line on
+    stderr and exit code 78 (docs/security.md).
+
     """
     return run_nodes([node_factory], args, executor)
 
@@ -310,12 +315,16 @@ def run_nodes(node_factories: Sequence[Callable[[], Node]], args: Sequence[str] 
     params_files = _read_params_files(sys.argv if args is None else args)
     if params_files is None:
         return 2
+    # rclpy.init after the DDS set-up: loopback profile, and security enforced or refused.
     try:
-        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        args, refusal, held = dds_profile.init_rclpy(args)
     except _rclpy.RCLError as error:  # what the check above did not foresee: one line still
         print(f'[{os.path.basename(sys.argv[0])}] error: {_first_line(error)}',
               file=sys.stderr)
         return 2
+    if refusal is not None:
+        print(f'[{dds_profile.process_label(args)}] error: {refusal}', file=sys.stderr)
+        return dds_profile.SECURITY_REFUSED_EXIT_CODE
     stop: list[int] = []
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda signum, _frame: stop.append(signum))
@@ -325,6 +334,7 @@ def run_nodes(node_factories: Sequence[Callable[[], Node]], args: Sequence[str] 
     try:
         for factory in node_factories:
             nodes.append(factory())
+        held.release()  # the secure start-up worked: what rcl said goes out as usual
         # Every key of a section naming one of these nodes must be a parameter it declares.
         check_params_files(params_files, {
             node.get_fully_qualified_name(): set(node.list_parameters([], 0).names)
@@ -359,11 +369,21 @@ def run_nodes(node_factories: Sequence[Callable[[], Node]], args: Sequence[str] 
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ValueError, ParameterException) as error:
+        held.release()
         # A bad start-up value (ours, or rclpy's range/type check of an override).
         name = nodes[-1].get_name() if nodes else os.path.basename(sys.argv[0])
         print(f'[{name}] error: {error}', file=sys.stderr)
         code = 2
+    except _rclpy.RCLError as error:
+        # The first node creates the DDS participant: where the rmw refuses security.
+        refusal = None if nodes else dds_profile.security_failure(error, args)
+        held.release(show=refusal is None)
+        if refusal is None:
+            raise
+        print(f'[{dds_profile.process_label(args)}] error: {refusal}', file=sys.stderr)
+        code = dds_profile.SECURITY_REFUSED_EXIT_CODE
     finally:
+        held.release()
         for node in reversed(nodes):
             node.destroy_node()
         rclpy.try_shutdown()

@@ -333,7 +333,7 @@ def step_kernel(att_x, att_P, hor_x, hor_P, F, Q, Fh, Qh, dt, before, after, lag
 _STEP_KERNEL_NAMES = ('_wrap', '_norm', '_joseph_finish', 'step_kernel')
 _COMPILED_STANDINS = {'_attitude_inverse': '_attitude_inverse_compiled',
                       '_horizontal_inverse': '_horizontal_inverse_compiled'}
-_compiled_step_cache: list = []
+_compiled_step_cache: list = []     # [kernel or None, namespace of the compiled functions]
 
 
 def compiled_step():
@@ -344,12 +344,13 @@ def compiled_step():
     compiled versions, and the two inverses to their compiled stand-ins; the plain-Python
     ``step_kernel`` stays as the reference (test/core/test_ekf_compiled.py). None means
     Estimator.update takes its general path every step (QUADFTC_JIT=0 or no numba).
+    Compilation is lazy (first call); the machine code is cached on disk next to this file.
     """
     if not _compiled_step_cache:
         from quadftc_ros.core import compiled
 
         jit = compiled.jit()
-        kernel = None
+        kernel, namespace = None, {}
         if jit is not None:
             namespace = dict(globals())
             for name, standin in _COMPILED_STANDINS.items():
@@ -357,8 +358,14 @@ def compiled_step():
             for name in _STEP_KERNEL_NAMES:
                 namespace[name] = jit(_clone(globals()[name], namespace))
             kernel = namespace['step_kernel']
-        _compiled_step_cache.append(kernel)
+        _compiled_step_cache.extend((kernel, namespace))
     return _compiled_step_cache[0]
+
+
+def _compiled_standin(name: str):
+    """The compiled stand-in of ``_attitude_inverse`` or ``_horizontal_inverse`` (tests)."""
+    compiled_step()
+    return _compiled_step_cache[1][name]
 
 
 def _clone(function, namespace: dict):

@@ -79,6 +79,8 @@ _NA = 12
 _PITCH_LIMIT = math.radians(85.0)
 #: A state variance beyond this means the filter has diverged: it restarts from the sample.
 _MAX_VARIANCE = 1.0e6
+#: True once the compiled step has run in this process (Estimator._load_kernel).
+_KERNEL_LOADED = False
 
 
 @dataclass(frozen=True)
@@ -254,6 +256,28 @@ class Estimator:
         self._pending: EstimatedState | None = None
         self._set_noise_model()
         self.reset()
+        if self._kernel is not None and not _KERNEL_LOADED:
+            self._load_kernel()
+
+    def _load_kernel(self) -> None:
+        """Call the compiled step once on a level hover, result discarded (nothing changes).
+
+        numba compiles, or loads from its disk cache, on the first call: here that happens
+        when the first estimator of the process is built (~0.5 s from the cache) rather
+        than inside the first filter step of a flight (a node's first sample).
+        """
+        global _KERNEL_LOADED
+        dt = 0.01
+        F, Q = self._attitude_model(dt)
+        Fh, Qh = self._horizontal_model(dt)
+        hover = np.full(4, self._airframe.hover_thrust_per_motor)
+        level, zero = np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(3)
+        self._kernel(self._att.x, self._att.P, self._hor.x, self._hor.P, F, Q, Fh, Qh, dt,
+                     hover, hover.copy(), np.array(self._lag_factors(dt)), self._allocation,
+                     self._kernel_model, level, zero, zero.copy(), zero.copy(), self._att_R,
+                     self._att.identity, self._hor_H, self._hor_R, self._hor.identity,
+                     self._kernel_gate)
+        _KERNEL_LOADED = True
 
     @property
     def config(self) -> EkfConfig:

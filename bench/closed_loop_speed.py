@@ -11,6 +11,7 @@ progress lines, then ONE JSON object as the last line:
   profile_top           the five largest cumulative shares of one cProfiled run (the loop's
                         own ``run``/``step`` frames, 100 % by definition, left out)
   loadavg_1min          the machine's load at the end (the machine is shared)
+  jit                   whether the compiled kernels ran (numba present, QUADFTC_JIT not 0)
 
 No RotorPy here: the side-by-side comparison with it is made outside the project.
 
@@ -38,6 +39,7 @@ sys.path.insert(0, str(ROOT / 'bench'))
 
 import numpy as np  # noqa: E402
 
+from quadftc_ros.core import compiled  # noqa: E402
 from quadftc_ros.core.airframe import default_config_dir, load_node_parameters  # noqa: E402
 from quadftc_ros.core.closed_loop import ClosedLoop  # noqa: E402
 from quadftc_ros.core.ekf import Estimator, load_ekf_config  # noqa: E402
@@ -119,6 +121,7 @@ def main(argv: list[str] | None = None) -> int:
         'repeats': args.repeats,
         'profile_top': top,
         'loadavg_1min': round(os.getloadavg()[0], 2),
+        'jit': compiled.enabled(),
     }))
     return 0
 

@@ -5,12 +5,14 @@ runs with QUADFTC_JIT=0 or without numba), ``step_kernel`` run as plain Python, 
 ``step_kernel`` compiled. Closed-loop flights (the estimate drives the controllers, so any
 difference would grow) with a 70 % rotor loss (spin, onset-gate events) and corrupted
 samples mid-flight (NaN components, a lost quaternion: the kernel declines those steps and
-the general path takes them) must give the same estimates, covariances and counters.
+the general path takes them) and a live change of the noise model must give the same
+estimates, covariances and counters.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -31,6 +33,8 @@ needs_jit = pytest.mark.skipif(not compiled.enabled(),
 #: step -> (field, index) set to NaN in that step's sample (the kernel must decline).
 _CORRUPT = {40: ('gyro', 0), 41: ('gyro', 1), 90: ('position', 0), 91: ('velocity', 2),
             130: ('attitude', None), 131: ('gyro', None)}
+#: At this step the noise model is swapped live (set_config: R, Q and the gate change).
+_RETUNE_STEP = 250
 
 
 class _Recorder:
@@ -57,6 +61,9 @@ class _Recorder:
         self.inner.reset()
 
     def update(self, sample, motor_speeds):
+        if self._step == _RETUNE_STEP:
+            self.inner.set_config(replace(self.inner.config, gyro_std=0.004,
+                                          onset_gate_sigma=3.5, angular_accel_std=0.01))
         corrupt = _CORRUPT.get(self._step)
         self._step += 1
         if corrupt is not None:

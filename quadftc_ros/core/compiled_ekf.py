@@ -5,15 +5,18 @@ finite), which is every step of a normal flight, as a single function that numba
 (core/compiled.py decides whether). It does what ``Estimator.update``'s general path does,
 with the same operations in the same order: the prediction in the same scalar expressions,
 the matrix products as the same BLAS calls (numba passes np.dot and @ on float64 arrays to
-BLAS gemm/gemv/ddot, as numpy does, and both reach the same OpenBLAS build's kernels), and
-the two inverses as the LAPACK routines scipy and numpy use (``_attitude_inverse`` and
+BLAS gemm/gemv/ddot, as numpy does; numba's BLAS is scipy's OpenBLAS, numpy's is its own,
+and with the pinned wheels on this machine the two agree to the bit), and the two inverses
+as the LAPACK routines scipy and numpy use (``_attitude_inverse`` and
 ``_horizontal_inverse``). So the results are equal to the bit
-(test/core/test_ekf_compiled.py). Anything unusual (a NaN component, an unhealthy result,
-an S whose inverse scipy would take by another route, a linear-algebra error) makes the
-kernel decline without side effects, and the general path, unchanged, handles that step.
+(test/core/test_ekf_compiled.py, which would catch a pin or a CPU that breaks this).
+Anything unusual (a NaN component, an unhealthy result, an S whose inverse scipy would
+take by another route, a linear-algebra error) makes the kernel decline without side
+effects, and the general path, unchanged, handles that step.
 
 It lives apart from core/ekf.py because numba's disk cache is keyed to the source file: an
-edit of the estimator's Python does not recompile this (which takes 15-60 s).
+edit of the estimator's Python does not recompile this (about 20 s of CPU, a minute or
+more of wall time on a loaded machine).
 """
 
 from __future__ import annotations

@@ -46,6 +46,7 @@ import numpy as np
 from scipy.linalg import inv as scipy_inv
 
 from quadftc_ros.core.airframe import Airframe, load_node_parameters
+from quadftc_ros.core.compiled_ekf import DONE, compiled_step
 from quadftc_ros.core.frames import (
     body_rates_from_euler_rates,
     euler_from_quat,
@@ -78,6 +79,8 @@ _NA = 12
 _PITCH_LIMIT = math.radians(85.0)
 #: A state variance beyond this means the filter has diverged: it restarts from the sample.
 _MAX_VARIANCE = 1.0e6
+#: True once the compiled step has run in this process (Estimator._load_kernel).
+_KERNEL_LOADED = False
 
 
 @dataclass(frozen=True)
@@ -237,6 +240,12 @@ class Estimator:
         self._hor = _Filter(6)
         self._hor_H = np.zeros((4, 6))
         self._hor_H[0, 0] = self._hor_H[1, 3] = self._hor_H[2, 1] = self._hor_H[3, 4] = 1.0
+        # The compiled step (core/compiled_ekf.py; None without numba or with
+        # QUADFTC_JIT=0) and its constants, the same floats as above.
+        self._kernel = compiled_step()
+        self._kernel_model = np.array([airframe.thrust_coefficient, *self._inertia_list,
+                                       airframe.mass, airframe.gravity, *self._drag_xy,
+                                       _PITCH_LIMIT], dtype=float)
         self._t: float | None = None
         self._thrusts: list[float] | None = None
         self._blind_steps = 0
@@ -247,6 +256,28 @@ class Estimator:
         self._pending: EstimatedState | None = None
         self._set_noise_model()
         self.reset()
+        if self._kernel is not None and not _KERNEL_LOADED:
+            self._load_kernel()
+
+    def _load_kernel(self) -> None:
+        """Call the compiled step once on a level hover, result discarded (nothing changes).
+
+        numba compiles, or loads from its disk cache, on the first call: here that happens
+        when the first estimator of the process is built (~0.5 s from the cache) rather
+        than inside the first filter step of a flight (a node's first sample).
+        """
+        global _KERNEL_LOADED
+        dt = 0.01
+        F, Q = self._attitude_model(dt)
+        Fh, Qh = self._horizontal_model(dt)
+        hover = np.full(4, self._airframe.hover_thrust_per_motor)
+        level, zero = np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(3)
+        self._kernel(self._att.x, self._att.P, self._hor.x, self._hor.P, F, Q, Fh, Qh, dt,
+                     hover, hover.copy(), np.array(self._lag_factors(dt)), self._allocation,
+                     self._kernel_model, level, zero, zero.copy(), zero.copy(), self._att_R,
+                     self._att.identity, self._hor_H, self._hor_R, self._hor.identity,
+                     self._kernel_gate)
+        _KERNEL_LOADED = True
 
     @property
     def config(self) -> EkfConfig:
@@ -266,6 +297,8 @@ class Estimator:
                                      cfg.gyro_std, cfg.gyro_std, cfg.gyro_std,
                                      cfg.altimeter_std, cfg.vertical_velocity_std])**2
         self._att_R = np.diag(self._att_r_diag)
+        self._kernel_gate = np.array([cfg.gyro_std**2, cfg.onset_gate_sigma**2,
+                                      cfg.onset_accel_std**2])
         # dt -> (F, Q) of each filter and the lag-mean factors; in lockstep dt takes only a
         # few distinct values (k Ts differences rounded), so this stays small.
         self._att_model: dict[float, tuple[np.ndarray, np.ndarray]] = {}
@@ -370,6 +403,18 @@ class Estimator:
         a zero-order hold of the speeds would leave while the motors accelerate.
         """
         b = self._airframe.thrust_coefficient
+        settle, m1, m2 = self._lag_factors(dt)
+        mean = []
+        for before, after in zip(self._thrusts, thrusts, strict=True):
+            speed_a = math.sqrt(max(before, 0.0) / b)
+            speed_b = math.sqrt(max(after, 0.0) / b)
+            gap = (speed_a - speed_b) / settle
+            target = speed_a - gap
+            mean.append(b * (target * target + 2.0 * target * gap * m1 + gap * gap * m2))
+        return np.array(mean)
+
+    def _lag_factors(self, dt: float) -> tuple[float, float, float]:
+        """(settle, m1, m2) of ``_mean_thrusts`` for a step of dt [s] (cached per dt)."""
         lag = self._lag_model.get(dt)
         if lag is None:
             bandwidth = self._airframe.motor_bandwidth
@@ -379,16 +424,9 @@ class Estimator:
             alpha = math.exp(-a)
             lag = (1.0 - math.exp(-bandwidth * dt), (1.0 - alpha) / a,
                    (1.0 - alpha * alpha) / (2.0 * a))
-            self._lag_model[dt] = lag
-        settle, m1, m2 = lag
-        mean = []
-        for before, after in zip(self._thrusts, thrusts, strict=True):
-            speed_a = math.sqrt(max(before, 0.0) / b)
-            speed_b = math.sqrt(max(after, 0.0) / b)
-            gap = (speed_a - speed_b) / settle
-            target = speed_a - gap
-            mean.append(b * (target * target + 2.0 * target * gap * m1 + gap * gap * m2))
-        return np.array(mean)
+            if len(self._lag_model) < 64:
+                self._lag_model[dt] = lag
+        return lag
 
     def _attitude_model(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
         """(F, Q) of the attitude filter for a step of dt [s] (cached per dt)."""
@@ -618,6 +656,10 @@ class Estimator:
         dt = t - self._t
         if dt > self._config.max_dt:
             self.stale_steps += 1
+        if self._kernel is not None:
+            estimate = self._compiled_update(t, dt, thrusts, sample)
+            if estimate is not None:
+                return estimate
         wrench = self._allocation @ self._mean_thrusts(dt, thrusts)
         before = self._att.x[:, 0]
         phi0, theta0, psi0 = float(before[0]), float(before[2]), float(before[4])
@@ -643,6 +685,45 @@ class Estimator:
             self._thrusts = thrusts
             self._correct(sample)
         return self._output(t)
+
+    def _compiled_update(self, t: float, dt: float, thrusts: list[float],
+                         sample: SensorSample) -> EstimatedState | None:
+        """The step as one compiled call (core/compiled_ekf.step_kernel), or None if it declined.
+
+        Declined (nothing changed): a measurement that is not a float array of its shape,
+        a NaN component, anything the kernel leaves to the general path. Otherwise the
+        state, covariances, counters and output are those the general path would give,
+        to the bit.
+        """
+        arrays = []
+        for values, size in ((sample.attitude, 4), (sample.gyro, 3), (sample.position, 3),
+                             (sample.velocity, 3)):
+            if not (isinstance(values, np.ndarray) and values.dtype == np.float64
+                    and values.shape == (size,)):
+                return None
+            arrays.append(values)
+        F, Q = self._attitude_model(dt)
+        Fh, Qh = self._horizontal_model(dt)
+        att, hor = self._att, self._hor
+        try:
+            status, x, P, xh, Ph, onsets, out = self._kernel(
+                att.x, att.P, hor.x, hor.P, F, Q, Fh, Qh, dt, np.array(self._thrusts),
+                np.array(thrusts), np.array(self._lag_factors(dt)), self._allocation,
+                self._kernel_model, *arrays, self._att_R, att.identity, self._hor_H,
+                self._hor_R, hor.identity, self._kernel_gate)
+        except (ValueError, ZeroDivisionError, np.linalg.LinAlgError):
+            return None   # e.g. a singular S: the general path reproduces and handles it
+        if status != DONE:
+            return None
+        att.x, att.P, att.F = x, P, F
+        hor.x, hor.P, hor.F = xh, Ph, Fh
+        self._t = t
+        self._thrusts = thrusts
+        self._blind_steps = 0
+        self.onset_events += onsets
+        return _Estimate(t=t, position=out[0:3], velocity=out[3:6], euler=out[6:9],
+                         euler_rates=out[9:12], body_rates=out[12:15], valid=True,
+                         covariance_source=(P, Ph))
 
     def _healthy(self) -> bool:
         """Finite state and bounded variances in both filters."""
@@ -819,3 +900,4 @@ def _add_white_accel(Q: np.ndarray, pos: int, vel: int, variance: float, dt: flo
     Q[pos, vel] += 0.5 * dt**3 * variance
     Q[vel, pos] += 0.5 * dt**3 * variance
     Q[vel, vel] += dt * dt * variance
+

@@ -20,11 +20,12 @@ export OMP_NUM_THREADS ?= 1
 
 venv: $(STAMP)
 
-$(STAMP): requirements.lock setup.py setup.cfg package.xml quadftc_ros/entry_points.py tools/install_venv_layout.py
+$(STAMP): requirements.lock setup.py setup.cfg package.xml quadftc_ros/entry_points.py tools/install_venv_layout.py tools/warm_compiled.py
 	@test -x $(PY) || $(PYTHON_BOOTSTRAP) -m venv $(VENV)
 	$(PY) -m pip install --quiet --disable-pip-version-check -r requirements.lock
 	$(PY) -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e .
 	$(PY) tools/install_venv_layout.py $(VENV)
+	$(PY) tools/warm_compiled.py
 	@touch $(STAMP)
 
 test: $(STAMP)

@@ -45,6 +45,15 @@ __all__ = ['RELIABLE_QOS', 'LATEST_QOS', 'step_input_qos', 'LATCHED_QOS', 'StepO
 RELIABLE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                           reliability=ReliabilityPolicy.RELIABLE,
                           durability=DurabilityPolicy.VOLATILE)
+#: Per-step outputs: reliable, volatile, and 100 samples (1 s at 100 Hz) of writer history.
+#: A reliable KEEP_LAST writer overwrites a sample its slowest reader has not taken yet once
+#: its history is full: with depth 10 the recorder (normal priority, its own process) lost
+#: runs of steps whenever it fell 10 steps behind a lockstep graph at 4x real time on a
+#: busy machine. Readers keep their own depth (10 in lockstep, 1 in realtime, 1000 for the
+#: recorder); depth is no part of QoS matching, so every reader stays compatible.
+OUTPUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                        reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.VOLATILE)
 #: Per-step inputs in realtime mode: reliable, newest sample only. A node that fell behind
 #: then computes on the latest sample instead of working through a backlog, each old sample
 #: of which would add one period of latency to the loop.

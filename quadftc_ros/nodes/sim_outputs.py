@@ -24,7 +24,7 @@ from quadftc_ros import wire
 from quadftc_ros.core.camera import DownwardCamera
 from quadftc_ros.core.sim_session import SimSession
 from quadftc_ros.nodes import conversions as conv
-from quadftc_ros.nodes.common import LATCHED_QOS, RELIABLE_QOS
+from quadftc_ros.nodes.common import LATCHED_QOS, OUTPUT_QOS, RELIABLE_QOS
 
 __all__ = ['SimOutputs', 'CAMERA_QOS']
 
@@ -46,12 +46,12 @@ class SimOutputs:
     def __init__(self, node: Node) -> None:
         """Create every publisher of the sim's contract (docs/simulator.md) on ``node``."""
         pub = node.create_publisher
-        self._imu = pub(Imu, '/sim/imu', RELIABLE_QOS)
-        self._position = pub(PointStamped, '/sim/position', RELIABLE_QOS)
-        self._velocity = pub(Vector3Stamped, '/sim/velocity', RELIABLE_QOS)
-        self._speeds = pub(JointState, '/sim/motor_speeds', RELIABLE_QOS)
-        self._clock = pub(ClockMsg, '/clock', RELIABLE_QOS)
-        self._truth = pub(Odometry, '/sim/ground_truth', RELIABLE_QOS)
+        self._imu = pub(Imu, '/sim/imu', OUTPUT_QOS)
+        self._position = pub(PointStamped, '/sim/position', OUTPUT_QOS)
+        self._velocity = pub(Vector3Stamped, '/sim/velocity', OUTPUT_QOS)
+        self._speeds = pub(JointState, '/sim/motor_speeds', OUTPUT_QOS)
+        self._clock = pub(ClockMsg, '/clock', OUTPUT_QOS)
+        self._truth = pub(Odometry, '/sim/ground_truth', OUTPUT_QOS)
         self._status = pub(DiagnosticArray, '/sim/status', RELIABLE_QOS)
         self._episode = pub(UInt32, '/sim/episode', LATCHED_QOS)
         self._image = pub(Image, '/sim/camera/image', CAMERA_QOS)

@@ -42,6 +42,7 @@ from std_msgs.msg import UInt32
 from quadftc_ros.core.step_sync import StepSync, step_index
 from quadftc_ros.nodes.common import (
     LATCHED_QOS,
+    OUTPUT_QOS,
     RELIABLE_QOS,
     ParamSpec,
     StepOutputs,
@@ -230,7 +231,7 @@ class StepNode(Node):
         self._window_steps = max(1, round(STAMP_WINDOW_S / self.period))
         self._reference_step: int | None = None  # the node's current step (stamp window)
         self._outside: dict[str, list[int]] = {}  # out-of-window run per input
-        self._report = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, RELIABLE_QOS)
+        self._report = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, OUTPUT_QOS)
         self._report_block: int | None = None  # step // REPORT_STEPS of the latest report
         self._report_name = input_report_name(self.get_fully_qualified_name())
         # First, so that when a reset and the new step's inputs are ready together the
@@ -312,7 +313,7 @@ class StepNode(Node):
         """Sim time of step k [s]."""
         return step * self.period
 
-    def publisher(self, msg_type: type, topic: str, qos=RELIABLE_QOS):
+    def publisher(self, msg_type: type, topic: str, qos=OUTPUT_QOS):
         """A publisher of the node's outputs (they are published as CDR bytes)."""
         return self.create_publisher(msg_type, topic, qos)
 

@@ -58,6 +58,9 @@ from quadftc_ros.core.types import EstimatedState, FaultEstimate, Wrench
 
 __all__ = ['FdiConfig', 'FaultDetector', 'load_fdi_config', 'ISOLATION']
 
+#: Outputs whose effectiveness is kept (the rate loop mixes with one a few steps old).
+_PUBLISHED_KEPT = 16
+
 #: (axis index 0 = p / 1 = q, sign of the residual) that isolates motors 1..4 (FLU frame).
 ISOLATION = ((1, +1.0), (0, -1.0), (1, -1.0), (0, +1.0))
 
@@ -186,6 +189,15 @@ class FaultDetector:
         return self._timing_skips
 
     @property
+    def held_tests(self) -> int:
+        """Gap samples tested over two steps on a held command since the last reset.
+
+        odom(k-1) and wrench(k-1) both missing, wrench(k-2) in: the step the estimator
+        lost (the rate loop had nothing to compute on, so the motors held command k-2).
+        """
+        return self._held_tests
+
+    @property
     def last_timing(self) -> str:
         """Why the last sample was skipped, '' when it was usable.
 
@@ -223,7 +235,14 @@ class FaultDetector:
         self._threshold = np.array([self._config.p_threshold, self._config.q_threshold])
         self._tested = 0  # residual samples since reset
         self._timing_skips = 0
+        self._held_tests = 0
         self._last_timing = ''
+        # The effectiveness of every output, keyed by its step (stamps) or its output count
+        # (no stamps): the rate loop mixes wrench(j) with the status of step j - 1 (Eq 47),
+        # so the speeds it commanded follow from the wrench and that effectiveness.
+        self._published: dict[int, np.ndarray] = {}
+        self._outputs = 0
+        self._mix_eff: np.ndarray | None = None  # of the wrench being processed
         self.clear()
 
     def clear(self) -> None:
@@ -233,15 +252,31 @@ class FaultDetector:
         self._detected_at = np.full(4, np.nan)
         self._samples: list[list[float]] = [[] for _ in range(4)]
 
-    def _estimate(self, t: float) -> FaultEstimate:
+    def _estimate(self, t: float, key: int | None = None) -> FaultEstimate:
+        """The output at t; ``key`` (step or output count) records its effectiveness."""
+        if key is not None and key not in self._published:
+            self._published[key] = self._effectiveness.copy()
+            if len(self._published) > _PUBLISHED_KEPT:
+                del self._published[min(self._published)]
         return FaultEstimate(t=t, effectiveness=self._effectiveness.copy(),
                              detected=self._detected.copy(),
                              detected_at=self._detected_at.copy())
 
     def _command_speeds(self, wrench: Wrench) -> np.ndarray:
-        """Eq 8 of the commanded wrench as rotor speeds [rad/s], inside the motor limits."""
+        """Eq 8 of the commanded wrench as rotor speeds [rad/s], inside the motor limits.
+
+        The wrench is what the fault-aware mixer delivers, Eq 7 of the effective thrusts
+        E_i = e_i b Omega_i^2 (core/mixer.py). With the effectiveness e it mixed with
+        (``_mix_eff``: the status published the step before the wrench) below one, the
+        speeds it commanded are sqrt(E_i / (e_i b)) (Eq 47); a motor it treats as lost has
+        E_i = 0 and runs at the minimum speed. Without that the lag model would take the
+        reconfigured motors for nominal ones (docs/fdi.md, "After /fdi/clear").
+        """
         af = self._airframe
         thrusts = thrusts_from_wrench(af, [wrench.thrust, *wrench.torque])
+        eff = self._mix_eff
+        if eff is not None and bool(np.any(eff < 1.0)):
+            thrusts = np.divide(thrusts, eff, out=np.zeros(4), where=eff > 0.0)
         speeds = np.sqrt(np.maximum(thrusts, 0.0) / af.thrust_coefficient)
         return np.clip(speeds, af.motor_speed_min, af.motor_speed_max)
 
@@ -306,7 +341,7 @@ class FaultDetector:
                 self._skip('duplicate step' if behind == 0 else
                            f'late: {behind} step{"s" if behind > 1 else ""} behind')
                 self._residual = np.full(3, np.nan)
-                return self._estimate(t)
+                return self._estimate(t, step)
         if self._prev_t is not None and t <= self._prev_t:
             raise ValueError(f'stale estimate: t = {t} s is not after {self._prev_t} s')
         rates = np.asarray(est.body_rates, dtype=float)
@@ -319,11 +354,21 @@ class FaultDetector:
         testable = usable and wrench_ok and not broken and self._prev_rates is not None
         if step is not None:
             wrench_at = step - 1 if wrench_step is None else wrench_step
-            self._follow_stamped(t, dt, step, rates, previous_wrench if wrench_ok else None,
-                                 wrench_at, testable)
+            self._mix_eff = self._mixed_with(wrench_at - 1)
+            # The step the estimator lost (no odom, so no wrench either: the motors held
+            # the last command) is tested over both steps (docs/fdi.md, "Timing faults").
+            held = (broken == 'gap 2 steps' and usable and wrench_ok and math.isfinite(dt)
+                    and self._prev_rates is not None and wrench_step == step - 2)
+            if self._follow_stamped(t, dt, step, rates,
+                                    previous_wrench if wrench_ok else None, wrench_at,
+                                    testable, held):
+                broken = ''
+                self._held_tests += 1
         elif testable:
+            self._mix_eff = self._mixed_with(self._outputs - 1)
             self._detect(t, dt, rates, previous_wrench)
         elif wrench_ok:
+            self._mix_eff = self._mixed_with(self._outputs - 1)
             # Without stamps the wrench's step is unknown: the lag follows it over dt.
             self._advance_lag(previous_wrench, dt)
         if broken:
@@ -333,7 +378,18 @@ class FaultDetector:
         self._prev_t = t
         self._prev_step = step
         self._prev_rates = rates.copy() if usable else None
-        return self._estimate(t)
+        self._outputs += 1
+        return self._estimate(t, step if step is not None else self._outputs)
+
+    def _mixed_with(self, key: int) -> np.ndarray | None:
+        """Effectiveness the rate loop mixed a wrench with: the newest output up to ``key``.
+
+        None (healthy) before any output. ``key`` is the step of the status the wrench's
+        step used (stamps), or the output count two updates back (no stamps: update n gets
+        the wrench of step n-1, which was mixed with the output of update n-2).
+        """
+        older = [k for k in self._published if k <= key]
+        return self._published[max(older)] if older else None
 
     def _continuity(self, step: int | None, dt: float, wrench: Wrench | None,
                     wrench_step: int | None) -> str:
@@ -364,35 +420,48 @@ class FaultDetector:
         self._last_timing = reason
 
     def _follow_stamped(self, t: float, dt: float, step: int, rates: np.ndarray,
-                        wrench: Wrench | None, wrench_at: int, testable: bool) -> None:
+                        wrench: Wrench | None, wrench_at: int, testable: bool,
+                        held: bool = False) -> bool:
         """Motor-lag bookkeeping with stamps, then the test if the sample is testable.
 
         The lag model runs on the wrench of every step, each at its own stamp
         ``wrench_at``; its state is at the start of step ``_lag_step``. A wrench older than
         that adds nothing, one not before ``step`` cannot have acted yet; the steps whose
         wrench never came (lost, late, or handed in with no odom) are a hole, filled when
-        the next wrench comes (:meth:`_fill_hole`).
+        the next wrench comes (:meth:`_fill_hole`). With ``held`` (a 2-step gap whose
+        wrench is of step - 2) and no hole before that wrench, the two steps are tested
+        together with the motors holding it (:meth:`_detect_held`). Returns whether that
+        test was made.
         """
         if wrench is None or wrench_at >= step:
-            return
+            return False
         if self._lag_step is not None:
             if wrench_at < self._lag_step:
-                return  # already past: the lag state is newer than this wrench
+                return False  # already past: the lag state is newer than this wrench
+            held = held and wrench_at == self._lag_step
             self._fill_hole(wrench, wrench_at - self._lag_step)
+        else:
+            held = False
+        held = held and self._speed_act is not None and self._lag_target is not None
         # The step of this wrench lasts dt when it is the last one before a consecutive odom.
         last = wrench_at == step - 1 and self._prev_step == step - 1 and math.isfinite(dt)
         before = self._lag_target
-        if testable:
+        decay = math.exp(-self._airframe.motor_bandwidth * self._config.period)
+        if held:
+            self._detect_held(t, dt, rates, wrench, before, decay)
+        elif testable:
             self._detect(t, dt, rates, wrench)
         else:
             self._advance_lag(wrench, dt if last else self._config.period
                               if self._lag_step is not None else math.nan)
         if before is not None:  # the largest recent step change of the commanded speeds
-            decay = math.exp(-self._airframe.motor_bandwidth * self._config.period)
             change = np.abs(self._lag_target - before)
             self._change = change if self._change is None \
                 else np.maximum(self._change * decay, change)
-        self._lag_step = wrench_at + 1
+            if held:
+                self._change = self._change * decay  # and one step without a command
+        self._lag_step = wrench_at + (2 if held else 1)
+        return held
 
     def _fill_hole(self, wrench: Wrench, steps: int) -> None:
         """Bring the lag state over ``steps`` steps whose wrench never came.
@@ -515,11 +584,89 @@ class FaultDetector:
         self._threshold = threshold
         self._speed_act = end_speeds
         self._prev_cmd_torque = cmd_torque.copy()
+        self._judge(t, residual, threshold, mean_thrusts)
+
+    def _detect_held(self, t: float, dt: float, rates: np.ndarray, wrench: Wrench,
+                     before: np.ndarray, decay: float) -> None:
+        """Residual over two steps whose second had no command: the motors held this one.
+
+        odom(k-1) is missing and the wrench handed in with odom(k) is wrench(k-2): the step
+        the estimator lost (a lost IMU sample), on which no node computed, so the motors
+        flew command k-2 over both steps (the simulator keeps its newest command). The
+        lag model runs on wrench(k-2) over both, and the residual is
+
+            r = [omega(k) - omega(k-2)] - sum over the two steps of Ts I^-1 [tau - w x Iw]
+
+        A fault in either step shows in full (one that started in the first shows twice).
+        Should a wrench(k-1) exist after all (odom(k-1) and wrench(k-1) both lost on the
+        way to this node), the motors ran towards it in the second step: its speeds are
+        taken within the largest recent step change of the commands of wrench(k-2)'s, the
+        bound the hole fill uses (:meth:`_fill_hole`), and its torque widens the threshold.
+        """
+        cfg = self._config
+        inertia = self._inertia
+        period = 0.5 * dt
+        omega0 = self._prev_rates
+        first, end_first = self._lagged_thrusts(wrench, period)
+        self._speed_act = end_first
+        torque_first = wrench_from_thrusts(self._airframe, first)[1:]
+        step_first = period * (torque_first - np.cross(omega0, inertia * omega0)) / inertia
+        widening = np.zeros(2)
+        held = self._record_target()
+        if self._torque_unc is not None or held is not None:
+            widening = widening + self._uncertainty_widening(period, held)
+            self._grow_uncertainty(period, held)
+        # Second step: the same command, unless an unseen one of that step came in.
+        target = self._lag_target
+        spread = np.abs(target - before)
+        if self._change is not None:
+            spread = np.maximum(self._change * decay, spread)
+        unseen = self._torque_bound(spread)
+        second, end_second = self._lagged_thrusts(wrench, period)
+        self._speed_act = end_second
+        omega1 = omega0 + step_first
+        torque_second = wrench_from_thrusts(self._airframe, second)[1:]
+        step_second = period * (torque_second - np.cross(omega1, inertia * omega1)) / inertia
+        held = self._record_target()
+        a = self._airframe.motor_bandwidth * period
+        m1 = (1.0 - math.exp(-a)) / a
+        widening = widening + self._uncertainty_widening(period, held) \
+            + period * unseen * (1.0 - m1) / inertia[:2]
+        self._grow_uncertainty(period, held)
+        # What an unseen command would leave in the lag state (carried on as a hole's is).
+        self._torque_unc = unseen * (1.0 - decay) if self._torque_unc is None \
+            else self._torque_unc + unseen * (1.0 - decay)
+        residual = (rates - omega0) - (step_first + step_second)
+        self._residual = residual
+        cmd_torque = np.asarray(wrench.torque, dtype=float)
+        change = np.zeros(3) if self._prev_cmd_torque is None else \
+            np.abs(period * (cmd_torque - self._prev_cmd_torque) / inertia)
+        threshold = np.array([cfg.p_threshold, cfg.q_threshold]) + \
+            cfg.command_change_gain * change[:2] + widening
+        self._threshold = threshold
+        self._prev_cmd_torque = cmd_torque.copy()
+        # Eqs 48-49 over both steps: exact for a fault present in both, half the loss for
+        # one that started in the second (the next one-step sample is then the larger).
+        self._judge(t, residual, threshold, first + second)
+
+    def _judge(self, t: float, residual: np.ndarray, threshold: np.ndarray,
+               thrusts: np.ndarray) -> None:
+        """Magnitude samples of fresh detections, then isolation of a new one.
+
+        Args:
+            t: time of the sample [s].
+            residual: r [rad/s, body FLU] over the sample's interval.
+            threshold: roll and pitch thresholds [rad/s].
+            thrusts: each motor's mean thrust over the interval times its steps [N]
+                (Eqs 48-49 divide by it and by Ts).
+
+        """
+        cfg = self._config
         # Refine magnitudes of fresh detections (the first magnitude_samples samples).
         for motor in range(4):
             samples = self._samples[motor]
             if self._detected[motor] and len(samples) < cfg.magnitude_samples:
-                samples.append(self._loss_from_residual(motor, residual, mean_thrusts))
+                samples.append(self._loss_from_residual(motor, residual, thrusts))
                 # The largest, not the mean: a fault that starts inside a step shows only
                 # part of its jump in the first sample, the next one carries all of it.
                 self._effectiveness[motor] = 1.0 - float(np.clip(max(samples), 0.0, 1.0))
@@ -534,7 +681,7 @@ class FaultDetector:
         if scores[motor] > 1.0:
             self._detected[motor] = True
             self._detected_at[motor] = t
-            loss = self._loss_from_residual(motor, residual, mean_thrusts)
+            loss = self._loss_from_residual(motor, residual, thrusts)
             self._samples[motor] = [loss]
             self._effectiveness[motor] = 1.0 - float(np.clip(loss, 0.0, 1.0))
 

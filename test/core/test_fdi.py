@@ -15,8 +15,9 @@ import yaml
 
 from quadftc_ros.core.airframe import default_config_dir, load_airframe
 from quadftc_ros.core.fdi import FaultDetector, FdiConfig, load_fdi_config
-from quadftc_ros.core.fdi_calibration import PAPER_TABLE2_DPS, run_fault, run_nominal
+from quadftc_ros.core.fdi_calibration import PAPER_TABLE2_DPS, make_loop, run_fault, run_nominal
 from quadftc_ros.core.fdi_calibration import main as calibration_main
+from quadftc_ros.core.simulator import FaultEvent
 from quadftc_ros.core.types import EstimatedState, Wrench
 
 NOMINAL = load_airframe(section='nominal')
@@ -202,3 +203,23 @@ def test_committed_table_is_within_5_percent_of_the_papers_table_2():
         for loss, row in motor['jumps'].items():
             np.testing.assert_allclose(abs(row['jump_dps']), PAPER_TABLE2_DPS[float(loss)],
                                        rtol=0.05)
+
+
+def test_a_persisting_fault_is_reidentified_at_its_size_after_clear():
+    """/fdi/clear during a 40 % loss (issue 17): found again at once, within 3 pp.
+
+    The rate loop mixes with the published effectiveness (Eq 47), so while the fault is
+    latched motor 2 runs faster than Eq 8 of the wrench says; the residual's lag model
+    follows those speeds, and the first sample after the clear shows the whole loss.
+    """
+    loop, _, detector = make_loop(seed=3, faults=[FaultEvent(t=1.0, motor_index=1, loss=0.4)])
+    loop.run(2.0)
+    assert detector.last.detected[1]
+    detector.detector.clear()
+    t_clear = detector.last.t
+    for _ in range(30):
+        loop.step()
+    fault = detector.last
+    np.testing.assert_array_equal(fault.detected, [False, True, False, False])
+    assert t_clear < fault.detected_at[1] <= t_clear + TS + 1e-9
+    np.testing.assert_allclose(fault.effectiveness[1], 0.60, atol=0.03)

@@ -230,6 +230,59 @@ def test_a_30pct_fault_right_after_a_skipped_sample_is_detected_within_2_samples
     np.testing.assert_allclose(out.effectiveness[0], 0.70, atol=0.01)
 
 
+def _lost_step(wrenches: list[Wrench], lost: int) -> list[Wrench]:
+    """What the motors flew when the estimator lost step ``lost``: command lost-1 held."""
+    flown = list(wrenches)
+    flown[lost] = wrenches[lost - 1]
+    return flown
+
+
+def _feed_around_a_lost_step(detector, rates, wrenches, lost: int, end: int):
+    """odom(lost) and wrench(lost) never come; odom(lost+1) brings wrench(lost-1)."""
+    _feed(detector, rates, wrenches, range(lost))
+    out = _feed(detector, rates, wrenches, [lost + 1], [lost - 1])
+    residual, threshold = detector.last_residual[:2], detector.last_threshold
+    out = _feed(detector, rates, wrenches, range(lost + 2, end)) or out
+    return out, residual, threshold
+
+
+def test_the_step_the_estimator_lost_is_tested_over_two_steps_on_the_held_command():
+    wrenches = _manoeuvre(40)
+    flown = _lost_step(wrenches, 20)
+    rates = _fly(flown)
+    detector = FaultDetector(CONFIG, NOMINAL)
+    out, residual, _ = _feed_around_a_lost_step(detector, rates, flown, 20, 40)
+    # The rates follow the held command exactly: the 2-step residual is rounding only.
+    np.testing.assert_allclose(residual, 0.0, atol=1e-9)
+    assert detector.held_tests == 1 and detector.timing_skips == 0
+    assert not out.any_detected
+    np.testing.assert_allclose(detector.last_residual[:2], 0.0, atol=1e-9)
+
+
+def test_a_fault_in_the_lost_step_is_detected_at_the_next_sample_and_sized_after():
+    hover = [HOVER] * 40
+    rates = _fly(hover, loss_from=20, loss=0.3, motor=0)      # shows first in rates[21]
+    detector = FaultDetector(CONFIG, NOMINAL)
+    out, _, _ = _feed_around_a_lost_step(detector, rates, hover, 20, 23)
+    assert out.detected[0] and not out.detected[1:].any()
+    assert out.detected_at[0] == pytest.approx(21 * TS)
+    # The 2-step sample alone gives half (the loss was in one of its two steps); the
+    # next one-step sample gives all of it and the larger is kept.
+    np.testing.assert_allclose(out.effectiveness[0], 0.70, atol=0.01)
+
+
+def test_an_unseen_command_in_the_lost_step_stays_inside_the_widened_threshold():
+    """odom(20) and wrench(20) both lost on the way to the FDI, the motors flew wrench(20)."""
+    wrenches = _manoeuvre(40)                                  # rates up to 20 deg/s
+    rates = _fly(wrenches)
+    detector = FaultDetector(CONFIG, NOMINAL)
+    out, residual, threshold = _feed_around_a_lost_step(detector, rates, wrenches, 20, 40)
+    assert detector.held_tests == 1
+    assert np.all(np.abs(residual) > 1e-4)                     # the held guess is wrong ...
+    assert np.all(np.abs(residual) < threshold)                # ... within its allowance
+    assert not out.any_detected
+
+
 def test_stamps_change_nothing_for_a_continuous_stream():
     """Consecutive steps and paired wrenches: the same numbers as without stamps."""
     wrenches = _manoeuvre(40, amplitude=0.05)

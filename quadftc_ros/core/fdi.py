@@ -172,6 +172,7 @@ class FaultDetector:
         self._airframe = airframe
         self._inertia = np.array(airframe.inertia, dtype=float)
         self._allocation = allocation_matrix(airframe)
+        self._detected = np.zeros(4, dtype=bool)
         self.reset()
 
     @property
@@ -245,12 +246,24 @@ class FaultDetector:
         self._mix_eff: np.ndarray | None = None  # of the wrench being processed
         self.clear()
 
-    def clear(self) -> None:
-        """Un-latch every detection (the residual history is kept)."""
+    def clear(self) -> FaultEstimate | None:
+        """Un-latch every detection (the residual history is kept).
+
+        Returns:
+            What was latched (at the last sample's time), or None if nothing was. A fault
+            still present is found again at the next tested sample, at its size: the lag
+            model knows the motors run on the reconfigured mix (docs/fdi.md).
+
+        """
+        cleared = None
+        if bool(np.any(self._detected)):
+            t = self._prev_t if self._prev_t is not None else math.nan
+            cleared = self._estimate(t)
         self._effectiveness = np.ones(4)
         self._detected = np.zeros(4, dtype=bool)
         self._detected_at = np.full(4, np.nan)
         self._samples: list[list[float]] = [[] for _ in range(4)]
+        return cleared
 
     def _estimate(self, t: float, key: int | None = None) -> FaultEstimate:
         """The output at t; ``key`` (step or output count) records its effectiveness."""

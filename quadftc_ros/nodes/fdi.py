@@ -17,12 +17,12 @@ from std_srvs.srv import Trigger
 
 from quadftc_ros import wire
 from quadftc_ros.core.fdi import FaultDetector, FdiConfig
-from quadftc_ros.core.types import EstimatedState, Wrench
+from quadftc_ros.core.types import EstimatedState, FaultEstimate, Wrench
 from quadftc_ros.nodes.common import ParamSpec, run_node
 from quadftc_ros.nodes.control_common import OdomDrivenNode
 from quadftc_ros.nodes.step_node import StepInput
 
-__all__ = ['FdiNode', 'main']
+__all__ = ['FdiNode', 'clear_message', 'main']
 
 _DEFAULTS = FdiConfig()
 _NO_WRENCH = 'no wrench before the first one'
@@ -86,9 +86,9 @@ class FdiNode(OdomDrivenNode):
         self._detected_before = 0
 
     def _on_clear(self, request: Trigger.Request, response: Trigger.Response):
-        self.detector.clear()
+        cleared = self.detector.clear()
         self._detected_before = 0
-        response.success, response.message = True, 'FDI detections cleared'
+        response.success, response.message = True, clear_message(cleared)
         return response
 
     def compute(self, step: int, est: EstimatedState, secondary: dict[str, Any],
@@ -117,6 +117,20 @@ class FdiNode(OdomDrivenNode):
                 f'rotor fault detected at t={fault.t:.3f} s: effectiveness '
                 f'{[round(float(e), 3) for e in fault.effectiveness]}')
         self._detected_before = detected
+
+
+def clear_message(cleared: FaultEstimate | None) -> str:
+    """The /fdi/clear response: what was un-latched, with its estimate and detection time.
+
+    e.g. 'FDI detections cleared at t=2.340 s: motor_2 (effectiveness 0.600, detected at
+    1.010 s)'; a fault still there is reported again with a later detected_at.
+    """
+    if cleared is None:
+        return 'FDI detections cleared: none was latched'
+    motors = ', '.join(
+        f'motor_{i + 1} (effectiveness {cleared.effectiveness[i]:.3f}, detected at '
+        f'{cleared.detected_at[i]:.3f} s)' for i in range(4) if cleared.detected[i])
+    return f'FDI detections cleared at t={cleared.t:.3f} s: {motors}'
 
 
 def main(args=None) -> int:

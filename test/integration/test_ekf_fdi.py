@@ -3,8 +3,9 @@
 A 40 % loss on motor 2 is injected through the sim's `motor_loss` parameter (the standard
 parameter service, as `ros2 param set /sim motor_loss ...` does) while hovering; /fdi/status
 must report motor_2 with effectiveness 0.60 +- 0.03 and no other motor. Then the latch is
-checked: /fdi/clear un-latches (the fault is still there, so it is found again later), and a
-/sim/reset (new /sim/episode) clears everything.
+checked: /fdi/clear un-latches and says what it cleared (the fault is still there, so it is
+found again right after, at 0.60 +- 0.03), and a /sim/reset (new /sim/episode) clears
+everything.
 """
 
 import math
@@ -75,7 +76,11 @@ def test_motor_2_loss_of_40_percent_is_reported_on_fdi_status(ros_graph):
     assert (last.header.frame_id, last.child_frame_id) == ('map', 'base_link')
     assert np.all(np.diag(np.reshape(last.pose.covariance, (6, 6))) > 0.0)
     steps = [stamp_nanoseconds(m.header.stamp) // TS_NS for m in odom]
-    assert steps == list(range(steps[0], steps[-1] + 1))
+    # The sim republishes a step it is still waiting on (republish_period) and each node
+    # passes the copy on, so on a loaded machine a step can come more than once (seen: step
+    # 0 five times); what holds is every step, in order.
+    assert steps == sorted(steps)
+    assert sorted(set(steps)) == list(range(steps[0], steps[-1] + 1))
     # The sim publishes ground truth after the sensors, so the probe may hold odom(k)
     # before truth(k): wait for the truth of the last estimate before comparing.
     recent = list(odom[-50:])
@@ -136,22 +141,39 @@ def test_motor_2_loss_of_40_percent_is_reported_on_fdi_status(ros_graph):
     assert later.detected[1] and later.detected_at[1] == fault.detected_at[1]
     assert later.effectiveness[1] == fault.effectiveness[1]
 
-    # /fdi/clear un-latches; the loss is still there, so it is detected again, later.
-    # Count from before the call: the un-latched status can arrive before the response does,
-    # and the loss may be detected again within a few steps.
-    n = len(status)
+    # /fdi/clear un-latches; the loss is still there, so it is found again, at its size
+    # (issue 17: it was re-identified as 15 %). What is guaranteed, whatever the load: the
+    # response names what was cleared, and a later status carries a detection whose
+    # detected_at is after the cleared one (an un-latched status in between is not: the
+    # fault is found again at the first sample after the clear).
     response = ros_graph.call(Trigger, '/fdi/clear')
     assert response.success
-    ros_graph.spin_until(lambda: len(status) > n + 30, 30.0, 'status after clear')
-    after = [diagnostics_to_fault_estimate(m) for m in status[n:]]
-    assert any(not f.detected[1] for f in after)
-    again = [f for f in after if f.detected[1]]
-    assert again and again[-1].detected_at[1] > fault.detected_at[1]
-    assert not any(f.detected[[0, 2, 3]].any() for f in after)
+    assert f'motor_2 (effectiveness {fault.effectiveness[1]:.3f}, detected at ' \
+        f'{fault.detected_at[1]:.3f} s)' in response.message, response.message
+    t_cleared = float(response.message.split('cleared at t=')[1].split(' s')[0])
+    assert t_cleared >= later.t
+
+    def found_again() -> bool:
+        estimate = diagnostics_to_fault_estimate(status[-1])
+        return bool(estimate.detected[1]) and estimate.detected_at[1] > t_cleared \
+            and _t(status[-1]) >= estimate.detected_at[1] + 0.015
+
+    ros_graph.spin_until(found_again, 30.0, 'motor_2 found again after the clear')
+    again = diagnostics_to_fault_estimate(status[-1])
+    print(f'cleared at {t_cleared:.2f} s, found again at {again.detected_at[1]:.2f} s, '
+          f'effectiveness {again.effectiveness}')
+    np.testing.assert_array_equal(again.detected, [False, True, False, False])
+    assert again.detected_at[1] <= t_cleared + 0.05       # within a few samples
+    np.testing.assert_allclose(again.effectiveness[1], 0.60, atol=0.03)
+    np.testing.assert_allclose(again.effectiveness[[0, 2, 3]], 1.0)
 
     # A sim reset (new /sim/episode, motor_loss back to its initial value) clears the FDI.
-    assert ros_graph.call(Trigger, '/sim/reset').success
-    n = len(status)
-    ros_graph.spin_until(lambda: len(status) > n + 30, 30.0, 'status after reset')
-    assert not diagnostics_to_fault_estimate(status[-1]).any_detected
+    # The probe may be seconds of sim time behind the graph on a loaded machine, so look at
+    # the statuses stamped after the reset, not at the newest one collected.
+    reset = ros_graph.call(Trigger, '/sim/reset')
+    assert reset.success
+    t_reset = float(reset.message.split(' at t=')[1].split(' s')[0])
+    new_episode = lambda: [m for m in status if _t(m) > t_reset]  # noqa: E731
+    ros_graph.spin_until(lambda: len(new_episode()) > 30, 60.0, 'status after reset')
+    assert not any(diagnostics_to_fault_estimate(m).any_detected for m in new_episode())
     assert math.isfinite(_t(status[-1]))

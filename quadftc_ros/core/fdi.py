@@ -263,6 +263,9 @@ class FaultDetector:
         self._detected = np.zeros(4, dtype=bool)
         self._detected_at = np.full(4, np.nan)
         self._samples: list[list[float]] = [[] for _ in range(4)]
+        # (motor, loss) of a residual beyond a threshold that rests on unseen-command
+        # bounds, waiting for the next tested sample to confirm it (:meth:`_judge`).
+        self._candidate: tuple[int, float] | None = None
         return cleared
 
     def _estimate(self, t: float, key: int | None = None) -> FaultEstimate:
@@ -590,14 +593,16 @@ class FaultDetector:
         threshold = np.array([cfg.p_threshold, cfg.q_threshold]) + \
             cfg.command_change_gain * change[:2]
         held = self._record_target()
+        widening = None
         if self._torque_unc is not None or held is not None:
             # Only after a hole in the wrench stream (stamps) or with hold_steps > 0.
-            threshold = threshold + self._uncertainty_widening(dt, held)
+            widening = self._uncertainty_widening(dt, held)
+            threshold = threshold + widening
             self._grow_uncertainty(dt, held)
         self._threshold = threshold
         self._speed_act = end_speeds
         self._prev_cmd_torque = cmd_torque.copy()
-        self._judge(t, residual, threshold, mean_thrusts)
+        self._judge(t, residual, threshold, mean_thrusts, widening)
 
     def _detect_held(self, t: float, dt: float, rates: np.ndarray, wrench: Wrench,
                      before: np.ndarray, decay: float) -> None:
@@ -660,11 +665,17 @@ class FaultDetector:
         self._prev_cmd_torque = cmd_torque.copy()
         # Eqs 48-49 over both steps: exact for a fault present in both, half the loss for
         # one that started in the second (the next one-step sample is then the larger).
-        self._judge(t, residual, threshold, first + second)
+        self._judge(t, residual, threshold, first + second, widening)
 
     def _judge(self, t: float, residual: np.ndarray, threshold: np.ndarray,
-               thrusts: np.ndarray) -> None:
+               thrusts: np.ndarray, widening: np.ndarray | None = None) -> None:
         """Magnitude samples of fresh detections, then isolation of a new one.
+
+        A residual beyond the threshold by less than the widening again (it would not
+        fire with those bounds doubled) is a candidate only, confirmed by the next tested
+        sample: the bounds come from the recent commands and a command that was never
+        seen can exceed them (docs/fdi.md, "Timing faults"), but its error fades through
+        the motor lag while a thrust loss leaves the same residual sample after sample.
 
         Args:
             t: time of the sample [s].
@@ -672,6 +683,8 @@ class FaultDetector:
             threshold: roll and pitch thresholds [rad/s].
             thrusts: each motor's mean thrust over the interval times its steps [N]
                 (Eqs 48-49 divide by it and by Ts).
+            widening: the part of ``threshold`` that bounds what the lag model cannot
+                know (holes, possibly held or unseen commands) [rad/s], or None.
 
         """
         cfg = self._config
@@ -691,12 +704,20 @@ class FaultDetector:
         for motor, (axis, sign) in enumerate(ISOLATION):
             scores[motor] = sign * residual[axis] / threshold[axis]
         motor = int(np.argmax(scores))
+        candidate, self._candidate = self._candidate, None
         if scores[motor] > 1.0:
+            loss = self._loss_from_residual(motor, residual, thrusts)
+            axis, sign = ISOLATION[motor]
+            if widening is not None and candidate is None and \
+                    sign * residual[axis] <= threshold[axis] + widening[axis]:
+                self._candidate = (motor, loss)
+                return
             self._detected[motor] = True
             self._detected_at[motor] = t
-            loss = self._loss_from_residual(motor, residual, thrusts)
-            self._samples[motor] = [loss]
-            self._effectiveness[motor] = 1.0 - float(np.clip(loss, 0.0, 1.0))
+            self._samples[motor] = [loss] if candidate is None or candidate[0] != motor \
+                else [candidate[1], loss]
+            self._effectiveness[motor] = 1.0 - float(np.clip(max(self._samples[motor]),
+                                                             0.0, 1.0))
 
     def _loss_from_residual(self, motor: int, residual: np.ndarray,
                             thrusts: np.ndarray) -> float:

@@ -464,8 +464,15 @@ class FaultDetector:
         before = self._lag_target
         decay = math.exp(-self._airframe.motor_bandwidth * self._config.period)
         if held:
+            # Tested on a copy of the lag state: the state itself goes on as for a skipped
+            # sample (step k-1 a hole, filled when the next wrench comes), so a wrong guess
+            # about the missing step costs this test only, never the next ones.
+            saved = (self._speed_act, self._lag_target, list(self._recent),
+                     self._torque_unc, self._prev_cmd_torque)
             self._detect_held(t, dt, rates, wrench, before, decay)
-        elif testable:
+            (self._speed_act, self._lag_target, self._recent, self._torque_unc,
+             self._prev_cmd_torque) = saved
+        if testable:
             self._detect(t, dt, rates, wrench)
         else:
             self._advance_lag(wrench, dt if last else self._config.period
@@ -474,9 +481,7 @@ class FaultDetector:
             change = np.abs(self._lag_target - before)
             self._change = change if self._change is None \
                 else np.maximum(self._change * decay, change)
-            if held:
-                self._change = self._change * decay  # and one step without a command
-        self._lag_step = wrench_at + (2 if held else 1)
+        self._lag_step = wrench_at + 1
         return held
 
     def _fill_hole(self, wrench: Wrench, steps: int) -> None:
@@ -620,6 +625,7 @@ class FaultDetector:
         way to this node), the motors ran towards it in the second step: its speeds are
         taken within the largest recent step change of the commands of wrench(k-2)'s, the
         bound the hole fill uses (:meth:`_fill_hole`), and its torque widens the threshold.
+        The caller restores the lag state afterwards (only this test uses the guess).
         """
         cfg = self._config
         inertia = self._inertia
@@ -650,10 +656,6 @@ class FaultDetector:
         m1 = (1.0 - math.exp(-a)) / a
         widening = widening + self._uncertainty_widening(period, held) \
             + period * unseen * (1.0 - m1) / inertia[:2]
-        self._grow_uncertainty(period, held)
-        # What an unseen command would leave in the lag state (carried on as a hole's is).
-        self._torque_unc = unseen * (1.0 - decay) if self._torque_unc is None \
-            else self._torque_unc + unseen * (1.0 - decay)
         residual = (rates - omega0) - (step_first + step_second)
         self._residual = residual
         cmd_torque = np.asarray(wrench.torque, dtype=float)

@@ -256,7 +256,9 @@ def test_the_step_the_estimator_lost_is_tested_over_two_steps_on_the_held_comman
     np.testing.assert_allclose(residual, 0.0, atol=1e-9)
     assert detector.held_tests == 1 and detector.timing_skips == 0
     assert not out.any_detected
-    np.testing.assert_allclose(detector.last_residual[:2], 0.0, atol=1e-9)
+    # Afterwards the lag state goes on as after a skip (the step a hole filled from both
+    # sides, not the guess): within 1e-3 of the threshold's 3.5e-2 rad/s.
+    assert np.all(np.abs(detector.last_residual[:2]) < 1e-3)
 
 
 def test_a_fault_in_the_lost_step_is_detected_at_the_next_sample_and_sized_after():

@@ -285,6 +285,44 @@ def test_an_unseen_command_in_the_lost_step_stays_inside_the_widened_threshold()
     assert not out.any_detected
 
 
+def _marginal_jump(wrenches, rates, k: int) -> tuple[float, float]:
+    """A roll-rate jump [rad/s] at sample k just beyond the hold_steps threshold.
+
+    Beyond the widened threshold by half of its widening (the part that the hold
+    allowance adds over the plain threshold), so it is within the widening again.
+    """
+    widened = FaultDetector(FdiConfig(settle_samples=0, hold_steps=2), NOMINAL)
+    plain = FaultDetector(CONFIG, NOMINAL)
+    _feed(widened, rates, wrenches, range(k + 1))
+    _feed(plain, rates, wrenches, range(k + 1))
+    threshold, base = widened.last_threshold[0], plain.last_threshold[0]
+    assert threshold > base + 1e-3                      # the commands move: a widening
+    return -(threshold + 0.5 * (threshold - base)), threshold
+
+
+def test_a_marginal_residual_resting_on_the_command_bounds_needs_a_second_sample():
+    """Beyond the threshold by less than the widening: a transient is never reported."""
+    wrenches = _manoeuvre(40, amplitude=0.1)
+    rates = _fly(wrenches)
+    jump, threshold = _marginal_jump(wrenches, rates, 30)
+    # A one-sample rate step (what an unseen command's error does): candidate, dropped.
+    stepped = [r + (np.array([jump, 0.0, 0.0]) if k >= 30 else 0.0)
+               for k, r in enumerate(rates)]
+    detector = FaultDetector(FdiConfig(settle_samples=0, hold_steps=2), NOMINAL)
+    _feed(detector, stepped, wrenches, range(31))
+    assert abs(detector.last_residual[0]) > detector.last_threshold[0]     # beyond it
+    out = _feed(detector, stepped, wrenches, range(31, 40))
+    assert not out.any_detected
+    # A loss leaves its residual sample after sample: confirmed by the next one, reported
+    # then (motor 2: a negative roll residual).
+    ramp = [r + (np.array([jump * (2 * (k - 30) + 1 if k > 30 else 1), 0.0, 0.0])
+                 if k >= 30 else 0.0) for k, r in enumerate(rates)]
+    detector = FaultDetector(FdiConfig(settle_samples=0, hold_steps=2), NOMINAL)
+    assert not _feed(detector, ramp, wrenches, range(31)).any_detected
+    out = _feed(detector, ramp, wrenches, [31])
+    assert out.detected[1] and out.detected_at[1] == pytest.approx(31 * TS)
+
+
 def test_stamps_change_nothing_for_a_continuous_stream():
     """Consecutive steps and paired wrenches: the same numbers as without stamps."""
     wrenches = _manoeuvre(40, amplitude=0.05)

@@ -36,7 +36,13 @@ This module keeps that structure and makes it hold beyond hover:
   sample. With stamps the motor-lag model also runs on every wrench at its own step: the
   steps whose wrench never came are filled from their neighbours, and the speed uncertainty
   this leaves (and, with ``hold_steps``, that of a command the motors may not have received
-  yet) widens the threshold until the lag has forgotten it.
+  yet) widens the threshold until the lag has forgotten it. The step the estimator lost (a
+  2-step gap that brings wrench(k-2)) is tested over both steps on the held command; a
+  residual that exceeds a threshold widened so by less than the widening waits for the next
+  tested sample to confirm it.
+* Reconfigured motors. The wrench is what the fault-aware mixer delivered with the
+  effectiveness the detector published the step before it (Eq 47), so the lag model takes
+  the speeds from both: after ``clear()`` a loss still present shows in full at once.
 """
 
 from __future__ import annotations

@@ -3,7 +3,8 @@
 Computes fdi_status(k) from odom(k) and the wrench commanded at step k-1 (docs/architecture.md
 pipelining) and publishes /fdi/status every step (one DiagnosticStatus per motor, GRAPH.md),
 and /diagnostics once per ``diagnostics_period`` of sim time and at once on a detection.
-Detections stay latched until /fdi/clear (std_srvs/Trigger) or a new /sim/episode.
+Detections stay latched until /fdi/clear (std_srvs/Trigger, its response names what it
+cleared) or a new /sim/episode.
 """
 
 from __future__ import annotations

@@ -172,8 +172,10 @@ def test_motor_2_loss_of_40_percent_is_reported_on_fdi_status(ros_graph):
     # the statuses stamped after the reset, not at the newest one collected.
     reset = ros_graph.call(Trigger, '/sim/reset')
     assert reset.success
+    # The response gives the old episode's time (%g): its last step is stamped there, the
+    # new episode starts at least one step later.
     t_reset = float(reset.message.split(' at t=')[1].split(' s')[0])
-    new_episode = lambda: [m for m in status if _t(m) > t_reset]  # noqa: E731
+    new_episode = lambda: [m for m in status if _t(m) > t_reset + 0.005]  # noqa: E731
     ros_graph.spin_until(lambda: len(new_episode()) > 30, 60.0, 'status after reset')
     assert not any(diagnostics_to_fault_estimate(m).any_detected for m in new_episode())
     assert math.isfinite(_t(status[-1]))

@@ -43,6 +43,8 @@ PENDING_STEPS = 16
 # sustained deadline miss (reported on /sim/status and by the supervisor), not a hiccup.
 OVERLOAD_WINDOW = 100
 OVERLOAD_MIN_OVERRUNS = 5
+#: Steps between two looks for a flight into the world's shapes (World.collision).
+COLLISION_CHECK_STEPS = 10
 #: A new episode starts this many steps after the current one k: every output of the old
 #: episode is stamped k + 1 at most (the pipelined setpoints computed from step k), so no
 #: stamp of the new episode is also one of the old (a message still in flight at the reset,
@@ -82,12 +84,18 @@ class SimSession:
         self.paused = paused
         self.end_time = 0.0
         self.foreign_publishers = ''  # the node's single-writer check of the commands
+        self._world = None
+        self._body_radius = 0.0
         self._command = list(simulator.motor_command)
         self._wait_start: float | None = None
         self._next_due: float | None = None
         self._early: tuple[int, list[float]] | None = None
         self.reset_counters()
         self.set_end_time(end_time)
+
+    def watch_world(self, world, body_radius: float) -> None:
+        """Report flights into the world's shapes (core/world.World.collision) [m]."""
+        self._world, self._body_radius = world, float(body_radius)
 
     def reset_counters(self) -> None:
         """Zero the anomaly counters (on /sim/reset)."""
@@ -99,6 +107,7 @@ class SimSession:
         self.realtime_steps = 0
         self.own_step_answers = 0
         self._overrun_steps: deque[int] = deque()
+        self.collision = ''  # the first flight into a shape this episode, for people
         self._answered_step: int | None = None
         self.accepted_command_step: int | None = None  # newest step a usable command had
         self._realtime_step: int | None = None  # newest step a realtime command answered
@@ -302,6 +311,7 @@ class SimSession:
                                   if self.realtime_steps else nan),
             'motor_loss': ','.join(f'{v:g}' for v in sim.motor_loss),
             'foreign_publishers': self.foreign_publishers,
+            'collision': self.collision,
             'on_ground': sim.on_ground, 'touchdown': down is not None,
             'touchdown_t': down.t if down else nan,
             'touchdown_speed': down.vertical_speed if down else nan,
@@ -311,3 +321,14 @@ class SimSession:
     def _advance(self) -> None:
         self._wait_start = None
         self.simulator.step(self._command)
+        sim = self.simulator
+        # Every COLLISION_CHECK_STEPS steps (10 Hz): a shape is metres across, a vehicle
+        # flying into one stays inside for many steps; per step it would cost the sim ~10 %.
+        if self._world is not None and not self.collision and \
+                sim.step_index % COLLISION_CHECK_STEPS == 0:
+            hit = self._world.collision(sim.state.position, self._body_radius)
+            if hit is not None:
+                shape, depth = hit
+                self.collision = (f'{shape.category} {shape.name} at t={sim.t:.2f} s, '
+                                  f'{depth:.2f} m inside its footprint, '
+                                  f'{shape.height:.1f} m tall')

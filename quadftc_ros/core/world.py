@@ -135,6 +135,26 @@ class World:
             result = np.minimum(result, shape.signed_distance(x, y))
         return result
 
+    def collision(self, position, radius: float) -> tuple[Shape, float] | None:
+        """The shape a body of ``radius`` [m] at ``position`` [m, map] is inside, or None.
+
+        Inside = the footprint grown by ``radius`` and lower than the shape's top (a prism
+        standing on the ground). Returns the shape of the deepest horizontal intrusion and
+        that depth [m]. The simulator has no contact with shapes (only the ground plane):
+        this is how a flight through one is noticed and reported (docs/simulator.md).
+        """
+        x, y, z = (float(v) for v in position[:3])
+        deepest: tuple[Shape, float] | None = None
+        for shape in self.shapes:
+            if z >= self.ground_z + shape.height or abs(x - shape.center[0]) > (
+                    shape.bounding_radius + radius) or abs(y - shape.center[1]) > (
+                    shape.bounding_radius + radius):
+                continue
+            depth = radius - float(shape.signed_distance(x, y))
+            if depth > 0.0 and (deepest is None or depth > deepest[1]):
+                deepest = (shape, depth)
+        return deepest
+
     def height_at(self, x, y) -> np.ndarray:
         """Top of whatever stands at (x, y): ground_z, or ground_z + the tallest shape [m]."""
         result = np.full(np.broadcast(np.asarray(x), np.asarray(y)).shape, self.ground_z)

@@ -51,6 +51,7 @@ class SimNode(Node):
         self._session = SimSession(simulator, self._values['mode'],
                                    self._values['step_timeout'], self._values['paused'],
                                    self._values['end_time'])
+        self._session.watch_world(self._world, self._airframe.body_radius)
         self._out = SimOutputs(self)
         # Newest command only in realtime (fixed at start-up: a later mode change keeps it).
         self.create_subscription(JointState, '/control/motor_command', self._on_command,
@@ -135,6 +136,7 @@ class SimNode(Node):
         # The injected loss goes back to its start-up value (and the parameter with it).
         self.set_parameters([Parameter('motor_loss', value=self._initial_loss)])
         self._session.restart()
+        self._session.watch_world(self._world, self._airframe.body_radius)
         self._episode += 1
         self._out.publish_episode(simulator.step_index)  # first step of the new episode
         self._out.restart()

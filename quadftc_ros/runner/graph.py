@@ -347,6 +347,9 @@ def run_scenario(scenario: Scenario, *, bag: Path | None, domain: int | None = N
                                         [(f.t, f.motor) for f in scenario.faults],
                                         monitor.applied_loss, step_s)
                 problems += monitor.foreign_problems()
+                if monitor.sim_status.get('collision'):
+                    # The sim has no contact with shapes: flying into one is only reported.
+                    problems.append(f"collision ({monitor.sim_status['collision']})")
                 result.problems = problems
                 clean = reason in ('completed', 'landed') and not problems
                 result.reason = reason if not problems else f'{reason} with ' + '; '.join(

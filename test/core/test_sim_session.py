@@ -211,3 +211,38 @@ def test_realtime_keeps_the_newest_step_command_when_they_arrive_out_of_order():
     assert session.command == [400.0] * 4 and session.ignored_commands == 1
     session.on_command(6, [410.0] * 4)
     assert session.command == [410.0] * 4
+
+
+def test_a_flight_into_a_shape_is_reported_once_with_the_shape_and_cleared_on_reset():
+    # The vehicle hovers at 5 m: inside a 6 m tall block's footprint (grown by the body
+    # radius), not inside a 4 m one. The sim has no contact with shapes; it reports.
+    from quadftc_ros.core.world import OBSTACLE, Shape, World
+
+    tall = Shape('block', OBSTACLE, 'box', (0.3, 0.0), 6.0, size=(0.4, 0.4))
+    low = Shape('bench', OBSTACLE, 'box', (0.0, 0.0), 4.0, size=(2.0, 2.0))
+    session = _session()
+    session.watch_world(World('test', (-50, 50, -50, 50), 0.0, (low,)), AIRFRAME.body_radius)
+    for _ in range(20):
+        session.on_command(session.step_index, session.simulator.motor_command)
+    assert session.collision == '' and session.status_values()['collision'] == ''
+    session.watch_world(World('test', (-50, 50, -50, 50), 0.0, (low, tall)),
+                        AIRFRAME.body_radius)
+    for _ in range(20):
+        session.on_command(session.step_index, session.simulator.motor_command)
+    assert session.collision.startswith('obstacle block at t=')
+    assert '6.0 m tall' in session.status_values()['collision']
+    session.restart()
+    assert session.collision == ''
+
+
+def test_world_collision_is_inside_the_grown_footprint_and_below_the_top():
+    from quadftc_ros.core.world import OBSTACLE, PERSON, Shape, World
+
+    slab = Shape('slab', OBSTACLE, 'box', (0.0, 0.0), 1.0, size=(4.0, 4.0))
+    person = Shape('walker', PERSON, 'cylinder', (10.0, 0.0), 1.8, radius=0.3)
+    world = World('test', (-50, 50, -50, 50), 0.0, (slab, person))
+    assert world.collision((0.0, 0.0, 0.5), 0.3)[0] is slab
+    assert world.collision((2.2, 0.0, 0.5), 0.3)[1] == pytest.approx(0.1)  # 0.2 m outside
+    assert world.collision((2.4, 0.0, 0.5), 0.3) is None
+    assert world.collision((0.0, 0.0, 1.01), 0.3) is None  # above the top
+    assert world.collision((10.4, 0.0, 1.0), 0.3)[0] is person

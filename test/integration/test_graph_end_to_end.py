@@ -175,12 +175,14 @@ def test_live_fault_injection_through_the_parameter_service(tmp_path):
     assert modes[-1] == 'LANDED', modes
     # The analysis times the live fault in sim time (the sim stamps its parameter events
     # with the system clock) at the step it acted in: identified one sample later, with
-    # the one-sample rate jump of a 40 % loss on motor 2 (about 10 deg/s in roll).
+    # the one-sample rate jump of a 40 % loss on motor 2 (7-10 deg/s in roll, depending on
+    # the flight's state at the wall-clock moment the live injection lands: 6.9999 was seen
+    # once; a healthy step moves the roll rate by well under 1 deg/s).
     metrics = compute_metrics(load_run(bag))
     assert 0.0 < metrics['fault_t_s'] < 60.0, metrics['fault_t_s']
     assert (metrics['fault_motor'], metrics['fault_loss']) == (2, 0.4)
     assert metrics['detection_delay_steps'] == 1, metrics['detection_delay_s']
-    assert abs(metrics['rate_jump_dps'][0]) > 7.0, metrics['rate_jump_dps']
+    assert abs(metrics['rate_jump_dps'][0]) > 5.0, metrics['rate_jump_dps']
 
 
 def test_invalid_live_fault_is_rejected_with_a_reason(ros_graph):

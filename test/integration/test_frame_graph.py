@@ -18,12 +18,18 @@ The spoof for k+1 in the setpoint test arrives after the supervisor's own setpoi
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
+from hover_graph import (
+    DEEP_QOS,
+    HOVER,
+    MODE_QOS,
+    TS,
+    latest_report,
+    sim_time,
+    start_hover,
+)
 from nav_msgs.msg import Odometry
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Imu
 from std_msgs.msg import String
 from trajectory_msgs.msg import MultiDOFJointTrajectory
@@ -37,31 +43,8 @@ from quadftc_ros.nodes.conversions import (
     state_from_odometry,
     time_from_stamp,
 )
-from quadftc_ros.nodes.step_node import input_report_name
 
-DEEP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000,
-                      reliability=ReliabilityPolicy.RELIABLE)
-MODE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                      reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
-HOVER = [0.0, 0.0, 5.0]
-NODES = ('sim', 'ekf', 'fdi', 'rate_controller', 'attitude_controller', 'position_controller',
-         'supervisor')
-TS = 0.01  # [s] the graph's step
 SPOOFED = 8  # spoofed messages for the steps k+1.. (fewer than the reader's depth, 10)
-
-
-def _sim_time(messages: list) -> float:
-    return time_from_stamp(messages[-1].header.stamp) if messages else -math.inf
-
-
-def _latest_report(reports: list, node: str) -> dict[str, str]:
-    name = input_report_name(f'/{node}')
-    for msg in reversed(reports):
-        values = diagnostics_to_key_values(msg, name)
-        if values:
-            return values
-    return {}
 
 
 class _Hover:
@@ -77,22 +60,16 @@ class _Hover:
     def fly_and_pause(self) -> int:
         """Start the graph, hover 2 s, pause: the step k the graph holds at."""
         graph = self.graph
-        graph.start('sim', {'initial_position': HOVER, 'seed': 3, 'paused': True})
-        for name in NODES[1:-1]:
-            graph.start(name)
         # The stray publisher is a foreign one (issue 17.1, single writers): noted, not a
         # FAILSAFE, so that what is checked here is what its readers do with its messages.
-        graph.start('supervisor', {'mission': {'waypoints': HOVER},
-                                   'on_foreign_publisher': 'report'})
-        graph.wait_for_nodes(list(NODES), timeout_s=60.0)
-        graph.release_sim()
-        graph.spin_until(lambda: _sim_time(self.truth) > 2.0, timeout_s=300.0,
+        start_hover(graph, on_foreign='report')
+        graph.spin_until(lambda: sim_time(self.truth) > 2.0, timeout_s=300.0,
                          what='2 s of hover')
         graph.spin_for(1.0)  # the stray publisher matched by its readers
         [(ok, reason)] = graph.set_parameters('sim', {'paused': True})
         assert ok, reason
         graph.spin_for(1.0)
-        return round(_sim_time(self.truth) / TS)
+        return round(sim_time(self.truth) / TS)
 
     def resume_for(self, k: int, seconds: float) -> None:
         """Let the spoofed messages reach their idle readers, release, fly ``seconds`` more."""
@@ -100,7 +77,7 @@ class _Hover:
         graph.spin_for(1.0)
         [(ok, reason)] = graph.set_parameters('sim', {'paused': False})
         assert ok, reason
-        graph.spin_until(lambda: _sim_time(self.truth) > k * TS + seconds, timeout_s=300.0,
+        graph.spin_until(lambda: sim_time(self.truth) > k * TS + seconds, timeout_s=300.0,
                          what=f'{seconds} s more of hover')
         graph.spin_for(0.5)
 
@@ -117,7 +94,7 @@ class _Hover:
         assert any(f'foreign publisher: on {topic}: /test_probe' in text for text in texts)
 
     def report(self, node: str) -> dict[str, str]:
-        report = _latest_report(self.reports, node)
+        report = latest_report(self.reports, node)
         print(node, report)
         return report
 

@@ -21,49 +21,16 @@ import sys
 from pathlib import Path
 
 from diagnostic_msgs.msg import DiagnosticArray
+from hover_graph import DEEP_QOS, MODE_QOS, TS, latest_report, sim_time, start_hover
 from nav_msgs.msg import Odometry
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from quadftc_ros.nodes.conversions import diagnostics_to_key_values, time_from_stamp
-from quadftc_ros.nodes.step_node import input_report_name
+from quadftc_ros.nodes.conversions import diagnostics_to_key_values
 from quadftc_ros.runner.environment import graph_environment, isolated_domain
 from quadftc_ros.wire.names import FRAMES, MOTOR_NAMES, RATE_SETPOINT_NAMES
 
-DEEP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000,
-                      reliability=ReliabilityPolicy.RELIABLE)
-MODE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                      reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
-HOVER = [0.0, 0.0, 5.0]
-NODES = ('sim', 'ekf', 'fdi', 'rate_controller', 'attitude_controller', 'position_controller',
-         'supervisor')
-TS = 0.01  # [s] the graph's step
 QUADFTC = str(Path(sys.prefix) / 'bin' / 'quadftc')
-
-
-def _start_hover(ros_graph, on_foreign: str = 'report') -> None:
-    ros_graph.start('sim', {'initial_position': HOVER, 'seed': 3, 'paused': True})
-    for name in NODES[1:-1]:
-        ros_graph.start(name)
-    ros_graph.start('supervisor', {'mission': {'waypoints': HOVER},
-                                   'on_foreign_publisher': on_foreign})
-    ros_graph.wait_for_nodes(list(NODES), timeout_s=60.0)
-    ros_graph.release_sim()
-
-
-def _latest_report(reports: list, node: str) -> dict[str, str]:
-    name = input_report_name(f'/{node}')
-    for msg in reversed(reports):
-        values = diagnostics_to_key_values(msg, name)
-        if values:
-            return values
-    return {}
-
-
-def _sim_time(odom: list) -> float:
-    return time_from_stamp(odom[-1].header.stamp) if odom else -math.inf
 
 
 def _stamped(msg, t: float):
@@ -79,10 +46,10 @@ def test_nan_commands_and_setpoints_are_dropped_by_their_consumers_and_no_failsa
     status = ros_graph.collect('/sim/status', DiagnosticArray, DEEP_QOS)
     stray_command = ros_graph.publisher('/control/motor_command', JointState)
     stray_rate = ros_graph.publisher('/control/rate_setpoint', JointState)
-    _start_hover(ros_graph)
-    ros_graph.spin_until(lambda: _sim_time(odom) > 2.0, timeout_s=300.0, what='2 s of hover')
+    start_hover(ros_graph)
+    ros_graph.spin_until(lambda: sim_time(odom) > 2.0, timeout_s=300.0, what='2 s of hover')
     ros_graph.spin_for(1.0)  # the stray publishers matched by the nodes
-    t = _sim_time(odom)
+    t = sim_time(odom)
     for k in range(5):  # stamped with steps the graph is about to take
         stray_command.publish(_stamped(JointState(
             name=list(MOTOR_NAMES), velocity=[math.nan] * 4), t + (k + 2) * TS))
@@ -91,7 +58,7 @@ def test_nan_commands_and_setpoints_are_dropped_by_their_consumers_and_no_failsa
                           position=[math.nan, 0.0, 0.0, 20.0, 1.0, 1.0])
         rate.header.frame_id = FRAMES['rate setpoint']
         stray_rate.publish(_stamped(rate, t + (k + 2) * TS))
-    ros_graph.spin_until(lambda: _sim_time(odom) > t + 2.0, timeout_s=300.0,
+    ros_graph.spin_until(lambda: sim_time(odom) > t + 2.0, timeout_s=300.0,
                          what='2 s more of hover')
     ros_graph.spin_for(0.5)
     texts = [m.data for m in modes]
@@ -100,7 +67,7 @@ def test_nan_commands_and_setpoints_are_dropped_by_their_consumers_and_no_failsa
     # The stray publishers are seen (and only noted, as configured for this test).
     assert any('[foreign publisher: on /control/motor_command: /test_probe' in text
                for text in texts), texts
-    rate = _latest_report(reports, 'rate_controller')
+    rate = latest_report(reports, 'rate_controller')
     print(rate)
     assert int(rate['rate_setpoint.dropped']) == 3, rate
     assert 'non-finite' in rate['rate_setpoint.last_drop'] or 'NaN' in \
@@ -117,18 +84,18 @@ def test_one_odometry_stamped_1000_s_ahead_is_dropped_and_the_chain_goes_on(ros_
     truth = ros_graph.collect('/sim/ground_truth', Odometry, DEEP_QOS)  # the test's clock
     reports = ros_graph.collect('/diagnostics', DiagnosticArray, DEEP_QOS)
     stray = ros_graph.publisher('/ekf/odom', Odometry)
-    _start_hover(ros_graph)
-    ros_graph.spin_until(lambda: _sim_time(truth) > 2.0, timeout_s=300.0, what='2 s of hover')
+    start_hover(ros_graph)
+    ros_graph.spin_until(lambda: sim_time(truth) > 2.0, timeout_s=300.0, what='2 s of hover')
     ros_graph.spin_for(1.0)
     genuine = odom[-1]
-    t = _sim_time(truth)
+    t = sim_time(truth)
     stray.publish(_stamped(genuine, t + 1000.0))  # a valid odometry, one bad stamp
-    ros_graph.spin_until(lambda: _sim_time(truth) > t + 2.0, timeout_s=120.0,
+    ros_graph.spin_until(lambda: sim_time(truth) > t + 2.0, timeout_s=120.0,
                          what='the chain stepping on after the bad stamp')
     ros_graph.spin_for(0.5)
     for node in ('position_controller', 'attitude_controller', 'rate_controller', 'fdi',
                  'supervisor'):
-        report = _latest_report(reports, node)
+        report = latest_report(reports, node)
         print(node, report)
         assert int(report['out_of_window']) == 1, (node, report)
         assert float(report['odom.accepted_t']) < t + 10.0, (node, report)
@@ -140,10 +107,10 @@ def test_a_second_motor_command_publisher_is_reported_and_gives_failsafe(ros_gra
     modes = ros_graph.collect('/aela/mode', String, MODE_QOS)
     truth = ros_graph.collect('/sim/ground_truth', Odometry, DEEP_QOS)
     status = ros_graph.collect('/sim/status', DiagnosticArray, DEEP_QOS)
-    _start_hover(ros_graph, on_foreign='failsafe')
-    ros_graph.spin_until(lambda: _sim_time(truth) > 1.0, timeout_s=300.0, what='1 s of hover')
+    start_hover(ros_graph, on_foreign='failsafe')
+    ros_graph.spin_until(lambda: sim_time(truth) > 1.0, timeout_s=300.0, what='1 s of hover')
     stray = ros_graph.publisher('/control/motor_command', JointState)
-    t_stray = _sim_time(truth)
+    t_stray = sim_time(truth)
 
     def failsafe():
         return next((m.data for m in modes if m.data.startswith('FAILSAFE')), None)
@@ -153,11 +120,11 @@ def test_a_second_motor_command_publisher_is_reported_and_gives_failsafe(ros_gra
     deadline_steps = 0
     while failsafe() is None and deadline_steps < 250:
         stray.publish(_stamped(JointState(name=list(MOTOR_NAMES), velocity=[0.0] * 4),
-                               _sim_time(truth) + TS))
+                               sim_time(truth) + TS))
         ros_graph.spin_for(0.02)
         deadline_steps += 1
     reason = failsafe()
-    print(reason, f'{_sim_time(truth) - t_stray:.2f} s of sim time after the stray started')
+    print(reason, f'{sim_time(truth) - t_stray:.2f} s of sim time after the stray started')
     assert reason is not None
     assert 'foreign publisher on /control/motor_command: /test_probe' in reason
     # The sim looks at the graph on its own schedule (twice a second): its status says so

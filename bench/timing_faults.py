@@ -224,9 +224,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--seed', type=int, default=2024, help='seed of the fault times')
     parser.add_argument('--hold-steps', type=int, default=3,
                         help='FdiConfig.hold_steps of the realtime FDI')
+    parser.add_argument('--only', type=int, nargs='+', metavar='SEED',
+                        help='run only the jobs with these seeds (of the full job list, so '
+                        'a seed is the same run as in the full bench), e.g. --only 50619')
     args = parser.parse_args(argv)
     started = time.monotonic()
     jobs = _jobs(args)
+    if args.only:
+        jobs = [job for job in jobs if job['seed'] in set(args.only)]
+        if not jobs:
+            parser.error(f'no job has a seed in {args.only}')
     if args.jobs > 1:
         with multiprocessing.Pool(args.jobs) as pool:
             results = pool.map(_flight, jobs, chunksize=4)
@@ -253,7 +260,7 @@ def main(argv: list[str] | None = None) -> int:
         result['false_alarms'][key] = len(alarms)
         result['timing_skips'][key] = sum(r['skips'] for r in flights)
         result['skip_reasons'][key] = dict(sorted(reasons.items()))
-        result['margin_max'][key] = round(max(r['margin'] for r in flights), 3)
+        result['margin_max'][key] = round(max((r['margin'] for r in flights), default=0.0), 3)
         result['link_faults'][key] = (f'{sum(r["faults"] for r in flights)} of '
                                       f'{sum(r["messages"] for r in flights)} messages')
         print(f'{key}: {len(flights)} flights of {FLIGHT_S} s, false alarms {len(alarms)}, '

@@ -67,6 +67,14 @@ __all__ = ['FdiConfig', 'FaultDetector', 'load_fdi_config', 'ISOLATION']
 #: Outputs whose effectiveness is kept (the rate loop mixes with one a few steps old).
 _PUBLISHED_KEPT = 16
 
+#: Measured rotor-speed samples kept, by step (a few more than any gap that is tested).
+_SPEEDS_KEPT = 32
+#: Longest odom gap [steps] tested on measured rotor speeds (the transport model delays by
+#: up to 3 steps; longer gaps are skipped as before).
+_MEASURED_GAP_MAX = 3
+#: Standard deviations of the measured-speed residual's noise added to its threshold.
+_SPEED_NOISE_SIGMAS = 5.0
+
 #: (axis index 0 = p / 1 = q, sign of the residual) that isolates motors 1..4 (FLU frame).
 ISOLATION = ((1, +1.0), (0, -1.0), (1, -1.0), (0, +1.0))
 
@@ -96,6 +104,12 @@ class FdiConfig:
             late, so the motors may still run on one of the last ``hold_steps`` commands.
             The speed uncertainty this leaves in the lag model widens the threshold
             (docs/fdi.md, "Timing faults").
+        speed_noise_std: noise of the measured rotor speeds (ESC telemetry,
+            :meth:`FaultDetector.add_rotor_speeds`) [rad/s] (>= 0; the simulator's
+            ``SensorNoiseConfig.rotor_speed_std``, 0 by default). Its effect on the
+            measured-speed residual widens that residual's threshold by
+            ``_SPEED_NOISE_SIGMAS`` of its standard deviation (docs/fdi.md, "Measured rotor
+            speeds").
 
     """
 
@@ -107,6 +121,7 @@ class FdiConfig:
     min_thrust: float = 0.5
     settle_samples: int = 20
     hold_steps: int = 0
+    speed_noise_std: float = 0.0
 
     def __post_init__(self) -> None:
         for item in fields(self):
@@ -123,6 +138,8 @@ class FdiConfig:
             raise ValueError('FdiConfig settle_samples must be an integer >= 0')
         if int(self.hold_steps) != self.hold_steps or self.hold_steps < 0:
             raise ValueError('FdiConfig hold_steps must be an integer >= 0')
+        if self.speed_noise_std < 0:
+            raise ValueError('FdiConfig speed_noise_std must be >= 0')
 
     @classmethod
     def from_node_parameters(cls, params: dict) -> FdiConfig:
@@ -205,6 +222,16 @@ class FaultDetector:
         return self._held_tests
 
     @property
+    def measured_tests(self) -> int:
+        """Samples tested on the measured rotor speeds since the last reset.
+
+        With stamps, when the speeds of every step of the sample's interval are in
+        (:meth:`add_rotor_speeds`) and the commands cannot be trusted to be what the motors
+        flew (``hold_steps`` > 0, or the sample breaks the wrench pairing or is a gap).
+        """
+        return self._measured_tests
+
+    @property
     def last_timing(self) -> str:
         """Why the last sample was skipped, '' when it was usable.
 
@@ -243,6 +270,11 @@ class FaultDetector:
         self._tested = 0  # residual samples since reset
         self._timing_skips = 0
         self._held_tests = 0
+        self._measured_tests = 0
+        # Measured rotor speeds [rad/s] by step (add_rotor_speeds), and whether the commanded
+        # path may judge the sample being processed (not when it is tested on those).
+        self._speeds: dict[int, np.ndarray] = {}
+        self._judging = True
         self._last_timing = ''
         # The effectiveness of every output, keyed by its step (stamps) or its output count
         # (no stamps): the rate loop mixes wrench(j) with the status of step j - 1 (Eq 47),
@@ -251,6 +283,32 @@ class FaultDetector:
         self._outputs = 0
         self._mix_eff: np.ndarray | None = None  # of the wrench being processed
         self.clear()
+
+    def add_rotor_speeds(self, step: int, speeds) -> None:
+        """File the measured rotor speeds of step k (ESC telemetry, /sim/motor_speeds).
+
+        The speeds at the sample time of step ``step`` [rad/s, motors 1..4]. With those of
+        every step of a sample's interval the residual needs no command at all (docs/fdi.md,
+        "Measured rotor speeds"): a lost, late or held command costs no sample. Call it for
+        every message, including steps whose odometry never comes; a repeat of a step
+        replaces it. Only stamped updates (``update(..., step=k)``) use them.
+
+        Raises:
+            ValueError: a step that is not a whole number, or speeds that are not 4 finite
+                numbers >= 0 (nothing is filed).
+
+        """
+        step = _step_index(step, 'step')
+        values = np.array(speeds, dtype=float).reshape(-1)
+        if values.shape != (4,) or not bool(np.all(np.isfinite(values))) \
+                or bool(np.any(values < 0.0)):
+            raise ValueError(f'rotor speeds must be 4 finite numbers >= 0, got {speeds!r}')
+        kept = self._speeds
+        kept[step] = values
+        if len(kept) > _SPEEDS_KEPT:
+            # Drop the one farthest from the newest odometry step (a stray stamp first).
+            ref = self._prev_step if self._prev_step is not None else max(kept)
+            del kept[max(kept, key=lambda k: (abs(k - ref), -k))]
 
     def clear(self) -> FaultEstimate | None:
         """Un-latch every detection (the residual history is kept).
@@ -374,6 +432,15 @@ class FaultDetector:
         broken = self._continuity(step, dt, previous_wrench, wrench_step)
         self._residual = np.full(3, np.nan)
         testable = usable and wrench_ok and not broken and self._prev_rates is not None
+        # Tested on the measured rotor speeds instead: with stamps, when the speeds of the
+        # interval are in and the commands may not be what the motors flew (a held or lost
+        # command, a hole, a mispairing, a gap). Lockstep with every command applied
+        # (hold_steps 0) and a clean pair stays on the commands: unchanged, to the bit.
+        measured = None
+        if step is not None and usable and self._prev_rates is not None \
+                and (self._config.hold_steps > 0 or not testable):
+            measured = self._measured_interval(step)
+        self._judging = measured is None
         if step is not None:
             wrench_at = step - 1 if wrench_step is None else wrench_step
             self._mix_eff = self._mixed_with(wrench_at - 1)
@@ -383,9 +450,14 @@ class FaultDetector:
                     and self._prev_rates is not None and wrench_step == step - 2)
             if self._follow_stamped(t, dt, step, rates,
                                     previous_wrench if wrench_ok else None, wrench_at,
-                                    testable, held):
+                                    testable, held) and measured is None:
                 broken = ''
                 self._held_tests += 1
+            self._judging = True
+            if measured is not None:
+                self._detect_measured(t, rates, measured)
+                broken = ''
+                self._measured_tests += 1
         elif testable:
             self._mix_eff = self._mixed_with(self._outputs - 1)
             self._detect(t, dt, rates, previous_wrench)
@@ -675,6 +747,111 @@ class FaultDetector:
         # one that started in the second (the next one-step sample is then the larger).
         self._judge(t, residual, threshold, first + second, widening)
 
+    def _measured_interval(self, step: int) -> list[np.ndarray] | None:
+        """The measured speeds of steps k-n-1 .. k for a sample n steps after the last one.
+
+        None when the gap n is outside 1.._MEASURED_GAP_MAX or one of them never came. The
+        step before the interval gives the command change of its first step (the threshold's
+        widening); the others bound the interval's steps.
+        """
+        prev = self._prev_step
+        if prev is None or not 1 <= step - prev <= _MEASURED_GAP_MAX:
+            return None
+        kept = self._speeds
+        if any(k not in kept for k in range(prev - 1, step + 1)):
+            return None
+        return [kept[k] for k in range(prev - 1, step + 1)]
+
+    def _measured_step(self, start: np.ndarray, end: np.ndarray
+                       ) -> tuple[np.ndarray, np.ndarray]:
+        """The command the motors ran towards over one step, and their mean thrusts.
+
+        Between two measured speeds one step apart the lag of Eq 5 is exact: Omega(s) =
+        c + (Omega_0 - c) exp(-w0 s) with Omega(Ts) the second, so c = (Omega_Ts -
+        d Omega_0) / (1 - d), d = exp(-w0 Ts), whatever command it was (held, lost, never
+        seen). Returns (c [rad/s], mean thrusts b <Omega^2> over the step [N]).
+        """
+        af = self._airframe
+        period = self._config.period
+        decay = math.exp(-af.motor_bandwidth * period)
+        target = (end - decay * start) / (1.0 - decay)
+        mean = af.thrust_coefficient * lag_mean_square(target, start - target, period,
+                                                       af.motor_bandwidth)
+        return target, mean
+
+    def _speed_noise_widening(self, speeds: list[np.ndarray], steps: int) -> np.ndarray | None:
+        """Roll/pitch residual [rad/s] of _SPEED_NOISE_SIGMAS sigmas of the speed noise.
+
+        The mean speed over a step between measured speeds is alpha Omega_0 + beta Omega_Ts
+        with beta = (1 - m1) / (1 - d) and alpha = 1 - beta (0.48 and 0.52 at w0 Ts = 0.3),
+        so over n steps the endpoints weigh alpha, 1 (inner ones, in two steps), beta.
+        White noise sigma on each moves motor i's thrust sum by 2 b Omega_i sigma
+        sqrt(alpha^2 + n - 1 + beta^2) (linearised at the interval's mean speed), Eq 7 turns
+        those into torques and Ts I^-1 into the residual's standard deviation. None
+        without noise.
+        """
+        sigma = self._config.speed_noise_std
+        if sigma <= 0.0:
+            return None
+        af = self._airframe
+        period = self._config.period
+        a = af.motor_bandwidth * period
+        decay = math.exp(-a)
+        beta = (1.0 - (1.0 - decay) / a) / (1.0 - decay)
+        alpha = 1.0 - beta
+        weight = math.sqrt(alpha * alpha + (steps - 1) + beta * beta)
+        mean_speed = np.mean(speeds[1:], axis=0)
+        thrust_std = 2.0 * af.thrust_coefficient * mean_speed * sigma * weight
+        torque_std = np.sqrt((self._allocation[1:3] ** 2) @ thrust_std ** 2)
+        return _SPEED_NOISE_SIGMAS * period * torque_std / self._inertia[:2]
+
+    def _detect_measured(self, t: float, rates: np.ndarray, speeds: list[np.ndarray]) -> None:
+        """Residual over the sample's n steps from the measured rotor speeds, then judge it.
+
+            r = [omega(k) - omega(k-n)] - sum over the n steps of Ts I^-1 [tau - w x Iw]
+
+        with tau the torque (Eq 7) of the mean thrusts of each step between its two
+        measured speeds (:meth:`_measured_step`), omega carried from step to step. It
+        needs no command, so a lost, late, held or mispaired one changes nothing. Through
+        the healthy thrust model b Omega^2 the measured speeds explain none of a thrust
+        loss (in the simulator a loss, complete or not, scales the thrust and leaves the
+        speed as commanded), so the loss stays whole in r on its axis. The threshold is
+        the plain one widened by the change of the flown commands (the commanded path's
+        command_change_gain term, on the commands c recovered from the speeds) and by the
+        speed noise (:meth:`_speed_noise_widening`).
+        """
+        cfg = self._config
+        inertia = self._inertia
+        period = cfg.period
+        omega0 = self._prev_rates
+        omega = omega0
+        total = np.zeros(3)
+        thrusts = np.zeros(4)
+        change = np.zeros(2)
+        previous = None
+        for start, end in zip(speeds[:-1], speeds[1:], strict=True):
+            target, mean = self._measured_step(start, end)
+            commanded = wrench_from_thrusts(self._airframe,
+                                            self._airframe.thrust_coefficient * target ** 2)
+            if previous is not None:  # the first step is the one before the interval
+                torque = wrench_from_thrusts(self._airframe, mean)[1:]
+                rate_change = period * (torque - np.cross(omega, inertia * omega)) / inertia
+                omega = omega + rate_change
+                total = total + rate_change
+                thrusts = thrusts + mean
+                change = change + np.abs(period * (commanded[1:3] - previous)
+                                         / inertia[:2])
+            previous = commanded[1:3]
+        residual = (rates - omega0) - total
+        self._residual = residual
+        threshold = np.array([cfg.p_threshold, cfg.q_threshold]) + \
+            cfg.command_change_gain * change
+        widening = self._speed_noise_widening(speeds, len(speeds) - 2)
+        if widening is not None:
+            threshold = threshold + widening
+        self._threshold = threshold
+        self._judge(t, residual, threshold, thrusts, widening)
+
     def _judge(self, t: float, residual: np.ndarray, threshold: np.ndarray,
                thrusts: np.ndarray, widening: np.ndarray | None = None) -> None:
         """Magnitude samples of fresh detections, then isolation of a new one.
@@ -695,6 +872,8 @@ class FaultDetector:
                 know (holes, possibly held or unseen commands) [rad/s], or None.
 
         """
+        if not self._judging:
+            return  # this sample is judged on the measured rotor speeds (update)
         cfg = self._config
         # Refine magnitudes of fresh detections (the first magnitude_samples samples).
         for motor in range(4):

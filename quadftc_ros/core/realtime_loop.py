@@ -15,6 +15,7 @@ One step k runs the stages in a fixed order of ticks (8 per step):
     0 sim publishes imu, position, velocity, motor speeds (k)
     1 ekf         imu(k)  + position, velocity, motor speeds (0)  -> odom(k)
     2 fdi         odom(k) + wrench (-1)                            -> fdi_status(k)
+                  (motor speeds of every step filed on arrival: add_rotor_speeds)
     3 rate        odom(k) + rate_setpoint (0) + fdi_status (-1)    -> motor_command, wrench(k)
     4 attitude    odom(k) + attitude_setpoint (0)                  -> rate_setpoint(k+1)
     5 position    odom(k) + setpoint (0)                           -> attitude_setpoint(k+1)
@@ -65,6 +66,9 @@ LINKS = (
     ('odom', 'setpoint'), ('wrench', 'fdi'), ('fdi_status', 'rate'),
     ('fdi_status', 'setpoint'), ('rate_setpoint', 'rate'),
     ('attitude_setpoint', 'attitude'), ('setpoint', 'position'), ('motor_command', 'sim'),
+    # Appended last: SeedSequence.spawn gives child i the same seed whatever the count, so
+    # the links above keep their faults.
+    ('motor_speeds', 'fdi'),
 )
 
 
@@ -89,6 +93,9 @@ class _Stage:
     offsets: dict[str, int]
     compute: Callable[[ReadyStep, int], None]
     sync: StepSync | None = None
+    #: Inputs taken on arrival, outside StepSync (a plain subscription in the node):
+    #: topic -> handler(step, value).
+    direct: dict[str, Callable[[int, Any], None]] | None = None
 
 
 class RealtimeLoop(ClosedLoop):
@@ -101,6 +108,9 @@ class RealtimeLoop(ClosedLoop):
             order); the faults repeat for a seed, episode after episode.
         fdi_stamps: pass the step indices of odom and wrench to the FDI (its continuity
             check); False calls it as before (continuity from dt only), for comparison.
+        fdi_speeds: with ``fdi_stamps``, hand every /sim/motor_speeds message that reaches
+            the FDI to ``FaultDetector.add_rotor_speeds`` on arrival, as the realtime fdi
+            node does (its own link, with its own faults); False: the FDI has none.
         primary_first: of the messages that reach a stage in the same tick (the four
             sensor messages of a step), take the primary first, so the stage computes
             before the secondaries of its step are in (an executor that serves the primary's
@@ -113,13 +123,14 @@ class RealtimeLoop(ClosedLoop):
     """
 
     def __init__(self, sim_config: SimConfig, *, transport: TransportFaultConfig | None = None,
-                 transport_seed: int = 0, fdi_stamps: bool = True, primary_first: bool = False,
-                 **kwargs: Any) -> None:
+                 transport_seed: int = 0, fdi_stamps: bool = True, fdi_speeds: bool = True,
+                 primary_first: bool = False, **kwargs: Any) -> None:
         if kwargs.get('estimator') is None:
             raise ValueError('RealtimeLoop needs an estimator (the graph always has the ekf)')
         self.transport = transport or TransportFaultConfig()
         self.transport_seed = int(transport_seed)
         self.fdi_stamps = bool(fdi_stamps)
+        self.fdi_speeds = bool(fdi_speeds)
         self.primary_first = bool(primary_first)
         super().__init__(sim_config, **kwargs)
 
@@ -133,7 +144,12 @@ class RealtimeLoop(ClosedLoop):
         stages = [_Stage('ekf', _EKF, 'imu', {'position': 0, 'velocity': 0,
                                               'motor_speeds': 0}, self._ekf)]
         if self.fault_detector is not None:
-            stages.append(_Stage('fdi', _FDI, 'odom', {'wrench': -1}, self._fdi))
+            direct = None
+            if self.fdi_stamps and self.fdi_speeds \
+                    and hasattr(self.fault_detector, 'add_rotor_speeds'):
+                direct = {'motor_speeds': self._fdi_speeds}
+            stages.append(_Stage('fdi', _FDI, 'odom', {'wrench': -1}, self._fdi,
+                                 direct=direct))
         stages += [
             _Stage('rate', _RATE, 'odom', {'rate_setpoint': 0, 'fdi_status': -1}, self._rate),
             _Stage('attitude', _ATTITUDE, 'odom', {'attitude_setpoint': 0}, self._attitude),
@@ -145,7 +161,8 @@ class RealtimeLoop(ClosedLoop):
         for stage in stages:
             stage.sync = StepSync(stage.offsets, lockstep=False)
         self.stages = stages
-        readers = {stage.name: {stage.primary, *stage.offsets} for stage in stages}
+        readers = {stage.name: {stage.primary, *stage.offsets, *(stage.direct or {})}
+                   for stage in stages}
         readers['sim'] = {'motor_command'}
         self._active = [(topic, channel) for (topic, reader), channel in self.links.items()
                         if topic in readers.get(reader, ())]
@@ -178,6 +195,9 @@ class RealtimeLoop(ClosedLoop):
                          for d in channel.receive(tick)]
         arrivals.sort(key=lambda item: item[:5])
         for *_, topic, (step, value) in arrivals:
+            if stage.direct and topic in stage.direct:
+                stage.direct[topic](step, value)
+                continue
             if topic == stage.primary:
                 stage.sync.push_primary(step, value, float(tick))
             else:
@@ -228,6 +248,12 @@ class RealtimeLoop(ClosedLoop):
             return  # the node logs it and publishes nothing for the step
         self.last_fault = fault
         self._send('fdi_status', tick, ready.step, fault)
+
+    def _fdi_speeds(self, step: int, speeds: np.ndarray) -> None:
+        try:
+            self.fault_detector.add_rotor_speeds(step, speeds)
+        except ValueError:
+            pass  # the node logs a malformed message and drops it
 
     def _rate(self, ready: ReadyStep, tick: int) -> None:
         if not self._odom_ok(ready):

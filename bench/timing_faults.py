@@ -4,8 +4,10 @@ core/realtime_loop.RealtimeLoop runs the graph's cores as the nodes do in realti
 (compute on arrival with the secondary inputs at hand, the simulator on its newest motor
 command), with every per-step message of every link passed through a seeded
 core/transport_faults channel that drops it, delays it by 1-3 steps or duplicates it with
-probability p. The FDI gets the step stamps of odom and wrench (its continuity check) and
-hold_steps = 3 (a lost or late motor command leaves the motors on an older one).
+probability p. The FDI gets the step stamps of odom and wrench (its continuity check),
+hold_steps = 3 (a lost or late motor command leaves the motors on an older one) and every
+/sim/motor_speeds message that its own link delivers (the residual on the measured rotor
+speeds, docs/fdi.md).
 
 * Fault-free flights at p = 1, 5 and 20 % (all links at once): hover for 2 s, then the
   aggressive manoeuvre of the FDI campaign (circle, altitude oscillation, heading rate,
@@ -18,13 +20,16 @@ hold_steps = 3 (a lost or late motor command leaves the motors on an older one).
 * For comparison, at 5 % on the first flights: the FDI as before (no stamps, hold_steps
   0), with stamps but hold_steps 0, and the shipped FDI with the ekf taking the imu before
   the other sensor messages of its step (what the ekf node's subscription order does when
-  they arrive together; by default the loop hands it the secondaries first).
+  they arrive together; by default the loop hands it the secondaries first), the shipped
+  FDI without the measured rotor speeds (the detector of the last session), and with
+  rotor-speed noise of 1 rad/s in the simulator and in the FDI's threshold.
 
 The last line printed is one JSON object (runs, false_alarms, detect_delay_max_ms_5pct,
 isolation_5pct, timing_skips, wall_s and details).
 
     .venv/bin/python bench/timing_faults.py                    # full bench
     .venv/bin/python bench/timing_faults.py --flights 10 --compare 5 --jobs 1   # quick look
+    .venv/bin/python bench/timing_faults.py --only 50619 --jobs 1    # one run of the list
 """
 
 from __future__ import annotations
@@ -56,6 +61,7 @@ from quadftc_ros.core.fdi_calibration import (  # noqa: E402
     manoeuvre_setpoint,
 )
 from quadftc_ros.core.realtime_loop import RealtimeLoop  # noqa: E402
+from quadftc_ros.core.sensors import SensorNoiseConfig  # noqa: E402
 from quadftc_ros.core.simulator import FaultEvent, SimConfig  # noqa: E402
 from quadftc_ros.core.transport_faults import TransportFaultConfig  # noqa: E402
 
@@ -65,10 +71,13 @@ TS = 0.01
 HOVER_S = 2.0       # [s] hover before the manoeuvre
 FLIGHT_S = 6.0      # [s] each fault-free flight
 AFTER_S = 0.3       # [s] flown after a fault
-#: Comparison flights at 5 %: (name, stamps, hold_steps (None: the shipped one), imu first).
-VARIANTS = (('no stamps, hold_steps 0', False, 0, False),
-            ('stamps, hold_steps 0', True, 0, False),
-            ('shipped, ekf takes the imu first', True, None, True))
+#: Comparison flights at 5 %: (name, stamps, hold_steps (None: the shipped one), imu first,
+#: measured rotor speeds at the FDI, their noise sigma [rad/s]).
+VARIANTS = (('no stamps, hold_steps 0', False, 0, False, False, 0.0),
+            ('stamps, hold_steps 0', True, 0, False, False, 0.0),
+            ('shipped, ekf takes the imu first', True, None, True, True, 0.0),
+            ('shipped without measured rotor speeds', True, None, False, False, 0.0),
+            ('shipped, rotor speed noise 1 rad/s', True, None, False, True, 1.0))
 
 
 class _Profile:
@@ -133,15 +142,17 @@ def _flight(job: dict) -> dict:
     nominal = load_airframe(config_dir / 'airframe.yaml', 'nominal')
     truth = load_airframe(config_dir / 'airframe.yaml', 'truth')
     fdi_config = dataclasses.replace(load_fdi_config(config_dir / 'fdi.yaml'),
-                                     hold_steps=job['hold'])
+                                     hold_steps=job['hold'], speed_noise_std=job['noise'])
     detector = _Watched(fdi_config, nominal)
     faults = [] if job['fault'] is None else [FaultEvent(t=job['fault'][2],
                                                          motor_index=job['fault'][0],
                                                          loss=job['fault'][1])]
     loop = RealtimeLoop(SimConfig(initial_position=HOVER_POSITION, seed=job['seed'],
-                                  fault_schedule=faults),
+                                  fault_schedule=faults,
+                                  noise=SensorNoiseConfig(rotor_speed_std=job['noise'])),
                         transport=TransportFaultConfig(job['rate']),
                         transport_seed=100_000 + job['seed'], fdi_stamps=job['stamps'],
+                        fdi_speeds=job['speeds'],
                         primary_first=job['primary_first'],
                         airframe_truth=truth, airframe_nominal=nominal,
                         estimator=Estimator(load_ekf_config(config_dir / 'ekf.yaml'), nominal),
@@ -154,6 +165,7 @@ def _flight(job: dict) -> dict:
     return {**job, 'detected': [int(m) for m in detected], 'first': first,
             'detected_at': float(fault.detected_at[first]) if first >= 0 else math.nan,
             'skips': detector.timing_skips, 'reasons': dict(detector.reasons),
+            'measured': detector.measured_tests,
             'margin': detector.margin, 'tests': detector.tests,
             'faults': counts['drop'] + counts['delay'] + counts['duplicate'],
             'messages': counts['sent']}
@@ -162,7 +174,7 @@ def _flight(job: dict) -> dict:
 def _jobs(args) -> list[dict]:
     jobs = []
     base = dict(fault=None, stamps=True, hold=args.hold_steps, primary_first=False,
-                duration=FLIGHT_S, profile='nominal')
+                duration=FLIGHT_S, profile='nominal', speeds=True, noise=0.0)
     for r, rate in enumerate(RATES):
         for i in range(args.flights):
             jobs.append({**base, 'group': 'nominal', 'rate': rate,
@@ -179,11 +191,12 @@ def _jobs(args) -> list[dict]:
                     jobs.append({**base, 'group': group, 'rate': 0.05, 'profile': profile,
                                  'seed': 50_000 + len(jobs), 'fault': (motor, loss, t_fault),
                                  'duration': t_fault + AFTER_S})
-    for variant, stamps, hold, imu_first in VARIANTS:
+    for variant, stamps, hold, imu_first, speeds, noise in VARIANTS:
         for i in range(args.compare):
             jobs.append({**base, 'group': variant, 'rate': 0.05, 'stamps': stamps,
                          'hold': args.hold_steps if hold is None else hold,
-                         'primary_first': imu_first, 'seed': 20_000 + i})
+                         'primary_first': imu_first, 'speeds': speeds, 'noise': noise,
+                         'seed': 20_000 + i})
     return jobs
 
 
@@ -246,6 +259,7 @@ def main(argv: list[str] | None = None) -> int:
                                                                r['rate'] == rate)]
 
     result: dict = {'runs': len(results), 'false_alarms': {}, 'timing_skips': {},
+                    'measured_tests': {},
                     'skip_reasons': {}, 'margin_max': {}, 'link_faults': {}}
     for rate in RATES:
         key = f'{round(100 * rate)}pct'
@@ -259,6 +273,7 @@ def main(argv: list[str] | None = None) -> int:
             reasons.update(r['reasons'])
         result['false_alarms'][key] = len(alarms)
         result['timing_skips'][key] = sum(r['skips'] for r in flights)
+        result['measured_tests'][key] = sum(r['measured'] for r in flights)
         result['skip_reasons'][key] = dict(sorted(reasons.items()))
         result['margin_max'][key] = round(max((r['margin'] for r in flights), default=0.0), 3)
         result['link_faults'][key] = (f'{sum(r["faults"] for r in flights)} of '
@@ -280,7 +295,8 @@ def main(argv: list[str] | None = None) -> int:
         if flights:
             result['comparison_5pct'][variant] = (
                 f'{sum(1 for r in flights if r["detected"])} false alarms in '
-                f'{len(flights)} flights')
+                f'{len(flights)} flights, largest residual/threshold '
+                f'{max(r["margin"] for r in flights):.3f}')
     result['wall_s'] = round(wall, 1)
     result['jobs'] = args.jobs
     print(json.dumps(result))

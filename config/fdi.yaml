@@ -16,4 +16,5 @@
     magnitude_samples: 2              # samples for Eqs 48-49 (largest kept, before reconfig)
     min_thrust: 0.5                   # [N] floor of T_i in Eqs 48-49
     settle_samples: 20                # samples after a reset before detection is armed
+    speed_noise_std: 0.0              # [rad/s] realtime: /sim/motor_speeds noise sigma (sim: 0)
     diagnostics_period: 1.0           # [s sim] /diagnostics republish period

@@ -4,7 +4,10 @@ Computes fdi_status(k) from odom(k) and the wrench commanded at step k-1 (docs/a
 pipelining) and publishes /fdi/status every step (one DiagnosticStatus per motor, GRAPH.md),
 and /diagnostics once per ``diagnostics_period`` of sim time and at once on a detection.
 Detections stay latched until /fdi/clear (std_srvs/Trigger, its response names what it
-cleared) or a new /sim/episode.
+cleared) or a new /sim/episode. In realtime mode it also takes /sim/motor_speeds, every
+message on arrival (not through the step synchroniser, which hands in one per computed
+step): the detector tests on the measured rotor speeds whatever happened to the commands
+(docs/fdi.md, "Measured rotor speeds").
 """
 
 from __future__ import annotations
@@ -14,12 +17,14 @@ from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
+from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from quadftc_ros import wire
 from quadftc_ros.core.fdi import FaultDetector, FdiConfig
+from quadftc_ros.core.step_sync import step_index
 from quadftc_ros.core.types import EstimatedState, FaultEstimate, Wrench
-from quadftc_ros.nodes.common import ParamSpec, run_node
+from quadftc_ros.nodes.common import RELIABLE_QOS, ParamSpec, run_node
 from quadftc_ros.nodes.control_common import OdomDrivenNode
 from quadftc_ros.nodes.step_node import StepInput
 
@@ -43,6 +48,9 @@ PARAMETERS = (
     P('diagnostics_period', 1.0, '/diagnostics republish period [s sim]', 0.01, 3600.0),
     P('realtime_hold_steps', 3, 'realtime mode: how many steps old the command the motors '
       'run on may be (a lost or late command) [-]; lockstep uses 0', 0, 20),
+    P('speed_noise_std', _DEFAULTS.speed_noise_std, 'realtime mode: noise sigma of '
+      '/sim/motor_speeds (ESC telemetry), widens the measured-speed threshold [rad/s]',
+      0.0, 20.0),
 )
 
 
@@ -59,6 +67,22 @@ class FdiNode(OdomDrivenNode):
         self.create_service(Trigger, '/fdi/clear', self._on_clear)
         self._last_diag_t = -math.inf
         self._detected_before = 0
+        if not self.lockstep:
+            # Every message, also of steps whose odom never comes (so not a StepSync
+            # secondary); lockstep applies every command at its step and needs none.
+            self.create_subscription(JointState, '/sim/motor_speeds', self._on_speeds,
+                                     RELIABLE_QOS, raw=True)
+
+    def _on_speeds(self, data: bytes) -> None:
+        """/sim/motor_speeds(k) -> FaultDetector.add_rotor_speeds(k, speeds)."""
+        try:
+            step = step_index(wire.stamp_ns(data), self.period)
+            _, speeds = wire.speeds_from_joint_state(data)
+            if step >= self._episode_start:  # else of the episode before a reset
+                self.detector.add_rotor_speeds(step, speeds)
+        except ValueError as error:  # includes wire.MessageError
+            self.get_logger().warning(f'dropping motor speeds: {error}',
+                                      throttle_duration_sec=1.0)
 
     def secondary_inputs(self) -> tuple[StepInput, ...]:
         """wrench(k-1), the generalised inputs the rate loop sent one step earlier."""

@@ -130,7 +130,8 @@ class FdiNode(OdomDrivenNode):
             self.get_logger().info(f'step {step}: sample skipped ({timing})',
                                    throttle_duration_sec=1.0)
         msg = wire.fault_estimate_to_diagnostics(fault, extra=(
-            ('timing', timing or 'ok'), ('timing_skips', str(self.detector.timing_skips))))
+            ('timing', timing or 'ok'), ('timing_skips', str(self.detector.timing_skips)),
+            ('measured_tests', str(self.detector.measured_tests))))
         self.outputs.publish(self._pub_status, msg)
         detected = int(fault.detected.sum())
         due = fault.t - self._last_diag_t >= float(self.params['diagnostics_period']) - 1e-9

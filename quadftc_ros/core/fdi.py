@@ -40,6 +40,13 @@ This module keeps that structure and makes it hold beyond hover:
   2-step gap that brings wrench(k-2)) is tested over both steps on the held command; a
   residual that exceeds a threshold widened so by less than the widening waits for the next
   tested sample to confirm it.
+* Measured rotor speeds (``add_rotor_speeds``, the ESC telemetry of /sim/motor_speeds).
+  Between two measured speeds one step apart the motor lag is exact whatever the command
+  was, so the residual over the steps since the last sample needs no wrench: with stamps it
+  is used whenever the speeds of those steps are in and the commands may not be what the
+  motors flew (``hold_steps`` > 0, a hole, a mispairing, a gap of up to 3 steps). A loss
+  scales the thrust, not the speed, so the healthy thrust model of the measured speeds
+  leaves it whole in the residual. Lockstep with clean pairs stays on the commands.
 * Reconfigured motors. The wrench is what the fault-aware mixer delivered with the
   effectiveness the detector published the step before it (Eq 47), so the lag model takes
   the speeds from both: after ``clear()`` a loss still present shows in full at once.

@@ -72,6 +72,12 @@ def _run(scenario_name: str, mode: str, duration_s: float, work: Path, label: st
     return result, log_dir
 
 
+def _gc_pauses(log_dir: Path) -> dict[str, float]:
+    """Longest garbage-collector pause of each process in flight [ms] (nodes/gc_policy.py)."""
+    return {path.name.split('.')[0]: max(_json(path).get('max_ms', [0.0]))
+            for path in sorted(log_dir.glob('*.gc.json'))}
+
+
 def _lockstep_figures(result, log_dir: Path) -> dict:
     sim_s = max(result.sim_time_s, 1e-9)
     cpu = _json(log_dir / 'cpu_seconds.json')
@@ -98,6 +104,7 @@ def _realtime_figures(result, log_dir: Path) -> dict:
         'samples': status.get('latency_samples'), 'overruns': int(status.get('overruns', -1)),
         'overruns_fraction': round(float(status.get('overruns', 0)) / steps, 5),
         'own_step_fraction': status.get('own_step_fraction'),
+        'gc_max_pause_ms': _gc_pauses(log_dir),
         'reason': result.reason, 'modes': result.modes,
     }
 
@@ -150,6 +157,7 @@ def main(argv: list[str] | None = None) -> int:
             'realtime_latency_samples': rt['samples'], 'overruns': rt['overruns'],
             'own_step_fraction': rt['own_step_fraction'],
             'realtime_run_s': round(time.monotonic() - started, 1),
+            'realtime_gc_max_pause_ms': rt['gc_max_pause_ms'],
             'realtime_reason': rt['reason'], 'realtime_modes': rt['modes']})
     if args.loaded_s > 0:
         burner = subprocess.Popen([sys.executable, '-c', BUSY_LOOP])
@@ -167,6 +175,7 @@ def main(argv: list[str] | None = None) -> int:
             'loaded_overruns': rt['overruns'],
             'loaded_overruns_fraction': rt['overruns_fraction'],
             'loaded_own_step_fraction': rt['own_step_fraction'],
+            'loaded_gc_max_pause_ms': rt['gc_max_pause_ms'],
             'loaded_reason': rt['reason'], 'loaded_modes': rt['modes']})
     result['load_average'] = [round(v, 2) for v in os.getloadavg()]
     print(json.dumps(result))

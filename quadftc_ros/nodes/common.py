@@ -32,7 +32,7 @@ from quadftc_ros.core.param_files import (
     params_file_arguments,
     read_params_file,
 )
-from quadftc_ros.nodes import dds_profile
+from quadftc_ros.nodes import dds_profile, gc_policy
 
 __all__ = ['RELIABLE_QOS', 'LATEST_QOS', 'step_input_qos', 'LATCHED_QOS', 'StepOutputs',
            'ParamSpec', 'declare_parameters', 'run_node', 'run_nodes',
@@ -340,6 +340,7 @@ def run_nodes(node_factories: Sequence[Callable[[], Node]], args: Sequence[str] 
     terminate_with_parent()  # after the handlers: its SIGTERM then stops the spin cleanly
     nodes: list[Node] = []
     code = 0
+    collector = gc_policy.GcMonitor()
     try:
         for factory in node_factories:
             nodes.append(factory())
@@ -353,6 +354,8 @@ def run_nodes(node_factories: Sequence[Callable[[], Node]], args: Sequence[str] 
         spinner = EventsExecutor() if choice == 'events' else SingleThreadedExecutor()
         for node in nodes:
             spinner.add_node(node)
+        # The start-up heap is never traversed again: no 15-60 ms collector pause in flight.
+        gc_policy.freeze_startup_heap(collector)
         futures = [getattr(node, 'done', None) for node in nodes]
         futures = [f for f in futures if isinstance(f, Future)]
         done = Future()  # runs until a signal, an external shutdown or a node's own end
@@ -393,6 +396,9 @@ def run_nodes(node_factories: Sequence[Callable[[], Node]], args: Sequence[str] 
         code = dds_profile.SECURITY_REFUSED_EXIT_CODE
     finally:
         held.release()
+        collector.close()
+        if nodes:
+            collector.write('+'.join(node.get_name() for node in nodes))
         for node in reversed(nodes):
             node.destroy_node()
         rclpy.try_shutdown()

@@ -35,6 +35,19 @@ from quadftc_ros.nodes.writer_check import CHECK_PERIOD_S, WriterCheck
 __all__ = ['SimNode', 'main']
 
 
+def _warm_up(config, airframe) -> None:
+    """One step of a scratch simulator, so that the first real step costs what every step does.
+
+    The period integrator is numba-compiled and loaded from its cache at its first call:
+    about 0.25 s on this machine (LLVM set-up included). Paid in the first realtime step it
+    was a 243 ms overrun at t = 0.01 s and, with SCHED_FIFO, a start-up FAILSAFE ('no
+    motor_command for 0.26 s'); paid here, before the graph starts, it costs nothing. The
+    scratch simulator has its own state and random generator: the real one is untouched.
+    """
+    scratch = Simulator(config, airframe)
+    scratch.step(scratch.motor_command)
+
+
 class SimNode(Node):
     """Publishes the simulated vehicle's outputs each step; steps on motor commands."""
 
@@ -46,6 +59,8 @@ class SimNode(Node):
         self._camera = camera_from_parameters(self._values, self._world)
         simulator = Simulator(sim_config_from_parameters(self._values, self._world.ground_z),
                               self._airframe)
+        _warm_up(sim_config_from_parameters(self._values, self._world.ground_z),
+                 self._airframe)
         self._initial_loss = list(self._values['motor_loss'])
         simulator.set_motor_loss(self._initial_loss)
         self._session = SimSession(simulator, self._values['mode'],

@@ -163,3 +163,20 @@ def test_tracker_keeps_the_chosen_site_against_a_marginally_better_one():
     frame = detector.analyse(render([], moved), CAMERA, moved, (0, 0, 0), t=0.4)
     # The new nadir candidate associates with the old track (within 1 m) and refines it.
     assert tracker.update(frame, moved) is first
+
+
+def test_the_fast_3x3_median_is_scipys_to_the_bit():
+    from scipy import ndimage
+
+    from quadftc_ros.core.landing_site import median3
+
+    rng = np.random.default_rng(7)
+    shapes = [(120, 160), (1, 1), (1, 5), (5, 1), (2, 2), (3, 7)]
+    images = [rng.integers(0, 256, shape, dtype=np.uint8) for shape in shapes]
+    images += [rng.integers(0, 256, (6, 8), dtype=np.uint8) for _ in range(500)]
+    images.append(np.full((9, 9), 200, dtype=np.uint8))
+    for image in images:
+        expected = ndimage.median_filter(image, size=3, mode='nearest')
+        got = median3(image)
+        assert got.dtype == np.uint8 and got.shape == image.shape
+        assert np.array_equal(got, expected)

@@ -136,6 +136,11 @@ class InputContinuity:
         stale: computed steps that used a secondary not of the expected step.
         dropped: messages dropped as malformed (NaN, names, sizes), per input name.
         out_of_window: messages dropped for a stamp outside ``STAMP_WINDOW_S``.
+        longest_gap_steps: the most steps skipped over in one gap, and
+        longest_gap_t: the sim time of the step after it [s] (where to look in a bag).
+        longest_pause_ms: the longest wall time between two computed steps [ms]: about
+            the gap times the period when the inputs were lost on the way, much more than
+            that when the node itself could not run (a stall of the process).
 
     """
 
@@ -147,6 +152,9 @@ class InputContinuity:
     dropped: dict[str, int] = field(default_factory=dict)
     out_of_window: int = 0
     compute_s: float = 0.0
+    longest_gap_steps: int = 0
+    longest_gap_t: float = math.nan
+    longest_pause_ms: float = 0.0
 
     def as_dict(self) -> dict[str, float]:
         """Flat counters (for diagnostics and the runner's statistics)."""
@@ -154,6 +162,9 @@ class InputContinuity:
                 'missed_steps': self.missed_steps, 'duplicates': self.duplicates,
                 'stale': self.stale, 'dropped': sum(self.dropped.values()),
                 'out_of_window': self.out_of_window,
+                'longest_gap_steps': self.longest_gap_steps,
+                'longest_gap_t': round(self.longest_gap_t, 3),
+                'longest_pause_ms': round(self.longest_pause_ms, 2),
                 'compute_us_per_step': round(1e6 * self.compute_s / max(self.computed, 1), 1)}
 
 
@@ -418,7 +429,7 @@ class StepNode(Node):
                 self.get_logger().warning(f'step {ready.step}: unusable input, skipped',
                                           throttle_duration_sec=1.0)
                 continue
-            self._count(ready.step, bool(ready.stale))
+            self._count(ready.step, bool(ready.stale), time.monotonic())
             self.clock.set(round(ready.step * self.period * NANOSECONDS_PER_SECOND))
             first = not self.started
             self.started = True
@@ -539,14 +550,22 @@ class StepNode(Node):
             step * self.period, self._report_name, level, message,
             self.input_report_values(step), hardware_id=self.get_fully_qualified_name()))
 
-    def _count(self, step: int, stale: bool) -> None:
+    def _count(self, step: int, stale: bool, wall_now: float) -> None:
         counters = self.continuity
         counters.computed += 1
         counters.stale += int(stale)
         if self._last_step is not None and step - self._last_step > 1:
             counters.gaps += 1
-            counters.missed_steps += step - self._last_step - 1
+            missed = step - self._last_step - 1
+            counters.missed_steps += missed
+            if missed > counters.longest_gap_steps:
+                counters.longest_gap_steps = missed
+                counters.longest_gap_t = step * self.period
+        if self._last_step is not None and step > self._last_step:
+            pause_ms = (wall_now - self._last_count_wall) * 1e3
+            counters.longest_pause_ms = max(counters.longest_pause_ms, pause_ms)
         self._last_step = step
+        self._last_count_wall = wall_now
 
     def destroy_node(self) -> None:
         """Leave the node's input statistics for the runner (QUADFTC_STATS_DIR), then go."""

@@ -60,7 +60,7 @@ def _node_statistics(log_dir: Path) -> dict[str, dict]:
 
 
 def _run(scenario_name: str, mode: str, duration_s: float, work: Path, label: str,
-         compose, record: bool, rt_priority: int | None = None):
+         compose, record: bool, rt_priority: int | None = None, equal_nice: bool = False):
     scenario = load_scenario(scenario_name)
     scenario.mode = mode
     scenario.duration_s = duration_s
@@ -68,7 +68,8 @@ def _run(scenario_name: str, mode: str, duration_s: float, work: Path, label: st
     log_dir = work / label
     bag = (work / f'{label}.mcap') if record else None
     result = run_scenario(scenario, bag=bag, quiet=True, log_dir=log_dir, compose=compose,
-                          rt_priority=rt_priority if mode == 'realtime' else None)
+                          rt_priority=rt_priority if mode == 'realtime' else None,
+                          chain_first=False if equal_nice else None)
     return result, log_dir
 
 
@@ -123,6 +124,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--rt-priority', type=int, default=None,
                         help='realtime runs with the nodes SCHED_FIFO (quadftc run '
                              '--rt-priority N)')
+    parser.add_argument('--equal-nice', action='store_true',
+                        help='realtime runs with every node at the same niceness (quadftc '
+                             'run --equal-nice; default: chain first)')
     args = parser.parse_args(argv)
     compose = parse_compose(args.compose) if args.compose else None
     if args.rt_priority is not None:
@@ -134,6 +138,7 @@ def main(argv: list[str] | None = None) -> int:
                              compose, record=True)
     result = {'layout': args.compose or 'separate', 'chain_hops': CHAIN_HOPS,
               'rt_priority': args.rt_priority,
+              'chain_first_nice': args.rt_priority is None and not args.equal_nice,
               'limit_rtf': round(limit['rtf'], 3)}
     result.update(_lockstep_figures(lockstep, log_dir))
     result['lockstep_vs_limit'] = round(result['lockstep_rtf'] / result['limit_rtf'], 3)
@@ -150,7 +155,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.realtime_s > 0:
         started = time.monotonic()
         realtime, rt_dir = _run(args.scenario, 'realtime', args.realtime_s, work, 'realtime',
-                                compose, record=True, rt_priority=args.rt_priority)
+                                compose, record=True, rt_priority=args.rt_priority,
+                                equal_nice=args.equal_nice)
         rt = _realtime_figures(realtime, rt_dir)
         result.update({
             'realtime_latency_p50_ms': rt['p50'], 'realtime_latency_p99_ms': rt['p99'],
@@ -164,7 +170,8 @@ def main(argv: list[str] | None = None) -> int:
         try:
             loaded, loaded_dir = _run(args.scenario, 'realtime', args.loaded_s, work,
                                       'loaded', compose, record=True,
-                                      rt_priority=args.rt_priority)
+                                      rt_priority=args.rt_priority,
+                                      equal_nice=args.equal_nice)
         finally:
             burner.kill()
             burner.wait()

@@ -107,7 +107,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         result = run_scenario(run, bag=bag, domain=args.domain_id, quiet=args.quiet,
                               log_dir=Path(args.log_dir) / run.label.replace('/', '_')
                               if args.log_dir else None, compose=compose,
-                              rt_priority=args.rt_priority)
+                              rt_priority=args.rt_priority,
+                              chain_first=False if args.equal_nice else None)
         print(f'   ended: {result.reason} after {result.sim_time_s:.2f} s sim time in '
               f'{result.wall_time_s:.1f} s wall ({result.real_time_factor:.1f}x real time); '
               f'logs in {result.log_dir}', flush=True)
@@ -205,6 +206,10 @@ def main(argv: list[str] | None = None) -> int:
                      help='run the nodes SCHED_FIFO (realtime onboard use): the sim at N, '
                           'ekf and rate loop at N-5, the others at N-10/N-15, the recorder '
                           'at normal priority; N in [16, 99]')
+    run.add_argument('--equal-nice', action='store_true',
+                     help='realtime without --rt-priority: every node at the same niceness '
+                          '(default: the nodes off the loop\'s critical path at a higher '
+                          'niceness, see docs/architecture.md)')
     sub.add_parser('list', help='list the scenarios')
     sub.add_parser('analyze', help='metrics and plots of a bag (see quadftc analyze -h)',
                    add_help=False)

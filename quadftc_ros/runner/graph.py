@@ -30,8 +30,8 @@ from quadftc_ros.topology import CHAIN_CONNECTIONS
 
 __all__ = ['RunResult', 'run_scenario', 'write_parameter_file', 'node_command',
            'COMPOSE_PRESETS', 'parse_compose', 'container_command', 'CHAIN_CONNECTIONS',
-           'rt_prefix', 'check_rt_priority', 'RT_PRIORITY_OFFSET', 'RECORDING_INCOMPLETE',
-           'recording_problem']
+           'rt_prefix', 'check_rt_priority', 'RT_PRIORITY_OFFSET', 'NICE_OFFSET', 'nice_prefix',
+           'RECORDING_INCOMPLETE', 'recording_problem']
 
 #: Exit code of a run whose flight ended clean (it would have been 0) but whose recording
 #: stopped early (disk full, I/O error, recorder died): the flight's verdict stands, and a
@@ -70,6 +70,28 @@ def rt_prefix(members: tuple[str, ...], rt_priority: int | None) -> list[str]:
     if rt_priority is None or not offsets:
         return []
     return ['chrt', '-f', str(rt_priority + max(offsets))]
+
+
+#: Niceness of each node in a realtime run without SCHED_FIFO (``nice_prefix``): the
+#: loop's critical path (sim -> ekf -> rate loop -> sim) at the runner's own, what is
+#: pipelined by a step (attitude and position loops, FDI) a little below, the supervisor
+#: and the recorder (not in the loop at all) further down. At each /ekf/odom five readers
+#: wake at once on two cores; with equal weights the rate loop was often served third or
+#: fourth. Raising one's own niceness needs no privilege.
+NICE_OFFSET = {'sim': 0, 'ekf': 0, 'rate_controller': 0, 'attitude_controller': 4,
+               'position_controller': 4, 'fdi': 4, 'supervisor': 8, 'recorder': 8}
+
+
+def nice_prefix(members: tuple[str, ...], enabled: bool) -> list[str]:
+    """``nice -n N`` for a process running ``members`` in a chain-first realtime run.
+
+    A composed process takes its most urgent member's niceness; nothing when not enabled or
+    when that is the runner's own.
+    """
+    offsets = [NICE_OFFSET[m] for m in members if m in NICE_OFFSET]
+    if not enabled or not offsets or min(offsets) == 0:
+        return []
+    return ['nice', '-n', str(min(offsets))]
 
 
 def check_rt_priority(rt_priority: int) -> None:
@@ -246,14 +268,19 @@ def run_scenario(scenario: Scenario, *, bag: Path | None, domain: int | None = N
                  log_dir: Path | None = None, quiet: bool = False,
                  discovery_timeout_s: float = 30.0, nodes: tuple[str, ...] | None = None,
                  compose: tuple[tuple[str, ...], ...] | None = None,
-                 rt_priority: int | None = None) -> RunResult:
+                 rt_priority: int | None = None,
+                 chain_first: bool | None = None) -> RunResult:
     """Run ``scenario`` end to end; returns how it ended (never leaves a process behind).
 
     ``compose``: groups of nodes that share one process each (``parse_compose``); the
     other nodes run as processes of their own (the default deployment). ``rt_priority``:
     run the graph's nodes SCHED_FIFO, the sim at this priority and the others below it
-    (``RT_PRIORITY_OFFSET``; check it first with ``check_rt_priority``).
+    (``RT_PRIORITY_OFFSET``; check it first with ``check_rt_priority``). ``chain_first``:
+    without SCHED_FIFO, the nodes off the loop's critical path run at a higher niceness
+    (``NICE_OFFSET``); default: in realtime mode.
     """
+    if chain_first is None:
+        chain_first = scenario.mode == 'realtime'
     log_dir = Path(log_dir or tempfile.mkdtemp(prefix=f'quadftc-{scenario.name}-'))
     log_dir.mkdir(parents=True, exist_ok=True)
     params = scenario.node_parameters()
@@ -306,7 +333,8 @@ def run_scenario(scenario: Scenario, *, bag: Path | None, domain: int | None = N
                              for node in nodes}
                 process_of: dict[str, str] = {}
                 for members in _processes(nodes, compose):
-                    prefix = rt_prefix(members, rt_priority)
+                    prefix = (rt_prefix(members, rt_priority) if rt_priority is not None
+                              else nice_prefix(members, chain_first))
                     if len(members) == 1:
                         name = members[0]
                         group.start(name, prefix + node_command(name, overrides[name]))

@@ -83,3 +83,17 @@ def test_a_realtime_run_puts_every_node_but_the_recorder_on_sched_fifo(tmp_path)
     for node, offset in RT_PRIORITY_OFFSET.items():
         assert seen[node] == ('FF', str(40 + offset)), (node, seen)
     assert seen['recorder'][0] == 'TS', seen
+
+
+def test_without_fifo_the_nodes_off_the_critical_path_run_at_a_higher_niceness():
+    from quadftc_ros.runner.graph import NICE_OFFSET, nice_prefix
+
+    assert nice_prefix(('sim',), True) == []  # the loop's critical path keeps the runner's
+    assert nice_prefix(('ekf',), True) == [] and nice_prefix(('rate_controller',), True) == []
+    assert nice_prefix(('attitude_controller',), True) == ['nice', '-n', '4']
+    assert nice_prefix(('supervisor',), True) == ['nice', '-n', '8']
+    assert nice_prefix(('recorder',), True) == ['nice', '-n', '8']
+    assert nice_prefix(('fdi', 'supervisor'), True) == ['nice', '-n', '4']  # most urgent
+    assert nice_prefix(('sim', 'supervisor'), True) == []
+    assert nice_prefix(('supervisor',), False) == []  # --equal-nice
+    assert set(NICE_OFFSET) == set(RT_PRIORITY_OFFSET) | {'recorder'}

@@ -20,7 +20,7 @@ from quadftc_ros.nodes.step_node import StepInput
 
 PARAMETERS = (
     ParamSpec('gain', [6.0, 6.0, 2.5], 'desired-dynamics gain per Euler angle [1/s]', 1e-3,
-              49.0, 3),
+              49.0, 3, limit='attitude_gain'),
     ParamSpec('rate_limit', [3.5, 3.5, 1.5], 'body-rate command bound [rad/s]', 1e-3, 50.0, 3),
     ParamSpec('delay_steps', 1, 'transport delay compensated by prediction [steps]', 0, 10),
     ParamSpec('feedforward', True, 'add the setpoint Euler-rate feed-forward'),

@@ -26,6 +26,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
 
+from quadftc_ros.core import live_limits
 from quadftc_ros.core.param_files import (
     ParamsFileError,
     check_params_files,
@@ -35,7 +36,7 @@ from quadftc_ros.core.param_files import (
 from quadftc_ros.nodes import dds_profile
 
 __all__ = ['RELIABLE_QOS', 'LATEST_QOS', 'step_input_qos', 'LATCHED_QOS', 'StepOutputs',
-           'ParamSpec', 'declare_parameters', 'run_node', 'run_nodes',
+           'ParamSpec', 'declare_parameters', 'limit_context', 'run_node', 'run_nodes',
            'validate_value']
 
 #: Per-step data: reliable so lockstep never loses a step, depth 10 to absorb bursts;
@@ -129,8 +130,12 @@ class ParamSpec:
     Attributes:
         name: parameter name. default: default value (its type is the parameter's type).
         description: what it is, with the unit in brackets. minimum/maximum: inclusive
-        bounds for numbers (and for each element of numeric arrays). length: required
-        array length, or None. choices: allowed string values, or None.
+        bounds for numbers (and for each element of numeric arrays): what the type can
+        hold. length: required array length, or None. choices: allowed string values, or
+        None. read_only: fixed once declared (rclpy refuses any later change: the node's
+        structure, e.g. its step, topics, mode). limit: the name of a rule in
+        core/live_limits.RULES, the *safe* range derived from the airframe, sensors or
+        world (a value inside minimum/maximum can still break a flight), or None.
 
     """
 
@@ -142,11 +147,16 @@ class ParamSpec:
     length: int | None = None
     choices: tuple[str, ...] | None = None
     read_only: bool = False
+    limit: str | None = None
 
 
-def _descriptor(spec: ParamSpec) -> ParameterDescriptor:
+def _descriptor(spec: ParamSpec, context: live_limits.LimitContext | None = None
+                ) -> ParameterDescriptor:
     descriptor = ParameterDescriptor(description=spec.description, read_only=spec.read_only)
     constraints = []
+    if spec.limit is not None:  # what `ros2 param describe` shows beside the type range
+        constraints.append(f'safe {live_limits.describe(spec.limit, context)}: '
+                           f'{live_limits.RULES[spec.limit].source}')
     if spec.choices:
         constraints.append('one of: ' + ', '.join(spec.choices))
     if spec.length is not None:
@@ -166,8 +176,14 @@ def _descriptor(spec: ParamSpec) -> ParameterDescriptor:
     return descriptor
 
 
-def validate_value(spec: ParamSpec, value: Any) -> str | None:
-    """Return the reason ``value`` is invalid for ``spec``, or None when it is valid."""
+def validate_value(spec: ParamSpec, value: Any,
+                   context: live_limits.LimitContext | None = None) -> str | None:
+    """Return the reason ``value`` is invalid for ``spec``, or None when it is valid.
+
+    The declared range first, then the safe range of ``spec.limit`` (core/live_limits.py)
+    in ``context`` (the node's vehicle; default the package's own, as the runner's
+    pre-launch check of a scenario's overrides sees it).
+    """
     items: Sequence[Any]
     if isinstance(spec.default, (list, tuple)):
         if isinstance(value, str) or (not isinstance(value, (list, tuple))
@@ -190,23 +206,52 @@ def validate_value(spec: ParamSpec, value: Any) -> str | None:
         for item in items:     # each element of a string array, or the one value
             if item not in spec.choices:
                 return f'{spec.name} must be one of {list(spec.choices)}, got {item!r}'
+    if spec.limit is not None:
+        return live_limits.check_value(spec.limit, spec.name, value, context)
     return None
 
 
+def limit_context(values: dict[str, Any]) -> live_limits.LimitContext:
+    """The safe-range context of a node from its own start-up values.
+
+    Its nominal airframe (``airframe_file``), its step (``ts`` or ``period``) and world
+    (``world``, else the package's); the sensor model and the neighbouring loops' gains are
+    the package's (config/), since a node cannot see another node's parameters.
+    """
+    airframe = values.get('airframe_file') or ''
+    ts = values.get('ts', values.get('period', 0.01))
+    output_rate = values.get('output_rate_hz')
+    if output_rate:
+        ts = 1.0 / float(output_rate)
+    world = values.get('world') or ''
+    return live_limits.context_for(str(airframe), float(ts), str(world))
+
+
 def declare_parameters(node: Node, specs: Sequence[ParamSpec],
-                       on_change: Callable[[dict[str, Any]], str | None] | None = None
-                       ) -> dict[str, Any]:
+                       on_change: Callable[[dict[str, Any]], str | None] | None = None,
+                       table_rule: str | None = None) -> dict[str, Any]:
     """Declare ``specs`` on ``node`` with descriptors; validate every later change in one place.
 
     Values given at start-up (YAML or --ros-args) are validated too: an invalid one raises
-    ValueError so the node refuses to start with a clear reason.
+    ValueError so the node refuses to start with a clear reason. Every check of a change
+    runs before anything is applied, so a refused change leaves the node as it was:
+
+    1. rclpy: read-only parameters (``ParamSpec.read_only``: the node's structure) and the
+       descriptor's type range;
+    2. each value against its ParamSpec: declared range, length, choices, and its safe
+       range (``ParamSpec.limit``, core/live_limits.py);
+    3. the whole candidate table against the node's table rule
+       (``live_limits.TABLE_RULES``: e.g. the position loop's Routh-Hurwitz condition);
+    4. ``on_change``, which applies the change as a whole or refuses it.
 
     Args:
         node: the node.
         specs: the parameters.
-        on_change: called with {name: new value} after the per-parameter checks pass; it
-            returns a reason string to reject the whole change, or None to accept it (and
-            then applies it).
+        on_change: called with {name: new value} after the checks above pass; it returns a
+            reason string to reject the whole change, or None to accept it (and then
+            applies it).
+        table_rule: the key of the node's whole-table rule in live_limits.TABLE_RULES;
+            default the node's name (a node without a rule there has none).
 
     Returns:
         The start-up values {name: value}.
@@ -216,10 +261,22 @@ def declare_parameters(node: Node, specs: Sequence[ParamSpec],
     values: dict[str, Any] = {}
     for spec in specs:
         param = node.declare_parameter(spec.name, spec.default, _descriptor(spec))
-        reason = validate_value(spec, param.value)
+        values[spec.name] = param.value
+    try:
+        context = limit_context(values)
+    except ValueError as error:  # an airframe or world the node cannot load
+        raise ValueError(f'invalid start-up parameter: {error}') from None
+    rule = table_rule or node.get_name()
+    for spec in specs:
+        reason = validate_value(spec, values[spec.name], context)
         if reason is not None:
             raise ValueError(f'invalid start-up parameter: {reason}')
-        values[spec.name] = param.value
+        if spec.limit is not None:  # the safe range in the node's own context
+            node.set_descriptor(spec.name, _descriptor(spec, context))
+    reason = live_limits.check_table(rule, values, context)
+    if reason is not None:
+        raise ValueError(f'invalid start-up parameters: {reason}')
+    current = dict(values)  # what the node runs on: the base of every candidate table
 
     def _on_set(params) -> SetParametersResult:
         changes: dict[str, Any] = {}
@@ -227,14 +284,18 @@ def declare_parameters(node: Node, specs: Sequence[ParamSpec],
             spec = table.get(param.name)
             if spec is None:
                 continue  # use_sim_time and friends
-            reason = validate_value(spec, param.value)
+            reason = validate_value(spec, param.value, context)
             if reason is not None:
                 return SetParametersResult(successful=False, reason=reason)
             changes[param.name] = param.value
-        if changes and on_change is not None:
+        if not changes:
+            return SetParametersResult(successful=True)
+        reason = live_limits.check_table(rule, {**current, **changes}, context)
+        if reason is None and on_change is not None:
             reason = on_change(changes)
-            if reason is not None:
-                return SetParametersResult(successful=False, reason=reason)
+        if reason is not None:
+            return SetParametersResult(successful=False, reason=reason)
+        current.update(changes)
         return SetParametersResult(successful=True)
 
     node.add_on_set_parameters_callback(_on_set)

@@ -30,9 +30,10 @@ _NO_WRENCH = 'no wrench before the first one'
 P = ParamSpec
 PARAMETERS = (
     P('p_threshold_dps', math.degrees(_DEFAULTS.p_threshold),
-      'roll-rate residual threshold [deg/s per sample]', 0.01, 1000.0),
+      'roll-rate residual threshold [deg/s per sample]', 0.01, 1000.0, limit='fdi_threshold'),
     P('q_threshold_dps', math.degrees(_DEFAULTS.q_threshold),
-      'pitch-rate residual threshold [deg/s per sample]', 0.01, 1000.0),
+      'pitch-rate residual threshold [deg/s per sample]', 0.01, 1000.0,
+      limit='fdi_threshold'),
     P('command_change_gain', _DEFAULTS.command_change_gain,
       'threshold widening per commanded rate change [-]', 0.0, 100.0),
     P('magnitude_samples', _DEFAULTS.magnitude_samples,

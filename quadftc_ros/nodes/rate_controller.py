@@ -34,9 +34,10 @@ P = ParamSpec
 PARAMETERS = (
     P('rate_controller', 'adaptive_ndi', 'rate-loop law', choices=tuple(RATE_CONTROLLERS)),
     P('use_fdi', True, 'wait for /fdi/status every step and mix for the identified faults '
-      '(false: no fdi node in the graph, healthy mixing, as in the paper Fig. 7)'),
+      '(false: no fdi node in the graph, healthy mixing, as in the paper Fig. 7)',
+      read_only=True),  # the step's inputs: the node's structure
     P('ndi_reference_time_constant', [0.1, 0.1, 0.15], 'reference model tau_m [s] '
-      '(its pole; double pole for second_order)', 1e-3, 10.0, 3),
+      '(its pole; double pole for second_order)', 1e-3, 10.0, 3, limit='reference_tau'),
     P('ndi_reference_model', ['first_order', 'first_order', 'first_order'],
       'reference model per axis (second_order follows a ramping rate command without lag)',
       length=3, choices=REFERENCE_MODELS),
@@ -50,7 +51,8 @@ PARAMETERS = (
     P('pid_kd', [0.1, 0.1, 0.0], 'PID derivative gain [-]', 0.0, 10.0, 3),
     P('pid_integrator_limit', [0.5, 0.5, 0.5], 'PID integrator bound [rad]', 1e-6, 10.0, 3),
     P('pid_derivative_cutoff_hz', 20.0, 'PID derivative filter cutoff [Hz]', 0.1, 1e3),
-    P('torque_limit', [2.0, 2.0, 0.4], 'torque demand bound [N m]', 1e-6, 100.0, 3),
+    P('torque_limit', [2.0, 2.0, 0.4], 'torque demand bound [N m]', 1e-6, 100.0, 3,
+      limit='torque_limit'),
     P('yaw_damping_time_constant', 1.0, 'spin damping when yaw is given up [s]', 0.01, 100.0),
     P('complete_loss_effectiveness', 0.45, 'below: motor treated as lost (switched off, '
       'three-rotor law) [-]', 1e-3, 0.99),
@@ -64,7 +66,8 @@ PARAMETERS = (
     P('complete_loss_rate_weight', 0.25, 'LQR weight on the rate error [s^2]', 0.0, 1e9),
     P('complete_loss_torque_weight', 4.0, 'LQR weight on the torque [1/(N m)^2]', 1e-6, 1e9),
     P('complete_loss_design_discount', 3.0, 'LQR design discount sigma [1/s]', 0.0, 50.0),
-    P('complete_loss_torque_limit', 1.0, 'three-rotor torque bound [N m]', 1e-3, 100.0),
+    P('complete_loss_torque_limit', 1.0, 'three-rotor torque bound [N m]', 1e-3, 100.0,
+      limit='three_rotor_torque'),
     P('complete_loss_max_tilt_deg', 5.0, 'steering of the spin axis towards the position '
       "loop's direction [deg] (0: held vertical)", 0.0, 59.9),
     P('complete_loss_steer_spin', [14.0, 19.0], 'spin [rad/s] over which steering ramps in',

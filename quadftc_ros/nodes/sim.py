@@ -146,7 +146,10 @@ class SimNode(Node):
         return response
 
     def _on_parameters(self, changes: dict[str, Any]) -> str | None:
-        """Validate a parameter change as a whole; apply live ones, keep the rest for reset."""
+        """Validate a parameter change as a whole; apply live ones, keep the rest for reset.
+
+        ``mode`` never gets here: it is read-only (sim_params.py), refused by rclpy.
+        """
         candidate = {**self._values, **changes}
         try:
             # The same rule the runner applies to a scenario's overrides before a launch.
@@ -158,14 +161,12 @@ class SimNode(Node):
             self._airframe = airframe
         if 'motor_loss' in changes:
             session.simulator.set_motor_loss(list(changes['motor_loss']))
-        if 'mode' in changes:
-            session.set_mode(changes['mode'])
         if 'step_timeout' in changes:
             session.set_step_timeout(changes['step_timeout'])
         if 'end_time' in changes and session.set_end_time(changes['end_time']):
             self._publish_step()  # a held last step's command came: on to the next
         self._values = candidate
-        if {'mode', 'republish_period', 'step_timeout'} & changes.keys():
+        if {'republish_period', 'step_timeout'} & changes.keys():
             self._make_timers()
         if 'paused' in changes:
             if changes['paused']:
@@ -175,7 +176,7 @@ class SimNode(Node):
             else:
                 # The lockstep wait for this step starts at the release, not at the pause.
                 session.outputs_published(time.monotonic())
-        if {'motor_loss', 'mode', 'paused'} & changes.keys():
+        if {'motor_loss', 'paused'} & changes.keys():
             self._publish_status()  # an event: tell the supervisor and runner at once
         deferred = sorted(set(changes) - set(LIVE_PARAMETERS))
         if deferred:

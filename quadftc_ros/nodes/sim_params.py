@@ -10,6 +10,7 @@ import numpy as np
 
 from quadftc_ros.core.airframe import Airframe, load_airframe
 from quadftc_ros.core.camera import CameraConfig, DownwardCamera
+from quadftc_ros.core.live_limits import check_positions
 from quadftc_ros.core.sensors import SensorNoiseConfig
 from quadftc_ros.core.simulator import FaultEvent, SimConfig, validate_motor_loss
 from quadftc_ros.core.world import World, load_world
@@ -21,8 +22,12 @@ __all__ = ['SIM_PARAMETERS', 'LIVE_PARAMETERS', 'sim_config_from_parameters',
 S = ParamSpec
 #: Every parameter of `sim` (config/sim.yaml mirrors these defaults).
 SIM_PARAMETERS = (
+    # Read-only: every step-driven node fixes its own ``lockstep`` at start-up, so a sim
+    # switched alone mid-flight flies a graph that no longer answers it (issue 17.3: set
+    # live on a lockstep graph it gave FAILSAFE, a crash and an EKF math domain error).
     S('mode', 'lockstep', 'lockstep: one step per motor command stamped with the current '
-      'step; realtime: steps paced by the wall clock', choices=('lockstep', 'realtime')),
+      'step; realtime: steps paced by the wall clock (fixed at start-up, as every '
+      "node's lockstep)", choices=('lockstep', 'realtime'), read_only=True),
     S('paused', False, 'hold the current step (no stepping) until set false'),
     S('end_time', 0.0, 'the episode ends with the step at this time [s since reset]: it is '
       'published, then held (no later step until /sim/reset or a later end_time); 0 = no '
@@ -69,8 +74,8 @@ SIM_PARAMETERS = (
 )
 
 #: Parameters applied at once; every other one takes effect at the next /sim/reset.
-LIVE_PARAMETERS = ('mode', 'paused', 'end_time', 'motor_loss', 'step_timeout',
-                   'republish_period', 'status_period')
+LIVE_PARAMETERS = ('paused', 'end_time', 'motor_loss', 'step_timeout', 'republish_period',
+                   'status_period')
 
 
 def sim_config_from_parameters(values: dict[str, Any], ground_z: float = 0.0) -> SimConfig:
@@ -135,7 +140,8 @@ def check_sim_parameters(values: Mapping[str, Any], changed: Collection[str] | N
 
     Each value must already have passed its own ParamSpec (type, range, length); this checks
     what only the whole table can say: the fault schedule's arrays, the rates, the camera,
-    the world and airframe files.
+    the world and airframe files, and the initial position inside the world's extent and
+    below the altitude ceiling (core/live_limits.py).
 
     Args:
         values: the complete candidate table {name: value}.
@@ -158,6 +164,9 @@ def check_sim_parameters(values: Mapping[str, Any], changed: Collection[str] | N
         camera_from_parameters({**values, 'camera_period': 1.0}, world)
         if 'motor_loss' in names:
             validate_motor_loss(list(values['motor_loss']))
+        reason = check_positions('initial_position', values['initial_position'], world)
+        if reason is not None:
+            raise ValueError(reason)
         airframe = (load_airframe(values['airframe_file'] or None, 'truth')
                     if 'airframe_file' in names else None)
     except (OSError, KeyError) as error:

@@ -10,6 +10,7 @@ from collections.abc import Mapping
 from typing import Any
 
 from quadftc_ros.core.airframe import Airframe, load_airframe
+from quadftc_ros.core.live_limits import check_table
 from quadftc_ros.core.supervisor import SupervisorConfig
 from quadftc_ros.nodes.common import ParamSpec
 
@@ -124,7 +125,9 @@ def check_supervisor_parameters(values: Mapping[str, Any], nominal: Airframe | N
     """The supervisor's whole-table rule: its table through SupervisorConfig.from_dict.
 
     What the node checks at start-up and on each change (waypoints in triples, band and
-    threshold orders, ...), for the runner to apply to a scenario's values before launch.
+    threshold orders, ..., and every waypoint inside the world's extent and below the
+    altitude ceiling: core/live_limits.py), for the runner to apply to a scenario's values
+    before launch.
 
     Args:
         values: the complete table {name: value}; names outside SUPERVISOR_PARAMETERS (the
@@ -141,4 +144,9 @@ def check_supervisor_parameters(values: Mapping[str, Any], nominal: Airframe | N
         airframe = nominal or load_airframe(values.get('airframe_file') or None, 'nominal')
     except (OSError, KeyError) as error:
         raise ValueError(str(error)) from error
-    return SupervisorConfig.from_dict(core, airframe)
+    config = SupervisorConfig.from_dict(core, airframe)
+    reason = check_table('supervisor', {**{s.name: s.default for s in SUPERVISOR_PARAMETERS},
+                                        **core})
+    if reason is not None:
+        raise ValueError(reason)
+    return config

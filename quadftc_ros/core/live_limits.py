@@ -7,8 +7,9 @@ what is *physically meaningful* for this vehicle, and where each bound comes fro
 (docs/parameters.md has the table and the derivations):
 
 * torque bounds: from the rotors' thrust envelope (core/airframe.py, '+' geometry of
-  core/rotors.py): at least the torque that cancels a ``DESIGN_LOSS`` single-rotor loss at
-  hover, at most ``TORQUE_HEADROOM`` x what the rotors can produce about that axis;
+  core/rotors.py): at least ``RECOVERY_FACTOR`` x the torque of a ``DESIGN_LOSS``
+  single-rotor loss at hover, at most ``TORQUE_HEADROOM`` x what the rotors can produce
+  about that axis;
 * thrust: at most what four rotors at Omega_max give;
 * EKF measurement noise R: within a factor ``NOISE_FACTOR`` of the sensor model's sigma
   (mean normalised innovation squared then within [1/9, 9] of a consistent filter's 1);
@@ -39,8 +40,9 @@ from quadftc_ros.core.airframe import Airframe, load_airframe, load_node_paramet
 from quadftc_ros.core.sensors import SensorNoiseConfig
 from quadftc_ros.core.world import World, load_world
 
-__all__ = ['DESIGN_LOSS', 'TORQUE_HEADROOM', 'NOISE_FACTOR', 'ALTITUDE_CEILING_M',
-           'POSITION_SEPARATION', 'CASCADE_DAMPING', 'LimitContext', 'Bound', 'RULES',
+__all__ = ['DESIGN_LOSS', 'RECOVERY_FACTOR', 'TORQUE_HEADROOM', 'NOISE_FACTOR',
+           'ALTITUDE_CEILING_M', 'POSITION_SEPARATION', 'CASCADE_DAMPING', 'LimitContext',
+           'Bound', 'RULES',
            'TABLE_RULES', 'default_context', 'context_for', 'torque_envelope',
            'loss_torque', 'max_thrust_ratio', 'max_angular_accel', 'max_vertical_accel',
            'max_horizontal_accel', 'motor_pole', 'check_value', 'check_table',
@@ -49,6 +51,12 @@ __all__ = ['DESIGN_LOSS', 'TORQUE_HEADROOM', 'NOISE_FACTOR', 'ALTITUDE_CEILING_M
 #: [-] The single-rotor thrust loss at hover the rate loop must at least be able to cancel
 #: (the paper's mid-size fault: 10-50 % is flown on, 20 % is the FDI's reference case).
 DESIGN_LOSS = 0.2
+#: [-] The torque bound must hold this many times the loss's torque: as much again as
+#: cancelling it takes, to bring back the rate the loss built up before the loop reacted.
+#: At 1 x (exactly the loss's torque) the rate loop saturates and the vehicle flipped in
+#: the closed loop without FDI; at 2 x it stayed within 2.7 deg of level (2.3 deg with the
+#: shipped bounds): test/core/test_live_limits.py.
+RECOVERY_FACTOR = 2.0
 #: [-] How far a demand bound may exceed the rotors' envelope. The mixer, not the rate
 #: loop's bound, saturates at the envelope (roll/pitch > thrust > yaw priority), so a bound
 #: a little above it only hands the clipping to the mixer; the shipped yaw bound (0.4 N m)
@@ -214,12 +222,12 @@ class Bound:
 
 
 def _torque(ctx: LimitContext):
-    return (loss_torque(ctx.airframe).tolist(),
+    return ((RECOVERY_FACTOR * loss_torque(ctx.airframe)).tolist(),
             (TORQUE_HEADROOM * torque_envelope(ctx.airframe)).tolist())
 
 
 def _three_rotor_torque(ctx: LimitContext):
-    return ([float(loss_torque(ctx.airframe)[0])],
+    return ([RECOVERY_FACTOR * float(loss_torque(ctx.airframe)[0])],
             [TORQUE_HEADROOM * float(torque_envelope(ctx.airframe)[0])])
 
 
@@ -286,8 +294,9 @@ _Q = ('at least the NEES-tuned value (config/ekf.yaml) / 3, at most what the air
 
 #: Rule name (``ParamSpec.limit``) -> its bound.
 RULES: dict[str, Bound] = {
-    'torque_limit': Bound(_torque, f'at least the torque of a {DESIGN_LOSS:.0%} one-rotor loss '
-                          f'at hover (l, l, k x {DESIGN_LOSS:g} mg/4), at most '
+    'torque_limit': Bound(_torque, f'at least {RECOVERY_FACTOR:g} x the torque of a '
+                          f'{DESIGN_LOSS:.0%} one-rotor loss at hover (l, l, k x '
+                          f'{DESIGN_LOSS:g} mg/4: cancel it and recover), at most '
                           f'{TORQUE_HEADROOM:g} x the rotor envelope (l, l, 2k x T_max)',
                           'N m'),
     'three_rotor_torque': Bound(_three_rotor_torque, 'as torque_limit, roll/pitch axis',

@@ -251,6 +251,11 @@ _Q_PHYSICAL: dict[str, Callable[[LimitContext], float]] = {
 }
 
 
+_Q_UNITS = {'angular_accel_std': 'rad/s^2', 'disturbance_walk_std': 'rad/s^2/sqrt(s)',
+            'vertical_accel_std': 'm/s^2', 'vertical_disturbance_walk_std': 'm/s^2/sqrt(s)',
+            'horizontal_accel_std': 'm/s^2', 'horizontal_bias_walk_std': 'm/s^2/sqrt(s)'}
+
+
 def _process_sigma(name: str) -> Callable[[LimitContext], tuple[list, list]]:
     def bounds(ctx: LimitContext):
         tuned = ctx.ekf_tuned.get(name)
@@ -308,7 +313,8 @@ RULES: dict[str, Bound] = {
     'ekf_altimeter': Bound(_sensor_sigma('altitude_std'), _R, 'm'),
     'ekf_position': Bound(_sensor_sigma('position_std'), _R, 'm'),
     'ekf_velocity': Bound(_sensor_sigma('velocity_std'), _R, 'm/s'),
-    **{f'ekf_q:{name}': Bound(_process_sigma(name), _Q) for name in _Q_PHYSICAL},
+    **{f'ekf_q:{name}': Bound(_process_sigma(name), _Q, unit)
+       for name, unit in _Q_UNITS.items()},
     'fdi_threshold': Bound(_fdi_threshold, 'at least 3 sigma of a two-sample gyro residual '
                            '(3 sqrt(2) x the gyro sigma): below, sensor noise alone '
                            'raises false alarms', 'deg/s'),
@@ -325,7 +331,10 @@ RULES: dict[str, Bound] = {
 
 
 def _items(value: Any) -> list[Any]:
-    return list(value) if isinstance(value, (list, tuple, np.ndarray)) else [value]
+    # rclpy hands double arrays over as array.array('d'): any sized non-string is an array.
+    if isinstance(value, (str, bytes)) or not hasattr(value, '__len__'):
+        return [value]
+    return list(value)
 
 
 def _fmt(value: float | None) -> str:

@@ -259,20 +259,27 @@ def declare_parameters(node: Node, specs: Sequence[ParamSpec],
     """
     table = {spec.name: spec for spec in specs}
     values: dict[str, Any] = {}
-    for spec in specs:
-        param = node.declare_parameter(spec.name, spec.default, _descriptor(spec))
+    # Those without a safe range first: the context (airframe, step, world) comes from
+    # them, and the others' descriptors then show the safe range in the node's context.
+    context: live_limits.LimitContext | None = None
+    for spec in sorted(specs, key=lambda item: item.limit is not None):
+        if spec.limit is not None and context is None:
+            try:
+                context = limit_context(values)
+            except ValueError as error:  # an airframe or world the node cannot load
+                raise ValueError(f'invalid start-up parameter: {error}') from None
+        param = node.declare_parameter(spec.name, spec.default, _descriptor(spec, context))
         values[spec.name] = param.value
-    try:
-        context = limit_context(values)
-    except ValueError as error:  # an airframe or world the node cannot load
-        raise ValueError(f'invalid start-up parameter: {error}') from None
+    if context is None:
+        try:
+            context = limit_context(values)
+        except ValueError as error:
+            raise ValueError(f'invalid start-up parameter: {error}') from None
     rule = table_rule or node.get_name()
     for spec in specs:
         reason = validate_value(spec, values[spec.name], context)
         if reason is not None:
             raise ValueError(f'invalid start-up parameter: {reason}')
-        if spec.limit is not None:  # the safe range in the node's own context
-            node.set_descriptor(spec.name, _descriptor(spec, context))
     reason = live_limits.check_table(rule, values, context)
     if reason is not None:
         raise ValueError(f'invalid start-up parameters: {reason}')

@@ -8,6 +8,7 @@ flown level, the refused values crash (those runs take ~0.3-0.7 s each).
 
 from __future__ import annotations
 
+import array
 import dataclasses
 import math
 
@@ -76,6 +77,9 @@ def test_a_torque_limit_of_1e_6_is_refused_naming_the_axis_and_the_bound():
     assert reason.startswith('torque_limit[0] = 1e-06 is outside its safe range [0.3814, '
                              '2.502] N m')
     assert '20% one-rotor loss at hover' in reason
+    # As rclpy hands a double array to the on-set callback.
+    assert validate_value(_spec('rate_controller', 'torque_limit'),
+                          array.array('d', [1e-6, 2.0, 0.4]), CTX) is not None
     # Above 1.25 x the envelope (2.0 N m roll, 0.34 N m yaw) is refused too.
     assert 'torque_limit[2]' in validate_value(_spec('rate_controller', 'torque_limit'),
                                                [2.0, 2.0, 0.5], CTX)

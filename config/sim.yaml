@@ -1,7 +1,7 @@
 # Parameters of the `sim` node (quadftc_ros/nodes/sim_params.py describes each one; units in
-# the key names' descriptions: `ros2 param describe /sim NAME`). Live: mode, paused,
-# end_time, motor_loss, step_timeout, republish_period, status_period; the rest apply at
-# /sim/reset.
+# the key names' descriptions: `ros2 param describe /sim NAME`). Live: paused,
+# end_time, motor_loss, step_timeout, republish_period, status_period; mode and
+# output_rate_hz are read-only; the rest apply at /sim/reset (docs/parameters.md).
 /sim:
   ros__parameters:
     use_sim_time: false          # the sim IS the clock source

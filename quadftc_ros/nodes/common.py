@@ -227,6 +227,18 @@ def limit_context(values: dict[str, Any]) -> live_limits.LimitContext:
     return live_limits.context_for(str(airframe), float(ts), str(world))
 
 
+def _context_or_default(values: dict[str, Any]) -> live_limits.LimitContext:
+    """The node's context; the package's when its airframe or world cannot be loaded.
+
+    A file the node cannot load is the node's own error to report, as it did before (the
+    sim's airframe file, say, needs no nominal section): not a reason to refuse it here.
+    """
+    try:
+        return limit_context(values)
+    except ValueError:
+        return live_limits.default_context()
+
+
 def declare_parameters(node: Node, specs: Sequence[ParamSpec],
                        on_change: Callable[[dict[str, Any]], str | None] | None = None,
                        table_rule: str | None = None) -> dict[str, Any]:
@@ -264,17 +276,11 @@ def declare_parameters(node: Node, specs: Sequence[ParamSpec],
     context: live_limits.LimitContext | None = None
     for spec in sorted(specs, key=lambda item: item.limit is not None):
         if spec.limit is not None and context is None:
-            try:
-                context = limit_context(values)
-            except ValueError as error:  # an airframe or world the node cannot load
-                raise ValueError(f'invalid start-up parameter: {error}') from None
+            context = _context_or_default(values)
         param = node.declare_parameter(spec.name, spec.default, _descriptor(spec, context))
         values[spec.name] = param.value
     if context is None:
-        try:
-            context = limit_context(values)
-        except ValueError as error:
-            raise ValueError(f'invalid start-up parameter: {error}') from None
+        context = _context_or_default(values)
     rule = table_rule or node.get_name()
     for spec in specs:
         reason = validate_value(spec, values[spec.name], context)

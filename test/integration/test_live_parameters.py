@@ -3,20 +3,24 @@
 The lockstep hover graph (hover_graph.start_hover) is sent, through each node's standard
 parameter service (what `ros2 param set` calls), the four values that broke a flight in
 issue 17.3; each is refused with its reason and the parameter keeps its value. A change
-inside the safe ranges is still taken live, and the vehicle hovers on.
+inside the safe ranges is still taken live, and the vehicle hovers on. The same values in a
+``--params-file`` make the node refuse to start with one line (exit 2).
 """
 
 from __future__ import annotations
 
 import math
+import subprocess
 
 import numpy as np
+import pytest
 from hover_graph import DEEP_QOS, HOVER, MODE_QOS, sim_time, start_hover
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterType
 from std_msgs.msg import String
 
 from quadftc_ros.nodes.conversions import euler_from_quat
+from quadftc_ros.runner.environment import executable_path, graph_environment, isolated_domain
 
 
 def _value(ros_graph, node: str, name: str):
@@ -80,3 +84,36 @@ def test_flight_breaking_values_are_refused_live_and_a_safe_change_is_taken(ros_
     assert max(tilts) < 3.0
     assert abs(min(heights) - HOVER[2]) < 0.2 and abs(max(heights) - HOVER[2]) < 0.2
     assert not any(text.startswith('FAILSAFE') for text in texts), texts
+
+
+#: (node, --params-file text, what its one line says): the same rules at start-up.
+STARTUP_CASES = [
+    ('rate_controller', 'torque_limit: [1.0e-6, 2.0, 0.4]',
+     'invalid start-up parameter: torque_limit[0] = 1e-06 is outside its safe range'),
+    ('ekf', 'gyro_std: 1.0', 'invalid start-up parameter: gyro_std = 1 is outside its safe '
+                             'range [0.001, 0.009] rad/s'),
+    ('supervisor', 'mission: {waypoints: [1000000000.0, 0.0, 6.0]}',
+     "invalid start-up parameters: mission.waypoints[0] (x) = 1e+09 m is outside world "
+     "'open_field'"),
+    ('position_controller', 'ki: [1.0, 1.0, 40.0]',
+     'invalid start-up parameters: position gains of axis z (kp 6.75, ki 40, kd 4.5) are not '
+     'stable'),
+    ('sim', 'initial_position: [0.0, 0.0, 500.0]',
+     'invalid start-up parameters: initial_position[2] (z) = 500 m is outside world'),
+]
+
+
+@pytest.mark.parametrize('node, text, message', STARTUP_CASES,
+                         ids=[case[0] for case in STARTUP_CASES])
+def test_a_params_file_outside_the_safe_ranges_is_refused_at_start_up(tmp_path, node, text,
+                                                                       message):
+    path = tmp_path / f'{node}.yaml'
+    path.write_text(f'/{node}:\n  ros__parameters:\n    {text}\n')
+    with isolated_domain() as domain:  # loopback discovery, a private domain
+        done = subprocess.run([str(executable_path(node)), '--ros-args', '--params-file',
+                               str(path)], env=graph_environment(domain), capture_output=True,
+                              text=True, timeout=60)
+    lines = [line for line in done.stderr.splitlines() if line.strip()]
+    assert done.returncode == 2, done.stderr
+    assert len(lines) == 1 and lines[0].startswith(f'[{node}] error: '), done.stderr
+    assert message in lines[0], lines[0]

@@ -18,7 +18,7 @@ what is *physically meaningful* for this vehicle, and where each bound comes fro
 * gains: the rate loop's reference pole no faster than the rotor-lag pole, each cascade
   stage well damped against the next (attitude gain x rate tau_m <= 1: damping >= 0.5),
   the position loop Routh-Hurwitz stable and ``POSITION_SEPARATION`` x slower than the
-  attitude loop;
+  attitude loop horizontally;
 * positions (waypoints, the sim's initial position): inside the world's ground extent and
   between the ground and ``ALTITUDE_CEILING_M`` above it.
 
@@ -71,8 +71,10 @@ NOISE_FACTOR = 3.0
 #: (EU open category, FAA part 107's 400 ft).
 ALTITUDE_CEILING_M = 120.0
 #: [-] The horizontal position loop's fastest root at most the attitude gain / this (the
-#: usual 1:2 bandwidth separation of a cascade, docs/control.md).
-POSITION_SEPARATION = 2.0
+#: 1:3 end of the usual 1:2 to 1:3 bandwidth separation of a cascade, docs/control.md). In
+#: the closed loop with a 20 % loss at hover, (s + 2)^3 (= 6 / 3) held the tilt at 2.9 deg,
+#: (s + 2.5)^3 swung to 21 deg: test/core/test_live_limits.py.
+POSITION_SEPARATION = 3.0
 #: [-] Attitude gain K and the rate loop's reference model tau_m form tau_m s^2 + s + K
 #: (a first-order inner loop under a proportional outer one): damping
 #: 1 / (2 sqrt(K tau_m)) >= CASCADE_DAMPING  <=>  K tau_m <= 1 / (4 CASCADE_DAMPING^2).

@@ -163,6 +163,19 @@ def test_fdi_thresholds_below_three_sigma_of_the_gyro_residual_are_refused():
     assert 'false alarms' in validate_value(spec, floor * 0.999, CTX)
 
 
+def test_the_plain_inversion_behind_the_rotor_lag_is_marginal_whatever_the_lag():
+    # x(k+1) = x(k) + y(k), y(k+1) = alpha y(k) + (1 - alpha)(r - x(k)): z^2 - (1+alpha) z + 1.
+    for alpha in (limits.motor_pole(NOMINAL, 0.01), 0.5, 0.9):
+        a = np.array([[1.0, 1.0], [-(1.0 - alpha), alpha]])
+        np.testing.assert_allclose(np.abs(np.linalg.eigvals(a)), 1.0, atol=1e-12)
+
+
+def _triple_root(s: float) -> dict:
+    """Horizontal position gains with error dynamics (s + root)^3, the vertical shipped."""
+    return {'kp': [3 * s * s, 3 * s * s, 6.75], 'ki': [s**3, s**3, 3.4],
+            'kd': [3 * s, 3 * s, 4.5]}
+
+
 def test_gain_bounds_keep_the_discrete_loops_stable_and_the_cascade_separated():
     tau = _spec('rate_controller', 'ndi_reference_time_constant')
     # Reference pole exp(-Ts/tau_m) no faster than the rotor pole exp(-w0 Ts): tau_m >= 1/30.
@@ -180,17 +193,31 @@ def test_gain_bounds_keep_the_discrete_loops_stable_and_the_cascade_separated():
     # Position loop: Routh-Hurwitz and half the attitude gain.
     unstable = _table('position_controller', kp=[3.0, 3.0, 1.0], ki=[1.0, 1.0, 5.0])
     assert 'Routh-Hurwitz' in limits.check_table('position_controller', unstable, CTX)
-    fast = _table('position_controller', kp=[3 * 2.9**2, 3.0, 6.75], ki=[2.9**3, 1.0, 3.4],
-                  kd=[3 * 2.9, 3.0, 4.5])  # (s + 2.9)^3 on x: the limit is 6 / 2 = 3
+    fast = _table('position_controller', **_triple_root(1.95))  # the limit is 6 / 3 = 2
     assert limits.check_table('position_controller', fast, CTX) is None
-    faster = _table('position_controller', kp=[48.0, 3.0, 6.75], ki=[64.0, 1.0, 3.4],
-                    kd=[12.0, 3.0, 4.5])  # (s + 4)^3
+    faster = _table('position_controller', **_triple_root(2.5))
     assert 'separation' in limits.check_table('position_controller', faster, CTX)
     tilted = _table('position_controller', tilt_max_deg=60.0, thrust_max_ratio=1.9)
     assert 'cannot hold the weight' in limits.check_table('position_controller', tilted, CTX)
     # C2: the slower root no faster than the rotor pole 0.741.
     fast_c2 = _table('rate_controller', ndi_c2_poles=[0.6, 0.3])
     assert 'rotor-lag pole' in limits.check_table('rate_controller', fast_c2, CTX)
+
+
+def _hover_fault_tilt(position_gains: dict) -> float:
+    raw = load_node_parameters('position_controller')
+    raw.update(position_gains)
+    cfg = SimConfig(initial_position=(0.0, 0.0, 5.0), seed=3,
+                    fault_schedule=[FaultEvent(t=1.0, motor_index=1, loss=0.2)])
+    log = ClosedLoop(cfg, airframe_truth=TRUTH, airframe_nominal=NOMINAL,
+                     position_config=raw).run(6.0)
+    return float(np.degrees(np.max(np.abs(log.euler[:, :2]))))
+
+
+def test_a_position_loop_at_the_separation_bound_flies_a_loss_and_beyond_it_swings():
+    # The attitude gain is 6 1/s: the bound puts the position roots at 6 / 3 = 2 1/s.
+    assert _hover_fault_tilt(_triple_root(2.0)) < 5.0
+    assert _hover_fault_tilt(_triple_root(2.5)) > 15.0
 
 
 def test_thrust_above_what_four_rotors_give_is_refused():

@@ -313,6 +313,18 @@ def check_node_parameters(params: dict[str, dict[str, Any]], label: str = 'scena
             rule(table)
         except ValueError as error:
             raise ScenarioError(f'{label}: {node} parameters: {error}') from None
+    # The controllers' whole-table rules (core/live_limits.py: the C2 root against the rotor
+    # pole, loop separation, Routh-Hurwitz, thrust at the tilt limit), as their nodes apply
+    # them at start-up: a bad override is refused here, before anything is launched.
+    from quadftc_ros.core.live_limits import TABLE_RULES, check_table
+
+    for node in sorted(set(TABLE_RULES) & set(checked) - {'sim', 'supervisor'}):
+        table = {name: spec.default for name, spec in parameter_specs(node).items()}
+        table.update(load_node_parameters(node))
+        table.update(checked[node])
+        reason = check_table(node, table)
+        if reason is not None:
+            raise ScenarioError(f'{label}: {node} parameters: {reason}')
     return checked
 
 

@@ -156,6 +156,10 @@ def test_a_scenario_with_a_syntax_error_is_one_line(tmp_path):
     # The supervisor's whole-table rule (SupervisorConfig.from_dict), as at its start-up.
     ({'supervisor': {'minor_loss': 0.6}}, 'supervisor parameters: need 0 <= minor_loss <= '
                                           'major_loss'),
+    # The controllers' whole-table rules (core/live_limits.py), as at their start-up.
+    ({'rate_controller': {'ndi_c2_poles': [0.3, 0.2]}},
+     r'rate_controller parameters: ndi_c2_poles \[0.3, 0.2\]: the slower root must be at '
+     'least the rotor-lag pole'),
 ])
 def test_every_node_parameter_override_is_checked_by_the_node_rules(overrides, message):
     with pytest.raises(ScenarioError, match=message) as error:

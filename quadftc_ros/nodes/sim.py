@@ -68,7 +68,7 @@ class SimNode(Node):
                                    self._values['end_time'])
         self._session.watch_world(self._world, self._airframe.body_radius)
         self._out = SimOutputs(self)
-        # Newest command only in realtime (fixed at start-up: a later mode change keeps it).
+        # Newest command only in realtime (mode is read-only: fixed at start-up).
         self.create_subscription(JointState, '/control/motor_command', self._on_command,
                                  step_input_qos(self._values['mode'] == 'lockstep'), raw=True)
         self.create_service(Trigger, '/sim/reset', self._on_reset)

@@ -15,10 +15,12 @@ lag; a = exp(-Ts / tau_m); see ``reference_model_step``)
 obeys C2(z^-1) e(k+1) = Lambda(k+1) (Eqs 32, 38) with the design polynomial
 C2 = 1 + c1 z^-1 + c2 z^-2 (Eq 33) and Lambda = Delta(k) - Delta_hat(k):
     u_ad(k) = x_m(k+1) - c1 e(k) - c2 e(k-1) + k_m x(k) - Delta_hat(k)      (Eq 35)
-    Delta_hat(k) = x(k) - v_applied(k-1)
+    Delta_hat(k) = (1 - lambda) Delta_hat(k-1) + lambda sat(x(k) - v_applied(k-1))
 i.e. the inversion error is estimated from the last sample (what x(k) turned out to be
-against what v(k-1) asked for) and cancelled. v_applied is the v that the torque actually
-delivered by the mixer corresponds to, so rotor saturation does not wind the estimate up.
+against what v(k-1) asked for), bounded by ``delta_limit``, low-passed with the weight
+lambda = ``delta_filter`` (1 is the paper's one-sample estimate), and cancelled.
+v_applied is the v that the torque actually delivered by the mixer corresponds to, so
+rotor saturation does not wind the estimate up.
 Stability (Eq 39): G(z^-1) = 1 / C2(z^-1) must be strictly positive real; see
 ``spr_margin``. Full derivation and the gain choice: docs/control.md.
 """

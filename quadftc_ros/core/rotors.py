@@ -11,7 +11,8 @@ seen from above, 2 and 4 counter-clockwise. With thrusts T_i [N]:
 
 So a thrust loss on motor 2 rolls the vehicle negative (dp < 0), on motor 4 positive,
 on motor 1 pitches it positive (dq > 0), on motor 3 negative. The paper's Table 2 has the
-opposite signs: its body axes differ (see docs/architecture.md).
+opposite signs; no right-handed body frame makes it agree with Eq 7, the likely cause is
+Eq 49 taking Eq 48's p_k - p_(k+1) as the change (docs/paper.md, "F3. The signs of Table 2").
 """
 
 from __future__ import annotations

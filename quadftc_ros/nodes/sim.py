@@ -35,6 +35,19 @@ from quadftc_ros.nodes.writer_check import CHECK_PERIOD_S, WriterCheck
 __all__ = ['SimNode', 'main']
 
 
+def _warm_up(config, airframe) -> None:
+    """One step of a scratch simulator, so that the first real step costs what every step does.
+
+    The period integrator is numba-compiled and loaded from its cache at its first call:
+    about 0.25 s on this machine (LLVM set-up included). Paid in the first realtime step it
+    was a 243 ms overrun at t = 0.01 s and, with SCHED_FIFO, a start-up FAILSAFE ('no
+    motor_command for 0.26 s'); paid here, before the graph starts, it costs nothing. The
+    scratch simulator has its own state and random generator: the real one is untouched.
+    """
+    scratch = Simulator(config, airframe)
+    scratch.step(scratch.motor_command)
+
+
 class SimNode(Node):
     """Publishes the simulated vehicle's outputs each step; steps on motor commands."""
 
@@ -46,6 +59,8 @@ class SimNode(Node):
         self._camera = camera_from_parameters(self._values, self._world)
         simulator = Simulator(sim_config_from_parameters(self._values, self._world.ground_z),
                               self._airframe)
+        _warm_up(sim_config_from_parameters(self._values, self._world.ground_z),
+                 self._airframe)
         self._initial_loss = list(self._values['motor_loss'])
         simulator.set_motor_loss(self._initial_loss)
         self._session = SimSession(simulator, self._values['mode'],
@@ -53,7 +68,7 @@ class SimNode(Node):
                                    self._values['end_time'])
         self._session.watch_world(self._world, self._airframe.body_radius)
         self._out = SimOutputs(self)
-        # Newest command only in realtime (fixed at start-up: a later mode change keeps it).
+        # Newest command only in realtime (mode is read-only: fixed at start-up).
         self.create_subscription(JointState, '/control/motor_command', self._on_command,
                                  step_input_qos(self._values['mode'] == 'lockstep'), raw=True)
         self.create_service(Trigger, '/sim/reset', self._on_reset)
@@ -146,7 +161,10 @@ class SimNode(Node):
         return response
 
     def _on_parameters(self, changes: dict[str, Any]) -> str | None:
-        """Validate a parameter change as a whole; apply live ones, keep the rest for reset."""
+        """Validate a parameter change as a whole; apply live ones, keep the rest for reset.
+
+        ``mode`` never gets here: it is read-only (sim_params.py), refused by rclpy.
+        """
         candidate = {**self._values, **changes}
         try:
             # The same rule the runner applies to a scenario's overrides before a launch.
@@ -158,14 +176,12 @@ class SimNode(Node):
             self._airframe = airframe
         if 'motor_loss' in changes:
             session.simulator.set_motor_loss(list(changes['motor_loss']))
-        if 'mode' in changes:
-            session.set_mode(changes['mode'])
         if 'step_timeout' in changes:
             session.set_step_timeout(changes['step_timeout'])
         if 'end_time' in changes and session.set_end_time(changes['end_time']):
             self._publish_step()  # a held last step's command came: on to the next
         self._values = candidate
-        if {'mode', 'republish_period', 'step_timeout'} & changes.keys():
+        if {'republish_period', 'step_timeout'} & changes.keys():
             self._make_timers()
         if 'paused' in changes:
             if changes['paused']:
@@ -175,7 +191,7 @@ class SimNode(Node):
             else:
                 # The lockstep wait for this step starts at the release, not at the pause.
                 session.outputs_published(time.monotonic())
-        if {'motor_loss', 'mode', 'paused'} & changes.keys():
+        if {'motor_loss', 'paused'} & changes.keys():
             self._publish_status()  # an event: tell the supervisor and runner at once
         deferred = sorted(set(changes) - set(LIVE_PARAMETERS))
         if deferred:

@@ -46,6 +46,14 @@ SMALL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2,
 #: its input report). The motor command's consumer is the sim (/sim/status).
 WATCHED_CONSUMERS = {'attitude_setpoint': ('attitude_controller', 'attitude_setpoint'),
                      'rate_setpoint': ('rate_controller', 'rate_setpoint')}
+#: Realtime: the supervisor is behind its own input queue when it processes a sim time more
+#: than this much later (wall) than its best recent delay [s]. It then measures its own
+#: lateness as everybody's silence, so it defers judging for at most LATE_DEFER_MAX_S.
+LATE_S = 0.05
+LATE_DEFER_MAX_S = 1.0
+#: How fast the best recent delay (wall - sim) may grow [s per s wall]: it follows the
+#: sim's re-anchoring after its own overruns, not the supervisor's lateness.
+LATE_BASELINE_CREEP = 0.1
 #: rosgraph_msgs/Clock on the wire: int32 sec, uint32 nanosec after the 4-byte CDR header.
 _CLOCK_STAMP = struct.Struct('<iI')
 #: The base's parameters are part of the supervisor's own table (supervisor_params).
@@ -60,6 +68,7 @@ class SupervisorNode(OdomDrivenNode):
 
     def __init__(self, **node_options: Any) -> None:
         self.core: Supervisor | None = None
+        self.late_deferrals = 0  # times the watchdog waited for the supervisor to catch up
         super().__init__('supervisor', **node_options)
         self.pub_sp = self.publisher(MultiDOFJointTrajectory, '/aela/setpoint')
         # Latched with depth 1, as a ROS 2 user expects of a state topic: a late joiner
@@ -112,6 +121,9 @@ class SupervisorNode(OdomDrivenNode):
         self.core = Supervisor(config, self.nominal, self.world)
         self.health = HealthReport()
         self.moved: dict[str, float] = {}  # wall time each watched input's stamp last moved
+        self._delay_baseline: float | None = None  # best recent wall - sim [s] (realtime)
+        self._baseline_wall = 0.0
+        self._late_since: float | None = None
         self.camera = None
         self.frames: dict[int, np.ndarray] = {}  # camera frames by step
         self.published = 0
@@ -192,9 +204,43 @@ class SupervisorNode(OdomDrivenNode):
         sec, nanosec = _CLOCK_STAMP.unpack_from(data, 4)  # after the CDR header
         self._watchdog(sec + nanosec * 1e-9)
 
+    def _behind(self, t: float) -> bool:
+        """Realtime: True while the supervisor is processing sim time t [s] late (see LATE_S).
+
+        A supervisor that was not scheduled for a while (it runs at the lowest priority of the
+        graph) finds its queue full of old messages and every input silent for as long as it
+        was itself: judging then would be a FAILSAFE of its own making (seen with both cores
+        busy: 'no odom for 0.22 s' while the EKF published every step). It defers until it
+        has caught up, but never longer than LATE_DEFER_MAX_S, so that a supervisor that
+        stays behind still acts on a real silence. Never in lockstep (sim time is not wall).
+        """
+        if self.lockstep:
+            return False
+        now = time.monotonic()
+        delay = now - t
+        if self._delay_baseline is None:
+            self._delay_baseline = delay
+        else:
+            crept = self._delay_baseline + LATE_BASELINE_CREEP * (now - self._baseline_wall)
+            self._delay_baseline = min(delay, crept)
+        self._baseline_wall = now
+        if delay - self._delay_baseline <= LATE_S:
+            self._late_since = None
+            return False
+        if self._late_since is None:
+            self._late_since = now
+            self.late_deferrals += 1
+            self.get_logger().warning(
+                f't={t:.2f}: supervisor {1e3 * (delay - self._delay_baseline):.0f} ms behind '
+                'its inputs: the watchdog waits until it has caught up',
+                throttle_duration_sec=1.0)
+        return now - self._late_since < LATE_DEFER_MAX_S
+
     def _watchdog(self, t: float) -> None:
         if t - self.health.last_seen.get('odom', -math.inf) <= 1.5 * self.period:
             return
+        if self._behind(t):
+            return  # behind its own queue: what looks silent may be waiting in it
         self._silence()
         sp = self.core.tick(t, self.health)
         if sp is not None:
@@ -240,6 +286,7 @@ class SupervisorNode(OdomDrivenNode):
                 first: bool) -> None:
         """odom(k) + fdi_status(k) (+ camera) -> setpoint(k+1), modes, markers."""
         self._silence()
+        health = None if self._behind(est.t) else self.health  # see _behind
         fault = secondary.get('fdi')
         # Step k uses the frame of step k - 1: the sim sent it before it could step to k, so
         # it is always in before odom(k), whatever the load (the newest frame at hand would
@@ -252,7 +299,7 @@ class SupervisorNode(OdomDrivenNode):
             image, camera = pixels, self.camera
         try:
             sp = self.core.update(est, fault or FaultEstimate(est.t), image=image,
-                                  camera=camera, health=self.health)
+                                  camera=camera, health=health)
         except ValueError as error:  # never leave the position loop without a setpoint
             self.get_logger().error(f't={est.t:.2f}: {error}; holding')
             sp = Setpoint(t=est.t + self.period, position=np.nan_to_num(est.position))

@@ -43,8 +43,6 @@ PENDING_STEPS = 16
 # sustained deadline miss (reported on /sim/status and by the supervisor), not a hiccup.
 OVERLOAD_WINDOW = 100
 OVERLOAD_MIN_OVERRUNS = 5
-#: Steps between two looks for a flight into the world's shapes (World.collision).
-COLLISION_CHECK_STEPS = 10
 #: A new episode starts this many steps after the current one k: every output of the old
 #: episode is stamped k + 1 at most (the pipelined setpoints computed from step k), so no
 #: stamp of the new episode is also one of the old (a message still in flight at the reset,
@@ -94,7 +92,13 @@ class SimSession:
         self.set_end_time(end_time)
 
     def watch_world(self, world, body_radius: float) -> None:
-        """Report flights into the world's shapes (core/world.World.collision) [m]."""
+        """Give the simulator contact with the world's shapes and report every contact.
+
+        ``body_radius`` [m]: the airframe's. A crash (a side, an edge, a person) or a
+        touchdown on an obstacle's top is named in ``collision`` (/sim/status) at the step
+        it happens (core/simulator.py's contact model).
+        """
+        self.simulator.set_world(world, body_radius)
         self._world, self._body_radius = world, float(body_radius)
 
     def reset_counters(self) -> None:
@@ -107,7 +111,7 @@ class SimSession:
         self.realtime_steps = 0
         self.own_step_answers = 0
         self._overrun_steps: deque[int] = deque()
-        self.collision = ''  # the first flight into a shape this episode, for people
+        self.collision = ''  # the first contact with a shape this episode, for people
         self._answered_step: int | None = None
         self.accepted_command_step: int | None = None  # newest step a usable command had
         self._realtime_step: int | None = None  # newest step a realtime command answered
@@ -312,6 +316,7 @@ class SimSession:
             'motor_loss': ','.join(f'{v:g}' for v in sim.motor_loss),
             'foreign_publishers': self.foreign_publishers,
             'collision': self.collision,
+            'crashed': sim.crash is not None,
             'on_ground': sim.on_ground, 'touchdown': down is not None,
             'touchdown_t': down.t if down else nan,
             'touchdown_speed': down.vertical_speed if down else nan,
@@ -321,14 +326,21 @@ class SimSession:
     def _advance(self) -> None:
         self._wait_start = None
         self.simulator.step(self._command)
+        if self.collision:
+            return
         sim = self.simulator
-        # Every COLLISION_CHECK_STEPS steps (10 Hz): a shape is metres across, a vehicle
-        # flying into one stays inside for many steps; per step it would cost the sim ~10 %.
-        if self._world is not None and not self.collision and \
-                sim.step_index % COLLISION_CHECK_STEPS == 0:
-            hit = self._world.collision(sim.state.position, self._body_radius)
-            if hit is not None:
-                shape, depth = hit
-                self.collision = (f'{shape.category} {shape.name} at t={sim.t:.2f} s, '
-                                  f'{depth:.2f} m inside its footprint, '
-                                  f'{shape.height:.1f} m tall')
+        crash = sim.crash
+        if crash is not None:
+            shape = crash.shape
+            what = {'side': 'struck its side', 'edge': 'struck the edge of its top',
+                    'person': 'struck', 'inside': 'inside it'}[crash.kind]
+            self.collision = (f'{shape.category} {shape.name} at t={crash.t:.2f} s: {what} '
+                              f'at {crash.speed:.2f} m/s, {shape.height:.1f} m tall; '
+                              'the vehicle stopped there (crash)')
+        elif sim.touchdown_shape is not None and sim.touchdown is not None:
+            # Not a crash, but no landing the supervisor chose: it takes tops for unsafe.
+            shape = sim.touchdown_shape
+            self.collision = (f'{shape.category} {shape.name} at t={sim.touchdown.t:.2f} s: '
+                              f'touched down on its top at '
+                              f'{abs(sim.touchdown.vertical_speed):.2f} m/s, '
+                              f'{shape.height:.1f} m tall')

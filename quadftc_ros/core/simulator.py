@@ -9,6 +9,16 @@ a substep splits it. Ground contact is a unilateral constraint: the vehicle neve
 speed and tilt interpolated to the crossing), then rests level (yaw kept) at the contact
 point until its thrust lifts it off again. A hop lower than ``REFLIGHT_HEIGHT`` after a
 contact is a bounce, not a flight: the report keeps the first (hardest) impact.
+
+Contact with the world's shapes (``set_world``; docs/simulator.md, "Contact with shapes"):
+the body is a disc of the airframe's ``body_radius`` around base_link. Descending onto an
+obstacle with base_link over its footprint, it touches down on the top exactly as on the
+ground (report, rest, lift-off). Any other contact (the grown footprint entered below the
+top: a side, the edge of a top, a person, or found inside at the start) is a crash: the
+vehicle stops where it struck, is reported in ``crash`` and stays frozen until reset.
+The check costs ~1 us per step while the vehicle is inside a cube known to be clear of
+every shape (recomputed when it leaves it); only a period that can reach a shape is
+integrated substep by substep with the check.
 """
 
 from __future__ import annotations
@@ -21,6 +31,7 @@ import numpy as np
 
 from quadftc_ros.core.airframe import Airframe
 from quadftc_ros.core.dynamics import (
+    normalize_state,
     params_from_airframe,
     period_integrator,
     rk4_step,
@@ -29,14 +40,40 @@ from quadftc_ros.core.dynamics import (
 from quadftc_ros.core.motors import motor_targets, stage_decay_factors
 from quadftc_ros.core.sensors import SensorModel, SensorNoiseConfig
 from quadftc_ros.core.types import SensorSample, TouchdownReport, VehicleState
+from quadftc_ros.core.world import OBSTACLE, Shape
 
-__all__ = ['FaultEvent', 'SimConfig', 'Simulator', 'validate_motor_loss']
+__all__ = ['CrashReport', 'FaultEvent', 'SimConfig', 'Simulator', 'validate_motor_loss']
 
 # Times within this of each other [s] are the same instant (steps are 1e-3 s apart).
 _TIME_EPS = 1e-9
 #: Height [m] above the ground a vehicle must climb after a contact for the next contact to
 #: count as a new touchdown (below it, a bounce of the same landing).
 REFLIGHT_HEIGHT = 0.25
+#: Slack [m] added to the distance a vehicle can travel in one period when deciding whether
+#: a shape is within reach (covers the quadratic term's rounding; the bound itself is exact).
+CONTACT_SLACK = 0.01
+
+
+@dataclass(frozen=True)
+class CrashReport:
+    """A contact with a world shape other than a touchdown on an obstacle's top.
+
+    Attributes:
+        t: sim time of the contact [s] (interpolated within the substep).
+        position: where base_link was at the contact [m, map]; the vehicle stays there.
+        shape: the shape struck.
+        speed: speed at the contact [m/s].
+        kind: 'side' (its side), 'edge' (descending onto it with base_link off its top),
+            'person' (any contact with a person) or 'inside' (already inside it: the start
+            or the world attached there).
+
+    """
+
+    t: float
+    position: np.ndarray
+    shape: Shape
+    speed: float
+    kind: str
 
 
 @dataclass(frozen=True)
@@ -144,6 +181,8 @@ class Simulator:
         on_ground: True while resting on the ground.
         touchdown: report of the first contact of the latest landing, or None (bounces
             lower than REFLIGHT_HEIGHT belong to the landing they follow).
+        touchdown_shape: the obstacle whose top that landing was on (None: the ground).
+        crash: the contact with a shape that stopped the vehicle, or None (set_world).
 
     """
 
@@ -157,7 +196,41 @@ class Simulator:
         # Restored on reset so that every episode sees the same noise sequence.
         self._rng_state = self._rng.bit_generator.state
         self._params = params_from_airframe(airframe)
+        self._shapes: tuple[tuple[Shape, float, float, float, float, float, float], ...] = ()
+        self._body_radius = 0.0
+        # Bound on |acceleration| per axis [m/s^2]: all four rotors at T_max, plus gravity.
+        self._a_max = 4.0 * airframe.max_thrust_per_motor / airframe.mass + airframe.gravity
         self.reset()
+
+    def set_world(self, world, body_radius: float) -> None:
+        """Contact with ``world``'s shapes for a body of ``body_radius`` [m] (None: none).
+
+        Kept across :meth:`reset`. Without a world (or one without shapes) the simulator is
+        the ground plane only, to the bit.
+
+        Raises:
+            ValueError: a radius that is not finite and > 0 (nothing changes).
+
+        """
+        if world is None or not world.shapes:
+            self._shapes = ()
+            self._free = None
+            return
+        if not (math.isfinite(body_radius) and body_radius > 0.0):
+            raise ValueError(f'body_radius must be > 0, got {body_radius}')
+        r = float(body_radius)
+        shapes = []
+        for shape in world.shapes:
+            hx, hy = shape.half_extent()
+            top = world.ground_z + shape.height
+            # The footprint's bounding box grown by the body radius, up to the top: no
+            # contact is possible outside it.
+            shapes.append((shape, top, shape.center[0] - hx - r, shape.center[0] + hx + r,
+                           shape.center[1] - hy - r, shape.center[1] + hy + r,
+                           shape.bounding_radius))
+        self._shapes = tuple(shapes)
+        self._body_radius = r
+        self._free = None
 
     # --- episode ---------------------------------------------------------------------------
     def reset(self, start_step: int = 0) -> None:
@@ -184,6 +257,8 @@ class Simulator:
         self._decay_tuple = tuple(self._decay)
         self._integrate = period_integrator()
         self._decay_period = math.exp(-self.airframe.motor_bandwidth * self.output_period)
+        # Per axis, one period moves the body at most |v| Ts + a_max Ts^2 / 2.
+        self._reach_slack = 0.5 * self._a_max * self.output_period ** 2 + CONTACT_SLACK
         self._rng.bit_generator.state = self._rng_state
         self._sensors = SensorModel(cfg.noise, self._rng)
         self._events = sorted(cfg.fault_schedule, key=lambda e: e.t)
@@ -193,6 +268,12 @@ class Simulator:
         self.step_index = int(start_step)
         self._episode_start = int(start_step)
         self.touchdown: TouchdownReport | None = None
+        self.touchdown_shape: Shape | None = None
+        self.crash: CrashReport | None = None
+        # The surface the vehicle rests on while on_ground: the ground or an obstacle's top.
+        self._support = cfg.ground_height
+        # (anchor x, y, z, half size) of a cube clear of every shape (None: unknown).
+        self._free: tuple[float, float, float, float] | None = None
         x0, y0, z0 = (float(v) for v in cfg.initial_position)
         half_yaw = 0.5 * cfg.initial_yaw
         quat = (math.cos(half_yaw), 0.0, 0.0, math.sin(half_yaw))
@@ -296,7 +377,18 @@ class Simulator:
         w_end = None
         t_event = self._next_event_time()
         done = False
-        if not self.on_ground and t_event >= (first + n) / rate - _TIME_EPS:
+        near = ()
+        if self._shapes:
+            if self.crash is not None:
+                # Crashed: the body stays where it struck; only the rotors follow commands.
+                self._speeds = [c + g * self._decay_period
+                                for c, g in zip(targets, gaps, strict=True)]
+                self._command = command
+                self.step_index += 1
+                return
+            # Also at rest: a lift-off within the period is checked from its substep on.
+            near = self._near_shapes(x)
+        if not self.on_ground and not near and t_event >= (first + n) / rate - _TIME_EPS:
             # No event in this period and in the air: the whole period in one (compiled)
             # call; it equals the loop below to the bit. A touch of the ground falls back
             # to the loop, which handles the contact.
@@ -335,11 +427,18 @@ class Simulator:
                                                c4 + g4 * f), eff)
                 x = rk4_step(params, x, h, w_end, w_mid, w_next)
                 w_end = w_next
+            if near and not self.on_ground:
+                x = self._shape_contact(x_prev, x, near, t_offset + t_a, t_offset + t_b)
+                if self.crash is not None:
+                    break
             if x[2] <= ground or self.on_ground:
                 x = self._ground_contact(x_prev, x, t_offset + t_a, t_offset + t_b)
         self._x = x
-        if not self.on_ground and x[2] - ground > self._height_since_contact:
-            self._height_since_contact = x[2] - ground  # sampled per step: ample for 0.25 m
+        # Height above the surface of the last contact (the ground, or an obstacle's top
+        # that it may have flown off and then dropped below).
+        height = abs(x[2] - self._support)
+        if not self.on_ground and height > self._height_since_contact:
+            self._height_since_contact = height  # sampled per step: ample for 0.25 m
         self._speeds = [c + g * self._decay_period for c, g in zip(targets, gaps, strict=True)]
         self._command = command
         self.step_index += 1
@@ -359,9 +458,88 @@ class Simulator:
         return rk4_step(self._params, x, h, inputs(tau_a), inputs(tau_a + 0.5 * h),
                         inputs(tau_b))
 
-    def _ground_contact(self, x_prev, x, t_a: float, t_b: float):
-        """Unilateral ground constraint; records the touchdown at the first contact."""
-        ground = self.config.ground_height
+    def _near_shapes(self, x) -> tuple:
+        """The shapes this period can reach from state x (empty: none, the common case).
+
+        The test is against a cube (anchor, half size) clear of every shape's grown bounding
+        box: while the body stays inside it with a period's reach to spare, nothing is
+        computed per shape. Leaving it recomputes the cube around the current position.
+        """
+        reach = self.output_period * max(abs(x[3]), abs(x[4]), abs(x[5])) + self._reach_slack
+        free = self._free
+        if free is not None and max(abs(x[0] - free[0]), abs(x[1] - free[1]),
+                                    abs(x[2] - free[2])) + reach < free[3]:
+            return ()
+        px, py, pz = x[0], x[1], x[2]
+        clear = math.inf
+        near = []
+        for entry in self._shapes:
+            _, top, x_lo, x_hi, y_lo, y_hi, _ = entry
+            # Chebyshev distance to the box [x_lo, x_hi] x [y_lo, y_hi] x (-inf, top].
+            gap = max(x_lo - px, px - x_hi, y_lo - py, py - y_hi, pz - top, 0.0)
+            if gap <= reach:
+                near.append(entry)
+            clear = min(clear, gap)
+        self._free = (px, py, pz, clear)
+        return tuple(near)
+
+    def _shape_contact(self, x_prev, x, near, t_a: float, t_b: float):
+        """Contact with the shapes in ``near`` over the substep x_prev -> x.
+
+        Returns x (no contact), the rest state on an obstacle's top (touchdown), or the
+        crash state (``crash`` set).
+        """
+        r = self._body_radius
+        z = x[2]
+        for shape, top, *_ in near:
+            if z >= top:
+                continue
+            s = shape.distance(x[0], x[1])
+            if s >= r:
+                continue
+            z_prev = x_prev[2]
+            if shape.category == OBSTACLE and z_prev >= top:
+                # Came down through the top's plane: on it if base_link is over the top.
+                frac = (z_prev - top) / (z_prev - z)
+                cx = x_prev[0] + frac * (x[0] - x_prev[0])
+                cy = x_prev[1] + frac * (x[1] - x_prev[1])
+                if shape.distance(cx, cy) <= 0.0:
+                    return self._ground_contact(x_prev, x, t_a, t_b, surface=(top, shape))
+                return self._crash(x_prev, x, shape, top, t_a, t_b, 'edge')
+            return self._crash(x_prev, x, shape, top, t_a, t_b,
+                               'person' if shape.category != OBSTACLE else 'side')
+        return x
+
+    def _crash(self, x_prev, x, shape: Shape, top: float, t_a: float, t_b: float,
+               kind: str):
+        """Stop the vehicle where it entered the shape's grown prism; report the crash."""
+        r = self._body_radius
+        # Outside when > 0: the larger of the horizontal gap to the grown footprint and the
+        # height above the top; interpolated linearly within the (1 ms) substep.
+        g_prev = max(shape.distance(x_prev[0], x_prev[1]) - r, x_prev[2] - top)
+        g = max(shape.distance(x[0], x[1]) - r, x[2] - top)
+        if g_prev <= 0.0:
+            frac, kind = 0.0, 'inside'
+        else:
+            frac = g_prev / (g_prev - g)
+        point = [a + frac * (b - a) for a, b in zip(x_prev, x, strict=True)]
+        self.crash = CrashReport(t=t_a + frac * (t_b - t_a), position=np.array(point[0:3]),
+                                 shape=shape, speed=math.sqrt(point[3] ** 2 + point[4] ** 2
+                                                              + point[5] ** 2), kind=kind)
+        self.on_ground = False
+        return normalize_state((*point[0:3], 0.0, 0.0, 0.0, *point[6:10], 0.0, 0.0, 0.0))
+
+    def _ground_contact(self, x_prev, x, t_a: float, t_b: float,
+                        surface: tuple[float, Shape] | None = None):
+        """Unilateral ground constraint; records the touchdown at the first contact.
+
+        ``surface``: (height [m], shape) of an obstacle's top the vehicle came down on
+        (None: the ground plane, or whatever it rests on already).
+        """
+        if self.on_ground:
+            ground = self._support
+        else:
+            ground = self.config.ground_height if surface is None else surface[0]
         if x[2] > ground:
             self.on_ground = False
             self._height_since_contact = max(self._height_since_contact, x[2] - ground)
@@ -377,7 +555,9 @@ class Simulator:
                     t=t_a + frac * (t_b - t_a),
                     position=np.array([crossing[0], crossing[1], ground]),
                     vertical_speed=min(0.0, crossing[5]), tilt=math.acos(cos_tilt))
+                self.touchdown_shape = None if surface is None else surface[1]
             self._height_since_contact = 0.0
+            self._support = ground
             yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
             # The legs settle it level where it touched down (no tip-over model).
             self._rest = (crossing[0], crossing[1], ground, 0.0, 0.0, 0.0,
@@ -394,8 +574,9 @@ class Simulator:
         bx = (1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy + qw * qz), 2 * (qx * qz - qw * qy))
         by = (2 * (qx * qy - qw * qz), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz + qw * qx))
         bz = (2 * (qx * qz + qw * qy), 2 * (qy * qz - qw * qx), 1 - 2 * (qx * qx + qy * qy))
-        if self.on_ground:
-            # The ground's reaction: g straight up (map +z), seen in the body frame.
+        if self.on_ground or self.crash is not None:
+            # The ground's (or the struck shape's) reaction: g straight up (map +z), seen
+            # in the body frame.
             g = self.airframe.gravity
             return (g * bx[2], g * by[2], g * bz[2])
         kx, ky, kz = self.airframe.translational_drag

@@ -66,6 +66,30 @@ class Shape:
             return self.radius
         return 0.5 * math.hypot(*self.size)
 
+    def distance(self, x: float, y: float) -> float:
+        """Scalar :meth:`signed_distance` of one point (x, y) [m, map] (< 0 inside) [m].
+
+        Plain float math (about 1 us against ~10 us for the numpy form on one point): the
+        simulator's contact check calls it per physics substep near a shape.
+        """
+        dx, dy = x - self.center[0], y - self.center[1]
+        if self.shape == 'cylinder':
+            return math.hypot(dx, dy) - self.radius
+        c, s = math.cos(self.yaw), math.sin(self.yaw)
+        qx = abs(c * dx + s * dy) - 0.5 * self.size[0]
+        qy = abs(-s * dx + c * dy) - 0.5 * self.size[1]
+        if qx > 0.0 or qy > 0.0:
+            return math.hypot(max(qx, 0.0), max(qy, 0.0))
+        return max(qx, qy)
+
+    def half_extent(self) -> tuple[float, float]:
+        """Half sizes (x, y) of the footprint's axis-aligned bounding box [m, map]."""
+        if self.shape == 'cylinder':
+            return self.radius, self.radius
+        c, s = abs(math.cos(self.yaw)), abs(math.sin(self.yaw))
+        half_l, half_w = 0.5 * self.size[0], 0.5 * self.size[1]
+        return c * half_l + s * half_w, s * half_l + c * half_w
+
     def signed_distance(self, x, y) -> np.ndarray:
         """Horizontal signed distance from points (x, y) to the footprint [m] (< 0 inside)."""
         dx = np.asarray(x, dtype=float) - self.center[0]
@@ -140,8 +164,8 @@ class World:
 
         Inside = the footprint grown by ``radius`` and lower than the shape's top (a prism
         standing on the ground). Returns the shape of the deepest horizontal intrusion and
-        that depth [m]. The simulator has no contact with shapes (only the ground plane):
-        this is how a flight through one is noticed and reported (docs/simulator.md).
+        that depth [m]. The simulator's contact model (core/simulator.py) stops a vehicle
+        at this boundary; this is the ground truth tests and analyses check it against.
         """
         x, y, z = (float(v) for v in position[:3])
         deepest: tuple[Shape, float] | None = None

@@ -215,7 +215,8 @@ def test_realtime_keeps_the_newest_step_command_when_they_arrive_out_of_order():
 
 def test_a_flight_into_a_shape_is_reported_once_with_the_shape_and_cleared_on_reset():
     # The vehicle hovers at 5 m: inside a 6 m tall block's footprint (grown by the body
-    # radius), not inside a 4 m one. The sim has no contact with shapes; it reports.
+    # radius) once that block is added, above a 4 m one. The sim stops it there (a crash
+    # "inside it": the block appeared around it) and reports it at once.
     from quadftc_ros.core.world import OBSTACLE, Shape, World
 
     tall = Shape('block', OBSTACLE, 'box', (0.3, 0.0), 6.0, size=(0.4, 0.4))
@@ -231,6 +232,7 @@ def test_a_flight_into_a_shape_is_reported_once_with_the_shape_and_cleared_on_re
         session.on_command(session.step_index, session.simulator.motor_command)
     assert session.collision.startswith('obstacle block at t=')
     assert '6.0 m tall' in session.status_values()['collision']
+    assert 'inside it' in session.collision and session.status_values()['crashed'] is True
     session.restart()
     assert session.collision == ''
 

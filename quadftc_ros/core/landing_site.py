@@ -15,7 +15,11 @@ and closest to the centre of the image". This module makes that definition compu
    closest to the reference point (the ground point under the image centre), with a small
    bonus for clearance beyond the minimum so the site is not on the very edge;
 5. candidates are kept across frames by ``SiteTracker`` (association, hit counts, removal
-   when a re-observed site is no longer safe).
+   when a re-observed site is no longer safe);
+6. when nothing is safe, the least bad cell: the one with the most clearance among those
+   where the vehicle still fits on free ground (clearance >= radius + ``fallback_margin``)
+   with the full stand-off from people (``FrameAnalysis.fallback``, kept across frames
+   as ``SiteTracker.fallback``): the supervisor's choice after a search found nothing.
 
 Camera frame (ROS optical convention): z along the optical axis, x to image right, y to
 image down. Mounting: looking straight down, image top towards body +x (front), so
@@ -113,6 +117,8 @@ class LandingSiteConfig:
         min_hits: observations before a track may be chosen.
         max_age: a track not seen for this long is dropped [s].
         switch_margin: a new best must beat the chosen site's cost by this much [m].
+        fallback_margin: a least bad cell needs at least vehicle_radius + this clearance
+            from obstacles and unknown ground [m] (people keep their full stand-off).
 
     """
 
@@ -133,6 +139,7 @@ class LandingSiteConfig:
     min_hits: int = 2
     max_age: float = 30.0
     switch_margin: float = 1.0
+    fallback_margin: float = 0.15
 
     @property
     def required_clearance(self) -> float:
@@ -143,6 +150,11 @@ class LandingSiteConfig:
     def required_person_clearance(self) -> float:
         """Clearance a site needs from people [m]."""
         return self.vehicle_radius + self.person_margin
+
+    @property
+    def fallback_required(self) -> tuple[float, float]:
+        """(obstacle, person) clearance a least bad cell needs [m]."""
+        return self.vehicle_radius + self.fallback_margin, self.required_person_clearance
 
     def validate(self) -> None:
         """Raise ValueError on an inconsistent configuration."""
@@ -158,6 +170,9 @@ class LandingSiteConfig:
             raise ValueError('median_size >= 1, grid_cells_max >= 16, cell_size_min > 0')
         if self.min_hits < 1 or self.max_candidates < 1:
             raise ValueError('min_hits and max_candidates must be >= 1')
+        if not 0.0 <= self.fallback_margin <= self.margin:
+            raise ValueError(f'need 0 <= fallback_margin <= margin ({self.margin}), got '
+                             f'{self.fallback_margin}')
 
 
 @dataclass
@@ -197,6 +212,8 @@ class FrameAnalysis:
         status: 'ok', 'no_free_area', 'too_low' or 'not_looking_down'.
         seen_obstacle_clearance: distance to seen obstacles or people only [m].
         required: (obstacle, person) clearance requirements [m].
+        fallback: when nothing is safe, the least bad cell (LandingSiteConfig
+            .fallback_margin), or None.
 
     """
 
@@ -212,6 +229,7 @@ class FrameAnalysis:
     status: str
     seen_obstacle_clearance: np.ndarray | None = None
     required: tuple[float, float] = (0.0, 0.0)
+    fallback: SiteCandidate | None = None
 
     def cell_of(self, xy) -> tuple[int, int] | None:
         """(row, col) of the cell containing map point xy, or None outside the grid."""
@@ -226,22 +244,29 @@ class FrameAnalysis:
         cell = self.cell_of(xy)
         return CLASS_UNKNOWN if cell is None else int(self.classes[cell])
 
-    def is_safe(self, xy) -> bool | None:
+    def is_safe(self, xy, required: tuple[float, float] | None = None) -> bool | None:
         """True/False if the point is in view, None when the view cannot tell.
 
         A point that fails the clearance test only because its surroundings run outside the
         view (unknown cells) is None, not False: a site chosen earlier from a better view is
         only dropped when an obstacle or a person is actually seen too close to it.
+        ``required``: (obstacle, person) clearances [m] instead of the frame's (a least bad
+        site is watched against ``LandingSiteConfig.fallback_required``).
         """
         cell = self.cell_of(xy)
         if cell is None or self.classes[cell] == CLASS_UNKNOWN:
             return None
-        if self.safe[cell]:
+        if required is None:
+            required = self.required
+            if self.safe[cell]:
+                return True
+        elif (self.clearance[cell] >= required[0]
+              and self.person_clearance[cell] >= required[1]):
             return True
         if self.seen_obstacle_clearance is None:
             return False
-        if (self.seen_obstacle_clearance[cell] < self.required[0]
-                or self.person_clearance[cell] < self.required[1]):
+        if (self.seen_obstacle_clearance[cell] < required[0]
+                or self.person_clearance[cell] < required[1]):
             return False
         return None
 
@@ -357,9 +382,31 @@ class LandingSiteDetector:
         safe = (clearance >= cfg.required_clearance) & (
             person_clear >= cfg.required_person_clearance)
         candidates = self._candidates(safe, clearance, person_clear, gx, gy, reference, cell)
+        # Only when nothing is safe (it costs a pass over the grid, and is not needed then).
+        fallback = None if candidates else self._fallback(clearance, person_clear, gx, gy,
+                                                         reference, cell)
         return FrameAnalysis(t, origin, cell, classes, clearance, person_clear, safe,
                              reference, candidates, 'ok' if candidates else 'no_free_area',
-                             seen_clear, (cfg.required_clearance, cfg.required_person_clearance))
+                             seen_clear, (cfg.required_clearance, cfg.required_person_clearance),
+                             fallback)
+
+    def _fallback(self, clearance, person_clear, gx, gy, reference,
+                  cell: float) -> SiteCandidate | None:
+        """The least bad cell: most obstacle clearance where the vehicle still fits."""
+        need_obstacle, need_person = self.config.fallback_required
+        fits = (clearance >= need_obstacle) & (person_clear >= need_person)
+        if not fits.any():
+            return None
+        distance = np.hypot(gx - reference[0], gy - reference[1])
+        # Most clearance first; among equals (the grid's steps) the nearest.
+        score = np.where(fits, clearance - 1e-3 * distance, -np.inf)
+        row, col = np.unravel_index(int(np.argmax(score)), score.shape)
+        return SiteCandidate(position=np.array([gx[row, col], gy[row, col],
+                                                self.config.ground_z]),
+                             clearance=float(clearance[row, col]),
+                             person_clearance=float(person_clear[row, col]),
+                             distance=float(distance[row, col]), cost=float(-score[row, col]),
+                             area=float(fits.sum()) * cell * cell)
 
     def _ground_hit(self, origin: np.ndarray, ray: np.ndarray) -> np.ndarray | None:
         """Where a ray from ``origin`` meets the ground plane, or None if it never does."""
@@ -428,6 +475,7 @@ class SiteTracker:
         self.locked = False
         self.last_status = 'no_frame'
         self.rejected: list[tuple[float, np.ndarray, str]] = []
+        self.fallback: SiteTrack | None = None
 
     def reset(self) -> None:
         """Forget every site."""
@@ -436,6 +484,19 @@ class SiteTracker:
         self.locked = False
         self.last_status = 'no_frame'
         self.rejected.clear()
+        self.fallback = None
+
+    def _update_fallback(self, frame: FrameAnalysis) -> None:
+        """Keep the least bad cell seen so far; drop it once a frame sees it worse."""
+        kept = self.fallback
+        if kept is not None and frame.is_safe(kept.position[:2],
+                                              self.config.fallback_required) is False:
+            self.rejected.append((frame.t, kept.position.copy(), 'least bad site not clear'))
+            kept = None
+        new = frame.fallback
+        if new is not None and (kept is None or new.clearance > kept.clearance):
+            kept = SiteTrack(new.position.copy(), new.clearance, 1, frame.t, frame.t)
+        self.fallback = kept
 
     def lock(self, locked: bool = True) -> None:
         """Freeze (or release) the chosen site."""
@@ -454,6 +515,7 @@ class SiteTracker:
         self.last_status = frame.status
         if frame.status in ('too_low', 'not_looking_down'):
             return self.chosen
+        self._update_fallback(frame)
         matched: set[int] = set()
         for cand in frame.candidates:
             best, best_d = None, cfg.associate_radius

@@ -23,6 +23,9 @@ import numpy as np
 from quadftc_ros.core.airframe import Airframe
 from quadftc_ros.core.frames import wrap_angle
 from quadftc_ros.core.landing_site import (
+    CLASS_FREE,
+    CLASS_OBSTACLE,
+    CLASS_PERSON,
     CameraModel,
     LandingSiteConfig,
     LandingSiteDetector,
@@ -43,7 +46,11 @@ from quadftc_ros.core.types import EstimatedState, FaultEstimate, Setpoint
 
 __all__ = ['NOMINAL', 'FAULT_DETECTED', 'RECONFIGURED', 'EMERGENCY_LANDING', 'LANDED',
            'FAILSAFE', 'MODES', 'SupervisorConfig', 'HealthReport', 'Decision', 'decide',
-           'Supervisor']
+           'SiteSearch', 'search_pattern', 'Supervisor', 'LAST_RESORT']
+
+#: How a landing in place over ground the camera showed unsafe begins its reason.
+LAST_RESORT = 'LAST RESORT'
+
 
 NOMINAL = 'NOMINAL'
 FAULT_DETECTED = 'FAULT_DETECTED'
@@ -76,7 +83,14 @@ class SupervisorConfig:
         settle_time_min, settle_time_max: FAULT_DETECTED lasts at least / at most [s].
         low_altitude: below this height a faulty vehicle lands where it is [m].
         immediate_radius: a "land at once" uses a known site only within this [m].
-        site_wait: hover this long for a site before landing in place [s].
+        site_wait: hover this long for a site before searching for one [s].
+        site_search_time: then search this long at most [s] (an expanding square around
+            where the wait began, ``site_search_spacing`` apart, within
+            ``site_search_radius``); after it the least bad site seen, and only if there
+            is none, landing in place as the last resort (docs/aela.md, "No free site").
+        site_search_radius: the search stays within this of its centre, per axis [m].
+        site_search_spacing: distance between the search's parallel legs [m] (below the
+            camera's ground footprint at the search height, so that the views overlap).
         health_timeout: an input missing this long (sim time) -> FAILSAFE [s].
         health_wall_timeout: ... and silent this long in wall time [s] (0 = sim time only):
             tells a dead node from one lagging behind a busy machine.
@@ -118,6 +132,9 @@ class SupervisorConfig:
     low_altitude: float = 1.5
     immediate_radius: float = 4.0
     site_wait: float = 4.0
+    site_search_time: float = 60.0
+    site_search_radius: float = 20.0
+    site_search_spacing: float = 6.0
     health_timeout: float = 0.2
     health_wall_timeout: float = 0.2
     on_foreign_publisher: str = 'failsafe'
@@ -173,6 +190,7 @@ class SupervisorConfig:
         top = {'ts', 'minor_loss', 'minor_loss_margin', 'major_loss', 'continue_on_moderate_fault',
                'max_faulty_motors', 'settle_rate', 'settle_speed', 'settle_time_min',
                'settle_time_max', 'low_altitude', 'immediate_radius', 'site_wait',
+               'site_search_time', 'site_search_radius', 'site_search_spacing',
                'health_timeout', 'health_wall_timeout', 'on_foreign_publisher',
                'failsafe_descent_rate',
                'plan_slow_error', 'plan_stop_error', 'plan_wait_max', 'plan_rate_time',
@@ -193,7 +211,8 @@ class SupervisorConfig:
                      'person_band': 'person_band', 'median_size': 'median_size',
                      'site_min_hits': 'min_hits', 'site_switch_margin': 'switch_margin',
                      'site_associate_radius': 'associate_radius',
-                     'site_min_altitude': 'min_altitude'}
+                     'site_min_altitude': 'min_altitude',
+                     'site_fallback_margin': 'fallback_margin'}
         known = (top | limit_keys | limits_cfg | landing_keys | set(touchdown_keys)
                  | set(site_keys) | {'waypoints', 'tilt_max_deg'})
         unknown = sorted(set(raw) - known - {'waypoints'})
@@ -259,9 +278,14 @@ class SupervisorConfig:
         if np.any(wp[:, 2] < self.ground_z + self.rest_height + self.low_altitude):
             raise ValueError('every waypoint must be above low_altitude')
         for name in ('health_timeout', 'failsafe_descent_rate', 'site_wait', 'settle_rate',
-                     'cruise_speed'):
+                     'cruise_speed', 'site_search_radius', 'site_search_spacing'):
             if not getattr(self, name) > 0.0:
                 raise ValueError(f'{name} must be > 0')
+        if not self.site_search_time >= 0.0:
+            raise ValueError('site_search_time must be >= 0 (0 = no search)')
+        for name in ('site_search_time', 'site_search_radius', 'site_search_spacing'):
+            if not math.isfinite(getattr(self, name)):
+                raise ValueError(f'{name} must be finite')
         if self.settle_time_max < self.settle_time_min:
             raise ValueError('settle_time_max must be >= settle_time_min')
         if not 0.0 < self.plan_slow_error < self.plan_stop_error:
@@ -387,6 +411,53 @@ def decide(config: SupervisorConfig, fault: FaultEstimate, *, height: float, spe
                     f'{what}: reconfigure, then land at the best site ({speed:.1f} m/s)')
 
 
+def search_pattern(center, spacing: float, radius: float) -> list[np.ndarray]:
+    """Corners of an expanding square spiral around ``center`` (x, y) [m, map].
+
+    Legs of 1, 1, 2, 2, 3, 3, ... x ``spacing`` [m], turning left (east, north, west,
+    south, ...), so that parallel legs are ``spacing`` apart and every point within
+    ``radius`` [m] per axis of the centre is passed within spacing / 2 [m]. The spiral
+    ends with the leg that would leave that square, cut at its edge.
+    """
+    if not (spacing > 0.0 and radius > 0.0 and math.isfinite(spacing)
+            and math.isfinite(radius)):
+        raise ValueError(f'need spacing > 0 and radius > 0, got {spacing}, {radius}')
+    center = np.asarray(center, dtype=float)[:2]
+    directions = ((1.0, 0.0), (0.0, 1.0), (-1.0, 0.0), (0.0, -1.0))
+    corners = []
+    point = center.copy()
+    leg = 0
+    while True:
+        length = (leg // 2 + 1) * spacing
+        step = np.array(directions[leg % 4]) * length
+        target = point + step
+        if np.max(np.abs(target - center)) > radius + 1e-9:
+            corners.append(np.clip(target, center - radius, center + radius))
+            return corners
+        corners.append(target)
+        point = target
+        leg += 1
+
+
+@dataclass
+class SiteSearch:
+    """The search for a landing site once ``site_wait`` gave none (one per landing).
+
+    Attributes:
+        center: where the wait began (x, y) [m, map]; t_start: when the search began [s].
+        height: flight height of the search [m, map]; waypoints: the spiral's corners.
+        leg: index of the corner flown to next; waited: the wait before it [s].
+
+    """
+
+    center: np.ndarray
+    t_start: float
+    height: float
+    waypoints: list[np.ndarray]
+    waited: float
+    leg: int = 0
+
+
 _SEVERITY = {'none': 0, 'continue': 1, 'reconfigure_continue': 2, 'reconfigure_land': 3,
              'land_in_place': 4, 'land_now': 5, 'stay_down': 6}
 
@@ -459,6 +530,10 @@ class Supervisor:
         self._touch_position: np.ndarray | None = None
         self._watch_site_enabled = False
         self._yaw_t0: float | None = None
+        self.search: SiteSearch | None = None
+        # Clearances (obstacle, person) [m] the chosen site is watched against during the
+        # descent: None = the detector's own; a least bad site's are lower.
+        self._site_required: tuple[float, float] | None = None
 
     @property
     def trajectory(self) -> Trajectory | None:
@@ -856,29 +931,116 @@ class Supervisor:
                 self._plan_mission_leg(t, est)
 
     def _select_site(self, t: float, est: EstimatedState) -> None:
-        """RECONFIGURED (landing decided) -> EMERGENCY_LANDING once a site is chosen."""
+        """RECONFIGURED (landing decided) -> EMERGENCY_LANDING once a site is chosen.
+
+        No site after ``site_wait``: search (``_search_step``); none after
+        ``site_search_time`` either: the least bad site seen; none at all: land in place,
+        named LAST_RESORT (docs/aela.md, "No free site").
+        """
+        cfg = self.config
         site = self._best_site(est)
         if site is not None and self.last_frame is not None and self.last_frame.is_safe(
                 site[:2]) is False:
             site = None  # the tracker has not caught up with what this frame shows
         waited = t - (self._await_site_since if self._await_site_since is not None else t)
-        watch = site is not None
+        watch, required = site is not None, None
+        search = self.search
         if site is not None:
             dist = float(np.hypot(*(site[:2] - est.position[:2])))
             clearance = self.tracker.chosen.clearance
             reason = (f'site ({site[0]:.2f}, {site[1]:.2f}) clearance {clearance:.1f} m, '
                       f'{dist:.1f} m away')
-        elif waited >= self.config.site_wait:
-            site = est.position[:2]
-            reason = (f'no free site found in {waited:.1f} s '
-                      f'({self.tracker.last_status}): landing in place')
-        else:
+            if search is not None:
+                reason += f' (found after {t - search.t_start:.1f} s of search)'
+        elif waited < cfg.site_wait:
             return
+        elif search is None and cfg.site_search_time > 0.0:
+            self._start_search(t, est, waited)
+            return
+        elif search is not None and t - search.t_start < cfg.site_search_time and (
+                self._search_step(t, est)):
+            return
+        else:
+            looked = waited if search is None else search.waited + t - search.t_start
+            where = ('' if search is None else
+                     f' ({search.leg} of {len(search.waypoints)} search legs around '
+                     f'({search.center[0]:.1f}, {search.center[1]:.1f}))')
+            fallback = self._least_bad_site()
+            if fallback is not None:
+                site, required = fallback.position, self.detector.config.fallback_required
+                watch = True
+                dist = float(np.hypot(*(site[:2] - est.position[:2])))
+                reason = (f'no free site found in {looked:.1f} s{where}: least bad site '
+                          f'({site[0]:.2f}, {site[1]:.2f}) clearance {fallback.clearance:.2f} '
+                          f'm (< {self.detector.config.required_clearance:.2f} m required), '
+                          f'{dist:.1f} m away')
+            else:
+                site = est.position[:2]
+                below = self._below_text(est)
+                reason = (f'{LAST_RESORT}: no landable ground seen in {looked:.1f} s{where} '
+                          f'({self.tracker.last_status}): landing in place{below}')
+                self.events.append((t, reason))
         if self._land_requested:
             reason = f'{self._land_requested}; {reason}'
         self._plan_landing(t, est, site[:2], watch=watch)
+        self._site_required = required
         self.phase = 'landing'
         self._set_mode(t, EMERGENCY_LANDING, reason)
+
+    def _start_search(self, t: float, est: EstimatedState, waited: float) -> None:
+        """No site after site_wait: fly the spiral at a height the camera maps well."""
+        cfg = self.config
+        height = max(float(est.position[2]), cfg.ground_z + cfg.rest_height
+                     + cfg.landing.approach_altitude_min)
+        corners = search_pattern(est.position[:2], cfg.site_search_spacing,
+                                 cfg.site_search_radius)
+        self.search = SiteSearch(est.position[:2].copy(), t, height, corners, waited)
+        self.phase = 'hold'
+        self._search_step(t, est)
+        reason = (f'no free site found in {waited:.1f} s ({self.tracker.last_status}): '
+                  f'searching {cfg.site_search_radius:.0f} m around '
+                  f'({est.position[0]:.1f}, {est.position[1]:.1f}) for up to '
+                  f'{cfg.site_search_time:.0f} s')
+        if self._land_requested:
+            reason = f'{self._land_requested}; {reason}'
+        self._set_mode(t, self.mode, reason)
+
+    def _search_step(self, t: float, est: EstimatedState) -> bool:
+        """Fly the next leg once the current one is flown; False when the spiral is done."""
+        search = self.search
+        traj = self.trajectory
+        if traj is not None and traj.segments and traj.segments[0].phase == 'search' and \
+                self.plan_clock < traj.t_end:
+            return True
+        if search.leg >= len(search.waypoints):
+            return False
+        x, y = search.waypoints[search.leg]
+        search.leg += 1
+        limits = replace(self.limits, speed_xy=min(self.limits.speed_xy,
+                                                   self.config.cruise_speed))
+        self.trajectory = plan_hold(t, self._start_state(est), (x, y, search.height), limits,
+                                    phase='search')
+        return True
+
+    def _least_bad_site(self):
+        """The tracker's least bad site, unless the latest frame shows it worse."""
+        fallback = self.tracker.fallback
+        if fallback is None:
+            return None
+        if self.last_frame is not None and self.last_frame.is_safe(
+                fallback.position[:2], self.detector.config.fallback_required) is False:
+            return None
+        return fallback
+
+    def _below_text(self, est: EstimatedState) -> str:
+        """What the latest frame shows under the vehicle, for the last resort's reason."""
+        frame = self.last_frame
+        if frame is None:
+            return ' (no camera frame)'
+        cls = frame.observed_class(est.position[:2])
+        return {CLASS_FREE: ' (free ground, too little of it)',
+                CLASS_OBSTACLE: ' over an obstacle', CLASS_PERSON: ' over a person'}.get(
+                    cls, ' (ground below not seen)')
 
     def _watch_site(self, t: float, est: EstimatedState) -> None:
         """During the landing: lock the site low down; move or hold if it is seen blocked."""
@@ -889,7 +1051,7 @@ class Supervisor:
         frame = self.last_frame
         if self.mode != EMERGENCY_LANDING or frame is None or frame.t != t:
             return
-        if frame.is_safe(self.chosen_site[:2]) is not False:
+        if frame.is_safe(self.chosen_site[:2], self._site_required) is not False:
             return
         blocked = self.chosen_site
         alternative = self.tracker.chosen
@@ -900,6 +1062,7 @@ class Supervisor:
             self.events.append((t, f'site ({blocked[0]:.2f}, {blocked[1]:.2f}) blocked: '
                                 f'moving to ({site[0]:.2f}, {site[1]:.2f})'))
             self._plan_landing(t, est, site[:2], watch=True)
+            self._site_required = None
             return
         # Blocked and no alternative yet: stop the descent and hold for a new site.
         self.events.append((t, 'chosen site blocked: holding for a new site'))

@@ -163,3 +163,41 @@ def test_tracker_keeps_the_chosen_site_against_a_marginally_better_one():
     frame = detector.analyse(render([], moved), CAMERA, moved, (0, 0, 0), t=0.4)
     # The new nadir candidate associates with the old track (within 1 m) and refines it.
     assert tracker.update(frame, moved) is first
+
+
+def test_when_nothing_is_safe_the_least_bad_cell_is_the_one_with_most_clearance():
+    # Two gaps in an obstacle field, both too small for a site (0.85 m clearance): a
+    # 0.6 m and a 0.75 m disc. The least bad is the larger one's centre (0.75 m >= 0.5 m).
+    gaps = [('disc', -3.0, 0.0, 0.6, GROUND), ('disc', 3.0, 1.0, 0.75, GROUND)]
+    frame = best(gaps, (0.0, 0.0, 10.0), background=OBSTACLE)
+    assert frame.status == 'no_free_area' and frame.candidates == []
+    fallback = frame.fallback
+    np.testing.assert_allclose(fallback.position[:2], [3.0, 1.0], atol=frame.cell_size)
+    assert 0.75 - frame.cell_size <= fallback.clearance < REQ
+    assert CONFIG.fallback_required == pytest.approx((0.5, 2.35))
+    # Against the site clearance it is unsafe; against the least bad rule it is fine.
+    assert frame.is_safe((3.0, 1.0)) is False
+    assert frame.is_safe((3.0, 1.0), CONFIG.fallback_required) is True
+    assert frame.is_safe((0.0, 0.0), CONFIG.fallback_required) is False  # on the obstacle
+    # A gap the body does not fit in (0.45 m) is no least bad cell; a free area gives none.
+    assert best([('disc', 0.0, 0.0, 0.45, GROUND)], (0.0, 0.0, 10.0),
+                background=OBSTACLE).fallback is None
+    assert best([], (0.0, 0.0, 10.0)).fallback is None
+    with pytest.raises(ValueError, match='fallback_margin'):
+        LandingSiteConfig(fallback_margin=0.6).validate()  # more than the site margin
+
+
+def test_tracker_keeps_the_best_least_bad_cell_and_drops_it_once_seen_blocked():
+    tracker = SiteTracker(CONFIG)
+    small = [('disc', -3.0, 0.0, 0.6, GROUND)]
+    tracker.update(best(small, (0.0, 0.0, 10.0), background=OBSTACLE), (0.0, 0.0))
+    np.testing.assert_allclose(tracker.fallback.position[:2], [-3.0, 0.0], atol=0.1)
+    larger = small + [('disc', 3.0, 1.0, 0.75, GROUND)]
+    tracker.update(best(larger, (0.0, 0.0, 10.0), background=OBSTACLE), (0.0, 0.0))
+    np.testing.assert_allclose(tracker.fallback.position[:2], [3.0, 1.0], atol=0.1)
+    # A later frame without the larger gap (something moved onto it): the smaller one.
+    tracker.update(best(small, (0.0, 0.0, 10.0), background=OBSTACLE), (0.0, 0.0))
+    np.testing.assert_allclose(tracker.fallback.position[:2], [-3.0, 0.0], atol=0.1)
+    assert tracker.rejected[-1][2] == 'least bad site not clear'
+    tracker.reset()
+    assert tracker.fallback is None

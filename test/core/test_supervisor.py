@@ -21,12 +21,14 @@ from quadftc_ros.core.supervisor import (
     FAILSAFE,
     FAULT_DETECTED,
     LANDED,
+    LAST_RESORT,
     NOMINAL,
     RECONFIGURED,
     HealthReport,
     Supervisor,
     SupervisorConfig,
     decide,
+    search_pattern,
 )
 from quadftc_ros.core.types import EstimatedState, FaultEstimate
 
@@ -230,12 +232,91 @@ def test_fault_on_the_ground_inhibits_take_off():
     assert sps[-1].position[2] < 0.5
 
 
-def test_nothing_free_waits_then_lands_in_place_and_says_so():
-    sup = Supervisor(CONFIG, AIRFRAME)
-    fly(sup, 60.0, fdi=fault_at(5.0, {2: 0.4}), background=OBSTACLE)
+# A 10 s search budget (60 s by default) keeps the no-free-site tests short. Braking from
+# the fault at 5 s, the vehicle stops at (7.76, 0) (the search's centre).
+SEARCH = replace(CONFIG, site_search_time=10.0)
+STOP = np.array([7.7625, 0.0])
+
+
+def _landing_reason(sup) -> str:
+    return next(r for _, m, r in sup.transitions if m == EMERGENCY_LANDING)
+
+
+def test_nothing_landable_searches_then_lands_in_place_as_the_last_resort_and_says_so():
+    sup = Supervisor(SEARCH, AIRFRAME)
+    sps = fly(sup, 45.0, fdi=fault_at(5.0, {2: 0.4}), background=OBSTACLE)
     assert modes(sup) == [NOMINAL, FAULT_DETECTED, RECONFIGURED, EMERGENCY_LANDING, LANDED]
-    landing_reason = next(r for _, m, r in sup.transitions if m == EMERGENCY_LANDING)
-    assert 'no free site' in landing_reason
+    t_search, _, searching = next(tr for tr in sup.transitions if 'searching' in tr[2])
+    t_land = next(t for t, m, _ in sup.transitions if m == EMERGENCY_LANDING)
+    t_wait = next(t for t, m, _ in sup.transitions if m == RECONFIGURED)
+    assert t_search - t_wait == pytest.approx(SEARCH.site_wait, abs=0.02)
+    assert 'no free site found in 4.0 s (no_free_area): searching 20 m around' in searching
+    np.testing.assert_allclose(sup.search.center, STOP, atol=0.01)
+    # It searched for the whole budget and flew the spiral away from where it stopped ...
+    assert t_land - t_search == pytest.approx(SEARCH.site_search_time, abs=0.02)
+    flown = max(float(np.max(np.abs(sp.position[:2] - STOP))) for sp in sps)
+    assert flown >= SEARCH.site_search_spacing - 0.01
+    # ... and only then landed in place, named as the last resort, over what it saw.
+    reason = _landing_reason(sup)
+    assert reason.startswith(f'{LAST_RESORT}: no landable ground seen in 14.0 s')
+    assert reason.endswith('landing in place over an obstacle')
+    assert any(LAST_RESORT in text for _, text in sup.events)
+
+
+def test_no_free_site_in_view_searches_and_lands_at_one_found_away_from_the_stop():
+    # Obstacles everywhere but a 3 m free disc 11 m north of the stop: out of view there
+    # (the view reaches 6.4 m to the side at 8 m), in view from the second search leg.
+    disc = (STOP[0] + 6.0, 11.0, 3.0)
+    sup = Supervisor(SEARCH, AIRFRAME)
+    sps = fly(sup, 60.0, fdi=fault_at(5.0, {2: 0.4}), background=OBSTACLE,
+              shapes=[(*disc, GROUND)])
+    # (The site is the safe cell nearest the view's centre, on the edge of the disc's safe
+    # core: closer views may see it a cell too close to the edge, "blocked", and re-select
+    # it; that is the detector's, before the search existed.)
+    assert modes(sup)[:4] == [NOMINAL, FAULT_DETECTED, RECONFIGURED, EMERGENCY_LANDING]
+    assert sup.mode == LANDED
+    reasons = [r for _, m, r in sup.transitions if m == EMERGENCY_LANDING]
+    assert all('found after' in r and LAST_RESORT not in r for r in reasons)
+    touchdown = sps[-1].position[:2]
+    # In the disc's safe core (radius 3 - 0.85 m), give or take a grid cell.
+    core = disc[2] - SEARCH.landing_site.required_clearance
+    assert float(np.hypot(touchdown[0] - disc[0], touchdown[1] - disc[1])) <= core + 0.15
+
+
+def test_with_only_a_tight_gap_the_least_bad_site_is_chosen_after_the_search():
+    # A free disc of 0.75 m radius under the stop: too small for the 0.85 m clearance a
+    # site needs, enough for the body (0.35 + 0.15 m): the least bad site, after the search.
+    sup = Supervisor(SEARCH, AIRFRAME)
+    sps = fly(sup, 60.0, fdi=fault_at(5.0, {2: 0.4}), background=OBSTACLE,
+              shapes=[(*STOP, 0.75, GROUND)])
+    assert modes(sup) == [NOMINAL, FAULT_DETECTED, RECONFIGURED, EMERGENCY_LANDING, LANDED]
+    reason = _landing_reason(sup)
+    assert 'least bad site' in reason and '(< 0.85 m required)' in reason
+    assert LAST_RESORT not in reason
+    t_search = next(t for t, _, r in sup.transitions if 'searching' in r)
+    t_land = next(t for t, m, _ in sup.transitions if m == EMERGENCY_LANDING)
+    assert t_land - t_search == pytest.approx(SEARCH.site_search_time, abs=0.02)
+    # Watched against the body's clearance during the descent (no hold), landed on it.
+    assert not any('blocked' in text for _, text in sup.events)
+    np.testing.assert_allclose(sps[-1].position[:2], STOP, atol=0.15)
+
+
+def test_the_search_pattern_is_an_expanding_square_within_its_radius():
+    corners = search_pattern((1.0, 2.0), 6.0, 20.0)
+    np.testing.assert_allclose(corners[:4], [[7.0, 2.0], [7.0, 8.0], [-5.0, 8.0],
+                                             [-5.0, -4.0]])
+    offsets = np.array(corners) - [1.0, 2.0]
+    assert np.max(np.abs(offsets)) == pytest.approx(20.0)  # the last leg cut at the edge
+    assert np.all(np.max(np.abs(offsets[:-1]), axis=1) <= 18.0 + 1e-9)
+    # Parallel legs on one side are one spacing apart: north legs at y = +6, +12, +18.
+    north = sorted({round(y, 6) for y in offsets[:, 1] if y > 0})
+    np.testing.assert_allclose(north, [6.0, 12.0, 18.0])
+    with pytest.raises(ValueError, match='spacing'):
+        search_pattern((0.0, 0.0), 0.0, 20.0)
+    for bad in ({'site_search_time': -1.0}, {'site_search_radius': 0.0},
+                {'site_search_spacing': float('nan')}):
+        with pytest.raises(ValueError, match='site_search'):
+            replace(CONFIG, **bad).validate()
 
 
 def test_operator_landing_order():

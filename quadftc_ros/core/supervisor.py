@@ -943,7 +943,7 @@ class Supervisor:
                 site[:2]) is False:
             site = None  # the tracker has not caught up with what this frame shows
         waited = t - (self._await_site_since if self._await_site_since is not None else t)
-        watch, required = site is not None, None
+        watch, required, last_resort = site is not None, None, False
         search = self.search
         if site is not None:
             dist = float(np.hypot(*(site[:2] - est.position[:2])))
@@ -980,10 +980,18 @@ class Supervisor:
                 reason = (f'{LAST_RESORT}: no landable ground seen in {looked:.1f} s{where} '
                           f'({self.tracker.last_status}): landing in place{below}')
                 self.events.append((t, reason))
+                last_resort = True
         if self._land_requested:
             reason = f'{self._land_requested}; {reason}'
         self._plan_landing(t, est, site[:2], watch=watch)
         self._site_required = required
+        if last_resort:
+            # What it comes down on may stand above the ground (a roof, a slab: a mono
+            # camera cannot tell its height): touchdown is the descent stopping while the
+            # setpoint goes on down, at any height.
+            self.touchdown = TouchdownDetector(replace(cfg.touchdown, max_height=math.inf),
+                                               ground_z=cfg.ground_z,
+                                               rest_height=cfg.rest_height)
         self.phase = 'landing'
         self._set_mode(t, EMERGENCY_LANDING, reason)
 

@@ -75,8 +75,12 @@ def healthy(t):
 
 
 def fly(sup, t_end, fdi=healthy, shapes=(), start=(0.0, 0.0, 8.0), background=GROUND,
-        health=None, hook=None, image_every=20, ground_z=0.0):
-    """Closed loop with perfect tracking (the ground at ``ground_z`` stops it)."""
+        health=None, hook=None, image_every=20, ground_z=0.0, floor=None):
+    """Closed loop with perfect tracking (the ground at ``ground_z`` stops it).
+
+    ``floor``: the height [m] that stops it instead (e.g. the top of a slab it is over).
+    """
+    floor = ground_z if floor is None else floor
     pos = np.array(start, dtype=float)
     vel = np.zeros(3)
     out = []
@@ -91,7 +95,7 @@ def fly(sup, t_end, fdi=healthy, shapes=(), start=(0.0, 0.0, 8.0), background=GR
                         health=health(t) if health else None)
         out.append(sp)
         new = sp.position.copy()
-        new[2] = max(new[2], ground_z)
+        new[2] = max(new[2], floor)
         vel = (new - pos) / TS
         pos = new
     return out
@@ -261,6 +265,16 @@ def test_nothing_landable_searches_then_lands_in_place_as_the_last_resort_and_sa
     assert reason.startswith(f'{LAST_RESORT}: no landable ground seen in 14.0 s')
     assert reason.endswith('landing in place over an obstacle')
     assert any(LAST_RESORT in text for _, text in sup.events)
+
+
+def test_a_last_resort_landing_on_something_raised_is_detected_and_stops_the_motors():
+    # Everything below is a 1 m slab's top: the last resort comes down on it, at 1 m. The
+    # normal touchdown test (height < 0.4 m) would never fire; this one does, disarmed.
+    sup = Supervisor(SEARCH, AIRFRAME)
+    sps = fly(sup, 45.0, fdi=fault_at(5.0, {2: 0.4}), background=OBSTACLE, floor=1.0)
+    assert sup.mode == LANDED and not sps[-1].motors_armed
+    assert _landing_reason(sup).startswith(LAST_RESORT)
+    assert sps[-1].position[2] == pytest.approx(1.0, abs=1e-9)
 
 
 def test_no_free_site_in_view_searches_and_lands_at_one_found_away_from_the_stop():

@@ -12,8 +12,10 @@ import math
 import os
 import re
 import signal
+from pathlib import Path
 
 import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import Log
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -26,6 +28,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 from quadftc_ros.core.airframe import load_airframe, load_node_parameters
 from quadftc_ros.core.supervisor import SupervisorConfig
 from quadftc_ros.core.world import load_world
+from quadftc_ros.nodes import conversions as conv
 from quadftc_ros.nodes.conversions import state_from_odometry, time_from_stamp
 
 DEEP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000,
@@ -190,3 +193,50 @@ def test_complete_loss_mid_mission_lands_on_three_rotors_at_the_site(ros_graph):
     said = [m.msg for m in logs if m.name == 'supervisor']
     assert any('plan waits' in text for text in said), said[-5:]
     assert any('plan resumes' in text for text in said), said[-5:]
+
+
+def test_no_free_site_in_view_searches_and_lands_on_the_ground_not_on_the_slab(ros_graph):
+    """Issue 17.7: over a 1 m slab with no free site in view the supervisor searches.
+
+    It used to land in place after site_wait, through the slab (the sim had no contact
+    with shapes), unreported. In `slab_yard` the vehicle starts and flies over the slab
+    (never seeing free ground), the fault stops it there; the search's second leg brings
+    the free ground north of the slab into view; it lands there, on the ground, and the
+    sim (with contact now) reports no collision.
+    """
+    modes = ros_graph.collect('/aela/mode', String, MODE_QOS)
+    truth = ros_graph.collect('/sim/ground_truth', Odometry, DEEP_QOS)
+    status = ros_graph.collect('/sim/status', DiagnosticArray, DEEP_QOS)
+    # By path: a checkout's world (the installed share folder may predate it).
+    world = str(Path(__file__).resolve().parents[2] / 'config' / 'worlds' / 'slab_yard.yaml')
+    ros_graph.start('sim', {'initial_position': [0.0, 0.0, 6.0], 'world': world, 'seed': 7,
+                            'paused': True, 'fault_times': [4.5], 'fault_motors': [2],
+                            'fault_losses': [0.4]})
+    for name in ('ekf', 'fdi', 'rate_controller', 'attitude_controller',
+                 'position_controller'):
+        ros_graph.start(name)
+    ros_graph.start('supervisor', {'world': world, 'mission': {
+        'waypoints': [0.0, 0.0, 6.0, 16.0, 0.0, 6.0], 'cruise_speed_mps': 2.0}})
+    ros_graph.wait_for_nodes(['sim', 'ekf', 'fdi', 'rate_controller', 'attitude_controller',
+                              'position_controller', 'supervisor'], timeout_s=60.0)
+    ros_graph.release_sim()
+    text = _wait_landed(ros_graph, modes)
+    sequence = _modes(modes)
+    assert sequence[:3] == ['NOMINAL', 'FAULT_DETECTED', 'RECONFIGURED'], text
+    assert sequence[-2:] == ['EMERGENCY_LANDING', 'LANDED'], text
+    searching = [t for t in text if 'searching' in t]
+    assert searching and searching[0].startswith(
+        'RECONFIGURED: no free site found in 4.0 s (no_free_area): searching'), text
+    landing = next(t for t in text if t.startswith('EMERGENCY_LANDING'))
+    assert 'found after' in landing and 'LAST RESORT' not in landing, text
+    site = _landing_site(text)
+    slab = load_world(world).shapes[0]
+    final = state_from_odometry(truth[-1])[1]
+    clearance = float(slab.distance(final[0], final[1]))
+    print(f'site {site}, touchdown {final}, {clearance:.2f} m from the slab')
+    # On the ground beside the slab (not on its top at 1 m), clear of it, at the site.
+    assert final[2] < 0.01 and clearance >= load_airframe().body_radius
+    assert np.hypot(*(final[:2] - site)) < 0.3
+    values = [conv.diagnostics_to_key_values(m, 'sim') for m in status]
+    values = [v for v in values if 'collision' in v]
+    assert values and all(v['collision'] == '' and v['crashed'] == 'False' for v in values)

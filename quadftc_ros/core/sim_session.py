@@ -82,8 +82,6 @@ class SimSession:
         self.paused = paused
         self.end_time = 0.0
         self.foreign_publishers = ''  # the node's single-writer check of the commands
-        self._world = None
-        self._body_radius = 0.0
         self._command = list(simulator.motor_command)
         self._wait_start: float | None = None
         self._next_due: float | None = None
@@ -99,7 +97,6 @@ class SimSession:
         it happens (core/simulator.py's contact model).
         """
         self.simulator.set_world(world, body_radius)
-        self._world, self._body_radius = world, float(body_radius)
 
     def reset_counters(self) -> None:
         """Zero the anomaly counters (on /sim/reset)."""

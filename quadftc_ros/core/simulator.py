@@ -196,7 +196,8 @@ class Simulator:
         # Restored on reset so that every episode sees the same noise sequence.
         self._rng_state = self._rng.bit_generator.state
         self._params = params_from_airframe(airframe)
-        self._shapes: tuple[tuple[Shape, float, float, float, float, float, float], ...] = ()
+        # Per shape: (shape, top z, grown bounding box x_lo, x_hi, y_lo, y_hi) [m, map].
+        self._shapes: tuple[tuple[Shape, float, float, float, float, float], ...] = ()
         self._body_radius = 0.0
         # Bound on |acceleration| per axis [m/s^2]: all four rotors at T_max, plus gravity.
         self._a_max = 4.0 * airframe.max_thrust_per_motor / airframe.mass + airframe.gravity
@@ -226,8 +227,7 @@ class Simulator:
             # The footprint's bounding box grown by the body radius, up to the top: no
             # contact is possible outside it.
             shapes.append((shape, top, shape.center[0] - hx - r, shape.center[0] + hx + r,
-                           shape.center[1] - hy - r, shape.center[1] + hy + r,
-                           shape.bounding_radius))
+                           shape.center[1] - hy - r, shape.center[1] + hy + r))
         self._shapes = tuple(shapes)
         self._body_radius = r
         self._free = None
@@ -380,7 +380,9 @@ class Simulator:
         near = ()
         if self._shapes:
             if self.crash is not None:
-                # Crashed: the body stays where it struck; only the rotors follow commands.
+                # Crashed: the body stays where it struck; only the rotors follow commands
+                # (and the schedule's faults still apply, as /sim/status reports them).
+                self._apply_due_events((first + n) / rate)
                 self._speeds = [c + g * self._decay_period
                                 for c, g in zip(targets, gaps, strict=True)]
                 self._command = command
@@ -474,7 +476,7 @@ class Simulator:
         clear = math.inf
         near = []
         for entry in self._shapes:
-            _, top, x_lo, x_hi, y_lo, y_hi, _ = entry
+            _, top, x_lo, x_hi, y_lo, y_hi = entry
             # Chebyshev distance to the box [x_lo, x_hi] x [y_lo, y_hi] x (-inf, top].
             gap = max(x_lo - px, px - x_hi, y_lo - py, py - y_hi, pz - top, 0.0)
             if gap <= reach:

@@ -16,6 +16,8 @@ __all__ = ['ModeEvent', 'parse_loss', 'run_problems']
 
 _MOTORS = re.compile(r'motors? ([1-4](?:, [1-4])*) loss')
 _TIMING = ' [timing: '
+#: core/supervisor.LAST_RESORT (not imported: this module stays free of numpy).
+_LAST_RESORT = 'LAST RESORT: '
 
 
 @dataclass(frozen=True)
@@ -49,7 +51,8 @@ def run_problems(events: Sequence[ModeEvent], scheduled: Sequence[tuple[float, i
     A FAULT_DETECTED naming a motor that no scheduled fault and no applied loss (as
     /sim/status reported it, live injections included) had hit by then is a false alarm;
     any FAILSAFE is a problem; a reason carrying a timing note says the graph missed its
-    deadlines. Judged after the run on the whole history, so the order in which the
+    deadlines; a landing in place as the last resort (no landable ground seen, docs/aela.md
+    "No free site") is one. Judged after the run on the whole history, so the order in which the
     runner happened to take the mode and status messages does not matter.
 
     Args:
@@ -72,6 +75,9 @@ def run_problems(events: Sequence[ModeEvent], scheduled: Sequence[tuple[float, i
             add(f'FAILSAFE ({reason.split(_TIMING)[0]})')
         if _TIMING in reason:
             add('deadline misses (' + reason.split(_TIMING, 1)[1].rstrip(']') + ')')
+        if mode == 'EMERGENCY_LANDING' and _LAST_RESORT in reason:
+            add('last-resort landing (' + reason.split(_LAST_RESORT, 1)[1].split(_TIMING)[0]
+                + ')')
         if mode != 'FAULT_DETECTED':
             continue
         found = _MOTORS.search(reason)

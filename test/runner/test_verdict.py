@@ -52,3 +52,20 @@ def test_two_motors_in_one_detection_are_each_checked():
 def test_the_status_loss_text_parses_or_is_none():
     assert parse_loss('0,0.4,0,0') == (0.0, 0.4, 0.0, 0.0)
     assert parse_loss('') is None and parse_loss('a,b') is None and parse_loss(None) is None
+
+
+def test_a_last_resort_landing_in_place_is_a_problem_named_with_its_reason():
+    from quadftc_ros.core.supervisor import LAST_RESORT
+
+    reason = (f'{LAST_RESORT}: no landable ground seen in 64.0 s (13 of 13 search legs '
+              'around (6.8, 0.0)) (no_free_area): landing in place over an obstacle')
+    events = [ModeEvent(5.02, 'FAULT_DETECTED: motor 2 loss 40 %: reconfigure'),
+              ModeEvent(70.0, f'EMERGENCY_LANDING: {reason}'),
+              ModeEvent(90.0, 'LANDED: touchdown, motors stopped')]
+    assert run_problems(events, [(5.0, 2)]) == [
+        'last-resort landing (no landable ground seen in 64.0 s (13 of 13 search legs around '
+        '(6.8, 0.0)) (no_free_area): landing in place over an obstacle)']
+    # A site found by the search, or the least bad one, is a landing, not a problem.
+    found = ModeEvent(20.0, 'EMERGENCY_LANDING: site (12.88, 9.50) clearance 0.9 m, 4.6 m '
+                            'away (found after 9.2 s of search)')
+    assert run_problems([found], []) == []

@@ -169,7 +169,14 @@ def test_complete_loss_mid_mission_lands_on_three_rotors_at_the_site(ros_graph):
     truth = ros_graph.collect('/sim/ground_truth', Odometry, DEEP_QOS)
     commands = ros_graph.collect('/control/motor_command', JointState, DEEP_QOS)
     logs = ros_graph.collect('/rosout', Log, DEEP_QOS)
-    _start(ros_graph, {'fault_times': [3.0], 'fault_motors': [2], 'fault_losses': [1.0]})
+    # At 9 m, 2 m above tree_1 (7 m, 4 m beside the track): at 6 m the spinning vehicle
+    # drifts 2 m into that tree's footprint within 2 s of the loss (docs/aela.md,
+    # Limitations); since the sim has contact with shapes that is a crash (t = 4.94 s,
+    # 4.77 m up), where it used to fly through the tree.
+    _start(ros_graph, {'fault_times': [3.0], 'fault_motors': [2], 'fault_losses': [1.0],
+                       'initial_position': [0.0, 0.0, 9.0]},
+           {'mission': {'waypoints': [0.0, 0.0, 9.0, 10.0, 0.0, 9.0],
+                        'cruise_speed_mps': 2.0}})
     text = _wait_landed(ros_graph, modes)
     sequence = _modes(modes)
     assert sequence[:2] == ['NOMINAL', 'FAULT_DETECTED'] and sequence[-2:] == [

@@ -165,6 +165,23 @@ def test_tracker_keeps_the_chosen_site_against_a_marginally_better_one():
     assert tracker.update(frame, moved) is first
 
 
+def test_the_fast_3x3_median_is_scipys_to_the_bit():
+    from scipy import ndimage
+
+    from quadftc_ros.core.landing_site import median3
+
+    rng = np.random.default_rng(7)
+    shapes = [(120, 160), (1, 1), (1, 5), (5, 1), (2, 2), (3, 7)]
+    images = [rng.integers(0, 256, shape, dtype=np.uint8) for shape in shapes]
+    images += [rng.integers(0, 256, (6, 8), dtype=np.uint8) for _ in range(500)]
+    images.append(np.full((9, 9), 200, dtype=np.uint8))
+    for image in images:
+        expected = ndimage.median_filter(image, size=3, mode='nearest')
+        got = median3(image)
+        assert got.dtype == np.uint8 and got.shape == image.shape
+        assert np.array_equal(got, expected)
+
+
 def test_when_nothing_is_safe_the_least_bad_cell_is_the_one_with_most_clearance():
     # Two gaps in an obstacle field, both too small for a site (0.85 m clearance): a
     # 0.6 m and a 0.75 m disc. The least bad is the larger one's centre (0.75 m >= 0.5 m).

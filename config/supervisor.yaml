@@ -20,7 +20,10 @@
     settle_time_max: 4.0               # [s] FAULT_DETECTED at most
     low_altitude: 1.5                  # [m] below: land in place
     immediate_radius: 4.0              # [m] a "land at once" uses a known site this close
-    site_wait: 4.0                     # [s] hover for a site, then land in place
+    site_wait: 4.0                     # [s] hover for a site, then search for one
+    site_search_time: 60.0             # [s] search at most, then the least bad site / in place
+    site_search_radius: 20.0           # [m] per axis around where the search began
+    site_search_spacing: 6.0           # [m] between the search's legs
     health_timeout: 0.2                # [s sim] missing odom / controller output -> FAILSAFE
     health_wall_timeout: 0.2           # [s wall] ... and silent this long (0 = sim time only)
     on_foreign_publisher: failsafe     # a second writer on a control/estimate topic: failsafe | report
@@ -75,3 +78,4 @@
     site_switch_margin: 1.0            # [m] a new site must be this much better
     site_associate_radius: 1.0         # [m]
     site_min_altitude: 1.0             # [m] no site detection below
+    site_fallback_margin: 0.15         # [m] a least bad site: vehicle_radius + this free

@@ -39,8 +39,15 @@ SUPERVISOR_PARAMETERS = (
     S('low_altitude', 1.5, 'below this height a faulty vehicle lands in place [m]',
       0.0, 100.0),
     S('immediate_radius', 4.0, 'a land-at-once uses a known site within this [m]', 0.0, 1e3),
-    S('site_wait', 4.0, 'hover this long for a landing site, then land in place [s]',
+    S('site_wait', 4.0, 'hover this long for a landing site, then search for one [s]',
       0.01, 600.0),
+    S('site_search_time', 60.0, 'then search this long at most (expanding square), then the '
+      'least bad site, then land in place as the last resort [s] (0 = no search)',
+      0.0, 600.0),
+    S('site_search_radius', 20.0, 'the search stays within this of where it began, per axis '
+      '[m]', 1.0, 500.0),
+    S('site_search_spacing', 6.0, "distance between the search's legs [m] (below the "
+      "camera's ground footprint, so that the views overlap)", 0.5, 100.0),
     S('health_timeout', 0.2, 'odom or a controller output missing this long -> FAILSAFE '
       '[s sim]', 0.01, 10.0),
     S('health_wall_timeout', 0.2, '... and silent this long in wall time [s] (0 = sim time '
@@ -112,6 +119,8 @@ SUPERVISOR_PARAMETERS = (
     S('site_switch_margin', 1.0, 'a new site must be better by this [m]', 0.0, 100.0),
     S('site_associate_radius', 1.0, 'same site across frames within this [m]', 0.01, 20.0),
     S('site_min_altitude', 1.0, 'no site detection below this height [m]', 0.1, 100.0),
+    S('site_fallback_margin', 0.15, 'a least bad site needs vehicle_radius + this of free '
+      'ground around it [m]', 0.0, 10.0),
 )
 
 #: Changing these needs a restart of the node.

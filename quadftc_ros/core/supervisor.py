@@ -609,7 +609,10 @@ class Supervisor:
         change no decision; they are appended to the mode's reason (a transition to the
         same mode), so that every reader of /aela/mode and the run's summary sees them.
         """
-        if problem == self.timing_problem:
+        # A new mode message when the problem starts, changes kind or ends: not each time
+        # its figures move ('5 of the last 100 steps', then '6 ...': a transition every
+        # tenth of a second while overloaded, which buried the real ones).
+        if problem.split(':')[0] == self.timing_problem.split(':')[0]:
             return
         self.timing_problem = problem
         self._set_mode(t, self.mode, self._base_reason())

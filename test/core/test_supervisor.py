@@ -622,3 +622,17 @@ def test_a_failsafe_before_the_first_estimate_stays_one():
     sup.report_foreign(0.0, 'on /control/wrench: /stray')
     fly(sup, 1.0)
     assert modes(sup) == [FAILSAFE]
+
+
+def test_an_overload_whose_figures_move_is_one_transition_not_one_per_report():
+    sup = Supervisor(CONFIG, AIRFRAME)
+    fly(sup, 1.0)
+    before = len(sup.transitions)
+    for i, late in enumerate((5, 6, 7, 6, 5, 6)):  # the sim's 10 Hz status while overloaded
+        sup.report_timing(1.0 + 0.1 * i,
+                          f'overloaded: {late} of the last 100 steps started more than a '
+                          'period late')
+    assert len(sup.transitions) == before + 1  # the onset only
+    assert '5 of the last 100' in sup.mode_reason
+    sup.report_timing(1.7, '')
+    assert len(sup.transitions) == before + 2 and '[timing: ' not in sup.mode_reason

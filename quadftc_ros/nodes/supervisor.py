@@ -35,11 +35,24 @@ from quadftc_ros.core.world import load_world
 from quadftc_ros.nodes import conversions as conv
 from quadftc_ros.nodes.common import LATCHED_QOS, RELIABLE_QOS, run_node
 from quadftc_ros.nodes.control_common import OdomDrivenNode
-from quadftc_ros.nodes.step_node import DIAGNOSTICS_TOPIC, StepInput, input_report_name
+from quadftc_ros.nodes.step_node import (
+    DIAGNOSTICS_TOPIC,
+    REPORT_STEPS,
+    StepInput,
+    input_report_name,
+)
 from quadftc_ros.nodes.supervisor_params import STARTUP_ONLY, SUPERVISOR_PARAMETERS
 from quadftc_ros.nodes.writer_check import WriterCheck
 from quadftc_ros.topology import SINGLE_WRITERS
 
+#: The watchdog's reports (/diagnostics input reports, /sim/status) in realtime: periodic
+#: state, 10 Hz, so best effort: a lost report is replaced by the next 0.1 s later. Reliable,
+#: a supervisor that was not scheduled for a while waited for the writers to repair the
+#: reports it missed before it got any newer one (ordered delivery), and saw every
+#: controller output silent for as long as the repair took (graph test:
+#: test_realtime_watchdog.py, 'no attitude_setpoint for 0.37 s' after a 0.35 s pause).
+MONITOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
+                         reliability=ReliabilityPolicy.BEST_EFFORT)
 SMALL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2,
                        reliability=ReliabilityPolicy.RELIABLE)
 #: Watched controller output -> (its consumer node, the consumer's label of that input in
@@ -85,11 +98,12 @@ class SupervisorNode(OdomDrivenNode):
         namespace = self.get_namespace().rstrip('/')
         self._reports = {input_report_name(f'{namespace}/{node}'): (name, label)
                          for name, (node, label) in WATCHED_CONSUMERS.items()}
+        monitor_qos = RELIABLE_QOS if self.lockstep else MONITOR_QOS
         self.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, self._on_diagnostics,
-                                 RELIABLE_QOS, raw=True)
+                                 monitor_qos, raw=True)
         # The simulator's deadline misses (10 Hz): shown in the mode's reason, not acted on.
         self.create_subscription(DiagnosticArray, '/sim/status', self._on_sim_status,
-                                 RELIABLE_QOS)
+                                 monitor_qos)
         self.create_service(Trigger, '/aela/land', self._on_land)
         # The graph's safety monitor looks at every single-writer topic, not only its inputs.
         self.writers = WriterCheck(self, SINGLE_WRITERS)
@@ -124,6 +138,8 @@ class SupervisorNode(OdomDrivenNode):
         self._delay_baseline: float | None = None  # best recent wall - sim [s] (realtime)
         self._baseline_wall = 0.0
         self._late_since: float | None = None
+        self._listening_since = -math.inf  # wall time silence counts from
+        self._last_activity: float | None = None  # wall time of its previous step or tick
         self.camera = None
         self.frames: dict[int, np.ndarray] = {}  # camera frames by step
         self.published = 0
@@ -217,6 +233,12 @@ class SupervisorNode(OdomDrivenNode):
         if self.lockstep:
             return False
         now = time.monotonic()
+        if self._last_activity is not None and now - self._last_activity > LATE_S:
+            # It was not running (a process not scheduled, stopped, swapped): its readers
+            # of depth 1 hand it only fresh messages, so no stamp shows the pause; what it
+            # did not hear meanwhile is its own silence. Count from one report period on.
+            self._listening_since = now + REPORT_STEPS * self.period
+        self._last_activity = now
         delay = now - t
         if self._delay_baseline is None:
             self._delay_baseline = delay
@@ -225,7 +247,12 @@ class SupervisorNode(OdomDrivenNode):
             self._delay_baseline = min(delay, crept)
         self._baseline_wall = now
         if delay - self._delay_baseline <= LATE_S:
-            self._late_since = None
+            if self._late_since is not None:
+                # Caught up: silence counts from one report period on (what it missed
+                # meanwhile, e.g. a 10 Hz input report lost from a full queue, comes again
+                # within that period).
+                self._listening_since = now + REPORT_STEPS * self.period
+                self._late_since = None
             return False
         if self._late_since is None:
             self._late_since = now
@@ -273,8 +300,10 @@ class SupervisorNode(OdomDrivenNode):
         return response
 
     def _silence(self) -> None:
+        """Wall time each watched input has been silent while the supervisor listened."""
         now = time.monotonic()
-        self.health.silent_for = {n: now - t for n, t in self.moved.items()}
+        self.health.silent_for = {n: now - max(t, self._listening_since)
+                                  for n, t in self.moved.items()}
 
     # --- the step ---------------------------------------------------------------------------
     def trim(self, step: int, est: EstimatedState) -> None:

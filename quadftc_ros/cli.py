@@ -1,4 +1,7 @@
-"""`quadftc`: the command for people. Subcommands: run, analyze, fault, calibrate-fdi, list."""
+"""`quadftc`: the command for people. Subcommands: run, campaign, analyze, fault, list, ...
+
+Also calibrate-fdi.
+"""
 
 from __future__ import annotations
 
@@ -127,6 +130,54 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return exit_code
 
 
+def _workers(text: str) -> int:
+    """--workers: an integer >= 1 (argparse type)."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f'must be an integer >= 1, got {text!r}')
+    return value
+
+
+def _scheduler(text: str) -> str:
+    """--scheduler: tcp://HOST:PORT (argparse type)."""
+    host, _, port = text.removeprefix('tcp://').rpartition(':')
+    if not text.startswith('tcp://') or not host or not port.isdigit():
+        raise argparse.ArgumentTypeError(f'must be tcp://HOST:PORT, got {text!r}')
+    return text
+
+
+def _cmd_campaign(args: argparse.Namespace) -> int:
+    from quadftc_ros.campaign.spec import CampaignError, load_campaign
+
+    try:
+        campaign = load_campaign(args.spec)
+    except CampaignError as error:
+        print(f'quadftc campaign: {error}', file=sys.stderr)
+        return 2
+    out = Path(args.out) if args.out else Path('out') / 'campaigns' / campaign.name
+    from quadftc_ros.campaign.run import run_campaign
+
+    if not args.quiet:
+        where = args.scheduler or f'{args.workers or os.cpu_count()} local workers'
+        print(f'== campaign {campaign.name}: {len(campaign.runs)} runs of '
+              f'{campaign.scenario_name} on {where}; results in {out}', flush=True)
+    try:
+        result = run_campaign(campaign, out, workers=args.workers, scheduler=args.scheduler,
+                              resume=args.resume, quiet=args.quiet)
+    except (FileExistsError, CampaignError) as error:
+        print(f'quadftc campaign: {error}', file=sys.stderr)
+        return 2
+    values = result.summary
+    print(f'   {values["runs"]} runs ({result.ran} run now, {result.skipped} from the table), '
+          f'{values["errors"]} errors, {values["wall_time_s"]:.1f} s wall on '
+          f'{result.workers} workers')
+    print(f'   table {out / "results.parquet"}, summary {out / "summary.json"}, plots in {out}')
+    return 1 if values['errors'] else 0
+
+
 def _cmd_analyze(args: argparse.Namespace, rest: list[str]) -> int:
     from quadftc_ros.analysis import main as analyze_main
 
@@ -210,6 +261,17 @@ def main(argv: list[str] | None = None) -> int:
                      help='realtime without --rt-priority: every node at the same niceness '
                           '(default: the nodes off the loop\'s critical path at a higher '
                           'niceness, see docs/architecture.md)')
+    campaign = sub.add_parser('campaign', help='run a Monte-Carlo campaign on Dask '
+                              '(docs/campaigns.md)')
+    campaign.add_argument('spec', help='name under config/campaigns/ or a YAML path')
+    campaign.add_argument('--out', help='results folder (default out/campaigns/<name>)')
+    campaign.add_argument('--workers', type=_workers,
+                          help='local worker processes (default: one per core)')
+    campaign.add_argument('--scheduler', type=_scheduler, metavar='tcp://HOST:PORT',
+                          help='join a running Dask scheduler instead of a local cluster')
+    campaign.add_argument('--resume', action='store_true',
+                          help='keep the rows already in the table, run the others')
+    campaign.add_argument('--quiet', action='store_true', help='no progress line')
     sub.add_parser('list', help='list the scenarios')
     sub.add_parser('analyze', help='metrics and plots of a bag (see quadftc analyze -h)',
                    add_help=False)
@@ -226,7 +288,8 @@ def main(argv: list[str] | None = None) -> int:
     if argv and argv[0] == 'calibrate-fdi':
         return _cmd_calibrate(argparse.Namespace(), argv[1:])
     args = parser.parse_args(argv)
-    handlers = {'run': _cmd_run, 'list': _cmd_list, 'fault': _cmd_fault}
+    handlers = {'run': _cmd_run, 'campaign': _cmd_campaign, 'list': _cmd_list,
+                'fault': _cmd_fault}
     return handlers[args.command](args)
 
 

@@ -186,6 +186,9 @@ def write_plots(table: pa.Table, out_dir: Path) -> list[Path]:
         ax.set_xticks(range(len(labels)), labels, rotation=90 if len(labels) > 10 else 0)
         ax.set_xlabel('loss [%]')
         ax.set_title(title)
+        if not np.any(np.isfinite(grid)):
+            ax.text(0.5, 0.5, 'no runs landed' if grid is grid_err else 'no faulted runs',
+                    transform=ax.transAxes, ha='center', va='center')
         fig.colorbar(image, ax=ax)
     paths.append(out_dir / PLOT_NAMES[0])
     fig.savefig(paths[-1], dpi=100)

@@ -9,6 +9,7 @@ whatever the completion order and ``--resume`` can pick up after an interruption
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import logging
 import math
 import os
@@ -186,8 +187,8 @@ def run_campaign(campaign: Campaign, out_dir: Path, *, workers: int | None = Non
                                  pure=False)
 
         if client is not None:
-            first = [run for run, _ in zip(pending, range(window), strict=False)]
-            futures = as_completed([submit(run) for run in first])
+            # islice, not zip: zip would take one run too many from ``pending`` and drop it.
+            futures = as_completed([submit(run) for run in itertools.islice(pending, window)])
             for future in futures:
                 row = future.result()
                 future.release()

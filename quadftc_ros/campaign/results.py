@@ -83,11 +83,30 @@ def read_table(path: Path) -> pa.Table:
     return pq.read_table(path)
 
 
-def tables_equal(a: pa.Table, b: pa.Table) -> bool:
-    """Same columns and rows, the wall-time column aside (NaN equals NaN)."""
-    drop = [c for c in NONDETERMINISTIC_COLUMNS if c in a.column_names]
-    drop_b = [c for c in NONDETERMINISTIC_COLUMNS if c in b.column_names]
-    return a.drop_columns(drop).equals(b.drop_columns(drop_b))
+def _nan_free(value: Any) -> Any:
+    """NaN as a marker, so that NaN == NaN in a row comparison (floats otherwise exact)."""
+    if isinstance(value, float) and math.isnan(value):
+        return 'NaN'
+    if isinstance(value, list):
+        return [_nan_free(v) for v in value]
+    if isinstance(value, dict):
+        return {k: _nan_free(v) for k, v in value.items()}
+    return value
+
+
+def tables_equal(a: pa.Table, b: pa.Table, *, ignore: Iterable[str] = NONDETERMINISTIC_COLUMNS
+                 ) -> bool:
+    """Same schema and the same values row for row, bit for bit (NaN equals NaN).
+
+    The columns in ``ignore`` (by default the wall time) are left out.
+    """
+    ignored = set(ignore)
+    a = a.drop_columns([c for c in a.column_names if c in ignored])
+    b = b.drop_columns([c for c in b.column_names if c in ignored])
+    if a.schema != b.schema or a.num_rows != b.num_rows:
+        return False
+    return all(_nan_free(x) == _nan_free(y) for x, y in zip(a.to_pylist(), b.to_pylist(),
+                                                            strict=True))
 
 
 def _quantile(values: np.ndarray, q: float) -> float | None:

@@ -47,6 +47,9 @@ class CampaignResult:
     skipped: int
     workers: int
     plots: list[Path]
+    #: The scheduler's address ('' when nothing had to run) and its workers' addresses.
+    scheduler_address: str = ''
+    worker_addresses: tuple[str, ...] = ()
 
 
 def local_cluster(workers: int, *, host: str = LOOPBACK):
@@ -165,8 +168,15 @@ def run_campaign(campaign: Campaign, out_dir: Path, *, workers: int | None = Non
     client = Client(cluster if cluster is not None else scheduler) \
         if (todo and (cluster is not None or scheduler)) else None
     try:
-        if client is not None and scheduler is not None:
-            workers = len(client.scheduler_info()['workers']) or 1
+        addresses: tuple[str, ...] = ()
+        if client is not None:
+            info = client.scheduler_info()
+            addresses = tuple(info['workers'])
+            scheduler_address = info['address']
+            if scheduler is not None:
+                workers = len(addresses) or 1
+        else:
+            scheduler_address = ''
         progress = _Progress(len(todo), enabled=not quiet and sys.stderr.isatty())
         new = 0
         errors = 0
@@ -218,4 +228,5 @@ def run_campaign(campaign: Campaign, out_dir: Path, *, workers: int | None = Non
     values = {'campaign': campaign.name, **values, 'ran': new, 'resumed': len(rows) - new}
     results.write_summary(values, out_dir / results.SUMMARY_NAME)
     paths = results.write_plots(table, out_dir) if plots else []
-    return CampaignResult(table, values, out_dir, new, len(rows) - new, workers or 0, paths)
+    return CampaignResult(table, values, out_dir, new, len(rows) - new, workers or 0, paths,
+                          scheduler_address, addresses)

@@ -1,0 +1,99 @@
+"""campaign/run.py on a real Dask LocalCluster bound to 127.0.0.1: rows, errors, resume.
+
+An 8-run campaign of 1 s hovers (fault at 0.5 s), run 3 flying motor 5 through the test
+hook (the cores refuse it): 8 rows, 1 with its error; ``--resume`` runs nothing; one
+worker and two give the same table.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+import yaml
+
+from quadftc_ros.campaign import results
+from quadftc_ros.campaign.run import run_campaign
+from quadftc_ros.campaign.spec import load_campaign
+
+FAILING_RUN = 3
+
+
+@pytest.fixture(scope='module')
+def campaign(tmp_path_factory):
+    path = tmp_path_factory.mktemp('spec') / 'eight.yaml'
+    path.write_text(yaml.safe_dump({
+        'scenario': 'hover_fault', 'seed': 5, 'duration_s': 1.0,
+        'vary': {'motor': [1, 2, 3, 4], 'loss': [0.3, 0.6], 'fault_t': [0.5]}}),
+        encoding='utf-8')
+    return load_campaign(str(path))
+
+
+@pytest.fixture(scope='module')
+def two_workers(campaign, tmp_path_factory):
+    out = tmp_path_factory.mktemp('two')
+    return run_campaign(campaign, out, workers=2, quiet=True, fail_runs={FAILING_RUN})
+
+
+def test_scheduler_and_workers_are_bound_to_loopback(two_workers):
+    assert two_workers.scheduler_address.startswith('tcp://127.0.0.1:')
+    assert len(two_workers.worker_addresses) == 2
+    assert all(a.startswith('tcp://127.0.0.1:') for a in two_workers.worker_addresses)
+
+
+def test_eight_rows_one_error_and_the_summary_counts_them(two_workers):
+    table = two_workers.table
+    assert table.num_rows == 8 and two_workers.ran == 8
+    rows = table.to_pylist()
+    assert [row['run'] for row in rows] == list(range(8))
+    failed = [row for row in rows if row['error']]
+    assert [row['run'] for row in failed] == [FAILING_RUN]
+    assert 'ValueError' in failed[0]['error'] and '1..4' in failed[0]['error']
+    assert not failed[0]['detected'] and math.isnan(failed[0]['detection_delay_s'])
+    flown = [row for row in rows if not row['error']]
+    assert all(row['detected'] and row['isolation_correct'] for row in flown)
+    assert all(row['detected_motor'] == row['motor'] for row in flown)
+    assert all(0.0 < row['detection_delay_s'] <= 0.02 + 1e-9 for row in flown)
+    summary = json.loads((two_workers.out_dir / 'summary.json').read_text(encoding='utf-8'))
+    assert summary['runs'] == 8 and summary['errors'] == 1 and summary['workers'] == 2
+    assert summary['fault_runs'] == 7 and summary['detection_rate'] == 1.0
+    assert summary['isolation_rate'] == 1.0
+    for name in results.PLOT_NAMES:
+        assert (two_workers.out_dir / name).stat().st_size > 1000
+
+
+def test_table_file_is_the_returned_table(two_workers):
+    on_disk = results.read_table(two_workers.out_dir / results.TABLE_NAME)
+    assert results.tables_equal(on_disk, two_workers.table, ignore=())
+    assert on_disk.column_names[:5] == ['run', 'motor', 'loss', 'fault_t', 'seed']
+
+
+def test_resume_runs_nothing_new(campaign, two_workers):
+    again = run_campaign(campaign, two_workers.out_dir, resume=True, quiet=True,
+                         fail_runs={FAILING_RUN})
+    assert again.ran == 0 and again.skipped == 8
+    assert results.tables_equal(again.table, two_workers.table, ignore=())
+
+
+def test_existing_table_without_resume_is_refused(campaign, two_workers):
+    with pytest.raises(FileExistsError, match='--resume'):
+        run_campaign(campaign, two_workers.out_dir, workers=1, quiet=True)
+
+
+def test_resume_runs_only_the_missing_rows(campaign, two_workers, tmp_path):
+    partial = two_workers.table.filter([row['run'] != 6 for row in
+                                        two_workers.table.to_pylist()])
+    results.write_table(partial, tmp_path / results.TABLE_NAME)
+    resumed = run_campaign(campaign, tmp_path, workers=1, resume=True, quiet=True,
+                           fail_runs={FAILING_RUN}, plots=False)
+    assert resumed.ran == 1 and resumed.skipped == 7
+    assert results.tables_equal(resumed.table, two_workers.table)
+
+
+def test_one_worker_gives_the_same_table_as_two(campaign, two_workers, tmp_path):
+    one = run_campaign(campaign, tmp_path, workers=1, quiet=True, fail_runs={FAILING_RUN},
+                       plots=False)
+    assert results.tables_equal(one.table, two_workers.table)
+    # ... and wall time is the only column left out of the comparison.
+    assert one.table.column('wall_time_s') != two_workers.table.column('wall_time_s')

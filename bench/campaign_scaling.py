@@ -115,7 +115,7 @@ def main(argv: list[str] | None = None) -> int:
     walls, tables = {}, {}
     for label, run in (('1_worker', lambda out: _local_pass(campaign, 1, out)),
                        ('2_workers', lambda out: _local_pass(campaign, 2, out)),
-                       ('cluster', _cluster_pass)):
+                       ('cluster', lambda out: _cluster_pass(campaign, out))):
         out = root / label
         walls[label], result = run(out)
         tables[label] = result.table

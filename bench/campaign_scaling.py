@@ -17,6 +17,7 @@ cluster_identical, ...) as the last line. The speedup needs an idle machine.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import socket
@@ -31,6 +32,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from quadftc_ros.campaign import results  # noqa: E402
 from quadftc_ros.campaign.run import LOOPBACK, local_cluster, run_campaign  # noqa: E402
 from quadftc_ros.campaign.spec import parse_campaign  # noqa: E402
+from quadftc_ros.campaign.worker import run_case  # noqa: E402
 
 SPEC = {'scenario': 'hover_fault', 'seed': 64, 'count': 4,
         'vary': {'motor': [1, 2, 3, 4], 'loss': [0.2, 0.4, 0.6, 1.0],
@@ -56,6 +58,16 @@ def _worker_env() -> dict[str, str]:
     return env
 
 
+def _warm_up(client, campaign) -> None:
+    """One short run on every worker before the clock starts.
+
+    Imports, numba cache loads and config parsing (about 1-2 s a process) are then not
+    part of the throughput.
+    """
+    case = campaign.case(campaign.runs[0]).replace(duration_s=0.05)
+    client.run(run_case, 0, dataclasses.asdict(case), {}, 0, os.environ.get('QUADFTC_JIT'))
+
+
 def _timed(campaign, out: Path, address: str) -> tuple[float, object]:
     started = time.monotonic()
     result = run_campaign(campaign, out, scheduler=address, quiet=True, plots=False)
@@ -67,6 +79,7 @@ def _local_pass(campaign, workers: int, out: Path) -> tuple[float, object]:
 
     with local_cluster(workers) as cluster, Client(cluster) as client:
         client.wait_for_workers(workers, timeout=300)
+        _warm_up(client, campaign)
         return _timed(campaign, out, cluster.scheduler_address)
 
 
@@ -92,6 +105,7 @@ def _cluster_pass(campaign, out: Path) -> tuple[float, object]:
                 time.sleep(1.0)  # the scheduler listens before the workers dial it
         with Client(address, timeout=120) as client:
             client.wait_for_workers(2, timeout=300)
+            _warm_up(client, campaign)
         return _timed(campaign, out, address)
     finally:
         for process in reversed(processes):  # workers first, then the scheduler

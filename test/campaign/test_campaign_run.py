@@ -9,12 +9,14 @@ from __future__ import annotations
 
 import json
 import math
+import subprocess
+import sys
 
 import pytest
 import yaml
 
 from quadftc_ros.campaign import results
-from quadftc_ros.campaign.run import run_campaign
+from quadftc_ros.campaign.run import local_cluster, run_campaign
 from quadftc_ros.campaign.spec import load_campaign
 
 FAILING_RUN = 3
@@ -97,3 +99,29 @@ def test_one_worker_gives_the_same_table_as_two(campaign, two_workers, tmp_path)
     assert results.tables_equal(one.table, two_workers.table)
     # ... and wall time is the only column left out of the comparison.
     assert one.table.column('wall_time_s') != two_workers.table.column('wall_time_s')
+
+
+def test_cli_joins_a_running_scheduler_and_writes_table_summary_plots(tmp_path):
+    spec = tmp_path / 'tiny.yaml'
+    spec.write_text(yaml.safe_dump({
+        'scenario': 'hover_fault', 'seed': 1, 'duration_s': 0.6,
+        'vary': {'motor': [1, 4], 'loss': [0.5], 'fault_t': [0.3]}}), encoding='utf-8')
+    out = tmp_path / 'out'
+    with local_cluster(1) as cluster:
+        assert cluster.scheduler_address.startswith('tcp://127.0.0.1:')
+        done = subprocess.run(
+            [sys.executable, '-m', 'quadftc_ros.cli', 'campaign', str(spec), '--out', str(out),
+             '--scheduler', cluster.scheduler_address, '--quiet'],
+            capture_output=True, text=True, timeout=300, check=False)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert '2 runs (2 run now, 0 from the table), 0 errors' in done.stdout
+    table = results.read_table(out / results.TABLE_NAME)
+    assert table.column('motor').to_pylist() == [1, 4]
+    assert table.column('detected_motor').to_pylist() == [1, 4]
+    summary = json.loads((out / results.SUMMARY_NAME).read_text(encoding='utf-8'))
+    assert summary['workers'] == 1 and summary['isolation_rate'] == 1.0
+    assert all((out / name).is_file() for name in results.PLOT_NAMES)
+    again = subprocess.run(
+        [sys.executable, '-m', 'quadftc_ros.cli', 'campaign', str(spec), '--out', str(out)],
+        capture_output=True, text=True, timeout=300, check=False)
+    assert again.returncode == 2 and '--resume' in again.stderr

@@ -2,7 +2,7 @@
 
 The cluster: a scheduler and two workers started as separate processes on loopback. The
 campaign: hover_fault, motors 1-4 x losses 20/40/60/100 % x 4 fault times drawn in
-[0.5, 1.5) s, flown to ``--duration`` s (default 2). Each pass gets its workers ready
+[0.5, 1.5) s, flown to ``--duration`` s (default 8). Each pass gets its workers ready
 first (a LocalCluster, or ``dask scheduler`` + 2 x ``dask worker`` on 127.0.0.1), then
 times the campaign alone: ``speedup_2_workers`` is the throughput ratio 2 workers / 1
 worker. ``tables_identical``: the 1- and 2-worker tables are equal row for row (wall time
@@ -121,7 +121,8 @@ def _cluster_pass(campaign, out: Path) -> tuple[float, object]:
 def main(argv: list[str] | None = None) -> int:
     """Run the three passes; print the JSON last."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument('--duration', type=float, default=2.0, help='[s] sim per run')
+    parser.add_argument('--duration', type=float, default=8.0,
+                        help='[s] sim per run (1 for a quick check: Dask overhead then counts)')
     parser.add_argument('--out', help='where the three tables go (default: a temp dir)')
     args = parser.parse_args(argv)
     campaign = parse_campaign({**SPEC, 'duration_s': args.duration}, 'campaign_scaling')

@@ -112,3 +112,15 @@ def test_camera_frames_of_step_k_minus_1_reach_the_supervisor_at_step_k():
     run.loop.run(0.45)
     with_image = [k for k, image, camera in seen if image and camera]
     assert with_image == [1, 21, 41]  # frames at steps 0, 20, 40 (0.2 s period)
+
+
+def test_the_headless_setup_and_the_campaign_worker_import_no_rclpy():
+    import subprocess
+    import sys
+
+    code = ('import sys, quadftc_ros.core.headless, quadftc_ros.campaign.worker, '
+            'quadftc_ros.campaign.run, quadftc_ros.campaign.results; '
+            "print(sorted(m for m in sys.modules if m.startswith(('rclpy', 'rcl_'))))")
+    done = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                          timeout=120, check=True)
+    assert done.stdout.strip() == '[]'

@@ -167,7 +167,7 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
     try:
         result = run_campaign(campaign, out, workers=args.workers, scheduler=args.scheduler,
                               resume=args.resume, quiet=args.quiet)
-    except (FileExistsError, CampaignError) as error:
+    except (FileExistsError, ConnectionError, CampaignError) as error:
         print(f'quadftc campaign: {error}', file=sys.stderr)
         return 2
     values = result.summary

@@ -32,6 +32,8 @@ __all__ = ['CampaignResult', 'run_campaign', 'local_cluster', 'LOOPBACK']
 LOOPBACK = '127.0.0.1'
 #: Futures in flight per worker: enough that a worker never waits for the next run.
 WINDOW_PER_WORKER = 4
+#: How long joining a scheduler may take before the command gives up [s wall].
+CONNECT_TIMEOUT_S = 20.0
 #: The partial table is rewritten at most this often [s wall].
 FLUSH_PERIOD_S = 10.0
 
@@ -147,6 +149,7 @@ def run_campaign(campaign: Campaign, out_dir: Path, *, workers: int | None = Non
 
     Raises:
         FileExistsError: a table exists in ``out_dir`` and ``resume`` is false.
+        ConnectionError: ``scheduler`` cannot be reached.
 
     """
     from distributed import Client, as_completed
@@ -165,8 +168,14 @@ def run_campaign(campaign: Campaign, out_dir: Path, *, workers: int | None = Non
     if scheduler is None:
         workers = workers or os.cpu_count() or 1
         cluster = local_cluster(workers) if todo else None
-    client = Client(cluster if cluster is not None else scheduler) \
-        if (todo and (cluster is not None or scheduler)) else None
+    client = None
+    if todo and cluster is not None:
+        client = Client(cluster)
+    elif todo and scheduler:
+        try:
+            client = Client(scheduler, timeout=CONNECT_TIMEOUT_S)
+        except (OSError, TimeoutError) as error:
+            raise ConnectionError(f'cannot reach the scheduler {scheduler}: {error}') from None
     try:
         addresses: tuple[str, ...] = ()
         if client is not None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -17,7 +18,8 @@ from quadftc_ros.core.headless import OUTCOME_FIELDS, Outcome
 
 __all__ = ['TABLE_NAME', 'SUMMARY_NAME', 'PLOT_NAMES', 'input_columns', 'schema',
            'rows_to_table', 'write_table', 'read_table', 'tables_equal', 'summary',
-           'write_summary', 'write_plots', 'NONDETERMINISTIC_COLUMNS']
+           'write_summary', 'write_plots', 'NONDETERMINISTIC_COLUMNS', 'base_fingerprint',
+           'table_fingerprint']
 
 TABLE_NAME = 'results.parquet'
 SUMMARY_NAME = 'summary.json'
@@ -57,8 +59,27 @@ def schema(keys: Iterable[str]) -> pa.Schema:
     return pa.schema(fields)
 
 
-def rows_to_table(rows: Iterable[dict[str, Any]], keys: Sequence[str]) -> pa.Table:
-    """Rows (dicts) -> a table sorted by run index, in ``schema(keys)``'s column order."""
+#: Schema metadata key of the base scenario a table was made from (``--resume`` checks it).
+BASE_KEY = b'quadftc.campaign.base'
+
+
+def base_fingerprint(campaign: Any) -> str:
+    """The campaign's base scenario (every field, the duration included) as JSON text."""
+    return json.dumps(dataclasses.asdict(campaign.scenario), sort_keys=True, default=str)
+
+
+def table_fingerprint(table: pa.Table) -> str | None:
+    """The base scenario a table was made from (None: not recorded)."""
+    value = (table.schema.metadata or {}).get(BASE_KEY)
+    return value.decode('utf-8') if value is not None else None
+
+
+def rows_to_table(rows: Iterable[dict[str, Any]], keys: Sequence[str],
+                  base: str | None = None) -> pa.Table:
+    """Rows (dicts) -> a table sorted by run index, in ``schema(keys)``'s column order.
+
+    ``base``: the campaign's ``base_fingerprint``, kept in the schema metadata.
+    """
     table_schema = schema(keys)
     defaults = {**Outcome().as_dict(), 'error': '', 'motor': 0, 'loss': math.nan,
                 'fault_t': math.nan}
@@ -67,7 +88,8 @@ def rows_to_table(rows: Iterable[dict[str, Any]], keys: Sequence[str]) -> pa.Tab
     for field in table_schema:
         values = [row.get(field.name, defaults.get(field.name)) for row in ordered]
         columns[field.name] = pa.array(values, type=field.type)
-    return pa.table(columns, schema=table_schema)
+    table = pa.table(columns, schema=table_schema)
+    return table.replace_schema_metadata({BASE_KEY: base}) if base is not None else table
 
 
 def write_table(table: pa.Table, path: Path) -> None:

@@ -24,7 +24,7 @@ from typing import Any
 import pyarrow as pa
 
 from quadftc_ros.campaign import results
-from quadftc_ros.campaign.spec import Campaign, Run
+from quadftc_ros.campaign.spec import Campaign, CampaignError, Run
 from quadftc_ros.campaign.worker import run_case
 
 __all__ = ['CampaignResult', 'run_campaign', 'local_cluster', 'LOOPBACK']
@@ -149,6 +149,7 @@ def run_campaign(campaign: Campaign, out_dir: Path, *, workers: int | None = Non
 
     Raises:
         FileExistsError: a table exists in ``out_dir`` and ``resume`` is false.
+        CampaignError: ``resume`` on a table made from another base scenario.
         ConnectionError: ``scheduler`` cannot be reached.
 
     """
@@ -160,6 +161,13 @@ def run_campaign(campaign: Campaign, out_dir: Path, *, workers: int | None = Non
         raise FileExistsError(f'{table_path} exists: use --resume to continue it, or another '
                               '--out')
     existing = results.read_table(table_path) if resume and table_path.exists() else None
+    base = results.base_fingerprint(campaign)
+    if existing is not None:
+        made_with = results.table_fingerprint(existing)
+        if made_with is not None and made_with != base:
+            raise CampaignError(f'{table_path} was made from another base scenario (or '
+                                'duration): its rows would not be this campaign\'s; use '
+                                'another --out')
     rows = _matching_rows(existing, campaign)
     todo = [run for run in campaign.runs if run.index not in rows]
     jit = os.environ.get('QUADFTC_JIT')
@@ -221,7 +229,7 @@ def run_campaign(campaign: Campaign, out_dir: Path, *, workers: int | None = Non
                     futures.add(submit(following))
                 progress.show(new, errors)
                 if time.monotonic() - last_flush > FLUSH_PERIOD_S:
-                    results.write_table(results.rows_to_table(rows.values(), campaign.keys),
+                    results.write_table(results.rows_to_table(rows.values(), campaign.keys, base),
                                         table_path)
                     last_flush = time.monotonic()
             progress.show(new, errors, final=True)
@@ -230,7 +238,7 @@ def run_campaign(campaign: Campaign, out_dir: Path, *, workers: int | None = Non
             client.close()
         if cluster is not None:
             cluster.close()
-    table = results.rows_to_table(rows.values(), campaign.keys)
+    table = results.rows_to_table(rows.values(), campaign.keys, base)
     results.write_table(table, table_path)
     values = results.summary(table, wall_time_s=time.monotonic() - started,
                              workers=workers or 0)

@@ -7,6 +7,7 @@ worker and two give the same table.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import subprocess
@@ -17,7 +18,7 @@ import yaml
 
 from quadftc_ros.campaign import results
 from quadftc_ros.campaign.run import local_cluster, run_campaign
-from quadftc_ros.campaign.spec import load_campaign
+from quadftc_ros.campaign.spec import CampaignError, load_campaign
 
 FAILING_RUN = 3
 
@@ -125,3 +126,10 @@ def test_cli_joins_a_running_scheduler_and_writes_table_summary_plots(tmp_path):
         [sys.executable, '-m', 'quadftc_ros.cli', 'campaign', str(spec), '--out', str(out)],
         capture_output=True, text=True, timeout=300, check=False)
     assert again.returncode == 2 and '--resume' in again.stderr
+
+
+def test_resume_refuses_a_table_of_another_base_scenario(campaign, two_workers, tmp_path):
+    results.write_table(two_workers.table, tmp_path / results.TABLE_NAME)
+    longer = dataclasses.replace(campaign, scenario=campaign.scenario.replace(duration_s=2.0))
+    with pytest.raises(CampaignError, match='another base scenario'):
+        run_campaign(longer, tmp_path, resume=True, quiet=True)

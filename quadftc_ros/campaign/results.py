@@ -239,9 +239,14 @@ def write_plots(table: pa.Table, out_dir: Path) -> list[Path]:
     delay = np.array(data['detection_delay_s'], dtype=float)
     detected = np.array(data['detected'], dtype=bool) & ok & (motor > 0) & np.isfinite(delay)
     fig, ax = plt.subplots(figsize=(6, 3.6), constrained_layout=True)
-    values = 1e3 * delay[detected]
+    values = np.round(1e3 * delay[detected], 6)
     if values.size:
-        ax.hist(values, bins=min(40, max(5, values.size // 4)), color='tab:blue')
+        # 1 ms bins centred on whole milliseconds (delays are whole sample periods on the
+        # 10 ms grid, or fractions of one for off-grid faults); wider when the spread is large.
+        low, high = math.floor(values.min()), math.ceil(values.max())
+        width = max(1.0, (high - low) / 40.0)
+        ax.hist(values, bins=np.arange(low - 0.5 * width, high + 1.5 * width, width),
+                color='tab:blue')
     ax.set_xlabel('detection delay [ms]')
     ax.set_ylabel('runs')
     ax.set_title(f'detection delay ({values.size} detected of {int(np.sum(ok & (motor > 0)))} '

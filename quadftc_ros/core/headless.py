@@ -387,7 +387,9 @@ def _outcome(run: HeadlessRun, log: ClosedLoopLog) -> Outcome:
         motor = int(np.nanargmin(latest.detected_at))
         out.detected = True
         out.detected_motor = motor + 1
-        out.detection_delay_s = float(latest.detected_at[motor]) - fault_t
+        # Rounded to 1 ns: a difference of two sim times on the 10 ms grid carries float
+        # noise (0.009999999999999787 for one step), which would only clutter the table.
+        out.detection_delay_s = round(float(latest.detected_at[motor]) - fault_t, 9)
         out.identified_loss = float(1.0 - latest.effectiveness[motor])
         out.isolation_correct = bool(first_fault is not None and motor + 1 == first_fault[1]
                                      and int(np.count_nonzero(latest.detected)) == 1)

@@ -118,6 +118,7 @@ def test_fault_keys_on_a_scenario_without_fault_need_all_three(tmp_path):
 def test_shipped_campaign_files_load():
     assert len(load_campaign('hover_small').runs) == 8
     assert len(load_campaign('fdi_hover').runs) == 4 * 6 * 5
+    assert len(load_campaign('landing_small').runs) == 8
 
 
 def test_cli_bad_spec_exits_2_with_one_line(tmp_path):

@@ -19,7 +19,7 @@ from quadftc_ros.core.headless import OUTCOME_FIELDS, Outcome
 __all__ = ['TABLE_NAME', 'SUMMARY_NAME', 'PLOT_NAMES', 'input_columns', 'schema',
            'rows_to_table', 'write_table', 'read_table', 'tables_equal', 'summary',
            'write_summary', 'write_plots', 'NONDETERMINISTIC_COLUMNS', 'base_fingerprint',
-           'table_fingerprint']
+           'table_fingerprint', 'case_from_row']
 
 TABLE_NAME = 'results.parquet'
 SUMMARY_NAME = 'summary.json'
@@ -72,6 +72,38 @@ def table_fingerprint(table: pa.Table) -> str | None:
     """The base scenario a table was made from (None: not recorded)."""
     value = (table.schema.metadata or {}).get(BASE_KEY)
     return value.decode('utf-8') if value is not None else None
+
+
+def case_from_row(table: pa.Table, run: int):
+    """The HeadlessScenario that row ``run`` of ``table`` flew, from the table alone.
+
+    The base scenario comes from the schema metadata, the inputs and seed from the row:
+    ``run_headless`` of it gives the row's outcomes again (wall time aside).
+
+    Raises:
+        KeyError: no such row, or a table without its base scenario recorded.
+
+    """
+    from quadftc_ros.campaign.spec import VARY_KEYS, apply_inputs
+    from quadftc_ros.core.headless import HeadlessScenario
+
+    base_text = table_fingerprint(table)
+    if base_text is None:
+        raise KeyError('the table does not record its base scenario')
+    fields = json.loads(base_text)
+    fields['faults'] = tuple(tuple(f) for f in fields['faults'])
+    fields['initial_position'] = tuple(fields['initial_position'])
+    base = HeadlessScenario(**fields)
+    rows = [row for row in table.to_pylist() if row['run'] == run]
+    if not rows:
+        raise KeyError(f'no row with run index {run}')
+    row = rows[0]
+    inputs = {k: row[k] for k in VARY_KEYS if k in row and row[k] is not None}
+    if inputs.get('motor', 0) == 0:  # no fault flown
+        for key in FAULT_COLUMNS:
+            inputs.pop(key, None)
+    name = base.name.split('#')[0]
+    return apply_inputs(base, inputs, int(row['seed']), f'{name}#{run}')
 
 
 def rows_to_table(rows: Iterable[dict[str, Any]], keys: Sequence[str],

@@ -25,7 +25,7 @@ from quadftc_ros.core.headless import HeadlessScenario
 from quadftc_ros.core.rate_control import RATE_CONTROLLERS
 
 __all__ = ['CampaignError', 'Campaign', 'Run', 'VARY_KEYS', 'load_campaign', 'parse_campaign',
-           'campaign_path', 'run_seed']
+           'campaign_path', 'run_seed', 'apply_inputs']
 
 #: What a campaign may vary: key -> what it sets (docs/campaigns.md).
 VARY_KEYS = {
@@ -78,29 +78,37 @@ class Campaign:
                 with one of the three missing.
 
         """
-        inputs = run.inputs
-        base = self.scenario
-        changes: dict[str, Any] = {'seed': int(inputs.get('noise_seed', run.seed)),
-                                   'name': f'{self.name}#{run.index}'}
-        fault_keys = ('fault_t', 'motor', 'loss')
-        if any(k in inputs for k in fault_keys):
-            first = base.faults[0] if base.faults else None
-            if first is None and not all(k in inputs for k in fault_keys):
-                raise CampaignError(f'{self.name}: scenario {self.scenario_name} has no fault: '
-                                    'vary fault_t, motor and loss together')
-            t, motor, loss = first if first is not None else (None, None, None)
-            fault = (float(inputs.get('fault_t', t)), int(inputs.get('motor', motor)),
-                     float(inputs.get('loss', loss)))
-            changes['faults'] = (fault, *base.faults[1:])
-        if 'world' in inputs:
-            changes['world'] = str(inputs['world'])
-        if 'initial_position' in inputs:
-            changes['initial_position'] = tuple(float(v) for v in inputs['initial_position'])
-        if 'rate_loop' in inputs:
-            changes['rate_loop'] = str(inputs['rate_loop'])
-        if 'use_fdi' in inputs:
-            changes['fdi_enabled'] = bool(inputs['use_fdi'])
-        return base.replace(**changes)
+        return apply_inputs(self.scenario, run.inputs, run.seed, f'{self.name}#{run.index}',
+                            where=f'{self.name}: scenario {self.scenario_name}')
+
+
+def apply_inputs(base: HeadlessScenario, inputs: dict[str, Any], seed: int, name: str,
+                 where: str = 'campaign') -> HeadlessScenario:
+    """``base`` with a run's varied inputs and seed applied (VARY_KEYS, docs/campaigns.md).
+
+    Raises:
+        CampaignError: a fault key on a base without a fault, with one of the three missing.
+
+    """
+    changes: dict[str, Any] = {'seed': int(inputs.get('noise_seed', seed)), 'name': name}
+    fault_keys = ('fault_t', 'motor', 'loss')
+    if any(k in inputs for k in fault_keys):
+        first = base.faults[0] if base.faults else None
+        if first is None and not all(k in inputs for k in fault_keys):
+            raise CampaignError(f'{where} has no fault: vary fault_t, motor and loss together')
+        t, motor, loss = first if first is not None else (None, None, None)
+        fault = (float(inputs.get('fault_t', t)), int(inputs.get('motor', motor)),
+                 float(inputs.get('loss', loss)))
+        changes['faults'] = (fault, *base.faults[1:])
+    if 'world' in inputs:
+        changes['world'] = str(inputs['world'])
+    if 'initial_position' in inputs:
+        changes['initial_position'] = tuple(float(v) for v in inputs['initial_position'])
+    if 'rate_loop' in inputs:
+        changes['rate_loop'] = str(inputs['rate_loop'])
+    if 'use_fdi' in inputs:
+        changes['fdi_enabled'] = bool(inputs['use_fdi'])
+    return base.replace(**changes)
 
 
 def run_seed(campaign_seed: int, index: int) -> int:

@@ -133,3 +133,16 @@ def test_resume_refuses_a_table_of_another_base_scenario(campaign, two_workers, 
     longer = dataclasses.replace(campaign, scenario=campaign.scenario.replace(duration_s=2.0))
     with pytest.raises(CampaignError, match='another base scenario'):
         run_campaign(longer, tmp_path, resume=True, quiet=True)
+
+
+def test_any_row_replays_headless_from_the_table_alone(two_workers):
+    from quadftc_ros.core.headless import run_headless
+
+    table = results.read_table(two_workers.out_dir / results.TABLE_NAME)
+    row = table.to_pylist()[6]
+    case = results.case_from_row(table, 6)
+    assert case.faults[0][1:] == (row['motor'], row['loss'])
+    assert case.seed == row['seed']
+    replay = {**row, **run_headless(case).as_dict()}
+    assert results.tables_equal(results.rows_to_table([replay], ['fault_t']),
+                                results.rows_to_table([row], ['fault_t']))

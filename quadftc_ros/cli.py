@@ -170,6 +170,10 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
     except (FileExistsError, ConnectionError, CampaignError) as error:
         print(f'quadftc campaign: {error}', file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(f'\nquadftc campaign: interrupted; the rows done are in {out / "results.parquet"} '
+              '(--resume continues)', file=sys.stderr)
+        return 130
     values = result.summary
     print(f'   {values["runs"]} runs ({result.ran} run now, {result.skipped} from the table), '
           f'{values["errors"]} errors, {values["wall_time_s"]:.1f} s wall on '

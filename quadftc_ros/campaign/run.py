@@ -177,14 +177,15 @@ def run_campaign(campaign: Campaign, out_dir: Path, *, workers: int | None = Non
         workers = workers or os.cpu_count() or 1
         cluster = local_cluster(workers) if todo else None
     client = None
-    if todo and cluster is not None:
-        client = Client(cluster)
-    elif todo and scheduler:
-        try:
-            client = Client(scheduler, timeout=CONNECT_TIMEOUT_S)
-        except (OSError, TimeoutError) as error:
-            raise ConnectionError(f'cannot reach the scheduler {scheduler}: {error}') from None
     try:
+        if todo and cluster is not None:
+            client = Client(cluster)
+        elif todo and scheduler:
+            try:
+                client = Client(scheduler, timeout=CONNECT_TIMEOUT_S)
+            except (OSError, TimeoutError) as error:
+                raise ConnectionError(f'cannot reach the scheduler {scheduler}: {error}') \
+                    from None
         addresses: tuple[str, ...] = ()
         if client is not None:
             info = client.scheduler_info()
@@ -203,21 +204,29 @@ def run_campaign(campaign: Campaign, out_dir: Path, *, workers: int | None = Non
         # Unique per invocation: a shared scheduler may still know an earlier campaign's keys.
         token = uuid.uuid4().hex[:8]
 
+        submitted: dict[str, Run] = {}
+
         def submit(run: Run):
             case = campaign.case(run)
             if run.index in fail_runs:
                 t, _, loss = case.faults[0] if case.faults else (1.0, 0, 0.5)
                 case = case.replace(faults=((t, 5, loss),))
             inputs = {**_fault_inputs(campaign, run), **run.inputs}
+            key = f'quadftc-{campaign.name}-{token}-{run.index}'
+            submitted[key] = run
             return client.submit(run_case, run.index, dataclasses.asdict(case), inputs,
-                                 run.seed, jit, key=f'quadftc-{campaign.name}-{token}-{run.index}',
-                                 pure=False)
+                                 run.seed, jit, key=key, pure=False)
 
         if client is not None:
             # islice, not zip: zip would take one run too many from ``pending`` and drop it.
             futures = as_completed([submit(run) for run in itertools.islice(pending, window)])
             for future in futures:
-                row = future.result()
+                try:
+                    row = future.result()
+                except Exception as error:  # noqa: BLE001 - e.g. the worker process died
+                    run = submitted[future.key]
+                    row = {'run': run.index, **_fault_inputs(campaign, run), **run.inputs,
+                           'seed': run.seed, 'error': f'{type(error).__name__}: {error}'}
                 future.release()
                 rows[int(row['run'])] = row
                 new += 1
@@ -233,6 +242,12 @@ def run_campaign(campaign: Campaign, out_dir: Path, *, workers: int | None = Non
                                         table_path)
                     last_flush = time.monotonic()
             progress.show(new, errors, final=True)
+    except BaseException:
+        # Interrupted (Ctrl-C) or failed: keep what was done for --resume, then stop.
+        if rows:
+            results.write_table(results.rows_to_table(rows.values(), campaign.keys, base),
+                                table_path)
+        raise
     finally:
         if client is not None:
             client.close()

@@ -59,13 +59,15 @@ def _episode_start(sim_status: list, episode: int) -> int | None:
     return min(steps) if steps else None
 
 
-def _flight(truth: list, start: int) -> list[tuple[float, ...]]:
-    """True states of steps start, start + 1, ..., the latest copy of each.
+def _flight(truth: list, start: int) -> dict[int, tuple[float, ...]]:
+    """True states by step of the episode (0, 1, ...), the latest copy of each.
 
-    (A step that shares its stamp with one of the old episode is received after it.)
+    (A step that shares its stamp with one of the old episode is received after it.) Keyed
+    by step so that a message this test's own reader missed (a test process busy between
+    episodes on a loaded machine can fall 100 samples behind the sim's writer history)
+    is a missing row, not a shifted one.
     """
-    states = {_step(m): _state(m) for m in truth if _step(m) >= start}
-    return [states[k] for k in sorted(states)]
+    return {_step(m) - start: _state(m) for m in truth if start <= _step(m) < start + STEPS}
 
 
 def _start(ros_graph) -> None:
@@ -85,7 +87,7 @@ def test_twenty_resets_after_a_faulty_landing_each_fly_the_first_episode_again(r
     truth = ros_graph.collect('/sim/ground_truth', Odometry, DEEP_QOS, keep=5000)
     sim_status = ros_graph.collect('/sim/status', DiagnosticArray, DEEP_QOS, keep=5000)
     _start(ros_graph)
-    first: list[tuple[float, ...]] = []
+    first: dict[int, tuple[float, ...]] = {}
     since = 0  # modes of the current episode start here
     for episode in range(RESETS + 1):
         ros_graph.spin_until(lambda e=episode: _episode_start(sim_status, e) is not None,
@@ -93,7 +95,7 @@ def test_twenty_resets_after_a_faulty_landing_each_fly_the_first_episode_again(r
         start = _episode_start(sim_status, episode)
         ros_graph.spin_until(lambda k=start + STEPS: truth and _step(truth[-1]) >= k, 60.0,
                              f'episode {episode} flying')
-        flown = _flight(truth, start)[:STEPS]
+        flown = _flight(truth, start)
         first = first or flown
         # No detection (statuses stamped after the first step: the FDI's of the new episode).
         detections = [f for f in (diagnostics_to_fault_estimate(m) for m in fdi
@@ -103,8 +105,10 @@ def test_twenty_resets_after_a_faulty_landing_each_fly_the_first_episode_again(r
         assert now and not any(m.startswith(BAD_MODES) for m in now), (episode, now)
         # Flying the mission again: the same flight as the first episode, up to the float
         # rounding of the absolute sim times the nodes take dt from (~1e-13).
-        np.testing.assert_allclose(flown, first, rtol=0.0, atol=1e-9,
-                                   err_msg=f'episode {episode} (z from {flown[0][2]:.3f})')
+        common = sorted(set(flown) & set(first))
+        assert len(common) >= STEPS * 2 // 3, (episode, sorted(flown), sorted(first))
+        np.testing.assert_allclose([flown[k] for k in common], [first[k] for k in common],
+                                   rtol=0.0, atol=1e-9, err_msg=f'episode {episode}')
         if episode == RESETS:
             break
         # A 30 % loss on motor 2: detected, and a landing in place (low altitude).

@@ -29,7 +29,7 @@ $(STAMP): requirements.lock setup.py setup.cfg package.xml quadftc_ros/entry_poi
 	@touch $(STAMP)
 
 test: $(STAMP)
-	$(PY) -m pytest -q test
+	$(PY) -m pytest -q --durations=15 test
 
 test-core: $(STAMP)
 	$(PY) -m pytest -q test/core

@@ -44,7 +44,7 @@ def _echo(steps: int, consume: bool) -> None:
 
     from quadftc_ros.core.airframe import load_airframe
     from quadftc_ros.nodes.common import RELIABLE_QOS
-    from quadftc_ros.nodes.conversions import stamp_nanoseconds
+    from quadftc_ros.nodes.msgs import nanoseconds_from_msg
 
     rclpy.init()
     node = Node('overhead_echo')
@@ -54,7 +54,7 @@ def _echo(steps: int, consume: bool) -> None:
     state = {'last': -1, 'first': -1, 'answered': 0, 't0': 0.0}
 
     def on_speeds(msg: JointState) -> None:
-        stamp = stamp_nanoseconds(msg.header.stamp)
+        stamp = nanoseconds_from_msg(msg.header.stamp)
         if stamp <= state['last']:
             return  # the sim republished a step already answered
         state['last'] = stamp

@@ -69,7 +69,7 @@ def _echo(steps: int) -> None:
 
     from quadftc_ros.core.airframe import load_airframe
     from quadftc_ros.nodes.common import RELIABLE_QOS
-    from quadftc_ros.nodes.conversions import stamp_nanoseconds
+    from quadftc_ros.nodes.msgs import nanoseconds_from_msg
 
     hover = [load_airframe().hover_speed] * 4
     rclpy.init()
@@ -79,7 +79,7 @@ def _echo(steps: int) -> None:
     command = JointState(name=['motor_1', 'motor_2', 'motor_3', 'motor_4'], velocity=hover)
 
     def on_speeds(msg: JointState) -> None:
-        stamp = stamp_nanoseconds(msg.header.stamp)
+        stamp = nanoseconds_from_msg(msg.header.stamp)
         if stamp <= state['last']:
             return  # a republished step already answered
         state['last'] = stamp

@@ -48,7 +48,7 @@ from quadftc_ros.core.types import (  # noqa: E402
     Setpoint,
     Wrench,
 )
-from quadftc_ros.nodes import conversions as conv  # noqa: E402
+from quadftc_ros.nodes import msgs as conv  # noqa: E402
 
 
 def _per_call_us(fn: Callable[[], object], repeats: int, target_s: float) -> float:
@@ -105,12 +105,12 @@ def _cases(rng: np.random.Generator) -> dict[str, dict[str, Callable[[], object]
     odometry = wire.estimated_state_to_odometry(est)
     return {
         'odometry': pair(lambda: wire.estimated_state_to_odometry(est),
-                         lambda: conv.estimated_state_to_odometry(est),
-                         wire.odometry_to_estimated_state, conv.odometry_to_estimated_state,
+                         lambda: conv.estimated_state_to_msg(est),
+                         wire.odometry_to_estimated_state, conv.estimated_state_from_msg,
                          Odometry),
         'motor_command': pair(lambda: wire.joint_state_from_speeds(t, speeds),
-                              lambda: conv.joint_state_from_speeds(t, speeds),
-                              wire.speeds_from_joint_state, conv.speeds_from_joint_state,
+                              lambda: conv.motor_speeds_to_msg(t, speeds),
+                              wire.speeds_from_joint_state, conv.motor_speeds_from_msg,
                               JointState),
         'rate_setpoint': pair(lambda: wire.rate_setpoint_to_msg(rate),
                               lambda: conv.rate_setpoint_to_msg(rate),
@@ -121,13 +121,13 @@ def _cases(rng: np.random.Generator) -> dict[str, dict[str, Callable[[], object]
                                   wire.attitude_setpoint_from_msg,
                                   conv.attitude_setpoint_from_msg, JointState),
         'trajectory_setpoint': pair(lambda: wire.setpoint_to_trajectory(setpoint),
-                                    lambda: conv.setpoint_to_trajectory(setpoint),
-                                    wire.trajectory_to_setpoint, conv.trajectory_to_setpoint,
+                                    lambda: conv.setpoint_to_msg(setpoint),
+                                    wire.trajectory_to_setpoint, conv.setpoint_from_msg,
                                     MultiDOFJointTrajectory),
         'fault_status': pair(lambda: wire.fault_estimate_to_diagnostics(fault),
-                             lambda: conv.fault_estimate_to_diagnostics(fault),
+                             lambda: conv.fault_estimate_to_msg(fault),
                              wire.diagnostics_to_fault_estimate,
-                             conv.diagnostics_to_fault_estimate, DiagnosticArray),
+                             conv.fault_estimate_from_msg, DiagnosticArray),
         'wrench': pair(lambda: wire.wrench_to_msg(wrench), lambda: conv.wrench_to_msg(wrench),
                        wire.wrench_from_msg, conv.wrench_from_msg, WrenchStamped),
         'sim_outputs': {'wire_encode': lambda: encoder.fill(t, sample, *truth),
@@ -136,7 +136,7 @@ def _cases(rng: np.random.Generator) -> dict[str, dict[str, Callable[[], object]
                         'typed_decode': typed_sensors},
         'stamp': {'wire_encode': None, 'typed_encode': None,
                   'wire_decode': lambda: wire.stamp_ns(odometry),
-                  'typed_decode': lambda: conv.stamp_nanoseconds(
+                  'typed_decode': lambda: conv.nanoseconds_from_msg(
                       deserialize_message(odometry, Odometry).header.stamp)},
     }
 

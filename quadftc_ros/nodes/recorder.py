@@ -30,11 +30,11 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from quadftc_ros.bag import BagWriter, BagWriterError
+from quadftc_ros.bag.qos import qos_from_profile_dict, qos_to_profile_dict
 from quadftc_ros.bag.recording import ALWAYS_RECORDED, Recording, TopicSelector, subscription_qos
 from quadftc_ros.bag.replay import stamp_ns
 from quadftc_ros.bag.writer import StorageFailure
 from quadftc_ros.nodes.common import ParamSpec, declare_parameters, run_node
-from quadftc_ros.nodes.conversions import qos_from_profile_dict, qos_to_profile_dict
 
 PARAMS = (
     ParamSpec('output', '', 'bag path: *.mcap = one file, else a rosbag2 directory [path]',

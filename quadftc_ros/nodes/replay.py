@@ -21,9 +21,10 @@ from rclpy.task import Future
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from quadftc_ros.bag import BagReadError
+from quadftc_ros.bag.qos import qos_from_profile_dict
 from quadftc_ros.bag.replay import ReplayScheduler, load_plan, parse_remaps, stamp_ns
 from quadftc_ros.nodes.common import ParamSpec, declare_parameters, run_node
-from quadftc_ros.nodes.conversions import qos_from_profile_dict, stamp_from_time
+from quadftc_ros.nodes.msgs import time_to_msg
 
 PARAMS = (
     ParamSpec('bag', '', 'bag to replay (.mcap file or rosbag2 directory) [path]',
@@ -141,7 +142,7 @@ class Replay(Node):
 
     def _publish(self, frame) -> None:
         if self._generate_clock:
-            self._clock_pub.publish(ClockMsg(clock=stamp_from_time(frame.time_ns * 1e-9)))
+            self._clock_pub.publish(ClockMsg(clock=time_to_msg(frame.time_ns * 1e-9)))
         for message in frame.messages:
             publisher = self._pubs.get(message.topic)
             if publisher is not None:

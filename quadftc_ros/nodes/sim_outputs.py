@@ -23,7 +23,7 @@ from std_msgs.msg import UInt32
 from quadftc_ros import wire
 from quadftc_ros.core.camera import DownwardCamera
 from quadftc_ros.core.sim_session import SimSession
-from quadftc_ros.nodes import conversions as conv
+from quadftc_ros.nodes import msgs as conv
 from quadftc_ros.nodes.common import LATCHED_QOS, OUTPUT_QOS, RELIABLE_QOS
 
 __all__ = ['SimOutputs', 'CAMERA_QOS']
@@ -125,7 +125,7 @@ class SimOutputs:
         sim = session.simulator
         level = DiagnosticStatus.WARN if session.degraded else DiagnosticStatus.OK
         message = session.timing_problem() or session.last_error or 'running'
-        self._status_msg = conv.key_values_to_diagnostics(
+        self._status_msg = conv.key_values_to_msg(
             sim.t, 'sim', ord(level), message,
             {**session.status_values(), 'episode': episode})
         self._status.publish(self._status_msg)
@@ -153,8 +153,8 @@ class SimOutputs:
         rng = np.random.default_rng([seed, 2, sim.step_index])
         pixels = camera.render(state.position, state.quaternion, rng)
         cfg = camera.config
-        frame = [(self._image, conv.image_from_array(t, pixels, 'camera')),
-                 (self._info, conv.camera_info_from_intrinsics(
+        frame = [(self._image, conv.image_to_msg(t, pixels, 'camera')),
+                 (self._info, conv.camera_intrinsics_to_msg(
                      t, cfg.width, cfg.height, *cfg.intrinsics, 'camera'))]
         for publisher, msg in frame:
             publisher.publish(msg)

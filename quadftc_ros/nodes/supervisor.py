@@ -32,7 +32,7 @@ from quadftc_ros.core.supervisor import HealthReport, Supervisor, SupervisorConf
 from quadftc_ros.core.trim import hold_setpoint
 from quadftc_ros.core.types import EstimatedState, FaultEstimate, Setpoint
 from quadftc_ros.core.world import load_world
-from quadftc_ros.nodes import conversions as conv
+from quadftc_ros.nodes import msgs as conv
 from quadftc_ros.nodes.common import LATCHED_QOS, RELIABLE_QOS, run_node
 from quadftc_ros.nodes.control_common import OdomDrivenNode
 from quadftc_ros.nodes.step_node import (
@@ -41,6 +41,7 @@ from quadftc_ros.nodes.step_node import (
     StepInput,
     input_report_name,
 )
+from quadftc_ros.nodes.supervisor_markers import aela_markers
 from quadftc_ros.nodes.supervisor_params import STARTUP_ONLY, SUPERVISOR_PARAMETERS
 from quadftc_ros.nodes.writer_check import WriterCheck
 from quadftc_ros.topology import SINGLE_WRITERS
@@ -200,16 +201,16 @@ class SupervisorNode(OdomDrivenNode):
 
     def _on_info(self, msg: CameraInfo) -> None:
         try:
-            self.camera = conv.camera_model_from_info(msg)
+            self.camera = conv.camera_model_from_msg(msg)
         except conv.MessageError as error:
             self.get_logger().warning(f'dropping camera_info: {error}')
 
     def _on_image(self, msg: Image) -> None:
-        step = conv.step_from_stamp(msg.header.stamp, self.period)
+        step = conv.step_from_msg(msg.header.stamp, self.period)
         if step < self._episode_start:
             return  # a frame of the previous episode
         try:
-            self.frames[step] = conv.array_from_image(msg)
+            self.frames[step] = conv.image_from_msg(msg)
         except conv.MessageError as error:
             self.get_logger().warning(f'dropping image: {error}')
 
@@ -275,7 +276,7 @@ class SupervisorNode(OdomDrivenNode):
         self._publish_modes()
 
     def _on_sim_status(self, msg: DiagnosticArray) -> None:
-        values = conv.diagnostics_to_key_values(msg, 'sim')
+        values = conv.key_values_from_msg(msg, 'sim')
         try:
             accepted = float(values.get('command_accepted_t', 'nan'))
         except ValueError:
@@ -338,7 +339,7 @@ class SupervisorNode(OdomDrivenNode):
             self.next_markers = est.t + float(self.params['marker_period'])
             core = self.core
             path = core.trajectory.positions(0.2) if core.trajectory is not None else None
-            self.pub_markers.publish(conv.aela_markers(
+            self.pub_markers.publish(aela_markers(
                 est.t, site=core.chosen_site, path=path, mode=core.mode_text,
                 site_radius=core.config.landing_site.required_clearance,
                 candidates=[tr.position for tr in core.tracker.tracks]))

@@ -15,31 +15,31 @@ from quadftc_ros.core.types import (
     Setpoint,
     Wrench,
 )
-from quadftc_ros.nodes import conversions as conv
+from quadftc_ros.nodes import msgs as conv
 from quadftc_ros.wire.names import FRAMES
 
 
 @pytest.mark.parametrize('step', [0, 1, 7, 999, 123_456_789])
 def test_stamp_round_trip_keeps_the_step_index_exact(step):
     t = step * 0.01
-    stamp = conv.stamp_from_time(t)
-    assert conv.step_from_stamp(stamp, 0.01) == step
-    assert conv.stamp_nanoseconds(stamp) == step * 10_000_000
+    stamp = conv.time_to_msg(t)
+    assert conv.step_from_msg(stamp, 0.01) == step
+    assert conv.nanoseconds_from_msg(stamp) == step * 10_000_000
 
 
 def test_step_from_stamp_rounds_to_nearest_step():
-    assert conv.step_from_stamp(Time(sec=0, nanosec=14_999_999), 0.01) == 1
-    assert conv.step_from_stamp(Time(sec=0, nanosec=15_000_001), 0.01) == 2
+    assert conv.step_from_msg(Time(sec=0, nanosec=14_999_999), 0.01) == 1
+    assert conv.step_from_msg(Time(sec=0, nanosec=15_000_001), 0.01) == 2
 
 
 def test_odometry_twist_is_in_the_body_frame():
     yaw = math.pi / 2
     q = quat_from_euler(0.0, 0.0, yaw)
-    msg = conv.odometry_from_state(1.0, [1, 2, 3], [1.0, 0.0, 0.0], q, [0.1, 0.2, 0.3])
+    msg = conv.state_to_msg(1.0, [1, 2, 3], [1.0, 0.0, 0.0], q, [0.1, 0.2, 0.3])
     # Flying east while heading north (yaw 90 deg): body velocity is along -y (right).
     np.testing.assert_allclose([msg.twist.twist.linear.x, msg.twist.twist.linear.y],
                                [0.0, -1.0], atol=1e-12)
-    t, position, velocity, quaternion, rates = conv.state_from_odometry(msg)
+    t, position, velocity, quaternion, rates = conv.state_from_msg(msg)
     np.testing.assert_allclose(velocity, [1.0, 0.0, 0.0], atol=1e-12)
     np.testing.assert_allclose(rates, [0.1, 0.2, 0.3])
     assert t == 1.0
@@ -50,7 +50,7 @@ def test_estimated_state_round_trip():
                          velocity=np.array([0.5, 0.1, -0.2]),
                          euler=np.array([0.1, -0.05, 1.0]),
                          euler_rates=np.zeros(3), body_rates=np.array([0.01, 0.02, 0.03]))
-    back = conv.odometry_to_estimated_state(conv.estimated_state_to_odometry(est))
+    back = conv.estimated_state_from_msg(conv.estimated_state_to_msg(est))
     np.testing.assert_allclose(back.euler, est.euler, atol=1e-12)
     np.testing.assert_allclose(back.velocity, est.velocity, atol=1e-12)
     np.testing.assert_allclose(back.body_rates, est.body_rates)
@@ -58,25 +58,25 @@ def test_estimated_state_round_trip():
 
 
 def test_motor_speeds_need_all_four_names():
-    msg = conv.joint_state_from_speeds(0.5, [300.0, 310.0, 320.0, 330.0])
-    t, speeds = conv.speeds_from_joint_state(msg)
+    msg = conv.motor_speeds_to_msg(0.5, [300.0, 310.0, 320.0, 330.0])
+    t, speeds = conv.motor_speeds_from_msg(msg)
     np.testing.assert_allclose(speeds, [300, 310, 320, 330])
     msg.name = ['motor_1', 'motor_2', 'motor_3', 'motor_x']
     with pytest.raises(conv.MessageError, match='motor_4'):
-        conv.speeds_from_joint_state(msg)
+        conv.motor_speeds_from_msg(msg)
 
 
 def test_nan_motor_speed_is_rejected():
-    msg = conv.joint_state_from_speeds(0.5, [300.0, float('nan'), 320.0, 330.0])
+    msg = conv.motor_speeds_to_msg(0.5, [300.0, float('nan'), 320.0, 330.0])
     with pytest.raises(conv.MessageError, match='non-finite'):
-        conv.speeds_from_joint_state(msg)
+        conv.motor_speeds_from_msg(msg)
 
 
 def test_setpoint_round_trip_with_flags():
     sp = Setpoint(t=3.0, position=np.array([1.0, 2.0, 3.0]), velocity=np.array([0.1, 0, 0]),
                   acceleration=np.array([0, 0.2, 0]), yaw=0.7, yaw_rate=0.05,
                   motors_armed=False, yaw_enabled=False)
-    back = conv.trajectory_to_setpoint(conv.setpoint_to_trajectory(sp))
+    back = conv.setpoint_from_msg(conv.setpoint_to_msg(sp))
     np.testing.assert_allclose(back.position, sp.position)
     np.testing.assert_allclose(back.acceleration, sp.acceleration)
     assert math.isclose(back.yaw, 0.7, abs_tol=1e-12)
@@ -121,13 +121,13 @@ def test_fault_status_carries_the_fixed_keys():
     fault.effectiveness[1] = 0.6
     fault.detected[1] = True
     fault.detected_at[1] = 10.01
-    msg = conv.fault_estimate_to_diagnostics(fault)
+    msg = conv.fault_estimate_to_msg(fault)
     assert [s.name for s in msg.status] == ['motor_1', 'motor_2', 'motor_3', 'motor_4']
     keys = {kv.key: kv.value for kv in msg.status[1].values}
     assert float(keys['effectiveness']) == pytest.approx(0.6)
     assert float(keys['detected_at']) == pytest.approx(10.01)
     assert 'detected_at' not in {kv.key for kv in msg.status[0].values}
-    back = conv.diagnostics_to_fault_estimate(msg)
+    back = conv.fault_estimate_from_msg(msg)
     np.testing.assert_allclose(back.effectiveness, [1.0, 0.6, 1.0, 1.0])
     assert list(back.detected) == [False, True, False, False]
 
@@ -140,12 +140,12 @@ def test_a_bad_fault_status_value_is_a_message_error_naming_it(key, text):
     fault = FaultEstimate(t=10.01)
     fault.detected[1] = True
     fault.detected_at[1] = 10.01
-    msg = conv.fault_estimate_to_diagnostics(fault)
+    msg = conv.fault_estimate_to_msg(fault)
     for kv in msg.status[1].values:
         if kv.key == key:
             kv.value = text
     with pytest.raises(conv.MessageError, match=f'{key} for motor_2'):
-        conv.diagnostics_to_fault_estimate(msg)
+        conv.fault_estimate_from_msg(msg)
 
 
 def test_wrench_round_trip():
@@ -163,12 +163,12 @@ def test_nan_in_any_setpoint_or_wrench_is_a_message_error():
     attitude = conv.attitude_setpoint_to_msg(AttitudeSetpoint(
         t=0.0, euler=np.zeros(3), thrust=15.7, euler_rates_ff=np.array([0.0, nan, 0.0])))
     wrench = conv.wrench_to_msg(Wrench(t=0.0, thrust=nan, torque=np.zeros(3)))
-    trajectory = conv.setpoint_to_trajectory(Setpoint(
+    trajectory = conv.setpoint_to_msg(Setpoint(
         t=0.0, position=np.zeros(3), velocity=np.array([0.0, nan, 0.0])))
     for msg, convert in ((rate, conv.rate_setpoint_from_msg),
                          (attitude, conv.attitude_setpoint_from_msg),
                          (wrench, conv.wrench_from_msg),
-                         (trajectory, conv.trajectory_to_setpoint)):
+                         (trajectory, conv.setpoint_from_msg)):
         with pytest.raises(conv.MessageError, match='non-finite'):
             convert(msg)
 
@@ -176,17 +176,17 @@ def test_nan_in_any_setpoint_or_wrench_is_a_message_error():
 def test_builders_write_the_rep103_frames():
     est = EstimatedState(t=0.1, position=np.zeros(3), velocity=np.zeros(3), euler=np.zeros(3),
                          euler_rates=np.zeros(3), body_rates=np.zeros(3))
-    odom = conv.estimated_state_to_odometry(est)
+    odom = conv.estimated_state_to_msg(est)
     assert (odom.header.frame_id, odom.child_frame_id) == ('map', 'base_link')
     frames = {
         'rate setpoint': conv.rate_setpoint_to_msg(RateSetpoint(t=0.1, body_rates=np.zeros(3),
                                                                   thrust=1.0)),
         'attitude setpoint': conv.attitude_setpoint_to_msg(AttitudeSetpoint(
             t=0.1, euler=np.zeros(3), thrust=1.0)),
-        'setpoint': conv.setpoint_to_trajectory(Setpoint(t=0.1, position=np.zeros(3))),
+        'setpoint': conv.setpoint_to_msg(Setpoint(t=0.1, position=np.zeros(3))),
         'wrench': conv.wrench_to_msg(Wrench(t=0.1, thrust=1.0, torque=np.zeros(3))),
-        'position': conv.point_stamped(0.1, [0.0, 0.0, 0.0]),
-        'velocity': conv.vector3_stamped(0.1, [0.0, 0.0, 0.0]),
+        'position': conv.position_to_msg(0.1, [0.0, 0.0, 0.0]),
+        'velocity': conv.velocity_to_msg(0.1, [0.0, 0.0, 0.0]),
     }
     for kind, msg in frames.items():
         assert msg.header.frame_id == FRAMES[kind], kind
@@ -197,12 +197,12 @@ def test_builders_write_the_rep103_frames():
 
 def test_a_spoofed_setpoint_frame_is_a_message_error_naming_both_frames():
     # Issue 17: a /aela/setpoint with frame_id 'spoof' was flown (5.4 m in mode NOMINAL).
-    msg = conv.setpoint_to_trajectory(Setpoint(t=1.0, position=np.array([5.0, 0.0, 2.0])))
+    msg = conv.setpoint_to_msg(Setpoint(t=1.0, position=np.array([5.0, 0.0, 2.0])))
     msg.header.frame_id = 'spoof'
     with pytest.raises(conv.MessageError,
                        match="setpoint message in the wrong frame: frame_id 'spoof', "
                              "expected 'map'"):
-        conv.trajectory_to_setpoint(msg)
+        conv.setpoint_from_msg(msg)
     rate = conv.rate_setpoint_to_msg(RateSetpoint(t=1.0, body_rates=np.zeros(3),
                                                    thrust=15.0))
     rate.header.frame_id = 'map'  # the world frame where body rates are wanted
@@ -220,13 +220,13 @@ def test_a_spoofed_setpoint_frame_is_a_message_error_naming_both_frames():
 
 def test_odometry_in_another_frame_or_child_frame_is_a_message_error():
     q = quat_from_euler(0.0, 0.0, 0.3)
-    good = conv.odometry_from_state(1.0, [1, 2, 3], [0, 0, 0], q, [0, 0, 0])
-    assert conv.state_from_odometry(good)[0] == 1.0
+    good = conv.state_to_msg(1.0, [1, 2, 3], [0, 0, 0], q, [0, 0, 0])
+    assert conv.state_from_msg(good)[0] == 1.0
     for frame, child, match in (('odom', 'base_link', "frame_id 'odom', expected 'map'"),
                                 ('map', 'map', "child_frame_id 'map', expected 'base_link'"),
                                 ('', '', "frame_id '', expected 'map'")):
-        msg = conv.odometry_from_state(1.0, [1, 2, 3], [0, 0, 0], q, [0, 0, 0], frame, child)
+        msg = conv.state_to_msg(1.0, [1, 2, 3], [0, 0, 0], q, [0, 0, 0], frame, child)
         with pytest.raises(conv.MessageError, match=match):
-            conv.state_from_odometry(msg)
+            conv.state_from_msg(msg)
         with pytest.raises(conv.MessageError, match=match):
-            conv.odometry_to_estimated_state(msg)
+            conv.estimated_state_from_msg(msg)

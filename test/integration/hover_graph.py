@@ -11,7 +11,7 @@ import math
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from quadftc_ros.nodes.conversions import diagnostics_to_key_values, time_from_stamp
+from quadftc_ros.nodes.msgs import key_values_from_msg, time_from_msg
 from quadftc_ros.nodes.step_node import input_report_name
 
 DEEP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000,
@@ -38,14 +38,14 @@ def start_hover(ros_graph, on_foreign: str = 'report') -> None:
 
 def sim_time(messages: list) -> float:
     """Stamp of the newest message [s] (-inf before the first)."""
-    return time_from_stamp(messages[-1].header.stamp) if messages else -math.inf
+    return time_from_msg(messages[-1].header.stamp) if messages else -math.inf
 
 
 def latest_report(reports: list, node: str) -> dict[str, str]:
     """The key/values of ``node``'s newest input report among /diagnostics messages."""
     name = input_report_name(f'/{node}')
     for msg in reversed(reports):
-        values = diagnostics_to_key_values(msg, name)
+        values = key_values_from_msg(msg, name)
         if values:
             return values
     return {}

@@ -24,11 +24,11 @@ from quadftc_ros.core.frames import euler_from_quat
 from quadftc_ros.core.position_control import WaypointReference
 from quadftc_ros.core.simulator import FaultEvent, SimConfig
 from quadftc_ros.core.types import RateSetpoint
-from quadftc_ros.nodes.conversions import (
-    diagnostics_to_key_values,
+from quadftc_ros.nodes.msgs import (
+    key_values_from_msg,
+    nanoseconds_from_msg,
     rate_setpoint_to_msg,
-    stamp_nanoseconds,
-    state_from_odometry,
+    state_from_msg,
 )
 
 # Deep probe history so that a busy test process loses no step.
@@ -68,7 +68,7 @@ def _start_graph(ros_graph, sim_params: dict, position_params: dict):
 
 def _run_until(ros_graph, truth: list, t_end: float, timeout_s: float) -> None:
     end_ns = round(t_end * 1e9)
-    ros_graph.spin_until(lambda: truth and stamp_nanoseconds(truth[-1].header.stamp) >= end_ns,
+    ros_graph.spin_until(lambda: truth and nanoseconds_from_msg(truth[-1].header.stamp) >= end_ns,
                          timeout_s, f'sim time {t_end} s')
 
 
@@ -79,14 +79,14 @@ def test_graph_holds_hover_in_lockstep_and_answers_every_step(ros_graph):
     _start_graph(ros_graph, {}, {'setpoint_source': 'waypoints',
                                  'waypoints': [0.0, 0.0, HOVER_Z]})
     _run_until(ros_graph, truth, 3.0, timeout_s=120.0)
-    positions = np.array([state_from_odometry(m)[1] for m in truth])
+    positions = np.array([state_from_msg(m)[1] for m in truth])
     assert np.all(np.abs(positions[:, 2] - HOVER_Z) < 0.05)
     assert np.all(np.linalg.norm(positions[:, :2], axis=1) < 0.05)
     # Lockstep: one command per step, stamped with that step, no gaps.
-    steps = sorted({stamp_nanoseconds(m.header.stamp) // TS_NS for m in commands})
+    steps = sorted({nanoseconds_from_msg(m.header.stamp) // TS_NS for m in commands})
     assert steps == list(range(steps[0], steps[-1] + 1))
     # ... and the sim never had to step on its own (no lockstep timeout).
-    assert diagnostics_to_key_values(status[-1], 'sim')['timeouts'] == '0'
+    assert key_values_from_msg(status[-1], 'sim')['timeouts'] == '0'
 
 
 def test_graph_recovers_a_30pct_fault_without_fdi(ros_graph):
@@ -94,7 +94,7 @@ def test_graph_recovers_a_30pct_fault_without_fdi(ros_graph):
     _start_graph(ros_graph, {'fault_times': [1.0], 'fault_motors': [2], 'fault_losses': [0.3]},
                  {'setpoint_source': 'waypoints', 'waypoints': [0.0, 0.0, HOVER_Z]})
     _run_until(ros_graph, truth, 4.0, timeout_s=160.0)
-    states = [state_from_odometry(m) for m in truth]
+    states = [state_from_msg(m) for m in truth]
     t = np.array([s[0] for s in states])
     positions = np.array([s[1] for s in states])
     tilt = np.array([math.degrees(math.acos(min(1.0, 1 - 2 * (q[1]**2 + q[2]**2))))
@@ -148,7 +148,7 @@ def test_graph_run_equals_the_headless_closed_loop(ros_graph):
         setpoint_fn=WaypointReference(np.reshape(WAYPOINTS, (-1, 3)), segment_s=3.0,
                                       yaw_rate=0.1))
     log = loop.run(t_end)
-    graph = {stamp_nanoseconds(m.header.stamp) // TS_NS: state_from_odometry(m)[1]
+    graph = {nanoseconds_from_msg(m.header.stamp) // TS_NS: state_from_msg(m)[1]
              for m in truth}
     steps = [k for k in range(len(log.t)) if k in graph]
     assert len(steps) > 0.95 * len(log.t)
@@ -165,7 +165,7 @@ def test_full_graph_with_fdi_recovers_a_fault(ros_graph, motor, loss):
                                   'fault_losses': [loss]},
                       {'setpoint_source': 'waypoints', 'waypoints': [0.0, 0.0, HOVER_Z]})
     _run_until(ros_graph, truth, 5.5, timeout_s=240.0)
-    states = [state_from_odometry(m) for m in truth]
+    states = [state_from_msg(m) for m in truth]
     t = np.array([s[0] for s in states])
     positions = np.array([s[1] for s in states])
     euler = np.array([euler_from_quat(s[3]) for s in states])
@@ -194,7 +194,7 @@ def test_full_graph_flies_on_three_rotors_after_a_complete_loss(ros_graph):
                                   'fault_motors': [2], 'fault_losses': [1.0]},
                       {'setpoint_source': 'waypoints', 'waypoints': [0.0, 0.0, 4.0]})
     _run_until(ros_graph, truth, 5.0, timeout_s=240.0)
-    states = [state_from_odometry(m) for m in truth]
+    states = [state_from_msg(m) for m in truth]
     t = np.array([s[0] for s in states])
     after = t >= 2.0
     euler = np.array([euler_from_quat(s[3]) for s in states])
@@ -219,7 +219,7 @@ def test_full_graph_tracks_waypoints_with_a_heading_rate(ros_graph):
     reference = WaypointReference(np.reshape(waypoints, (-1, 3)), segment_s=4.0, yaw_rate=0.1)
     rows = []
     for msg in truth:
-        t, position, _, quaternion, _ = state_from_odometry(msg)
+        t, position, _, quaternion, _ = state_from_msg(msg)
         if t >= 2.0:
             sp = reference(t)
             yaw_error = math.remainder(euler_from_quat(quaternion)[2] - sp.yaw, 2 * math.pi)
@@ -287,15 +287,15 @@ def test_controllers_started_after_the_ekf_computed_step_0_join_through_the_casc
     ros_graph.wait_for_nodes(['sim', 'ekf'], timeout_s=30.0)
     ros_graph.release_sim()
     ros_graph.spin_for(1.0)  # odom(0) has gone out, to no controller
-    assert truth and stamp_nanoseconds(truth[-1].header.stamp) == 0  # waiting at step 0
+    assert truth and nanoseconds_from_msg(truth[-1].header.stamp) == 0  # waiting at step 0
     ros_graph.start('rate_controller', {'use_fdi': False})
     ros_graph.start('attitude_controller')
     ros_graph.start('position_controller', {'setpoint_source': 'waypoints',
                                             'waypoints': [0.0, 0.0, HOVER_Z]})
     _run_until(ros_graph, truth, 1.0, timeout_s=120.0)
-    ros_graph.spin_until(lambda: status and float(diagnostics_to_key_values(
+    ros_graph.spin_until(lambda: status and float(key_values_from_msg(
         status[-1], 'sim').get('step', '0')) > 50, 10.0, 'a status after step 50')
-    values = diagnostics_to_key_values(status[-1], 'sim')
+    values = key_values_from_msg(status[-1], 'sim')
     assert float(values['timeouts']) == 0.0, values
-    position = state_from_odometry(truth[-1])[1]
+    position = state_from_msg(truth[-1])[1]
     assert np.linalg.norm(position - [0.0, 0.0, HOVER_Z]) < 0.1

@@ -19,10 +19,10 @@ from rcl_interfaces.srv import SetParameters
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 
-from quadftc_ros.nodes.conversions import (
-    diagnostics_to_fault_estimate,
-    stamp_nanoseconds,
-    state_from_odometry,
+from quadftc_ros.nodes.msgs import (
+    fault_estimate_from_msg,
+    nanoseconds_from_msg,
+    state_from_msg,
 )
 
 DEEP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2000,
@@ -60,7 +60,7 @@ def _set(ros_graph, node: str, name: str, value):
 
 
 def _t(msg) -> float:
-    return stamp_nanoseconds(msg.header.stamp) * 1e-9
+    return nanoseconds_from_msg(msg.header.stamp) * 1e-9
 
 
 def test_motor_2_loss_of_40_percent_is_reported_on_fdi_status(ros_graph):
@@ -75,7 +75,7 @@ def test_motor_2_loss_of_40_percent_is_reported_on_fdi_status(ros_graph):
     last = odom[-1]
     assert (last.header.frame_id, last.child_frame_id) == ('map', 'base_link')
     assert np.all(np.diag(np.reshape(last.pose.covariance, (6, 6))) > 0.0)
-    steps = [stamp_nanoseconds(m.header.stamp) // TS_NS for m in odom]
+    steps = [nanoseconds_from_msg(m.header.stamp) // TS_NS for m in odom]
     # The sim republishes a step it is still waiting on (republish_period) and each node
     # passes the copy on, so on a loaded machine a step can come more than once (seen: step
     # 0 five times); what holds is every step, in order.
@@ -84,16 +84,16 @@ def test_motor_2_loss_of_40_percent_is_reported_on_fdi_status(ros_graph):
     # The sim publishes ground truth after the sensors, so the probe may hold odom(k)
     # before truth(k): wait for the truth of the last estimate before comparing.
     recent = list(odom[-50:])
-    last_ns = stamp_nanoseconds(recent[-1].header.stamp)
-    ros_graph.spin_until(lambda: truth and stamp_nanoseconds(truth[-1].header.stamp)
+    last_ns = nanoseconds_from_msg(recent[-1].header.stamp)
+    ros_graph.spin_until(lambda: truth and nanoseconds_from_msg(truth[-1].header.stamp)
                          >= last_ns, 10.0, 'ground truth of the last estimate')
-    truth_at = {stamp_nanoseconds(m.header.stamp): state_from_odometry(m) for m in truth}
-    compared = [m for m in recent if stamp_nanoseconds(m.header.stamp) in truth_at]
+    truth_at = {nanoseconds_from_msg(m.header.stamp): state_from_msg(m) for m in truth}
+    compared = [m for m in recent if nanoseconds_from_msg(m.header.stamp) in truth_at]
     assert len(compared) >= 10, f'only {len(compared)} estimates have their ground truth'
-    errors = [np.linalg.norm(state_from_odometry(m)[1] - truth_at[stamp_nanoseconds(
+    errors = [np.linalg.norm(state_from_msg(m)[1] - truth_at[nanoseconds_from_msg(
         m.header.stamp)][1]) for m in compared]
     assert max(errors) < 0.05
-    healthy = diagnostics_to_fault_estimate(status[-1])
+    healthy = fault_estimate_from_msg(status[-1])
     assert not healthy.any_detected
 
     # Invalid tuning is refused with a reason by both nodes, valid tuning is taken live.
@@ -112,12 +112,12 @@ def test_motor_2_loss_of_40_percent_is_reported_on_fdi_status(ros_graph):
     def latched() -> bool:
         if not status:
             return False
-        estimate = diagnostics_to_fault_estimate(status[-1])
+        estimate = fault_estimate_from_msg(status[-1])
         return bool(estimate.detected[1]) and _t(status[-1]) >= max(
             t_inject + 0.1, estimate.detected_at[1] + 0.015)
 
     ros_graph.spin_until(latched, 60.0, 'motor_2 detected and its magnitude latched')
-    fault = diagnostics_to_fault_estimate(status[-1])
+    fault = fault_estimate_from_msg(status[-1])
     print(f'injected at {t_inject:.2f} s, detected_at {fault.detected_at[1]:.2f} s, '
           f'effectiveness {fault.effectiveness}')
     np.testing.assert_array_equal(fault.detected, [False, True, False, False])
@@ -133,14 +133,14 @@ def test_motor_2_loss_of_40_percent_is_reported_on_fdi_status(ros_graph):
     assert levels == {'motor_1': DiagnosticStatus.OK, 'motor_2': DiagnosticStatus.WARN,
                       'motor_3': DiagnosticStatus.OK, 'motor_4': DiagnosticStatus.OK}
     # /diagnostics also carries every node's input report: the FDI's statuses are those.
-    ros_graph.spin_until(lambda: any(diagnostics_to_fault_estimate(m).detected[1]
+    ros_graph.spin_until(lambda: any(fault_estimate_from_msg(m).detected[1]
                                      for m in diagnostics
                                      if any(s.name == 'motor_2' for s in m.status)),
                          10.0, 'detection on /diagnostics')
     # Latched: still reported, with the same detection time, a while later.
     n = len(status)
     ros_graph.spin_until(lambda: len(status) > n + 20, 30.0, 'more status')
-    later = diagnostics_to_fault_estimate(status[-1])
+    later = fault_estimate_from_msg(status[-1])
     assert later.detected[1] and later.detected_at[1] == fault.detected_at[1]
     assert later.effectiveness[1] == fault.effectiveness[1]
 
@@ -157,12 +157,12 @@ def test_motor_2_loss_of_40_percent_is_reported_on_fdi_status(ros_graph):
     assert t_cleared >= later.t
 
     def found_again() -> bool:
-        estimate = diagnostics_to_fault_estimate(status[-1])
+        estimate = fault_estimate_from_msg(status[-1])
         return bool(estimate.detected[1]) and estimate.detected_at[1] > t_cleared \
             and _t(status[-1]) >= estimate.detected_at[1] + 0.015
 
     ros_graph.spin_until(found_again, 30.0, 'motor_2 found again after the clear')
-    again = diagnostics_to_fault_estimate(status[-1])
+    again = fault_estimate_from_msg(status[-1])
     print(f'cleared at {t_cleared:.2f} s, found again at {again.detected_at[1]:.2f} s, '
           f'effectiveness {again.effectiveness}')
     np.testing.assert_array_equal(again.detected, [False, True, False, False])
@@ -180,5 +180,5 @@ def test_motor_2_loss_of_40_percent_is_reported_on_fdi_status(ros_graph):
     t_reset = float(reset.message.split(' at t=')[1].split(' s')[0])
     new_episode = lambda: [m for m in status if _t(m) > t_reset + 0.005]  # noqa: E731
     ros_graph.spin_until(lambda: len(new_episode()) > 30, 60.0, 'status after reset')
-    assert not any(diagnostics_to_fault_estimate(m).any_detected for m in new_episode())
+    assert not any(fault_estimate_from_msg(m).any_detected for m in new_episode())
     assert math.isfinite(_t(status[-1]))

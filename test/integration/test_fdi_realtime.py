@@ -17,7 +17,7 @@ from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from quadftc_ros.nodes.conversions import diagnostics_to_fault_estimate, stamp_nanoseconds
+from quadftc_ros.nodes.msgs import fault_estimate_from_msg, nanoseconds_from_msg
 
 DEEP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000,
                       reliability=ReliabilityPolicy.RELIABLE)
@@ -25,7 +25,7 @@ HOVER_Z = 2.0
 
 
 def _t(msg) -> float:
-    return stamp_nanoseconds(msg.header.stamp) * 1e-9
+    return nanoseconds_from_msg(msg.header.stamp) * 1e-9
 
 
 def _value(status_array, key: str) -> str:
@@ -53,7 +53,7 @@ def test_realtime_fdi_tests_on_measured_speeds_and_finds_a_40pct_loss(ros_graph)
     # Fault-free hover in realtime: no alarm, and most samples tested on measured speeds
     # (the first two of an episode need the speeds of k-2 .. k; samples whose speeds did
     # not all arrive fall back to the commands).
-    assert not any(diagnostics_to_fault_estimate(m).any_detected for m in status)
+    assert not any(fault_estimate_from_msg(m).any_detected for m in status)
     last = status[-1]
     tested = int(_value(last, 'measured_tests'))
     computed = len({_t(m) for m in status})
@@ -69,12 +69,12 @@ def test_realtime_fdi_tests_on_measured_speeds_and_finds_a_40pct_loss(ros_graph)
     t_inject = _t(truth[-1])
 
     def latched() -> bool:
-        estimate = diagnostics_to_fault_estimate(status[-1])
+        estimate = fault_estimate_from_msg(status[-1])
         return bool(estimate.any_detected) and \
             _t(status[-1]) >= np.nanmin(estimate.detected_at) + 0.05
 
     ros_graph.spin_until(latched, 30.0, 'a detection and its magnitude latched')
-    fault = diagnostics_to_fault_estimate(status[-1])
+    fault = fault_estimate_from_msg(status[-1])
     print(f'injected near {t_inject:.2f} s, detected_at {fault.detected_at[1]:.2f} s, '
           f'effectiveness {fault.effectiveness}')
     np.testing.assert_array_equal(fault.detected, [False, True, False, False])

@@ -36,12 +36,12 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from quadftc_ros.core.frames import quat_from_euler
 from quadftc_ros.core.types import SensorSample, Setpoint
-from quadftc_ros.nodes.conversions import (
-    diagnostics_to_key_values,
-    imu_from_sample,
-    setpoint_to_trajectory,
-    state_from_odometry,
-    time_from_stamp,
+from quadftc_ros.nodes.msgs import (
+    imu_to_msg,
+    key_values_from_msg,
+    setpoint_to_msg,
+    state_from_msg,
+    time_from_msg,
 )
 
 SPOOFED = 8  # spoofed messages for the steps k+1.. (fewer than the reader's depth, 10)
@@ -82,8 +82,8 @@ class _Hover:
         graph.spin_for(0.5)
 
     def assert_hover_held(self, k: int, topic: str) -> None:
-        after = [state_from_odometry(m)[1] for m in self.truth
-                 if time_from_stamp(m.header.stamp) > k * TS]
+        after = [state_from_msg(m)[1] for m in self.truth
+                 if time_from_msg(m.header.stamp) > k * TS]
         drift = max(float(np.linalg.norm(p - np.array(HOVER))) for p in after)
         print(f'largest distance from the hover after the spoof: {drift:.3f} m')
         assert drift < 0.3  # hover noise: nothing spoofed was flown
@@ -104,7 +104,7 @@ def test_a_setpoint_in_a_spoofed_frame_is_dropped_and_the_hover_holds(ros_graph)
     stray = ros_graph.publisher('/aela/setpoint', MultiDOFJointTrajectory)
     k = hover.fly_and_pause()
     for step in range(k + 1, k + 1 + SPOOFED):  # k+1: after the supervisor's own (above)
-        msg = setpoint_to_trajectory(Setpoint(t=step * TS, position=np.array([5.0, 0.0, 5.0])))
+        msg = setpoint_to_msg(Setpoint(t=step * TS, position=np.array([5.0, 0.0, 5.0])))
         msg.header.frame_id = 'spoof'
         stray.publish(msg)
     hover.resume_for(k, 2.0)
@@ -121,19 +121,19 @@ def test_imu_samples_in_a_spoofed_frame_are_dropped_on_arrival_and_no_step_is_lo
     hover = _Hover(ros_graph)
     stray = ros_graph.publisher('/sim/imu', Imu)
     k = hover.fly_and_pause()
-    timeouts = int(diagnostics_to_key_values(hover.status[-1], 'sim')['timeouts'])
+    timeouts = int(key_values_from_msg(hover.status[-1], 'sim')['timeouts'])
     for step in range(k + 1, k + 1 + SPOOFED):  # the sim's own come after the release
         # 60 degrees of roll and a 3 rad/s roll rate: fused, a crash.
         sample = SensorSample(step * TS, np.array([3.0, 0.0, 0.0]), np.array([0.0, 8.5, 4.9]),
                               quat_from_euler(1.05, 0.0, 0.0), np.zeros(3), np.zeros(3),
                               np.zeros(4))
-        stray.publish(imu_from_sample(sample, 1e-5, 1e-3, 1e-4, frame_id='spoof'))
+        stray.publish(imu_to_msg(sample, 1e-5, 1e-3, 1e-4, frame_id='spoof'))
     hover.resume_for(k, 2.0)
     report = hover.report('ekf')
     assert int(report['imu.dropped']) == SPOOFED, report
     assert report['imu.last_drop'] == (
         "imu message in the wrong frame: frame_id 'spoof', expected 'base_link'"), report
     assert int(report['gaps']) == 0 and int(report['missed_steps']) == 0, report
-    sim = diagnostics_to_key_values(hover.status[-1], 'sim')
+    sim = key_values_from_msg(hover.status[-1], 'sim')
     assert int(sim['timeouts']) == timeouts, sim  # no step waited for a missing odometry
     hover.assert_hover_held(k, '/sim/imu')

@@ -18,7 +18,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from process_audit import processes_on_domain  # noqa: E402
 
 from quadftc_ros.bag.recording import canonical_cdr  # noqa: E402
-from quadftc_ros.nodes.conversions import diagnostics_to_key_values  # noqa: E402
+from quadftc_ros.nodes.msgs import key_values_from_msg  # noqa: E402
 from quadftc_ros.runner.environment import isolated_domain  # noqa: E402
 from quadftc_ros.runner.graph import run_scenario  # noqa: E402
 from quadftc_ros.runner.scenario import load_scenario  # noqa: E402
@@ -61,7 +61,7 @@ def _without_wall_clock_keys(payloads: list[bytes]) -> list:
     out = []
     for data in payloads:
         msg = deserialize_message(data, DiagnosticArray)
-        values = diagnostics_to_key_values(msg, 'sim')
+        values = key_values_from_msg(msg, 'sim')
         out.append({k: v for k, v in values.items() if k not in WALL_CLOCK_KEYS})
     return out
 

@@ -26,7 +26,7 @@ from nav_msgs.msg import Odometry
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from quadftc_ros.nodes.conversions import diagnostics_to_key_values
+from quadftc_ros.nodes.msgs import key_values_from_msg
 from quadftc_ros.runner.environment import graph_environment, isolated_domain
 from quadftc_ros.wire.names import FRAMES, MOTOR_NAMES, RATE_SETPOINT_NAMES
 
@@ -73,7 +73,7 @@ def test_nan_commands_and_setpoints_are_dropped_by_their_consumers_and_no_failsa
     assert 'non-finite' in rate['rate_setpoint.last_drop'] or 'NaN' in \
         rate['rate_setpoint.last_drop'], rate
     assert float(rate['rate_setpoint.accepted_t']) >= t + 1.9  # still fed by its producer
-    sim = diagnostics_to_key_values(status[-1], 'sim')
+    sim = key_values_from_msg(status[-1], 'sim')
     assert int(sim['ignored_commands']) >= 5, sim
     assert float(sim['command_accepted_t']) >= t + 1.9, sim
 
@@ -130,7 +130,7 @@ def test_a_second_motor_command_publisher_is_reported_and_gives_failsafe(ros_gra
     # The sim looks at the graph on its own schedule (twice a second): its status says so
     # within a second.
     ros_graph.spin_until(
-        lambda: status and '/test_probe' in diagnostics_to_key_values(
+        lambda: status and '/test_probe' in key_values_from_msg(
             status[-1], 'sim').get('foreign_publishers', ''), 5.0, 'the sim naming the stray')
 
 

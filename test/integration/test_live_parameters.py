@@ -19,7 +19,7 @@ from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterType
 from std_msgs.msg import String
 
-from quadftc_ros.nodes.conversions import euler_from_quat
+from quadftc_ros.core.frames import euler_from_quat
 from quadftc_ros.runner.environment import executable_path, graph_environment, isolated_domain
 
 

@@ -13,7 +13,7 @@ import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 
 from quadftc_ros.analysis import compute_metrics, load_run
-from quadftc_ros.nodes.conversions import diagnostics_to_fault_estimate
+from quadftc_ros.nodes.msgs import fault_estimate_from_msg
 
 pytestmark = pytest.mark.integration
 
@@ -46,7 +46,7 @@ def test_replay_into_fresh_ekf_and_fdi_reproduces_the_identification(ros_graph, 
     ros_graph.spin_for(0.5)
 
     assert statuses, 'no /fdi/status from the re-run'
-    final = diagnostics_to_fault_estimate(statuses[-1])
+    final = fault_estimate_from_msg(statuses[-1])
     motor = int(np.nanargmin(np.where(final.detected, final.detected_at, np.inf))) + 1
     assert final.detected.any()
     assert motor == live['identified_motor']

@@ -16,10 +16,10 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
-from quadftc_ros.nodes.conversions import (
-    diagnostics_to_fault_estimate,
-    diagnostics_to_key_values,
-    stamp_nanoseconds,
+from quadftc_ros.nodes.msgs import (
+    fault_estimate_from_msg,
+    key_values_from_msg,
+    nanoseconds_from_msg,
 )
 
 DEEP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000,
@@ -41,7 +41,7 @@ BAD_MODES = ('FAULT_DETECTED', 'RECONFIGURED', 'EMERGENCY_LANDING', 'LANDED', 'F
 
 
 def _step(msg) -> int:
-    return round(stamp_nanoseconds(msg.header.stamp) / TS_NS)
+    return round(nanoseconds_from_msg(msg.header.stamp) / TS_NS)
 
 
 def _state(msg: Odometry) -> tuple[float, ...]:
@@ -54,7 +54,7 @@ def _state(msg: Odometry) -> tuple[float, ...]:
 def _episode_start(sim_status: list, episode: int) -> int | None:
     """First step of ``episode``, from /sim/status (sent at once on the new episode)."""
     steps = [int(values['step']) for values in
-             (diagnostics_to_key_values(m, 'sim') for m in sim_status)
+             (key_values_from_msg(m, 'sim') for m in sim_status)
              if values.get('episode') == str(episode)]
     return min(steps) if steps else None
 
@@ -96,7 +96,7 @@ def test_twenty_resets_after_a_faulty_landing_each_fly_the_first_episode_again(r
         flown = _flight(truth, start)[:STEPS]
         first = first or flown
         # No detection (statuses stamped after the first step: the FDI's of the new episode).
-        detections = [f for f in (diagnostics_to_fault_estimate(m) for m in fdi
+        detections = [f for f in (fault_estimate_from_msg(m) for m in fdi
                                   if _step(m) > start) if f.any_detected]
         assert not detections, (episode, detections[0])
         now = [m.data for m in modes[since:]]

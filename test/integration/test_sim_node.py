@@ -17,11 +17,11 @@ from std_srvs.srv import Trigger
 
 from quadftc_ros.core.airframe import load_airframe
 from quadftc_ros.nodes.common import LATCHED_QOS
-from quadftc_ros.nodes.conversions import (
-    array_from_image,
-    diagnostics_to_key_values,
-    joint_state_from_speeds,
-    stamp_nanoseconds,
+from quadftc_ros.nodes.msgs import (
+    image_from_msg,
+    key_values_from_msg,
+    motor_speeds_to_msg,
+    nanoseconds_from_msg,
 )
 
 AIRFRAME = load_airframe()
@@ -55,12 +55,12 @@ def _start_sim(ros_graph, **params):
 
 
 def _step_ns(msg) -> int:
-    return stamp_nanoseconds(msg.header.stamp)
+    return nanoseconds_from_msg(msg.header.stamp)
 
 
 def _command(ros_graph, publisher, stamp_ns: int, truth: list) -> None:
     """Answer the step stamped stamp_ns and wait for the next step's ground truth."""
-    publisher.publish(joint_state_from_speeds(stamp_ns * 1e-9, HOVER))
+    publisher.publish(motor_speeds_to_msg(stamp_ns * 1e-9, HOVER))
     ros_graph.spin_until(lambda: truth and _step_ns(truth[-1]) > stamp_ns, 10.0,
                          f'ground truth after {stamp_ns} ns')
 
@@ -123,7 +123,7 @@ def test_lockstep_time_waits_for_commands_and_advances_one_step_per_command(ros_
     ros_graph.spin_until(lambda: truth, 15.0, 'step 0 republished')
     ros_graph.spin_for(1.0)
     # ... and without commands time does not move.
-    assert {stamp_nanoseconds(c.clock) for c in clock} == {0}
+    assert {nanoseconds_from_msg(c.clock) for c in clock} == {0}
     assert len(clock) >= 5  # republished every 0.05 s
     ros_graph.spin_until(
         lambda: publisher.get_subscription_count() > 0, 10.0, 'sim subscribed')
@@ -133,8 +133,8 @@ def test_lockstep_time_waits_for_commands_and_advances_one_step_per_command(ros_
     assert stamps == [k * TS_NS for k in range(21)]
     # A command for another step (stale or future) does not step.
     count = len(truth)
-    publisher.publish(joint_state_from_speeds(5 * TS_NS * 1e-9, HOVER))
-    publisher.publish(joint_state_from_speeds(99 * TS_NS * 1e-9, HOVER))
+    publisher.publish(motor_speeds_to_msg(5 * TS_NS * 1e-9, HOVER))
+    publisher.publish(motor_speeds_to_msg(99 * TS_NS * 1e-9, HOVER))
     ros_graph.spin_for(0.5)
     assert max(_step_ns(m) for m in truth[count:] or truth[-1:]) == 20 * TS_NS
 
@@ -167,7 +167,7 @@ def test_valid_motor_loss_takes_effect_at_the_next_step_and_invalid_ones_are_rej
     _command(ros_graph, publisher, 2 * TS_NS, truth)
     jump = -AIRFRAME.arm_length / AIRFRAME.inertia[0] * 0.4 * AIRFRAME.weight / 4 * 0.01
     assert truth[-1].twist.twist.angular.x == pytest.approx(jump, rel=2e-3)
-    ros_graph.spin_until(lambda: status and diagnostics_to_key_values(
+    ros_graph.spin_until(lambda: status and key_values_from_msg(
         status[-1], 'sim').get('motor_loss') == '0,0.4,0,0', 5.0, 'status with the loss')
 
 
@@ -215,7 +215,7 @@ def test_the_step_at_end_time_is_the_last_one_until_the_end_moves(ros_graph):
         _command(ros_graph, publisher, k * TS_NS, truth)
     # Step 3 is out; its command and a wait far beyond the step timeout step nothing (the
     # sim keeps republishing step 3 for late joiners).
-    publisher.publish(joint_state_from_speeds(3 * TS_NS * 1e-9, HOVER))
+    publisher.publish(motor_speeds_to_msg(3 * TS_NS * 1e-9, HOVER))
     count = len(truth)
     ros_graph.spin_for(1.0)
     assert len(truth) > count and {_step_ns(m) for m in truth[count:]} == {3 * TS_NS}
@@ -228,9 +228,9 @@ def test_realtime_mode_paces_steps_by_the_wall_clock(ros_graph):
     clock = ros_graph.collect('/clock', Clock)
     _start_sim(ros_graph, mode='realtime')
     ros_graph.spin_until(lambda: clock, 15.0, 'first clock')
-    first = stamp_nanoseconds(clock[-1].clock)
+    first = nanoseconds_from_msg(clock[-1].clock)
     ros_graph.spin_for(1.0)
-    advanced = (stamp_nanoseconds(clock[-1].clock) - first) * 1e-9
+    advanced = (nanoseconds_from_msg(clock[-1].clock) - first) * 1e-9
     # Paced: neither stalled (lockstep without commands: 0) nor free-running (>> 1). The
     # lower bound is loose because a loaded machine makes the sim skip late steps.
     assert 0.3 < advanced < 1.3, advanced
@@ -256,7 +256,7 @@ def test_camera_publishes_mono8_images_and_intrinsics_at_its_period(ros_graph):
     assert image.header.frame_id == info.header.frame_id == 'camera'
     assert info.header.stamp == image.header.stamp
     assert list(info.k) == pytest.approx([40.0, 0.0, 39.5, 0.0, 40.0, 29.5, 0.0, 0.0, 1.0])
-    pixels = array_from_image(image)
+    pixels = image_from_msg(image)
     # Over the park: free ground, obstacles and people are all in view.
     assert (pixels < 110).any() and (pixels >= 195).any()
     assert ((pixels >= 110) & (pixels < 195)).mean() > 0.3
@@ -274,9 +274,9 @@ def test_touchdown_is_reported_on_status_and_the_vehicle_rests_on_the_ground(ros
         _command(ros_graph, publisher, k * TS_NS, truth)
     assert min(m.pose.pose.position.z for m in truth) >= 0.0
     assert truth[-1].pose.pose.position.z == 0.0
-    ros_graph.spin_until(lambda: status and diagnostics_to_key_values(
+    ros_graph.spin_until(lambda: status and key_values_from_msg(
         status[-1], 'sim').get('touchdown') == 'True', 5.0, 'touchdown on status')
-    values = diagnostics_to_key_values(status[-1], 'sim')
+    values = key_values_from_msg(status[-1], 'sim')
     assert values['on_ground'] == 'True'
     assert float(values['touchdown_speed']) == pytest.approx(-math.sqrt(2 * AIRFRAME.gravity),
                                                              rel=5e-3)
@@ -342,7 +342,7 @@ def test_a_scheduled_fault_is_announced_on_status_at_the_step_it_takes_effect(ro
     ros_graph.spin_for(0.3)
     losses = {}
     for msg in status:
-        values = diagnostics_to_key_values(msg, 'sim')
+        values = key_values_from_msg(msg, 'sim')
         losses.setdefault(round(float(values['t']), 3), values['motor_loss'])
     # The fault acts from t = 0.05 on, so step 0.06 is the first output it shaped: the
     # status goes out then, 10 s before the next periodic one.

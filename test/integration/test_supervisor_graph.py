@@ -28,8 +28,8 @@ from visualization_msgs.msg import Marker, MarkerArray
 from quadftc_ros.core.airframe import load_airframe, load_node_parameters
 from quadftc_ros.core.supervisor import SupervisorConfig
 from quadftc_ros.core.world import load_world
-from quadftc_ros.nodes import conversions as conv
-from quadftc_ros.nodes.conversions import state_from_odometry, time_from_stamp
+from quadftc_ros.nodes import msgs as conv
+from quadftc_ros.nodes.msgs import state_from_msg, time_from_msg
 
 DEEP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000,
                       reliability=ReliabilityPolicy.RELIABLE)
@@ -102,7 +102,7 @@ def test_moderate_fault_mid_mission_lands_at_a_clear_site(ros_graph):
     assert float(world.clearance(*site, 'person')) >= (
         config.landing_site.required_person_clearance - 0.15)
     # Landed on it (truth), and the motors were stopped afterwards.
-    final = state_from_odometry(truth[-1])[1]
+    final = state_from_msg(truth[-1])[1]
     assert final[2] < 0.01
     print(f'site {site}, touchdown {final[:2]}, error {np.hypot(*(final[:2] - site)):.3f} m')
     assert np.hypot(*(final[:2] - site)) < 0.3
@@ -125,14 +125,14 @@ def test_killing_the_ekf_gives_failsafe_within_0_2_s_of_sim_time(ros_graph):
     clock = ros_graph.collect('/clock', Clock, DEEP_QOS)
     # A short lockstep wait so that the dead ekf's 0.2 s of sim time pass in 4 s of wall time.
     procs = _start(ros_graph, {'step_timeout': 0.2})
-    ros_graph.spin_until(lambda: odom and time_from_stamp(odom[-1].header.stamp) > 2.0,
+    ros_graph.spin_until(lambda: odom and time_from_msg(odom[-1].header.stamp) > 2.0,
                          timeout_s=300.0, what='2 s of flight')
     ros_graph.group.expected_exit.add('ekf')
     os.killpg(procs['ekf'].popen.pid, signal.SIGKILL)
     ros_graph.spin_until(lambda: any(m.data.startswith('FAILSAFE') for m in modes),
                          timeout_s=120.0, what='FAILSAFE on /aela/mode')
-    t_noticed = time_from_stamp(clock[-1].clock)
-    t_last_odom = max(time_from_stamp(m.header.stamp) for m in odom)
+    t_noticed = time_from_msg(clock[-1].clock)
+    t_last_odom = max(time_from_msg(m.header.stamp) for m in odom)
     failsafe = next(m.data for m in modes if m.data.startswith('FAILSAFE'))
     # odom stops first; the controllers downstream stop within a step of it, and when the
     # kill falls between odom(k) and motor_command(k) the command is the first to be 0.2 s
@@ -151,7 +151,7 @@ def test_land_service_orders_an_emergency_landing(ros_graph):
     modes = ros_graph.collect('/aela/mode', String, MODE_QOS)
     odom = ros_graph.collect('/ekf/odom', Odometry, DEEP_QOS)
     _start(ros_graph)
-    ros_graph.spin_until(lambda: odom and time_from_stamp(odom[-1].header.stamp) > 1.0,
+    ros_graph.spin_until(lambda: odom and time_from_msg(odom[-1].header.stamp) > 1.0,
                          timeout_s=300.0, what='1 s of flight')
     response = ros_graph.call(Trigger, '/aela/land')
     assert response.success, response.message
@@ -182,7 +182,7 @@ def test_complete_loss_mid_mission_lands_on_three_rotors_at_the_site(ros_graph):
     assert sequence[:2] == ['NOMINAL', 'FAULT_DETECTED'] and sequence[-2:] == [
         'EMERGENCY_LANDING', 'LANDED'], text
     site = _landing_site(text)
-    states = [state_from_odometry(m) for m in truth]
+    states = [state_from_msg(m) for m in truth]
     t = np.array([s[0] for s in states])
     z = np.array([s[1][2] for s in states])
     tilt = np.array([math.degrees(math.acos(max(-1.0, min(1.0, 1.0 - 2.0 * (q[1]**2 + q[2]**2)))))
@@ -238,12 +238,12 @@ def test_no_free_site_in_view_searches_and_lands_on_the_ground_not_on_the_slab(r
     assert 'found after' in landing and 'LAST RESORT' not in landing, text
     site = _landing_site(text)
     slab = load_world(world).shapes[0]
-    final = state_from_odometry(truth[-1])[1]
+    final = state_from_msg(truth[-1])[1]
     clearance = float(slab.distance(final[0], final[1]))
     print(f'site {site}, touchdown {final}, {clearance:.2f} m from the slab')
     # On the ground beside the slab (not on its top at 1 m), clear of it, at the site.
     assert final[2] < 0.01 and clearance >= load_airframe().body_radius
     assert np.hypot(*(final[:2] - site)) < 0.3
-    values = [conv.diagnostics_to_key_values(m, 'sim') for m in status]
+    values = [conv.key_values_from_msg(m, 'sim') for m in status]
     values = [v for v in values if 'collision' in v]
     assert values and all(v['collision'] == '' and v['crashed'] == 'False' for v in values)

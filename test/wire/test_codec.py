@@ -43,7 +43,7 @@ from quadftc_ros.core.types import (
     Setpoint,
     Wrench,
 )
-from quadftc_ros.nodes import conversions as conv
+from quadftc_ros.nodes import msgs as conv
 from quadftc_ros.wire import names
 
 STORE = get_typestore(Stores.ROS2_JAZZY)
@@ -285,7 +285,7 @@ def test_reader_decodes_strings_as_rclpy_does():
             assert repr(text) in str(wire_error.value)
             continue
         assert_same(wire.point_from_msg(data),
-                    (conv.time_from_stamp(typed.header.stamp), np.array([1.0, 2.0, 3.0])))
+                    (conv.time_from_msg(typed.header.stamp), np.array([1.0, 2.0, 3.0])))
 
 
 def test_reader_rejects_another_encapsulation():
@@ -301,18 +301,18 @@ def test_reader_rejects_another_encapsulation():
 def test_stamp_and_frame_of_any_header_first_message(seed):
     rng = np.random.default_rng(seed)
     t = _t(rng)
-    messages = [conv.point_stamped(t, _vec(rng), frame_id=_frame(rng)),
+    messages = [conv.position_to_msg(t, _vec(rng), frame_id=_frame(rng)),
                 conv.wrench_to_msg(_wrench(rng), frame_id=_frame(rng)),
-                conv.joint_state_from_speeds(t, _vec(rng, 4)),
-                conv.fault_estimate_to_diagnostics(_fault(rng))]
+                conv.motor_speeds_to_msg(t, _vec(rng, 4)),
+                conv.fault_estimate_to_msg(_fault(rng))]
     for msg in messages:
         data = serialize_message(msg)
-        assert wire.stamp_ns(data) == conv.stamp_nanoseconds(msg.header.stamp)
+        assert wire.stamp_ns(data) == conv.nanoseconds_from_msg(msg.header.stamp)
         assert wire.frame_id(data) == msg.header.frame_id
-        assert wire.step_from_stamp_ns(wire.stamp_ns(data), 0.01) == conv.step_from_stamp(
+        assert wire.step_from_stamp_ns(wire.stamp_ns(data), 0.01) == conv.step_from_msg(
             msg.header.stamp, 0.01)
-    clock = Clock(clock=conv.stamp_from_time(t))
-    assert wire.stamp_ns(serialize_message(clock)) == conv.stamp_nanoseconds(clock.clock)
+    clock = Clock(clock=conv.time_to_msg(t))
+    assert wire.stamp_ns(serialize_message(clock)) == conv.nanoseconds_from_msg(clock.clock)
 
 
 # --- encoders: bytes ------------------------------------------------------------------------
@@ -321,10 +321,10 @@ def test_stamp_and_frame_of_any_header_first_message(seed):
 def test_odometry_bytes(seed):
     est = _estimate(np.random.default_rng(seed))
     assert_wire_bytes(wire.estimated_state_to_odometry(est),
-                      conv.estimated_state_to_odometry(est))
+                      conv.estimated_state_to_msg(est))
     bare = dataclasses.replace(est, pose_covariance=None, twist_covariance=None)
     assert_wire_bytes(wire.estimated_state_to_odometry(bare),
-                      conv.estimated_state_to_odometry(bare))
+                      conv.estimated_state_to_msg(bare))
 
 
 @pytest.mark.parametrize('seed', SEEDS)
@@ -332,10 +332,10 @@ def test_joint_state_bytes(seed):
     rng = np.random.default_rng(seed)
     t, speeds = _t(rng), rng.uniform(0, 900, 4)
     assert_wire_bytes(wire.joint_state_from_speeds(t, speeds),
-                      conv.joint_state_from_speeds(t, speeds))
+                      conv.motor_speeds_to_msg(t, speeds))
     names = [_frame(rng) for _ in range(3)]
     assert_wire_bytes(wire.joint_state_from_speeds(t, speeds[:3], names),
-                      conv.joint_state_from_speeds(t, speeds[:3], names))
+                      conv.motor_speeds_to_msg(t, speeds[:3], names))
 
 
 @pytest.mark.parametrize('seed', SEEDS)
@@ -361,7 +361,7 @@ def test_rate_and_attitude_setpoint_bytes(seed):
 @pytest.mark.parametrize('seed', SEEDS)
 def test_trajectory_bytes(seed):
     sp = _setpoint(np.random.default_rng(seed))
-    assert_wire_bytes(wire.setpoint_to_trajectory(sp), conv.setpoint_to_trajectory(sp))
+    assert_wire_bytes(wire.setpoint_to_trajectory(sp), conv.setpoint_to_msg(sp))
 
 
 @pytest.mark.parametrize('seed', SEEDS)
@@ -373,9 +373,9 @@ def test_fault_status_bytes(seed):
     fault.effectiveness[1] = 0.9
     hardware_id = _frame(rng)
     assert_wire_bytes(wire.fault_estimate_to_diagnostics(fault),
-                      conv.fault_estimate_to_diagnostics(fault))
+                      conv.fault_estimate_to_msg(fault))
     assert_wire_bytes(wire.fault_estimate_to_diagnostics(fault, hardware_id),
-                      conv.fault_estimate_to_diagnostics(fault, hardware_id))
+                      conv.fault_estimate_to_msg(fault, hardware_id))
 
 
 def _key_values(rng: np.random.Generator) -> dict:
@@ -391,19 +391,19 @@ def test_key_value_status_bytes(seed):
     for hardware_id in ('', _frame(rng)):
         args = (_t(rng), _frame(rng), int(rng.integers(0, 4)), _frame(rng), _key_values(rng))
         assert_wire_bytes(wire.key_values_to_diagnostics(*args, hardware_id=hardware_id),
-                          conv.key_values_to_diagnostics(*args, hardware_id=hardware_id))
+                          conv.key_values_to_msg(*args, hardware_id=hardware_id))
 
 
 @pytest.mark.parametrize('seed', SEEDS)
 def test_key_values_decode_like_the_conversion(seed):
     rng = np.random.default_rng(seed)
-    msg = conv.fault_estimate_to_diagnostics(_fault(rng), _frame(rng))
-    wanted = conv.key_values_to_diagnostics(_t(rng), 'node: inputs', 1, 'x', _key_values(rng))
+    msg = conv.fault_estimate_to_msg(_fault(rng), _frame(rng))
+    wanted = conv.key_values_to_msg(_t(rng), 'node: inputs', 1, 'x', _key_values(rng))
     msg.status.insert(int(rng.integers(5)), wanted.status[0])
     data = serialize_message(msg)
     for name in ('node: inputs', 'motor_3', 'absent'):
         assert wire.diagnostics_to_key_values(data, name) == \
-            conv.diagnostics_to_key_values(msg, name)
+            conv.key_values_from_msg(msg, name)
     with pytest.raises(wire.MessageError):
         wire.diagnostics_to_key_values(data[:len(data) // 2], 'node: inputs')
 
@@ -436,34 +436,34 @@ def test_sim_output_bytes_after_each_fill(seed):
 def test_odometry_decodes_like_the_conversion(seed, prefixed_frames):
     rng = np.random.default_rng(seed)
     prefixed_frames(rng)
-    msg = conv.estimated_state_to_odometry(_estimate(rng))  # in FRAMES' (prefixed) frames
+    msg = conv.estimated_state_to_msg(_estimate(rng))  # in FRAMES' (prefixed) frames
     _assert_decodes_like_conversion(wire.odometry_to_estimated_state,
-                                    conv.odometry_to_estimated_state, msg)
+                                    conv.estimated_state_from_msg, msg)
     msg.pose.pose.orientation.x *= 3.0  # not normalised
     msg.twist.twist.linear.y = NAN  # invalid, not an error
     _assert_decodes_like_conversion(wire.odometry_to_estimated_state,
-                                    conv.odometry_to_estimated_state, msg)
+                                    conv.estimated_state_from_msg, msg)
     assert not wire.odometry_to_estimated_state(serialize_message(msg)).valid
 
 
 @pytest.mark.parametrize('quaternion', [(0.0, 0.0, 0.0, 0.0), (NAN, 0.0, 0.0, 1.0),
                                         (INF, 0.0, 0.0, 0.0), (1e-10, 0.0, 0.0, 0.0)])
 def test_odometry_with_a_bad_quaternion_is_an_error(quaternion):
-    msg = conv.estimated_state_to_odometry(_estimate(np.random.default_rng(0)))
+    msg = conv.estimated_state_to_msg(_estimate(np.random.default_rng(0)))
     o = msg.pose.pose.orientation
     o.w, o.x, o.y, o.z = quaternion
-    _assert_same_error(wire.odometry_to_estimated_state, conv.odometry_to_estimated_state,
+    _assert_same_error(wire.odometry_to_estimated_state, conv.estimated_state_from_msg,
                        msg, 'quaternion')
 
 
 def _sensor_messages(rng: np.random.Generator, speeds=None):
     """The sim's four sensor messages, in FRAMES' frames (motor speeds: any frame)."""
     sample = _sample(rng)
-    imu = conv.imu_from_sample(sample, *rng.uniform(0, 1e-2, 3))
-    position = conv.point_stamped(sample.t, sample.position)
-    velocity = conv.vector3_stamped(sample.t, sample.velocity)
-    motors = conv.joint_state_from_speeds(sample.t, sample.rotor_speeds if speeds is None
-                                          else speeds)
+    imu = conv.imu_to_msg(sample, *rng.uniform(0, 1e-2, 3))
+    position = conv.position_to_msg(sample.t, sample.position)
+    velocity = conv.velocity_to_msg(sample.t, sample.velocity)
+    motors = conv.motor_speeds_to_msg(sample.t, sample.rotor_speeds if speeds is None
+                                      else speeds)
     motors.header.frame_id = _frame(rng)  # no frame is defined for rotor speeds: unchecked
     return imu, position, velocity, motors
 
@@ -519,20 +519,20 @@ def test_sensor_sample_with_wrong_motor_names_is_an_error():
 @pytest.mark.parametrize('seed', SEEDS)
 def test_motor_speeds_decode_like_the_conversion(seed):
     rng = np.random.default_rng(seed)
-    msg = conv.joint_state_from_speeds(_t(rng), rng.uniform(0, 900, 4))
+    msg = conv.motor_speeds_to_msg(_t(rng), rng.uniform(0, 900, 4))
     msg.header.frame_id = _frame(rng)
     _assert_decodes_like_conversion(wire.speeds_from_joint_state,
-                                    conv.speeds_from_joint_state, msg)
+                                    conv.motor_speeds_from_msg, msg)
     order = rng.permutation(4)
     msg.name = [msg.name[i] for i in order] + ['extra']  # reordered, one more joint
     msg.velocity = [msg.velocity[i] for i in order] + [1.0]
     msg.position = [0.5] * 5
     _assert_decodes_like_conversion(wire.speeds_from_joint_state,
-                                    conv.speeds_from_joint_state, msg)
+                                    conv.motor_speeds_from_msg, msg)
     names = [_frame(rng) + str(i) for i in range(3)]
-    custom = conv.joint_state_from_speeds(_t(rng), rng.uniform(0, 900, 3), names)
+    custom = conv.motor_speeds_to_msg(_t(rng), rng.uniform(0, 900, 3), names)
     _assert_decodes_like_conversion(lambda d: wire.speeds_from_joint_state(d, names),
-                                    lambda m: conv.speeds_from_joint_state(m, names), custom)
+                                    lambda m: conv.motor_speeds_from_msg(m, names), custom)
 
 
 @pytest.mark.parametrize(('change', 'match'), [
@@ -543,9 +543,9 @@ def test_motor_speeds_decode_like_the_conversion(seed):
     (lambda m: m.velocity.__setitem__(0, -INF), 'non-finite'),
 ])
 def test_bad_motor_speeds_are_an_error(change, match):
-    msg = conv.joint_state_from_speeds(0.5, [300.0, 310.0, 320.0, 330.0])
+    msg = conv.motor_speeds_to_msg(0.5, [300.0, 310.0, 320.0, 330.0])
     change(msg)
-    _assert_same_error(wire.speeds_from_joint_state, conv.speeds_from_joint_state, msg, match)
+    _assert_same_error(wire.speeds_from_joint_state, conv.motor_speeds_from_msg, msg, match)
 
 
 @pytest.mark.parametrize('seed', SEEDS)
@@ -620,23 +620,23 @@ def test_bad_attitude_setpoints_are_an_error(change, match):
 def test_trajectory_decodes_like_the_conversion(seed, prefixed_frames):
     rng = np.random.default_rng(seed)
     prefixed_frames(rng)
-    msg = conv.setpoint_to_trajectory(_setpoint(rng))
-    _assert_decodes_like_conversion(wire.trajectory_to_setpoint, conv.trajectory_to_setpoint,
+    msg = conv.setpoint_to_msg(_setpoint(rng))
+    _assert_decodes_like_conversion(wire.trajectory_to_setpoint, conv.setpoint_from_msg,
                                     msg)
-    second = conv.setpoint_to_trajectory(_setpoint(rng)).points[0]
+    second = conv.setpoint_to_msg(_setpoint(rng)).points[0]
     msg.points.append(second)  # only the first point counts
     msg.joint_names = ['base_link', _frame(rng), 'flags/yaw_enabled']  # generic names parse
-    _assert_decodes_like_conversion(wire.trajectory_to_setpoint, conv.trajectory_to_setpoint,
+    _assert_decodes_like_conversion(wire.trajectory_to_setpoint, conv.setpoint_from_msg,
                                     msg)
     point = msg.points[0]
     point.transforms, point.velocities, point.accelerations = point.transforms[:1], [], []
-    _assert_decodes_like_conversion(wire.trajectory_to_setpoint, conv.trajectory_to_setpoint,
+    _assert_decodes_like_conversion(wire.trajectory_to_setpoint, conv.setpoint_from_msg,
                                     msg)
 
 
 def _trajectory() -> MultiDOFJointTrajectory:
-    return conv.setpoint_to_trajectory(Setpoint(t=1.0, position=np.array([1.0, 2.0, 3.0]),
-                                                velocity=np.array([0.1, 0.0, 0.0]), yaw=0.3))
+    return conv.setpoint_to_msg(Setpoint(t=1.0, position=np.array([1.0, 2.0, 3.0]),
+                                         velocity=np.array([0.1, 0.0, 0.0]), yaw=0.3))
 
 
 def _set_nan_rotation(msg: MultiDOFJointTrajectory) -> None:
@@ -657,7 +657,7 @@ def _set_nan_rotation(msg: MultiDOFJointTrajectory) -> None:
 def test_bad_trajectories_are_an_error(change, match):
     msg = _trajectory()
     change(msg)
-    _assert_same_error(wire.trajectory_to_setpoint, conv.trajectory_to_setpoint, msg, match)
+    _assert_same_error(wire.trajectory_to_setpoint, conv.setpoint_from_msg, msg, match)
 
 
 def test_a_bare_trajectory_point_decodes_like_the_conversion():
@@ -665,36 +665,36 @@ def test_a_bare_trajectory_point_decodes_like_the_conversion():
     msg = MultiDOFJointTrajectory(joint_names=list(conv.SETPOINT_JOINTS))
     msg.header.frame_id = 'map'
     msg.points = [MultiDOFJointTrajectoryPoint(transforms=[Transform()])]
-    _assert_decodes_like_conversion(wire.trajectory_to_setpoint, conv.trajectory_to_setpoint,
+    _assert_decodes_like_conversion(wire.trajectory_to_setpoint, conv.setpoint_from_msg,
                                     msg)
     msg.points[0].velocities = [Twist()]
-    _assert_decodes_like_conversion(wire.trajectory_to_setpoint, conv.trajectory_to_setpoint,
+    _assert_decodes_like_conversion(wire.trajectory_to_setpoint, conv.setpoint_from_msg,
                                     msg)
 
 
 @pytest.mark.parametrize('seed', SEEDS)
 def test_fault_status_decodes_like_the_conversion(seed):
     rng = np.random.default_rng(seed)
-    msg = conv.fault_estimate_to_diagnostics(_fault(rng), _frame(rng))
+    msg = conv.fault_estimate_to_msg(_fault(rng), _frame(rng))
     msg.header.frame_id = _frame(rng)
     _assert_decodes_like_conversion(wire.diagnostics_to_fault_estimate,
-                                    conv.diagnostics_to_fault_estimate, msg)
+                                    conv.fault_estimate_from_msg, msg)
     msg.status.insert(int(rng.integers(5)), DiagnosticStatus(name='other', message='x'))
     msg.status[2].values = [kv for kv in msg.status[2].values if kv.key != 'effectiveness']
     msg.status[3].values.append(KeyValue(key='effectiveness', value=' 7e-1 '))  # later wins
     msg.status[4].values.append(KeyValue(key='effectiveness', value='-3'))  # clipped to 0
     _assert_decodes_like_conversion(wire.diagnostics_to_fault_estimate,
-                                    conv.diagnostics_to_fault_estimate, msg)
+                                    conv.fault_estimate_from_msg, msg)
     msg.status[1].name = 'motor_1'  # counted twice, motor_2 never set: no error either way
     _assert_decodes_like_conversion(wire.diagnostics_to_fault_estimate,
-                                    conv.diagnostics_to_fault_estimate, msg)
+                                    conv.fault_estimate_from_msg, msg)
 
 
 def _fault_msg() -> DiagnosticArray:
     fault = FaultEstimate(t=10.01)
     fault.detected[1] = True
     fault.detected_at[1] = 10.01
-    return conv.fault_estimate_to_diagnostics(fault)
+    return conv.fault_estimate_to_msg(fault)
 
 
 def _set_value(key: str, text: str):
@@ -717,7 +717,7 @@ def _set_value(key: str, text: str):
 def test_bad_fault_statuses_are_an_error(change, match):
     msg = _fault_msg()
     change(msg)
-    _assert_same_error(wire.diagnostics_to_fault_estimate, conv.diagnostics_to_fault_estimate,
+    _assert_same_error(wire.diagnostics_to_fault_estimate, conv.fault_estimate_from_msg,
                        msg, match)
 
 
@@ -740,18 +740,18 @@ def test_a_non_finite_wrench_is_an_error(field, value):
 # --- frames ---------------------------------------------------------------------------------
 
 def _odometry_msg() -> Odometry:
-    return conv.estimated_state_to_odometry(_estimate(np.random.default_rng(11)))
+    return conv.estimated_state_to_msg(_estimate(np.random.default_rng(11)))
 
 
 # kind -> wire decoder, conversion, a good message in FRAMES' frames
 FRAMED = {
-    'odometry': (wire.odometry_to_estimated_state, conv.odometry_to_estimated_state,
+    'odometry': (wire.odometry_to_estimated_state, conv.estimated_state_from_msg,
                  _odometry_msg),
     'rate setpoint': (wire.rate_setpoint_from_msg, conv.rate_setpoint_from_msg, _rate_msg),
     'attitude setpoint': (wire.attitude_setpoint_from_msg, conv.attitude_setpoint_from_msg,
                           lambda: conv.attitude_setpoint_to_msg(AttitudeSetpoint(
                               t=1.0, euler=np.array([0.1, 0.2, 0.3]), thrust=15.0))),
-    'setpoint': (wire.trajectory_to_setpoint, conv.trajectory_to_setpoint, _trajectory),
+    'setpoint': (wire.trajectory_to_setpoint, conv.setpoint_from_msg, _trajectory),
     'wrench': (wire.wrench_from_msg, conv.wrench_from_msg,
                lambda: conv.wrench_to_msg(Wrench(t=1.0, thrust=15.0, torque=np.zeros(3)))),
 }
@@ -777,11 +777,11 @@ def test_every_framed_kind_has_a_rep103_frame_and_its_encoders_write_it():
         _wrench(rng)
     written = {
         'odometry': (wire.estimated_state_to_odometry(_estimate(rng)),
-                     conv.estimated_state_to_odometry(_estimate(rng))),
+                     conv.estimated_state_to_msg(_estimate(rng))),
         'rate setpoint': (wire.rate_setpoint_to_msg(rate), conv.rate_setpoint_to_msg(rate)),
         'attitude setpoint': (wire.attitude_setpoint_to_msg(attitude),
                               conv.attitude_setpoint_to_msg(attitude)),
-        'setpoint': (wire.setpoint_to_trajectory(sp), conv.setpoint_to_trajectory(sp)),
+        'setpoint': (wire.setpoint_to_trajectory(sp), conv.setpoint_to_msg(sp)),
         'wrench': (wire.wrench_to_msg(wrench), conv.wrench_to_msg(wrench)),
     }
     sample = _sample(rng)
@@ -815,10 +815,10 @@ def test_a_message_in_another_frame_is_the_same_error_in_both_decoders(kind, bad
 def test_odometry_with_another_child_frame_is_the_same_error_in_both_decoders(bad):
     msg = _odometry_msg()
     msg.child_frame_id = bad
-    _assert_same_error(wire.odometry_to_estimated_state, conv.odometry_to_estimated_state,
+    _assert_same_error(wire.odometry_to_estimated_state, conv.estimated_state_from_msg,
                        msg, _frame_match('odometry', 'child_frame_id', bad, 'base_link'))
     msg.header.frame_id = 'spoof'  # the header's frame is checked first
-    _assert_same_error(wire.odometry_to_estimated_state, conv.odometry_to_estimated_state,
+    _assert_same_error(wire.odometry_to_estimated_state, conv.estimated_state_from_msg,
                        msg, _frame_match('odometry', 'frame_id', 'spoof', 'map'))
 
 
@@ -832,12 +832,12 @@ def test_the_frame_is_checked_before_the_rest_of_the_message():
     trajectory = _trajectory()
     trajectory.header.frame_id = 'spoof'
     trajectory.joint_names = ['body']
-    _assert_same_error(wire.trajectory_to_setpoint, conv.trajectory_to_setpoint, trajectory,
+    _assert_same_error(wire.trajectory_to_setpoint, conv.setpoint_from_msg, trajectory,
                        'wrong frame')
     odometry = _odometry_msg()
     odometry.child_frame_id = 'spoof'
     odometry.pose.pose.orientation.w = NAN
-    _assert_same_error(wire.odometry_to_estimated_state, conv.odometry_to_estimated_state,
+    _assert_same_error(wire.odometry_to_estimated_state, conv.estimated_state_from_msg,
                        odometry, 'child_frame_id')
 
 
@@ -894,14 +894,14 @@ def test_sensor_frames_are_checked_in_one_order_in_both_decoders():
 
 
 def test_motor_speeds_and_fault_statuses_have_no_frame_to_check():
-    speeds = conv.joint_state_from_speeds(1.0, [1.0, 2.0, 3.0, 4.0])
+    speeds = conv.motor_speeds_to_msg(1.0, [1.0, 2.0, 3.0, 4.0])
     speeds.header.frame_id = 'spoof'
-    _assert_decodes_like_conversion(wire.speeds_from_joint_state, conv.speeds_from_joint_state,
+    _assert_decodes_like_conversion(wire.speeds_from_joint_state, conv.motor_speeds_from_msg,
                                     speeds)
     status = _fault_msg()
     status.header.frame_id = 'spoof'
     _assert_decodes_like_conversion(wire.diagnostics_to_fault_estimate,
-                                    conv.diagnostics_to_fault_estimate, status)
+                                    conv.fault_estimate_from_msg, status)
 
 
 def test_a_frame_checked_input_keeps_its_bytes_and_drops_another_frame():
@@ -931,12 +931,12 @@ def test_tf_prefixed_frames_and_a_changed_table_apply_to_both_paths(monkeypatch)
     with pytest.raises(wire.MessageError, match=match):
         wire.trajectory_to_setpoint(plain)
     with pytest.raises(wire.MessageError, match=match):
-        conv.trajectory_to_setpoint(_typed(plain, MultiDOFJointTrajectory))
+        conv.setpoint_from_msg(_typed(plain, MultiDOFJointTrajectory))
     sp = _setpoint(np.random.default_rng(16))
-    assert_wire_bytes(wire.setpoint_to_trajectory(sp), conv.setpoint_to_trajectory(sp))
+    assert_wire_bytes(wire.setpoint_to_trajectory(sp), conv.setpoint_to_msg(sp))
     assert wire.frame_id(wire.setpoint_to_trajectory(sp)) == 'uav1/map'
     assert_same(wire.trajectory_to_setpoint(wire.setpoint_to_trajectory(sp)),
-                conv.trajectory_to_setpoint(conv.setpoint_to_trajectory(sp)))
+                conv.setpoint_from_msg(conv.setpoint_to_msg(sp)))
 
 
 # --- round trips and malformed bytes --------------------------------------------------------
@@ -949,11 +949,11 @@ def test_round_trips_equal_the_typed_round_trips(seed):
     t, speeds = _t(rng), rng.uniform(0, 900, 4)
     pairs = [
         (wire.odometry_to_estimated_state(wire.estimated_state_to_odometry(est)),
-         conv.odometry_to_estimated_state(conv.estimated_state_to_odometry(est))),
+         conv.estimated_state_from_msg(conv.estimated_state_to_msg(est))),
         (wire.trajectory_to_setpoint(wire.setpoint_to_trajectory(sp)),
-         conv.trajectory_to_setpoint(conv.setpoint_to_trajectory(sp))),
+         conv.setpoint_from_msg(conv.setpoint_to_msg(sp))),
         (wire.diagnostics_to_fault_estimate(wire.fault_estimate_to_diagnostics(fault)),
-         conv.diagnostics_to_fault_estimate(conv.fault_estimate_to_diagnostics(fault))),
+         conv.fault_estimate_from_msg(conv.fault_estimate_to_msg(fault))),
         (wire.wrench_from_msg(wire.wrench_to_msg(wrench)),
          conv.wrench_from_msg(conv.wrench_to_msg(wrench))),
         (wire.rate_setpoint_from_msg(wire.rate_setpoint_to_msg(rate, False)),
@@ -961,7 +961,7 @@ def test_round_trips_equal_the_typed_round_trips(seed):
         (wire.attitude_setpoint_from_msg(wire.attitude_setpoint_to_msg(attitude)),
          conv.attitude_setpoint_from_msg(conv.attitude_setpoint_to_msg(attitude))),
         (wire.speeds_from_joint_state(wire.joint_state_from_speeds(t, speeds)),
-         conv.speeds_from_joint_state(conv.joint_state_from_speeds(t, speeds))),
+         conv.motor_speeds_from_msg(conv.motor_speeds_to_msg(t, speeds))),
     ]
     for got, want in pairs:
         assert_same(got, want)
@@ -1030,7 +1030,7 @@ def test_fault_status_with_extra_keys_matches_the_typed_message():
 
     from quadftc_ros import wire
     from quadftc_ros.core.types import FaultEstimate
-    from quadftc_ros.nodes import conversions as conv
+    from quadftc_ros.nodes import msgs as conv
 
     fault = FaultEstimate(t=1.23)
     fault.detected[1] = True
@@ -1038,7 +1038,7 @@ def test_fault_status_with_extra_keys_matches_the_typed_message():
     fault.detected_at[1] = 1.2
     extra = (('timing', 'gap 2 steps'), ('timing_skips', '7'))
     data = wire.fault_estimate_to_diagnostics(fault, extra=extra)
-    assert deserialize_message(data, DiagnosticArray) == conv.fault_estimate_to_diagnostics(
+    assert deserialize_message(data, DiagnosticArray) == conv.fault_estimate_to_msg(
         fault, extra=extra)
     decoded = wire.diagnostics_to_fault_estimate(data)
     np.testing.assert_array_equal(decoded.effectiveness, fault.effectiveness)

@@ -27,12 +27,12 @@ from quadftc_ros.core.attitude_control import AttitudeControlConfig, AttitudeCon
 from quadftc_ros.core.complete_loss import (
     CompleteLossConfig,
     ThreeRotorController,
-    rate_loop_and_mix,
 )
 from quadftc_ros.core.frames import euler_from_quat, euler_rates_from_body_rates
 from quadftc_ros.core.mixer import Mixer, MixerConfig
 from quadftc_ros.core.position_control import PositionControlConfig, PositionController
 from quadftc_ros.core.rate_control import make_rate_controller
+from quadftc_ros.core.rate_loop import rate_loop_and_mix
 from quadftc_ros.core.simulator import SimConfig, Simulator
 from quadftc_ros.core.trim import hold_setpoint, trim_attitude_setpoint, trim_rate_setpoint
 from quadftc_ros.core.types import (

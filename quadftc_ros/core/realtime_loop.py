@@ -40,7 +40,7 @@ from typing import Any
 import numpy as np
 
 from quadftc_ros.core.closed_loop import ClosedLoop, OracleFaultDetector
-from quadftc_ros.core.complete_loss import rate_loop_and_mix
+from quadftc_ros.core.rate_loop import rate_loop_and_mix
 from quadftc_ros.core.simulator import SimConfig
 from quadftc_ros.core.step_sync import ReadyStep, StepSync
 from quadftc_ros.core.transport_faults import TransportChannel, TransportFaultConfig

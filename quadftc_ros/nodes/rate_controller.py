@@ -17,7 +17,6 @@ from quadftc_ros import wire
 from quadftc_ros.core.complete_loss import (
     CompleteLossConfig,
     ThreeRotorController,
-    rate_loop_and_mix,
 )
 from quadftc_ros.core.mixer import Mixer, MixerConfig
 from quadftc_ros.core.rate_control import (
@@ -25,6 +24,7 @@ from quadftc_ros.core.rate_control import (
     REFERENCE_MODELS,
     make_rate_controller,
 )
+from quadftc_ros.core.rate_loop import rate_loop_and_mix
 from quadftc_ros.core.types import EstimatedState, FaultEstimate, RateSetpoint
 from quadftc_ros.nodes.common import ParamSpec, run_node
 from quadftc_ros.nodes.control_common import OdomDrivenNode

@@ -40,10 +40,11 @@ sys.path.insert(0, str(ROOT / 'bench'))
 import numpy as np  # noqa: E402
 
 from quadftc_ros.core import compiled  # noqa: E402
-from quadftc_ros.core.airframe import default_config_dir, load_node_parameters  # noqa: E402
+from quadftc_ros.core.airframe import default_config_dir  # noqa: E402
 from quadftc_ros.core.closed_loop import ClosedLoop  # noqa: E402
 from quadftc_ros.core.ekf import Estimator, load_ekf_config  # noqa: E402
 from quadftc_ros.core.fdi import FaultDetector, load_fdi_config  # noqa: E402
+from quadftc_ros.core.param_files import load_node_parameters  # noqa: E402
 from quadftc_ros.core.sensors import SensorNoiseConfig  # noqa: E402
 from quadftc_ros.core.simulator import SimConfig  # noqa: E402
 

@@ -22,15 +22,12 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from quadftc_ros.core.airframe import (  # noqa: E402
-    default_config_dir,
-    load_airframe,
-    load_node_parameters,
-)
+from quadftc_ros.core.airframe import default_config_dir, load_airframe
 from quadftc_ros.core.closed_loop import ClosedLoop, ClosedLoopLog, rms  # noqa: E402
 from quadftc_ros.core.ekf import Estimator, load_ekf_config  # noqa: E402
 from quadftc_ros.core.fdi import FaultDetector, load_fdi_config  # noqa: E402
 from quadftc_ros.core.frames import wrap_angle  # noqa: E402
+from quadftc_ros.core.param_files import load_node_parameters
 from quadftc_ros.core.position_control import WaypointReference  # noqa: E402
 from quadftc_ros.core.sensors import SensorNoiseConfig  # noqa: E402
 from quadftc_ros.core.simulator import FaultEvent, SimConfig  # noqa: E402

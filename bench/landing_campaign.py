@@ -37,16 +37,13 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from quadftc_ros.core.airframe import (  # noqa: E402
-    default_config_dir,
-    load_airframe,
-    load_node_parameters,
-)
+from quadftc_ros.core.airframe import default_config_dir, load_airframe
 from quadftc_ros.core.camera import CameraConfig, DownwardCamera  # noqa: E402
 from quadftc_ros.core.closed_loop import ClosedLoop  # noqa: E402
 from quadftc_ros.core.ekf import Estimator, load_ekf_config  # noqa: E402
 from quadftc_ros.core.fdi import FaultDetector, load_fdi_config  # noqa: E402
 from quadftc_ros.core.landing_site import CameraModel  # noqa: E402
+from quadftc_ros.core.param_files import load_node_parameters
 from quadftc_ros.core.simulator import FaultEvent, SimConfig  # noqa: E402
 from quadftc_ros.core.supervisor import LANDED, Supervisor, SupervisorConfig  # noqa: E402
 from quadftc_ros.core.world import load_world  # noqa: E402

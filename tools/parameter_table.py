@@ -17,7 +17,7 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from quadftc_ros.core import live_limits  # noqa: E402
-from quadftc_ros.core.airframe import load_node_parameters  # noqa: E402
+from quadftc_ros.core.param_files import load_node_parameters  # noqa: E402
 
 DOC = ROOT / 'docs' / 'parameters.md'
 BEGIN = '<!-- BEGIN GENERATED: tools/parameter_table.py -->'

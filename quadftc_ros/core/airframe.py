@@ -7,14 +7,13 @@ every other module works in SI: rotor speeds in [rad/s], thrusts in [N], torques
 from __future__ import annotations
 
 import math
-from collections.abc import Collection
 from dataclasses import dataclass
 from pathlib import Path
 
 import yaml
 
-__all__ = ['Airframe', 'load_airframe', 'default_config_dir', 'load_node_parameters',
-           'read_yaml_mapping', 'RPM_PER_RADPS']
+__all__ = ['Airframe', 'load_airframe', 'default_config_dir', 'read_yaml_mapping',
+           'RPM_PER_RADPS']
 
 #: 1 rad/s expressed in rpm.
 RPM_PER_RADPS = 60.0 / (2.0 * math.pi)
@@ -31,46 +30,6 @@ def default_config_dir() -> Path:
     except Exception:  # noqa: BLE001 - no ament index (plain checkout): fall back below
         pass
     return Path(__file__).resolve().parents[2] / 'config'
-
-
-def load_node_parameters(node: str, path: str | Path | None = None,
-                         known: Collection[str] | None = None) -> dict:
-    """The ``ros__parameters`` of ``/<node>`` in config/<node>.yaml (or ``path``), flat dict.
-
-    The same file the node loads with ``--params-file``, read by the same rules
-    (core/param_files.py): so a headless run and the graph read one set of values, and a
-    file the node would refuse is refused here too. Sections apply as in rcl: ``/**``
-    first, then ``/<node>`` (or ``<node>``, ``/**/<node>``) on top; nested mappings are
-    dotted names.
-
-    Args:
-        node: the node's name (root namespace).
-        path: the file; default config/<node>.yaml.
-        known: the parameter names the node declares; when given, a key of the node's own
-            section outside them is an error naming it (rclpy would silently ignore it).
-
-    Raises:
-        ParamsFileError (a ValueError): the file cannot be read or parsed, is not a mapping,
-            has no section for ``/<node>``, or (with ``known``) names an undeclared key.
-
-    """
-    from quadftc_ros.core.param_files import (
-        ParamsFileError,
-        check_params_files,
-        parameters_for,
-        read_params_file,
-        section_applies,
-    )
-
-    path = Path(path) if path else default_config_dir() / f'{node}.yaml'
-    sections = read_params_file(path)
-    fqn = f'/{node}'
-    if not any(section_applies(key, fqn) for key in sections):
-        raise ParamsFileError(f'{path} has no /{node}: ros__parameters section (sections: '
-                              f'{", ".join(sections)})')
-    if known is not None:
-        check_params_files({str(path): sections}, {fqn: set(known)})
-    return parameters_for(sections, fqn)
 
 
 @dataclass(frozen=True)

@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from quadftc_ros.core.airframe import Airframe, load_node_parameters
+from quadftc_ros.core.airframe import Airframe
 from quadftc_ros.core.attitude_control import AttitudeControlConfig, AttitudeController
 from quadftc_ros.core.complete_loss import (
     CompleteLossConfig,
@@ -30,6 +30,7 @@ from quadftc_ros.core.complete_loss import (
 )
 from quadftc_ros.core.frames import euler_from_quat, euler_rates_from_body_rates
 from quadftc_ros.core.mixer import Mixer, MixerConfig
+from quadftc_ros.core.param_files import load_node_parameters
 from quadftc_ros.core.position_control import PositionControlConfig, PositionController
 from quadftc_ros.core.rate_control import make_rate_controller
 from quadftc_ros.core.rate_loop import rate_loop_and_mix

@@ -45,7 +45,7 @@ from pathlib import Path
 import numpy as np
 from scipy.linalg import inv as scipy_inv
 
-from quadftc_ros.core.airframe import Airframe, load_node_parameters
+from quadftc_ros.core.airframe import Airframe
 from quadftc_ros.core.compiled_ekf import DONE, compiled_step
 from quadftc_ros.core.frames import (
     body_rates_from_euler_rates,
@@ -57,6 +57,7 @@ from quadftc_ros.core.frames import (
     vector_norm,
     wrap_angle,
 )
+from quadftc_ros.core.param_files import load_node_parameters
 from quadftc_ros.core.rotors import allocation_matrix
 from quadftc_ros.core.types import EstimatedState, SensorSample
 

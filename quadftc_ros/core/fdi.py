@@ -60,8 +60,9 @@ from pathlib import Path
 
 import numpy as np
 
-from quadftc_ros.core.airframe import Airframe, load_node_parameters
+from quadftc_ros.core.airframe import Airframe
 from quadftc_ros.core.motors import lag_mean_square
+from quadftc_ros.core.param_files import load_node_parameters
 from quadftc_ros.core.rotors import (
     allocation_matrix,
     thrusts_from_wrench,

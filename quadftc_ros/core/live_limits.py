@@ -36,7 +36,8 @@ from typing import Any
 
 import numpy as np
 
-from quadftc_ros.core.airframe import Airframe, load_airframe, load_node_parameters
+from quadftc_ros.core.airframe import Airframe, load_airframe
+from quadftc_ros.core.param_files import load_node_parameters
 from quadftc_ros.core.sensors import SensorNoiseConfig
 from quadftc_ros.core.world import World, load_world
 

@@ -4,7 +4,7 @@ rcl turns a syntax error, a missing file, a list mixing types (``[0.2, 0, 0, 0]`
 section that is not a mapping into an ``RCLError`` traceback, and silently ignores a section
 no node matches, a misspelt key, or a file that is not a mapping at all. This module checks
 a file first, so that a node (``nodes/common.run_nodes``) or a headless tool
-(``core/airframe.load_node_parameters``) refuses it with one line naming the file and why.
+(``load_node_parameters`` below) refuses it with one line naming the file and why.
 
 A file maps node names (``/sim``, ``sim``, ``/uav1/sim``, wildcards ``/**``, ``/*``,
 ``/**/sim``; namespaces may also nest as mappings) to ``ros__parameters:`` mappings, whose
@@ -20,7 +20,9 @@ from typing import Any
 
 import yaml
 
-__all__ = ['ParamsFileError', 'read_params_file', 'params_file_arguments',
+from quadftc_ros.core.airframe import default_config_dir
+
+__all__ = ['ParamsFileError', 'read_params_file', 'load_node_parameters', 'params_file_arguments',
            'section_applies', 'is_specific', 'parameters_for', 'check_params_files',
            'did_you_mean']
 
@@ -220,3 +222,35 @@ def did_you_mean(name: str, known: Iterable[str]) -> str:
     """' (did you mean 'x'?)' for the closest of ``known``, or ''."""
     close = difflib.get_close_matches(name, list(known), n=1)
     return f' (did you mean {close[0]!r}?)' if close else ''
+
+
+def load_node_parameters(node: str, path: str | Path | None = None,
+                         known: Collection[str] | None = None) -> dict:
+    """The ``ros__parameters`` of ``/<node>`` in config/<node>.yaml (or ``path``), flat dict.
+
+    The same file the node loads with ``--params-file``, read by the same rules
+    (core/param_files.py): so a headless run and the graph read one set of values, and a
+    file the node would refuse is refused here too. Sections apply as in rcl: ``/**``
+    first, then ``/<node>`` (or ``<node>``, ``/**/<node>``) on top; nested mappings are
+    dotted names.
+
+    Args:
+        node: the node's name (root namespace).
+        path: the file; default config/<node>.yaml.
+        known: the parameter names the node declares; when given, a key of the node's own
+            section outside them is an error naming it (rclpy would silently ignore it).
+
+    Raises:
+        ParamsFileError (a ValueError): the file cannot be read or parsed, is not a mapping,
+            has no section for ``/<node>``, or (with ``known``) names an undeclared key.
+
+    """
+    path = Path(path) if path else default_config_dir() / f'{node}.yaml'
+    sections = read_params_file(path)
+    fqn = f'/{node}'
+    if not any(section_applies(key, fqn) for key in sections):
+        raise ParamsFileError(f'{path} has no /{node}: ros__parameters section (sections: '
+                              f'{", ".join(sections)})')
+    if known is not None:
+        check_params_files({str(path): sections}, {fqn: set(known)})
+    return parameters_for(sections, fqn)

@@ -20,7 +20,8 @@ from typing import Any
 
 import yaml
 
-from quadftc_ros.core.airframe import default_config_dir, load_node_parameters
+from quadftc_ros.core.airframe import default_config_dir
+from quadftc_ros.core.param_files import load_node_parameters
 from quadftc_ros.nodes.step_node import STATS_DIR_VARIABLE
 from quadftc_ros.runner.environment import executable_path, graph_environment, isolated_domain
 from quadftc_ros.runner.processes import NodeCrashedError, ProcessGroup

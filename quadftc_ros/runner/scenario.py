@@ -19,7 +19,8 @@ from typing import Any
 
 import yaml
 
-from quadftc_ros.core.airframe import default_config_dir, load_node_parameters
+from quadftc_ros.core.airframe import default_config_dir
+from quadftc_ros.core.param_files import load_node_parameters
 from quadftc_ros.core.rate_control import RATE_CONTROLLERS
 from quadftc_ros.core.sim_session import MODES
 from quadftc_ros.core.types import is_non_negative, is_positive

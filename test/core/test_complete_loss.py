@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from quadftc_ros.core.airframe import load_airframe, load_node_parameters
+from quadftc_ros.core.airframe import load_airframe
 from quadftc_ros.core.closed_loop import ClosedLoop
 from quadftc_ros.core.complete_loss import (
     ARM_DIRECTIONS,
@@ -14,6 +14,7 @@ from quadftc_ros.core.complete_loss import (
     lost_motor,
     primary_axis,
 )
+from quadftc_ros.core.param_files import load_node_parameters
 from quadftc_ros.core.simulator import FaultEvent, SimConfig
 from quadftc_ros.core.types import Setpoint
 

@@ -16,9 +16,10 @@ import numpy as np
 import pytest
 
 from quadftc_ros.core import live_limits as limits
-from quadftc_ros.core.airframe import load_airframe, load_node_parameters
+from quadftc_ros.core.airframe import load_airframe
 from quadftc_ros.core.closed_loop import ClosedLoop
 from quadftc_ros.core.ekf import EkfConfig, Estimator
+from quadftc_ros.core.param_files import load_node_parameters
 from quadftc_ros.core.sensors import SensorNoiseConfig
 from quadftc_ros.core.simulator import FaultEvent, SimConfig
 from quadftc_ros.nodes.common import validate_value

@@ -3,8 +3,9 @@
 import numpy as np
 import pytest
 
-from quadftc_ros.core.airframe import load_airframe, load_node_parameters
+from quadftc_ros.core.airframe import load_airframe
 from quadftc_ros.core.mixer import Mixer, MixerConfig
+from quadftc_ros.core.param_files import load_node_parameters
 from quadftc_ros.core.rotors import wrench_from_thrusts
 from quadftc_ros.core.types import Wrench
 

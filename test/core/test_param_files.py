@@ -4,10 +4,11 @@ from pathlib import Path
 
 import pytest
 
-from quadftc_ros.core.airframe import default_config_dir, load_node_parameters
+from quadftc_ros.core.airframe import default_config_dir
 from quadftc_ros.core.param_files import (
     ParamsFileError,
     check_params_files,
+    load_node_parameters,
     parameters_for,
     params_file_arguments,
     read_params_file,

@@ -5,8 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from quadftc_ros.core.airframe import load_airframe, load_node_parameters
+from quadftc_ros.core.airframe import load_airframe
 from quadftc_ros.core.frames import rotation_matrix_from_euler
+from quadftc_ros.core.param_files import load_node_parameters
 from quadftc_ros.core.position_control import (
     PositionControlConfig,
     PositionController,

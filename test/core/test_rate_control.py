@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from quadftc_ros.core.airframe import load_airframe, load_node_parameters
+from quadftc_ros.core.airframe import load_airframe
+from quadftc_ros.core.param_files import load_node_parameters
 from quadftc_ros.core.pid_rate_control import PidRateConfig, PidRateController
 from quadftc_ros.core.rate_control import (
     AdaptiveNdiConfig,

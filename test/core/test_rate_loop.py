@@ -2,9 +2,10 @@
 
 import numpy as np
 
-from quadftc_ros.core.airframe import load_airframe, load_node_parameters
+from quadftc_ros.core.airframe import load_airframe
 from quadftc_ros.core.complete_loss import CompleteLossConfig, ThreeRotorController
 from quadftc_ros.core.mixer import Mixer, MixerConfig
+from quadftc_ros.core.param_files import load_node_parameters
 from quadftc_ros.core.rate_control import make_rate_controller
 from quadftc_ros.core.rate_loop import rate_loop_and_mix
 from quadftc_ros.core.types import RateSetpoint

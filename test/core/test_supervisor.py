@@ -463,7 +463,7 @@ def test_bad_config_is_rejected():
 
 
 def test_config_from_the_node_yaml_and_the_scenario_mission_keys():
-    from quadftc_ros.core.airframe import load_node_parameters
+    from quadftc_ros.core.param_files import load_node_parameters
 
     raw = load_node_parameters('supervisor')
     config = SupervisorConfig.from_dict(raw, AIRFRAME)

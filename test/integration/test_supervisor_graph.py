@@ -25,7 +25,8 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import Marker, MarkerArray
 
-from quadftc_ros.core.airframe import load_airframe, load_node_parameters
+from quadftc_ros.core.airframe import load_airframe
+from quadftc_ros.core.param_files import load_node_parameters
 from quadftc_ros.core.supervisor import SupervisorConfig
 from quadftc_ros.core.world import load_world
 from quadftc_ros.nodes import msgs as conv

@@ -178,7 +178,7 @@ def _cmd_fault(args: argparse.Namespace) -> int:
 
 
 def _cmd_calibrate(args: argparse.Namespace, rest: list[str]) -> int:
-    from quadftc_ros.core.fdi_calibration import main as calibrate_main
+    from quadftc_ros.tools.calibrate_fdi import main as calibrate_main
 
     return int(calibrate_main(rest) or 0)
 

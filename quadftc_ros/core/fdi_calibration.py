@@ -1,6 +1,7 @@
 """FDI calibration (the project's own Table 2, paper Sec 4.5) and headless fault runs.
 
-``quadftc calibrate-fdi`` (``main``) does what the paper did to build its Table 2: it flies
+``quadftc calibrate-fdi`` (``calibrate``; the command-line shell is
+quadftc_ros/tools/calibrate_fdi.py) does what the paper did to build its Table 2: it flies
 the simulator core at hover (the headless closed loop of core/closed_loop.py with the EKF,
 sensor noise on), injects a 10-50 % loss on each motor in turn, measures the EKF's
 one-sample rate jump at the first sample after the fault, averages over several noise
@@ -11,9 +12,7 @@ bench/fdi_campaign.py and of the FDI unit tests.
 
 from __future__ import annotations
 
-import argparse
 import math
-import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,7 +29,7 @@ from quadftc_ros.core.types import FaultEstimate, Setpoint
 
 __all__ = ['PAPER_TABLE2_DPS', 'PAPER_SIGNS', 'FaultRun', 'hover_setpoint',
            'manoeuvre_setpoint', 'aggressive_setpoint', 'make_loop', 'run_fault',
-           'run_nominal', 'measure_jump', 'calibrate', 'write_table', 'main']
+           'run_nominal', 'measure_jump', 'calibrate', 'write_table']
 
 #: The paper's Table 2: one-sample rate jump [deg/s] at hover, Ts = 0.01 s, per loss.
 PAPER_TABLE2_DPS = {0.1: 2.55, 0.2: 5.10, 0.3: 7.66, 0.4: 9.87, 0.5: 12.62}
@@ -246,33 +245,3 @@ def write_table(table: dict, path: str | Path) -> None:
                      '# [deg/s] at the first sample after a loss injected at hover. Generated,\n'
                      '# do not edit by hand; docs/fdi.md shows it next to the paper\'s.\n')
         yaml.safe_dump(table, stream, sort_keys=False)
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """``quadftc calibrate-fdi [--output PATH] [--seeds N] [--losses ...]``."""
-    parser = argparse.ArgumentParser(prog='quadftc calibrate-fdi', description=__doc__)
-    parser.add_argument('--output', type=Path,
-                        default=Path(__file__).resolve().parents[2] / 'config' / 'fdi_table.yaml',
-                        help='YAML to write (default: the source tree\'s config/fdi_table.yaml)')
-    parser.add_argument('--seeds', type=int, default=64, help='noise seeds per cell (>= 1)')
-    parser.add_argument('--losses', type=float, nargs='+', default=[0.1, 0.2, 0.3, 0.4, 0.5],
-                        help='losses to inject, each in (0, 1]')
-    parser.add_argument('--config-dir', type=Path, default=None,
-                        help='directory with ekf.yaml, fdi.yaml, airframe.yaml')
-    args = parser.parse_args(list(argv) if argv is not None else None)
-    if args.seeds < 1 or not all(0.0 < f <= 1.0 for f in args.losses):
-        parser.error('--seeds must be >= 1 and every loss in (0, 1]')
-    table = calibrate(args.losses, args.seeds, args.config_dir)
-    write_table(table, args.output)
-    print(f'{"loss":>6} ' + ' '.join(f'{m:>9}' for m in table['motors']) + '    paper')
-    for loss in table['motors']['motor_1']['jumps']:
-        row = [table['motors'][m]['jumps'][loss]['jump_dps'] for m in table['motors']]
-        paper = PAPER_TABLE2_DPS.get(round(float(loss), 2), math.nan)
-        print(f'{float(loss):6.2f} ' + ' '.join(f'{v:9.3f}' for v in row) + f'  {paper:7.2f}')
-    print(f'max relative difference to the paper: {table["max_rel_err_vs_paper"]:.4f}')
-    print(f'wrote {args.output}')
-    return 0
-
-
-if __name__ == '__main__':
-    sys.exit(main())

@@ -16,9 +16,9 @@ import yaml
 from quadftc_ros.core.airframe import default_config_dir, load_airframe
 from quadftc_ros.core.fdi import FaultDetector, FdiConfig, load_fdi_config
 from quadftc_ros.core.fdi_calibration import PAPER_TABLE2_DPS, make_loop, run_fault, run_nominal
-from quadftc_ros.core.fdi_calibration import main as calibration_main
 from quadftc_ros.core.simulator import FaultEvent
 from quadftc_ros.core.types import EstimatedState, Wrench
+from quadftc_ros.tools.calibrate_fdi import main as calibration_main
 
 NOMINAL = load_airframe(section='nominal')
 TS = 0.01

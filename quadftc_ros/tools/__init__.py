@@ -1,0 +1,1 @@
+"""Shells of the ``quadftc`` subcommands: argparse, files and printing around core calls."""

@@ -34,6 +34,9 @@ Design (docs/estimation.md has the derivation and the choice of Q and R):
   ``[x, vx, bx, y, vy, by]`` [m, m/s, m/s^2, map]: driven by the thrust direction (Eq 1,
   nominal, from the attitude filter), b the acceleration bias, corrected by GNSS position
   and velocity.
+
+Size: over ~500 lines because the two filters share one update (ekf_update), one
+configuration and one output covariance; splitting them would duplicate it.
 """
 
 from __future__ import annotations

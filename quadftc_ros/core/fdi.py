@@ -50,6 +50,9 @@ This module keeps that structure and makes it hold beyond hover:
 * Reconfigured motors. The wrench is what the fault-aware mixer delivered with the
   effectiveness the detector published the step before it (Eq 47), so the lag model takes
   the speeds from both: after ``clear()`` a loss still present shows in full at once.
+
+Size: over ~500 lines: one detector whose model-based jump, lag model, isolation and
+latching all read the same per-step state.
 """
 
 from __future__ import annotations

@@ -25,6 +25,9 @@ Camera frame (ROS optical convention): z along the optical axis, x to image righ
 image down. Mounting: looking straight down, image top towards body +x (front), so
 camera x = body -y, camera y = body -x, camera z = body -z (``DEFAULT_BODY_FROM_CAMERA``).
 Ground is the plane z = ``ground_z`` [m, map].
+
+Size: over ~500 lines: the camera model, per-frame detection and the tracker over frames
+are the one pipeline of AELA site selection.
 """
 
 from __future__ import annotations

@@ -19,6 +19,9 @@ vehicle stops where it struck, is reported in ``crash`` and stays frozen until r
 The check costs ~1 us per step while the vehicle is inside a cube known to be clear of
 every shape (recomputed when it leaves it); only a period that can reach a shape is
 integrated substep by substep with the check.
+
+Size: over ~500 lines: the step that splits substeps at fault times and runs the contact
+and crash checks in the same loop.
 """
 
 from __future__ import annotations

@@ -13,6 +13,9 @@ Three pieces, all plain numpy:
   sampled at any time; ``TouchdownDetector`` says when the ground has stopped the descent.
 
 Frames: positions [m, map ENU], z up; the ground is z = ground_z.
+
+Size: a little over ~500 lines: limits, segments and the landing plan are built on one
+another (the plan is segments within the limits).
 """
 
 from __future__ import annotations

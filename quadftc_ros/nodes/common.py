@@ -1,4 +1,8 @@
-"""Shared node plumbing: the Jazzy main, QoS profiles, parameter declaration and validation."""
+"""Shared node plumbing: the Jazzy main, QoS profiles, parameter declaration and validation.
+
+Size: over the ~150-line node budget because it is not a node: the plumbing every node
+shares (QoS, ParamSpec validation, the params-file check, the Jazzy main).
+"""
 
 from __future__ import annotations
 

@@ -22,6 +22,9 @@ test fixture; a child's environment in the runner):
 
 No rclpy import at module level: the runner's environment code uses the pure functions.
 See docs/security.md.
+
+Size: not a node but the DDS set-up every process shares (nodes, the runner, the tests):
+the loopback profile and the security policy, one section each.
 """
 
 from __future__ import annotations

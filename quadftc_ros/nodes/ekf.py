@@ -3,6 +3,9 @@
 Computes odom(k) from imu(k) + position(k) + velocity(k) + motor_speeds(k), all stamped
 with step k (docs/architecture.md pipelining), and publishes /ekf/odom stamped k. The step
 is triggered by motor_speeds(k), the last of the four the sim publishes.
+
+Size: a little over ~150 lines: the parameter table and the lockstep/realtime input wiring;
+the estimation itself is core/ekf.py.
 """
 
 from __future__ import annotations

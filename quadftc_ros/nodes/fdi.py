@@ -8,6 +8,9 @@ cleared) or a new /sim/episode. In realtime mode it also takes /sim/motor_speeds
 message on arrival (not through the step synchroniser, which hands in one per computed
 step): the detector tests on the measured rotor speeds whatever happened to the commands
 (docs/fdi.md, "Measured rotor speeds").
+
+Size: a little over ~150 lines: the /fdi/clear service and the realtime motor-speed input;
+the detection itself is core/fdi.py.
 """
 
 from __future__ import annotations

@@ -11,6 +11,9 @@ queued, then close the bag with its summary and index and print the received/wri
 A full disk, a read-only file system or an I/O error stops the recording, not the node: one
 error line, one ERROR status on /diagnostics (reason, messages and bytes kept), no more
 writes; the bag keeps its complete chunks (bag/writer.py).
+
+Size: over ~150 lines for the node's own IO (topic discovery, QoS matching, signals,
+storage failures); the bag format is quadftc_ros/bag/.
 """
 
 from __future__ import annotations

@@ -5,6 +5,9 @@ order. ``rate`` paces them against the wall clock (0 = no pacing). With ``pace_t
 replay waits, after each frame holding a ``pace_inputs`` message, until the node under test
 has answered that instant (a ``pace_topic`` message stamped at least the frame's time) or
 ``pace_timeout`` passes: "as fast as the subscribers take it", with nothing dropped.
+
+Size: a little over ~150 lines: wall-clock pacing and the pace_topic handshake; the
+schedule is bag/replay.py.
 """
 
 from __future__ import annotations

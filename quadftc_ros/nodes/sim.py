@@ -2,6 +2,9 @@
 
 The node decides when to step (core/sim_session.py) and handles parameters and /sim/reset;
 what goes out each step is nodes/sim_outputs.py.
+
+Size: over ~150 lines for the stepping handshake (lockstep, realtime, /sim/reset, live
+parameters); physics in core/, outputs in nodes/sim_outputs.py.
 """
 
 from __future__ import annotations

@@ -3,6 +3,9 @@
 Kept apart from the node (nodes/sim.py), which decides *when* to step: this module owns the
 publishers, the pre-allocated per-step messages and the memory of what went out for the
 current step, so that a lockstep wait can republish exactly the same messages.
+
+Size: a node helper, not a node: the publishers, the per-step messages with their republish
+memory, and the camera frame.
 """
 
 from __future__ import annotations

@@ -1,4 +1,8 @@
-"""The sim node's parameter table and its mapping onto the core configuration (no rclpy)."""
+"""The sim node's parameter table and its mapping onto the core configuration (no rclpy).
+
+Size: a parameter table (one ParamSpec per sim parameter) and its mapping onto the core, no
+node logic.
+"""
 
 from __future__ import annotations
 

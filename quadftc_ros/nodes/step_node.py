@@ -21,6 +21,9 @@ in common, written once:
 * the input report on /diagnostics every ``REPORT_STEPS`` steps: per input, the stamp of
   the newest message the node accepted and what it dropped. The supervisor's watchdog
   reads it: it watches what the consumers accept, not what anybody published.
+
+Size: the one base class of six nodes, written once on purpose (inputs, continuity,
+republish, statistics) so that each node stays thin.
 """
 
 from __future__ import annotations

@@ -2,6 +2,8 @@
 
 Every entry maps one to one onto core/supervisor.SupervisorConfig.from_dict (docs/aela.md);
 no rclpy here, so the table is importable by tests and tools.
+
+Size: a parameter table, one entry per supervisor parameter, no node logic.
 """
 
 from __future__ import annotations

@@ -1,4 +1,8 @@
-"""Controller outputs <-> messages: wrench, rate/attitude/position setpoints."""
+"""Controller outputs <-> messages: wrench, rate/attitude/position setpoints.
+
+Size: four message kinds (wrench, rate, attitude and position setpoints), each a builder
+and a checking reader.
+"""
 
 from __future__ import annotations
 

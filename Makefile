@@ -31,8 +31,10 @@ $(STAMP): requirements.lock setup.py setup.cfg package.xml quadftc_ros/entry_poi
 test: $(STAMP)
 	$(PY) -m pytest -q test
 
+# The unit tests (no DDS, no node processes); test/ mirrors the source tree.
 test-core: $(STAMP)
-	$(PY) -m pytest -q test/core
+	$(PY) -m pytest -q test/core test/nodes test/bag test/analysis \
+		test/runner/test_scenario.py test/runner/test_runner_recording.py
 
 test-integration: $(STAMP)
 	$(PY) -m pytest -q test/integration

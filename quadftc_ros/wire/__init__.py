@@ -7,14 +7,15 @@ instead, and these functions turn them into the core types and back directly wit
 precompiled ``struct.Struct`` objects and constant byte templates: a few microseconds per
 message instead of tens.
 
-Contract: each function here has a namesake in nodes/conversions.py and agrees with it
-exactly. A decoder returns what the conversion returns for ``deserialize_message(data)``,
-with the same checks (MessageError, the same class, which conversions.py imports from
-here). An encoder returns the bytes a typed publisher of the conversion's message puts on
-the wire (checked over DDS: equal for all thirteen kinds). rclpy's own ``serialize_message``
-differs from those only where it does not write: its alignment padding is uninitialised
-heap memory, and its length is Fast-CDR's upper estimate (a few bytes of trailing slack on
-messages with float64 sequences, JointState and the like).
+Contract: each function here has a typed counterpart in nodes/msgs/ and agrees with it
+exactly (the codec kept the conversions' former names; nodes/msgs/__init__.py maps them). A
+decoder returns what the conversion returns for ``deserialize_message(data)``, with the
+same checks (MessageError, the same class, which nodes/msgs imports from here). An encoder
+returns the bytes a typed publisher of the conversion's message puts on the wire (checked
+over DDS: equal for all thirteen kinds). rclpy's own ``serialize_message`` differs from
+those only where it does not write: its alignment padding is uninitialised heap memory, and
+its length is Fast-CDR's upper estimate (a few bytes of trailing slack on messages with
+float64 sequences, JointState and the like).
 
 Frames: every message whose frame the graph defines carries the one of names.FRAMES /
 CHILD_FRAMES (REP-103 ``map``, ``base_link``), which the encoders write and both decoder

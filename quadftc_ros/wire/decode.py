@@ -1,6 +1,6 @@
-"""CDR bytes of the graph's per-step messages -> core types, as nodes/conversions.py does.
+"""CDR bytes of the graph's per-step messages -> core types, as nodes/msgs/ does.
 
-Every decoder returns what its namesake in nodes/conversions.py returns for
+Every decoder returns what its counterpart in nodes/msgs/ returns for
 ``deserialize_message(data, type)`` (the same values, bit for bit, and the same checks,
 raising MessageError where it raises it). Bytes that are not a complete message of the type
 (truncated, wrong encapsulation) raise MessageError too, where rclpy would raise its
@@ -222,7 +222,7 @@ def _strings(data: bytes, offset: int, *expected: _NameBlock) -> tuple[tuple[str
 
 
 def _time(sec: int, nanosec: int) -> float:
-    """The float conversions.time_from_stamp makes of a stamp [s]."""
+    """The float msgs.time_from_msg makes of a stamp [s]."""
     return sec + nanosec * 1e-9
 
 
@@ -242,7 +242,7 @@ def stamp_ns(data: bytes) -> int:
 
 
 def step_from_stamp_ns(total_ns: int, period: float) -> int:
-    """Stamp [ns] -> lockstep step index, exactly as conversions.step_from_stamp."""
+    """Stamp [ns] -> lockstep step index, exactly as msgs.step_from_msg."""
     period_ns = int(round(period * NANOSECONDS_PER_SECOND))
     return (total_ns + period_ns // 2) // period_ns
 

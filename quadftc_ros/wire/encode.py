@@ -1,7 +1,7 @@
-"""Core types -> CDR bytes of the graph's per-step messages, as nodes/conversions.py builds them.
+"""Core types -> CDR bytes of the graph's per-step messages, as nodes/msgs/ builds them.
 
 Every encoder returns the bytes a typed publisher puts on the wire for the message its
-namesake in nodes/conversions.py builds: the same values bit for bit, zero padding, exact
+counterpart in nodes/msgs/ builds: the same values bit for bit, zero padding, exact
 length (rclpy's serialize_message differs only in its padding bytes, which it leaves
 uninitialised, and in trailing slack: it sizes its buffer by Fast-CDR's upper estimate).
 Frames come from wire/names.py FRAMES / CHILD_FRAMES, read at each call (a frame_id
@@ -90,7 +90,7 @@ def _covariance_bytes(matrix) -> bytes:
 def _odometry(t: float, position, velocity_map, quaternion, body_rates, pose_covariance=None,
               twist_covariance=None, frame_id: str | None = None,
               child_frame_id: str | None = None) -> bytes:
-    """conversions.odometry_from_state as bytes (twist rotated into the body frame).
+    """msgs.state_to_msg as bytes (twist rotated into the body frame).
 
     The frames default to FRAMES['odometry'] (map) and CHILD_FRAMES['odometry'] (base_link).
     """
@@ -151,7 +151,7 @@ def joint_state_from_speeds(t: float, speeds, names=MOTOR_NAMES) -> bytes:
 
 def _setpoint_joint_state(t: float, frame_id: str, names, axes, thrust: float, armed: bool,
                           yaw_enabled: bool, direction=None, feed_forward=None) -> bytes:
-    """The named-array layout both inner setpoints share (conversions._setpoint_joint_state).
+    """The named-array layout both inner setpoints share (msgs.control._setpoint_joint_state).
 
     ``feed_forward`` given: the velocity field, padded with zeros to the name count.
     """
@@ -227,7 +227,7 @@ def _trajectory_layout(frame_id: str) -> FixedLayout:
 
 
 def setpoint_to_trajectory(sp: Setpoint) -> bytes:
-    """Setpoint -> MultiDOFJointTrajectory with one point (conversions.setpoint_to_trajectory)."""
+    """Setpoint -> MultiDOFJointTrajectory with one point (msgs.setpoint_to_msg)."""
     _, qx, qy, qz = quaternion = quat_from_euler(0.0, 0.0, sp.yaw)
     position, velocity, acceleration = sp.position, sp.velocity, sp.acceleration
     return _trajectory_layout(FRAMES['setpoint']).pack(
@@ -269,7 +269,7 @@ def fault_estimate_to_diagnostics(fault: FaultEstimate, hardware_id: str = 'quad
 
     Level OK when healthy, WARN below 50 % loss, ERROR above; keys effectiveness,
     estimated_loss and, once detected, detected_at [s], then ``extra`` (key, value) pairs
-    in every status (conversions.fault_estimate_to_diagnostics).
+    in every status (msgs.fault_estimate_to_msg).
     """
     extra_pieces = [encode_string(text) for pair in extra for text in pair]
     hardware = _encoded(hardware_id)
@@ -312,7 +312,7 @@ def key_values_to_diagnostics(t: float, name: str, level: int, message: str,
                               values: dict, hardware_id: str = '') -> bytes:
     """One DiagnosticStatus holding ``values`` as KeyValues (floats written with repr).
 
-    The bytes of conversions.key_values_to_diagnostics' message (stamp t [s sim], frame '').
+    The bytes of msgs.key_values_to_msg's message (stamp t [s sim], frame '').
     """
     out = bytearray(_head(t))
     out += _FAULT_START[:-4]  # frame_id '' (the status count follows)
@@ -337,7 +337,7 @@ def _diagonal3(variance: float) -> bytes:
 
 
 class SimOutputEncoder:
-    """The sim's six per-step messages as bytes, filled as conversions.SimOutputMessages.fill.
+    """The sim's six per-step messages as bytes, filled as msgs.SimOutputMessages.fill.
 
     The constant parts (strings, padding, IMU covariances, empty sequences) are built once
     here; ``fill`` packs the varying fields between them.
@@ -355,7 +355,7 @@ class SimOutputEncoder:
         self._attitude_covariance = _diagonal3(attitude_variance)
         self._gyro_covariance = _diagonal3(gyro_variance)
         self._accel_covariance = _diagonal3(accel_variance)
-        # The frames as FRAMES says at construction (conversions.SimOutputMessages likewise).
+        # The frames as FRAMES says at construction (msgs.SimOutputMessages likewise).
         self._imu_frame = _strings_then_doubles(FRAMES['imu'])
         self._position_frame = _strings_then_doubles(FRAMES['position'])
         self._velocity_frame = _strings_then_doubles(FRAMES['velocity'])

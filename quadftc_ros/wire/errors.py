@@ -1,4 +1,4 @@
-"""The conversion error shared by the typed conversions (nodes/conversions.py) and the codec."""
+"""The conversion error shared by the typed conversions (nodes/msgs/) and the codec."""
 
 from __future__ import annotations
 

@@ -1,6 +1,6 @@
 """The names the graph's messages carry: joint names of the setpoints and the frame ids.
 
-One place for both the typed conversions (nodes/conversions.py) and the codec (wire/), so
+One place for both the typed conversions (nodes/msgs/) and the codec (wire/), so
 that the two encoder and decoder sets cannot disagree on them.
 
 Frames (REP-103, docs/architecture.md "Topics and services"): the world is ENU ``map``, the

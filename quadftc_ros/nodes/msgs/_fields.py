@@ -3,10 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
-from geometry_msgs.msg import (
-    Quaternion,
-    Vector3,
-)
+from geometry_msgs.msg import Quaternion, Vector3
 from sensor_msgs.msg import JointState
 
 from quadftc_ros.wire.errors import MessageError

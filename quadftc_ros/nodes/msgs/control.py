@@ -7,25 +7,12 @@ and a checking reader.
 from __future__ import annotations
 
 import numpy as np
-from geometry_msgs.msg import (
-    Transform,
-    Twist,
-    Vector3,
-    WrenchStamped,
-)
+from geometry_msgs.msg import Transform, Twist, Vector3, WrenchStamped
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
-from quadftc_ros.core.frames import (
-    euler_from_quat,
-    quat_from_euler,
-)
-from quadftc_ros.core.types import (
-    AttitudeSetpoint,
-    RateSetpoint,
-    Setpoint,
-    Wrench,
-)
+from quadftc_ros.core.frames import euler_from_quat, quat_from_euler
+from quadftc_ros.core.types import AttitudeSetpoint, RateSetpoint, Setpoint, Wrench
 from quadftc_ros.nodes.msgs._fields import (
     _array3,
     _named_values,
@@ -34,10 +21,7 @@ from quadftc_ros.nodes.msgs._fields import (
     _require_finite,
     _vector3,
 )
-from quadftc_ros.nodes.msgs.stamps import (
-    time_from_msg,
-    time_to_msg,
-)
+from quadftc_ros.nodes.msgs.stamps import time_from_msg, time_to_msg
 from quadftc_ros.wire.errors import MessageError
 from quadftc_ros.wire.names import FRAMES, require_frame
 

@@ -8,10 +8,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
 from quadftc_ros.core.rotors import MOTOR_NAMES
 from quadftc_ros.core.types import FaultEstimate
-from quadftc_ros.nodes.msgs.stamps import (
-    time_from_msg,
-    time_to_msg,
-)
+from quadftc_ros.nodes.msgs.stamps import time_from_msg, time_to_msg
 from quadftc_ros.wire.errors import MessageError
 
 __all__ = ['fault_estimate_to_msg', 'fault_estimate_from_msg']

@@ -5,23 +5,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from geometry_msgs.msg import (
-    PointStamped,
-    Vector3Stamped,
-)
+from geometry_msgs.msg import PointStamped, Vector3Stamped
 from sensor_msgs.msg import Imu, JointState
 
 from quadftc_ros.core.types import SensorSample
-from quadftc_ros.nodes.msgs._fields import (
-    _array3,
-    _quaternion_array,
-    _quaternion_msg,
-    _vector3,
-)
-from quadftc_ros.nodes.msgs.stamps import (
-    time_from_msg,
-    time_to_msg,
-)
+from quadftc_ros.nodes.msgs._fields import _array3, _quaternion_array, _quaternion_msg, _vector3
+from quadftc_ros.nodes.msgs.stamps import time_from_msg, time_to_msg
 from quadftc_ros.nodes.msgs.state import motor_speeds_from_msg
 from quadftc_ros.wire.names import FRAMES, require_frame
 

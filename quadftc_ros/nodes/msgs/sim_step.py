@@ -6,16 +6,9 @@ import numpy as np
 
 from quadftc_ros.core.frames import map_to_body
 from quadftc_ros.core.types import SensorSample
-from quadftc_ros.nodes.msgs.sensors import (
-    imu_to_msg,
-    position_to_msg,
-    velocity_to_msg,
-)
+from quadftc_ros.nodes.msgs.sensors import imu_to_msg, position_to_msg, velocity_to_msg
 from quadftc_ros.nodes.msgs.stamps import NANOSECONDS_PER_SECOND
-from quadftc_ros.nodes.msgs.state import (
-    motor_speeds_to_msg,
-    state_to_msg,
-)
+from quadftc_ros.nodes.msgs.state import motor_speeds_to_msg, state_to_msg
 
 __all__ = ['SimOutputMessages']
 

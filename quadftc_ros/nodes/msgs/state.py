@@ -25,10 +25,7 @@ from quadftc_ros.nodes.msgs._fields import (
     _quaternion_msg,
     _vector3,
 )
-from quadftc_ros.nodes.msgs.stamps import (
-    time_from_msg,
-    time_to_msg,
-)
+from quadftc_ros.nodes.msgs.stamps import time_from_msg, time_to_msg
 from quadftc_ros.wire.errors import MessageError
 from quadftc_ros.wire.names import CHILD_FRAMES, FRAMES, require_frame
 
@@ -81,6 +78,9 @@ def state_to_msg(t: float, position, velocity_map, quaternion, body_rates,
     msg.pose.pose.position.y = float(position[1])
     msg.pose.pose.position.z = float(position[2])
     msg.pose.pose.orientation = _quaternion_msg(quaternion)
+    # R^T v as a matrix product, not frames.map_to_body (the closed form SimOutputMessages.fill
+    # uses): the two differ in the last bit for most inputs, and wire.encode's /ekf/odom
+    # encoder computes this product, to which this builder must stay equal bit for bit.
     rotation = rotation_matrix_from_quat(quaternion)
     velocity_body = rotation.T @ np.asarray(velocity_map, dtype=float)
     msg.twist.twist = Twist(linear=_vector3(velocity_body), angular=_vector3(body_rates))

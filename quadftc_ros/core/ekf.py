@@ -34,6 +34,9 @@ Design (docs/estimation.md has the derivation and the choice of Q and R):
   ``[x, vx, bx, y, vy, by]`` [m, m/s, m/s^2, map]: driven by the thrust direction (Eq 1,
   nominal, from the attitude filter), b the acceleration bias, corrected by GNSS position
   and velocity.
+
+Size: over ~500 lines because the two filters share one update (ekf_update), one
+configuration and one output covariance; splitting them would duplicate it.
 """
 
 from __future__ import annotations
@@ -45,7 +48,7 @@ from pathlib import Path
 import numpy as np
 from scipy.linalg import inv as scipy_inv
 
-from quadftc_ros.core.airframe import Airframe, load_node_parameters
+from quadftc_ros.core.airframe import Airframe
 from quadftc_ros.core.compiled_ekf import DONE, compiled_step
 from quadftc_ros.core.frames import (
     body_rates_from_euler_rates,
@@ -57,6 +60,7 @@ from quadftc_ros.core.frames import (
     vector_norm,
     wrap_angle,
 )
+from quadftc_ros.core.param_files import load_node_parameters
 from quadftc_ros.core.rotors import allocation_matrix
 from quadftc_ros.core.types import EstimatedState, SensorSample
 

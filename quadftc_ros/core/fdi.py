@@ -50,6 +50,9 @@ This module keeps that structure and makes it hold beyond hover:
 * Reconfigured motors. The wrench is what the fault-aware mixer delivered with the
   effectiveness the detector published the step before it (Eq 47), so the lag model takes
   the speeds from both: after ``clear()`` a loss still present shows in full at once.
+
+Size: over ~500 lines: one detector whose model-based jump, lag model, isolation and
+latching all read the same per-step state.
 """
 
 from __future__ import annotations
@@ -60,8 +63,9 @@ from pathlib import Path
 
 import numpy as np
 
-from quadftc_ros.core.airframe import Airframe, load_node_parameters
+from quadftc_ros.core.airframe import Airframe
 from quadftc_ros.core.motors import lag_mean_square
+from quadftc_ros.core.param_files import load_node_parameters
 from quadftc_ros.core.rotors import (
     allocation_matrix,
     thrusts_from_wrench,

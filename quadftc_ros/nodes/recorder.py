@@ -11,6 +11,9 @@ queued, then close the bag with its summary and index and print the received/wri
 A full disk, a read-only file system or an I/O error stops the recording, not the node: one
 error line, one ERROR status on /diagnostics (reason, messages and bytes kept), no more
 writes; the bag keeps its complete chunks (bag/writer.py).
+
+Size: over ~150 lines for the node's own IO (topic discovery, QoS matching, signals,
+storage failures); the bag format is quadftc_ros/bag/.
 """
 
 from __future__ import annotations
@@ -30,11 +33,11 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from quadftc_ros.bag import BagWriter, BagWriterError
+from quadftc_ros.bag.qos import qos_from_profile_dict, qos_to_profile_dict
 from quadftc_ros.bag.recording import ALWAYS_RECORDED, Recording, TopicSelector, subscription_qos
 from quadftc_ros.bag.replay import stamp_ns
 from quadftc_ros.bag.writer import StorageFailure
 from quadftc_ros.nodes.common import ParamSpec, declare_parameters, run_node
-from quadftc_ros.nodes.conversions import qos_from_profile_dict, qos_to_profile_dict
 
 PARAMS = (
     ParamSpec('output', '', 'bag path: *.mcap = one file, else a rosbag2 directory [path]',

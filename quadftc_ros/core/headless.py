@@ -32,12 +32,13 @@ from typing import Any
 
 import numpy as np
 
-from quadftc_ros.core.airframe import Airframe, load_airframe, load_node_parameters
+from quadftc_ros.core.airframe import Airframe, load_airframe
 from quadftc_ros.core.camera import CameraConfig, DownwardCamera
 from quadftc_ros.core.closed_loop import ClosedLoop, ClosedLoopLog, rms
 from quadftc_ros.core.ekf import EkfConfig, Estimator
 from quadftc_ros.core.fdi import FaultDetector, FdiConfig
 from quadftc_ros.core.landing_site import CameraModel
+from quadftc_ros.core.param_files import load_node_parameters
 from quadftc_ros.core.sensors import SensorNoiseConfig
 from quadftc_ros.core.simulator import FaultEvent, SimConfig, Simulator
 from quadftc_ros.core.supervisor import LANDED, Supervisor, SupervisorConfig

@@ -7,7 +7,6 @@ import math
 import numpy as np
 import pytest
 
-from quadftc_ros.core.airframe import load_node_parameters
 from quadftc_ros.core.headless import (
     OUTCOME_FIELDS,
     HeadlessScenario,
@@ -16,6 +15,7 @@ from quadftc_ros.core.headless import (
     run_headless,
     sim_config_from_values,
 )
+from quadftc_ros.core.param_files import load_node_parameters
 from quadftc_ros.core.world import load_world
 
 TS = 0.01

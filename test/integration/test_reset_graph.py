@@ -31,10 +31,11 @@ TS_NS = 10_000_000
 RESETS = 20
 STEPS = 30  # steps of each episode compared with the first one, before the fault
 HOVER_Z = 0.45
-# Short episodes: hover low, land in place at once (no site search, no transit height, no
-# settling pause) and quickly.
+# Short episodes: hover low, land in place at once (no site search: without a camera there is
+# no site to find, so the last resort at once), no transit height, no settling pause, quickly.
 SUPERVISOR = {'mission.waypoints': [0.0, 0.0, HOVER_Z], 'mission.cruise_speed_mps': 1.0,
-              'low_altitude': 0.3, 'site_wait': 0.05, 'approach_altitude_min': 0.0,
+              'low_altitude': 0.3, 'site_wait': 0.05, 'site_search_time': 0.0,
+              'approach_altitude_min': 0.0,
               'settle_time_min': 0.0, 'flare_height': 0.1, 'final_descent_rate': 0.6,
               'touchdown_confirm_time': 0.05, 'input_timeout': 3.0}
 BAD_MODES = ('FAULT_DETECTED', 'RECONFIGURED', 'EMERGENCY_LANDING', 'LANDED', 'FAILSAFE')

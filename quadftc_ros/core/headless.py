@@ -142,7 +142,7 @@ def _config_values(node: str) -> dict[str, Any]:
 
 
 def sim_config_from_values(values: Mapping[str, Any], ground_z: float = 0.0) -> SimConfig:
-    """The sim node's parameter values -> validated SimConfig (nodes/sim_params' mapping).
+    """The sim node's parameter values -> validated SimConfig (the sim node uses this one too).
 
     Raises:
         ValueError: unequal fault arrays, a fault motor outside 1..4, an invalid config.

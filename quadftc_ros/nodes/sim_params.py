@@ -10,13 +10,10 @@ import math
 from collections.abc import Collection, Mapping
 from typing import Any
 
-import numpy as np
-
 from quadftc_ros.core.airframe import Airframe, load_airframe
-from quadftc_ros.core.camera import CameraConfig, DownwardCamera
+from quadftc_ros.core.headless import camera_from_values, sim_config_from_values
 from quadftc_ros.core.live_limits import check_positions
-from quadftc_ros.core.sensors import SensorNoiseConfig
-from quadftc_ros.core.simulator import FaultEvent, SimConfig, validate_motor_loss
+from quadftc_ros.core.simulator import validate_motor_loss
 from quadftc_ros.core.world import World, load_world
 from quadftc_ros.nodes.common import ParamSpec
 
@@ -82,60 +79,11 @@ LIVE_PARAMETERS = ('paused', 'end_time', 'motor_loss', 'step_timeout', 'republis
                    'status_period')
 
 
-def sim_config_from_parameters(values: dict[str, Any], ground_z: float = 0.0) -> SimConfig:
-    """Parameter values -> validated SimConfig (ValueError with the reason otherwise).
-
-    Args:
-        values: the node's parameter values.
-        ground_z: ground height of the world [m, map] (the world file is its only source).
-
-    """
-    times, motors, losses = (list(values[k]) for k in ('fault_times', 'fault_motors',
-                                                       'fault_losses'))
-    if not len(times) == len(motors) == len(losses):
-        raise ValueError('fault_times, fault_motors and fault_losses must have equal lengths, '
-                         f'got {len(times)}, {len(motors)}, {len(losses)}')
-    schedule = []
-    for t, motor, loss in zip(times, motors, losses, strict=True):
-        if t < 0.0:
-            continue  # placeholder (ROS parameters cannot be empty typed arrays)
-        if int(motor) not in (1, 2, 3, 4):
-            raise ValueError(f'fault_motors entries must be 1..4, got {motor}')
-        schedule.append(FaultEvent(t=float(t), motor_index=int(motor) - 1, loss=float(loss)))
-    noise = SensorNoiseConfig(
-        enabled=bool(values['noise_enabled']),
-        gyro_std=float(values['gyro_noise_std']), gyro_bias=tuple(values['gyro_bias']),
-        accel_std=float(values['accel_noise_std']), accel_bias=tuple(values['accel_bias']),
-        attitude_std=float(values['attitude_noise_std']),
-        position_std=float(values['position_noise_std']),
-        position_bias=tuple(values['position_bias']),
-        altitude_std=float(values['altitude_noise_std']),
-        velocity_std=float(values['velocity_noise_std']))
-    config = SimConfig(
-        physics_rate_hz=float(values['physics_rate_hz']),
-        output_rate_hz=float(values['output_rate_hz']),
-        initial_position=tuple(float(v) for v in values['initial_position']),
-        initial_yaw=float(values['initial_yaw']), seed=int(values['seed']), noise=noise,
-        fault_schedule=schedule, ground_height=float(ground_z))
-    config.validate()
-    return config
-
-
-def camera_from_parameters(values: dict[str, Any], world: World) -> DownwardCamera | None:
-    """The camera the parameters describe (None when camera_period is 0).
-
-    Its noise generator is seeded from ``seed`` but apart from the sensors' generator, so
-    turning the camera on or off does not change the sensor noise sequence.
-    """
-    config = CameraConfig(width=int(values['camera_width']),
-                          height=int(values['camera_height']),
-                          fov_deg=float(values['camera_fov_deg']),
-                          noise_std=float(values['camera_noise_std']),
-                          period=float(values['camera_period']))
-    config.validate()
-    if config.period <= 0.0:
-        return None
-    return DownwardCamera(config, world, np.random.default_rng([int(values['seed']), 1]))
+# The mapping from parameter values to the simulator's and camera's configs is the headless
+# setup's (core/headless.py, pure Python): one copy, so the graph's sim and a campaign's
+# run are built by the same code.
+sim_config_from_parameters = sim_config_from_values
+camera_from_parameters = camera_from_values
 
 
 def check_sim_parameters(values: Mapping[str, Any], changed: Collection[str] | None = None,

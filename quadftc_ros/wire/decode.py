@@ -604,11 +604,11 @@ def _text(raw: bytes) -> str:
     return decode_string(raw) if text is None else text
 
 
-def _finite_value(values: dict[str, bytes], key: str, status_name: str,
-                  default: str | None = None) -> float:
-    """A KeyValue's value (raw payload) as a finite float, or MessageError naming the key."""
-    raw = values.get(key)
-    text = default if raw is None else decode_string(raw)
+def finite_float(text: str | None, key: str, status_name: str) -> float:
+    """A KeyValue's text as a finite float, or MessageError naming the status and key.
+
+    Shared by this decoder and the typed one (nodes/msgs/fault.py), so both reject alike.
+    """
     try:
         value = float(text)
     except (TypeError, ValueError) as error:
@@ -616,6 +616,13 @@ def _finite_value(values: dict[str, bytes], key: str, status_name: str,
     if not math.isfinite(value):
         raise MessageError(f'non-finite {key} for {status_name}')
     return value
+
+
+def _finite_value(values: dict[str, bytes], key: str, status_name: str,
+                  default: str | None = None) -> float:
+    """A KeyValue's value (raw payload) as a finite float, or MessageError naming the key."""
+    raw = values.get(key)
+    return finite_float(default if raw is None else decode_string(raw), key, status_name)
 
 
 def _statuses(data: bytes, offset: int, count: int,

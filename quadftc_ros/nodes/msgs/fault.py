@@ -9,6 +9,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from quadftc_ros.core.rotors import MOTOR_NAMES
 from quadftc_ros.core.types import FaultEstimate
 from quadftc_ros.nodes.msgs.stamps import time_from_msg, time_to_msg
+from quadftc_ros.wire.decode import finite_float
 from quadftc_ros.wire.errors import MessageError
 
 __all__ = ['fault_estimate_to_msg', 'fault_estimate_from_msg']
@@ -53,14 +54,7 @@ def fault_estimate_to_msg(fault: FaultEstimate, hardware_id: str = 'quadftc_fdi'
 def _finite_value(values: dict[str, str], key: str, status_name: str,
                   default: str | None = None) -> float:
     """A KeyValue's value as a finite float, or MessageError naming the status and key."""
-    text = values.get(key, default)
-    try:
-        value = float(text)
-    except (TypeError, ValueError) as error:
-        raise MessageError(f'bad {key} for {status_name}: {text!r}') from error
-    if not math.isfinite(value):
-        raise MessageError(f'non-finite {key} for {status_name}')
-    return value
+    return finite_float(values.get(key, default), key, status_name)
 
 
 def fault_estimate_from_msg(msg: DiagnosticArray) -> FaultEstimate:

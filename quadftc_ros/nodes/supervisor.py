@@ -315,8 +315,13 @@ class SupervisorNode(OdomDrivenNode):
     def compute(self, step: int, est: EstimatedState, secondary: dict[str, Any],
                 first: bool) -> None:
         """odom(k) + fdi_status(k) (+ camera) -> setpoint(k+1), modes, markers."""
+        # _behind first: it is what notices that the supervisor itself was not running (and
+        # moves _listening_since past the pause); silences measured before it would count
+        # the supervisor's own pause as every input's (a FAILSAFE 'no attitude_setpoint for
+        # 0.45 s' after a 0.35 s SIGSTOP, when odom rather than /clock woke it first).
+        behind = self._behind(est.t)
         self._silence()
-        health = None if self._behind(est.t) else self.health  # see _behind
+        health = None if behind else self.health  # see _behind
         fault = secondary.get('fdi')
         # Step k uses the frame of step k - 1: the sim sent it before it could step to k, so
         # it is always in before odom(k), whatever the load (the newest frame at hand would

@@ -76,13 +76,22 @@ class AttitudeController:
 
     def __init__(self, config: AttitudeControlConfig | None, airframe_nominal: Airframe) -> None:
         """Build from gains (the airframe is not needed by this kinematic loop)."""
-        self.config = config or AttitudeControlConfig()
-        self.config.validate()
         self._af = airframe_nominal
-        # Per-axis gains as floats for the hot path (read once; the node rebuilds the loop).
-        self._gain = axis_vector(self.config.gain).tolist()
-        self._rate_limit = axis_vector(self.config.rate_limit).tolist()
+        self.set_config(config or AttitudeControlConfig())
         self.reset()
+
+    def set_config(self, config: AttitudeControlConfig) -> None:
+        """New gains from the next ``update`` on (the loop keeps only diagnostics).
+
+        Raises:
+            ValueError: an invalid config (nothing changed).
+
+        """
+        config.validate()
+        # Per-axis gains as floats for the hot path.
+        self._gain = axis_vector(config.gain).tolist()
+        self._rate_limit = axis_vector(config.rate_limit).tolist()
+        self.config = config
 
     def reset(self) -> None:
         """Stateless apart from diagnostics; kept for the common controller interface."""

@@ -165,14 +165,28 @@ class ThreeRotorController:
 
     def __init__(self, config: CompleteLossConfig | None, airframe_nominal: Airframe) -> None:
         """Build from settings and the nominal airframe (inertia, arm, b, motor lag)."""
-        self.config = config or CompleteLossConfig()
-        self.config.validate()
         self._af = airframe_nominal
         self._inertia = np.asarray(airframe_nominal.inertia, dtype=float)
         self._alloc = allocation_matrix(airframe_nominal)
         self._bandwidth = airframe_nominal.motor_bandwidth  # w0 of the rotor lag [rad/s]
-        self._gains: dict[tuple, np.ndarray] = {}
+        self.config = None
+        self.set_config(config or CompleteLossConfig())
         self.reset()
+
+    def set_config(self, config: CompleteLossConfig) -> None:
+        """New settings from the next update on; the rotor-speed model is kept.
+
+        The cached LQR gains were solved for the old weights and are dropped.
+
+        Raises:
+            ValueError: an invalid config, or another ts (nothing changed).
+
+        """
+        config.validate()
+        if self.config is not None and config.ts != self.config.ts:
+            raise ValueError(f'ts is fixed at {self.config.ts} s (the model is per sample)')
+        self.config = config
+        self._gains: dict[tuple, np.ndarray] = {}
 
     def reset(self) -> None:
         """Forget the rotor-speed model (speeds at hover)."""

@@ -116,13 +116,22 @@ class Mixer:
 
     def __init__(self, airframe_nominal: Airframe, config: MixerConfig | None = None) -> None:
         """Build from the nominal airframe (b, d, l, Omega limits) and a MixerConfig."""
-        self.config = config or MixerConfig()
-        self.config.validate()
+        self.set_config(config or MixerConfig())
         self._af = airframe_nominal
         self._alloc = allocation_matrix(airframe_nominal)
         self._t_min = airframe_nominal.thrust_coefficient * airframe_nominal.motor_speed_min**2
         self._t_max = airframe_nominal.max_thrust_per_motor
         self.last: MixResult | None = None
+
+    def set_config(self, config: MixerConfig) -> None:
+        """New settings from the next mix on (the mixer keeps only its last result).
+
+        Raises:
+            ValueError: an invalid config (nothing changed).
+
+        """
+        config.validate()
+        self.config = config
 
     def yaw_allowed(self, effectiveness: np.ndarray) -> bool:
         """False when some motor has lost more than the yaw give-up threshold."""

@@ -80,12 +80,24 @@ class PidRateController:
 
     def __init__(self, config: PidRateConfig | None, airframe_nominal: Airframe) -> None:
         """Build from gains and the nominal airframe (inertia scales the output)."""
-        self.config = config or PidRateConfig()
-        self.config.validate()
         self._inertia = np.asarray(airframe_nominal.inertia, dtype=float)
-        tau_d = 1.0 / (2.0 * math.pi * self.config.derivative_cutoff_hz)
-        self._alpha_d = self.config.ts / (tau_d + self.config.ts)
+        self.config = None
+        self.set_config(config or PidRateConfig())
         self.reset()
+
+    def set_config(self, config: PidRateConfig) -> None:
+        """New gains from the next ``update`` on; integrator and filter state kept.
+
+        Raises:
+            ValueError: an invalid config, or another ts (nothing changed).
+
+        """
+        config.validate()
+        if self.config is not None and config.ts != self.config.ts:
+            raise ValueError(f'ts is fixed at {self.config.ts} s (the loop is per sample)')
+        tau_d = 1.0 / (2.0 * math.pi * config.derivative_cutoff_hz)
+        self._alpha_d = config.ts / (tau_d + config.ts)
+        self.config = config
 
     def reset(self) -> None:
         """Zero the integrator and derivative filter."""

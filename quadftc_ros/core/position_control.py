@@ -121,14 +121,29 @@ class PositionController:
 
     def __init__(self, config: PositionControlConfig | None, airframe_nominal: Airframe) -> None:
         """Build from gains and the nominal airframe (mass, gravity)."""
-        self.config = config or PositionControlConfig()
-        self.config.validate()
         self._af = airframe_nominal
-        cfg = self.config
-        # Per-axis gains as floats for the hot path (read once; the node rebuilds the loop).
-        self._gains = tuple(_vec3(v).tolist() for v in (cfg.kp, cfg.ki, cfg.kd))
-        self._accel_limit = _vec3(cfg.accel_limit).tolist()
+        self.config = None
+        self.set_config(config or PositionControlConfig())
         self.reset()
+
+    def set_config(self, config: PositionControlConfig) -> None:
+        """New gains from the next ``update`` on; the PID accumulator and history kept.
+
+        The velocity-form accumulator holds the integral action (the hover thrust share
+        that trims a fault, the wind): a retuned gain must not drop it, which would be a
+        height loss of its own.
+
+        Raises:
+            ValueError: an invalid config, or another ts (nothing changed).
+
+        """
+        config.validate()
+        if self.config is not None and config.ts != self.config.ts:
+            raise ValueError(f'ts is fixed at {self.config.ts} s (the PID is per sample)')
+        # Per-axis gains as floats for the hot path.
+        self._gains = tuple(_vec3(v).tolist() for v in (config.kp, config.ki, config.kd))
+        self._accel_limit = _vec3(config.accel_limit).tolist()
+        self.config = config
 
     def reset(self) -> None:
         """Zero the accumulator and the error history."""

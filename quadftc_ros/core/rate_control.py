@@ -223,26 +223,42 @@ class AdaptiveNdiRateController:
     def __init__(self, config: AdaptiveNdiConfig | None, airframe_nominal: Airframe) -> None:
         """Build from gains and the nominal airframe (inertia only: no drag or gyro terms).
 
-        The gains are read here once (the node builds a new controller when they change).
+        Later gain changes go through ``set_config``, which keeps the adaptive state.
         """
-        self.config = config or AdaptiveNdiConfig()
-        self.config.validate()
-        cfg = self.config
         self._af = airframe_nominal
         self._inertia = np.asarray(airframe_nominal.inertia, dtype=float)
-        tau = axis_vector(cfg.reference_time_constant)
-        self._a_m = np.exp(-cfg.ts / tau)
-        self._second_order = np.array([m == 'second_order' for m in cfg.reference_model])
         self._motor_tau = 1.0 / airframe_nominal.motor_bandwidth
         # Scalars of the hot path (the same values the vector form uses).
         ixx, iyy, izz = airframe_nominal.inertia
         self._drift = ((iyy - izz) / ixx, (izz - ixx) / iyy, (ixx - iyy) / izz)
         self._i = tuple(self._inertia.tolist())
+        self.config = None
+        self.set_config(config or AdaptiveNdiConfig())
+        self.reset()
+
+    def set_config(self, config: AdaptiveNdiConfig) -> None:
+        """New gains from the next ``update`` on; the state is kept (docs/architecture.md).
+
+        Delta_hat, the reference model and the error history carry over, as PX4's rate
+        controller keeps its integrators through ``parameters_updated()``: a gain retuned in
+        flight must not throw away what the loop has learnt of a fault. The sample time is
+        the loop's structure (its difference equations are per sample) and cannot change.
+
+        Raises:
+            ValueError: an invalid config, or another ts (nothing changed).
+
+        """
+        config.validate()
+        if self.config is not None and config.ts != self.config.ts:
+            raise ValueError(f'ts is fixed at {self.config.ts} s (the loop is per sample)')
+        tau = axis_vector(config.reference_time_constant)
+        self._a_m = np.exp(-config.ts / tau)
+        self._second_order = np.array([m == 'second_order' for m in config.reference_model])
         self._a = tuple(self._a_m.tolist())
         self._orders = tuple(bool(v) for v in self._second_order)
-        self._c = tuple(float(v) for v in cfg.c2)
-        self._torque_limit = tuple(axis_vector(cfg.torque_limit).tolist())
-        self.reset()
+        self._c = tuple(float(v) for v in config.c2)
+        self._torque_limit = tuple(axis_vector(config.torque_limit).tolist())
+        self.config = config
 
     def reset(self) -> None:
         """Forget all internal state (reference model, error history, Delta estimate)."""

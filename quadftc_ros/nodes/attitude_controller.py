@@ -48,6 +48,10 @@ class AttitudeControllerNode(OdomDrivenNode):
         self.loop = AttitudeController(AttitudeControlConfig.from_dict(self.params),
                                        self.nominal)
 
+    def configure_cores(self) -> None:
+        """New gains, applied from the next step."""
+        self.loop.set_config(AttitudeControlConfig.from_dict(self.params))
+
     def reset_cores(self) -> None:
         """Episode change."""
         self.loop.reset()

@@ -126,13 +126,13 @@ class EkfNode(StepNode):
         return EkfConfig.from_dict({k: v for k, v in params.items() if k in _CONFIG_KEYS})
 
     def make_cores(self) -> None:
-        """The estimator at start-up; a later change keeps its state (set_config)."""
-        config = self._config(self.params)
-        if getattr(self, 'estimator', None) is None:
-            nominal = load_airframe(self.params['airframe_file'] or None, 'nominal')
-            self.estimator = Estimator(config, nominal)
-        else:
-            self.estimator.set_config(config)
+        """The estimator at start-up."""
+        nominal = load_airframe(self.params['airframe_file'] or None, 'nominal')
+        self.estimator = Estimator(self._config(self.params), nominal)
+
+    def configure_cores(self) -> None:
+        """New noise settings; the state and covariance are kept (set_config)."""
+        self.estimator.set_config(self._config(self.params))
 
     def reset_cores(self) -> None:
         """Episode change: back to the prior."""

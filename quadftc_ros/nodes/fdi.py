@@ -101,12 +101,13 @@ class FdiNode(OdomDrivenNode):
         return FdiConfig.from_node_parameters(params)
 
     def make_cores(self) -> None:
-        """Build the detector, or swap its settings on a live change (keeps detections)."""
+        """Build the detector at start-up."""
         super().make_cores()
-        if self.detector is None:
-            self.detector = FaultDetector(self._config(), self.nominal)
-        else:
-            self.detector.set_config(self._config())
+        self.detector = FaultDetector(self._config(), self.nominal)
+
+    def configure_cores(self) -> None:
+        """New thresholds and noise settings; history and detections kept (set_config)."""
+        self.detector.set_config(self._config())
 
     def reset_cores(self) -> None:
         """New episode: forget history and detections."""

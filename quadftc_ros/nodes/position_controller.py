@@ -56,6 +56,7 @@ class PositionControllerNode(OdomDrivenNode):
 
     def __init__(self, **node_options: Any) -> None:
         self._reference: WaypointReference | None = None
+        self._run: tuple = ()  # (waypoints, segment, yaw rate) of the run in _reference
         super().__init__('position_controller', **node_options)
         self._pub = self.publisher(JointState, '/control/attitude_setpoint')
 
@@ -69,11 +70,24 @@ class PositionControllerNode(OdomDrivenNode):
     def make_cores(self) -> None:
         """Build the loop from the parameters and check the waypoint list."""
         super().make_cores()
-        if len(self.params['waypoints']) % 3 != 0 or not self.params['waypoints']:
-            raise ValueError('waypoints must be a non-empty flat list of x, y, z triples')
+        self._check_waypoints()
         self.loop = PositionController(PositionControlConfig.from_dict(self.params),
                                        self.nominal)
         self._reference = None
+
+    def configure_cores(self) -> None:
+        """New gains with the PID state kept; a changed waypoint run restarts from now."""
+        self._check_waypoints()
+        config = PositionControlConfig.from_dict(self.params)
+        self.loop.set_config(config)
+        run = (tuple(self.params['waypoints']), self.params['waypoint_segment_s'],
+               self.params['yaw_rate'])
+        if self._reference is not None and run != self._run:
+            self._reference = None  # the next step starts the new run where the vehicle is
+
+    def _check_waypoints(self) -> None:
+        if len(self.params['waypoints']) % 3 != 0 or not self.params['waypoints']:
+            raise ValueError('waypoints must be a non-empty flat list of x, y, z triples')
 
     def reset_cores(self) -> None:
         """Episode change: zero the PID and restart the waypoint run."""
@@ -91,6 +105,8 @@ class PositionControllerNode(OdomDrivenNode):
         t = self.time_of(step)
         if self.params['setpoint_source'] == 'waypoints':
             if self._reference is None:
+                self._run = (tuple(self.params['waypoints']),
+                             self.params['waypoint_segment_s'], self.params['yaw_rate'])
                 self._reference = WaypointReference(self.params['waypoints'], t0=t,
                                                     segment_s=self.params['waypoint_segment_s'],
                                                     yaw_rate=self.params['yaw_rate'],

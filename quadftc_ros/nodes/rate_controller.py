@@ -32,7 +32,8 @@ from quadftc_ros.nodes.step_node import StepInput
 
 P = ParamSpec
 PARAMETERS = (
-    P('rate_controller', 'adaptive_ndi', 'rate-loop law', choices=tuple(RATE_CONTROLLERS)),
+    P('rate_controller', 'adaptive_ndi', 'rate-loop law', choices=tuple(RATE_CONTROLLERS),
+      read_only=True),  # another law is another state: the node's structure
     P('use_fdi', True, 'wait for /fdi/status every step and mix for the identified faults '
       '(false: no fdi node in the graph, healthy mixing, as in the paper Fig. 7)',
       read_only=True),  # the step's inputs: the node's structure
@@ -99,17 +100,22 @@ class RateControllerNode(OdomDrivenNode):
         return name != 'fdi' or bool(self.params['use_fdi'])
 
     def make_cores(self) -> None:
-        """Build the rate law, mixer and three-rotor law from the parameters.
-
-        All three are built before any is swapped in, so that a rejected change (a core
-        raises ValueError) leaves the running ones untouched.
-        """
+        """Build the rate law, mixer and three-rotor law from the parameters."""
         super().make_cores()
-        law = make_rate_controller(self.params['rate_controller'], self.params, self.nominal)
-        mixer = Mixer(self.nominal, MixerConfig.from_dict(self.params))
-        three_rotor = ThreeRotorController(CompleteLossConfig.from_dict(self.params),
-                                           self.nominal)
-        self.law, self.mixer, self.three_rotor = law, mixer, three_rotor
+        self.law = make_rate_controller(self.params['rate_controller'], self.params,
+                                        self.nominal)
+        self.mixer = Mixer(self.nominal, MixerConfig.from_dict(self.params))
+        self.three_rotor = ThreeRotorController(CompleteLossConfig.from_dict(self.params),
+                                                self.nominal)
+
+    def configure_cores(self) -> None:
+        """New gains for all three, their state kept; all validated before any is set."""
+        law = type(self.law.config).from_dict(self.params)
+        mixer = MixerConfig.from_dict(self.params)
+        three_rotor = CompleteLossConfig.from_dict(self.params)
+        self.law.set_config(law)
+        self.mixer.set_config(mixer)
+        self.three_rotor.set_config(three_rotor)
 
     def reset_cores(self) -> None:
         """Episode change: forget the adaptive state and the rotor-speed model."""

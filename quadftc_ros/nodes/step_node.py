@@ -279,7 +279,17 @@ class StepNode(Node):
         return ()
 
     def make_cores(self) -> None:
-        """Build the core objects from self.params (at start and on a live change)."""
+        """Build the core objects from self.params (at start-up)."""
+        raise NotImplementedError
+
+    def configure_cores(self) -> None:
+        """Apply self.params to the running cores, keeping their state (a live change).
+
+        The one live-change policy (docs/architecture.md, "Live parameters"): build every
+        new config first, so that a ValueError leaves the running cores untouched, then
+        hand each to its core's ``set_config``, which keeps the estimator, adaptive and
+        integrator state. Structural parameters are read-only and never come here.
+        """
         raise NotImplementedError
 
     def reset_cores(self) -> None:
@@ -316,7 +326,7 @@ class StepNode(Node):
         old = dict(self.params)
         self.params.update(changes)
         try:
-            self.make_cores()
+            self.configure_cores()
         except ValueError as error:
             self.params = old
             return str(error)

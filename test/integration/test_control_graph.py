@@ -238,10 +238,9 @@ def test_controller_parameters_are_validated_through_the_parameter_service(ros_g
     # A design polynomial whose 1/C2 is not strictly positive real (Eq 39) is refused.
     [(ok, reason)] = ros_graph.set_parameters('rate_controller', {'ndi_c2_poles': [0.85, 0.85]})
     assert not ok and 'positive real' in reason
-    [(ok, reason)] = ros_graph.set_parameters('rate_controller', {'rate_controller': 'lqr'})
-    assert not ok
-    [(ok, _)] = ros_graph.set_parameters('rate_controller', {'rate_controller': 'pid'})
-    assert ok
+    # The law is the node's structure (another law is another state): read-only.
+    [(ok, reason)] = ros_graph.set_parameters('rate_controller', {'rate_controller': 'pid'})
+    assert not ok and 'read-only' in reason, reason
     # Each element of a string array is checked against its choices.
     [(ok, reason)] = ros_graph.set_parameters(
         'rate_controller', {'ndi_reference_model': ['second_order', 'third_order', 'first_order']})
@@ -268,7 +267,7 @@ def test_controller_parameters_are_validated_through_the_parameter_service(ros_g
     publisher.publish(bad)
     ros_graph.spin_until(lambda: any('dropping rate setpoint' in m.msg for m in logs), 10.0,
                          'the rate controller to drop the NaN setpoint')
-    [(ok, _)] = ros_graph.set_parameters('rate_controller', {'rate_controller': 'adaptive_ndi'})
+    [(ok, _)] = ros_graph.set_parameters('rate_controller', {'ndi_delta_filter': 0.4})
     assert ok
 
 

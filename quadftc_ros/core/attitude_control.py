@@ -13,7 +13,7 @@ rate through, so that the roll/pitch commands stay right in a spinning vehicle.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -22,6 +22,7 @@ from quadftc_ros.core.frames import (
     rotation_matrix_from_euler,
     wrap_angle,
 )
+from quadftc_ros.core.params import SAMPLE_TIME, ParamSpec, config_from_params, param_field
 from quadftc_ros.core.types import AttitudeSetpoint, EstimatedState, RateSetpoint, axis_vector
 
 __all__ = ['AttitudeControlConfig', 'AttitudeController']
@@ -41,22 +42,23 @@ class AttitudeControlConfig:
 
     """
 
-    ts: float = 0.01
-    gain: np.ndarray = field(default_factory=lambda: np.array([6.0, 6.0, 2.5]))
-    rate_limit: np.ndarray = field(default_factory=lambda: np.array([3.5, 3.5, 1.5]))
-    delay_steps: int = 1
-    feedforward: bool = True
+    ts: float = param_field(SAMPLE_TIME)
+    gain: np.ndarray = param_field(ParamSpec(
+        'gain', [6.0, 6.0, 2.5], 'desired-dynamics gain per Euler angle [1/s]', 1e-3, 49.0, 3,
+        limit='attitude_gain'))
+    rate_limit: np.ndarray = param_field(ParamSpec(
+        'rate_limit', [3.5, 3.5, 1.5], 'body-rate command bound [rad/s]', 1e-3, 50.0, 3))
+    delay_steps: int = param_field(ParamSpec(
+        'delay_steps', 1, 'transport delay compensated by prediction [steps]', 0, 10))
+    feedforward: bool = param_field(ParamSpec(
+        'feedforward', True, 'add the setpoint Euler-rate feed-forward'))
 
     @classmethod
-    def from_dict(cls, raw: dict) -> AttitudeControlConfig:
-        """Build from a flat dict of YAML parameter names (config/attitude_controller.yaml)."""
-        cfg = cls(ts=float(raw.get('ts', 0.01)),
-                  gain=axis_vector(raw.get('gain', [6.0, 6.0, 2.5])),
-                  rate_limit=axis_vector(raw.get('rate_limit', [3.5, 3.5, 1.5])),
-                  delay_steps=int(raw.get('delay_steps', 1)),
-                  feedforward=bool(raw.get('feedforward', True)))
-        cfg.validate()
-        return cfg
+    def from_params(cls, values: dict) -> AttitudeControlConfig:
+        """From the flat attitude-controller parameters (config/attitude_controller.yaml)."""
+        return config_from_params(cls, values)
+
+    from_dict = from_params  # the older name
 
     def validate(self) -> None:
         """Raise ValueError on a non-positive gain/limit or a negative delay."""

@@ -37,6 +37,7 @@ from scipy.linalg import expm, solve_discrete_are
 from quadftc_ros.core.airframe import Airframe
 from quadftc_ros.core.frames import rotation_matrix_from_euler
 from quadftc_ros.core.motors import lag_response
+from quadftc_ros.core.params import SAMPLE_TIME, ParamSpec, config_from_params, param_field
 from quadftc_ros.core.rotors import allocation_matrix
 from quadftc_ros.core.types import RateSetpoint, Wrench
 
@@ -74,37 +75,43 @@ class CompleteLossConfig:
 
     """
 
-    enabled: bool = True
-    cone_deg: float = 10.0
-    max_tilt_deg: float = 5.0
-    steer_spin: tuple = (14.0, 19.0)
+    enabled: bool = param_field(ParamSpec(
+        'complete_loss_law', True, 'fly a lost rotor with the three-rotor reduced-attitude '
+        'LQR (core/complete_loss.py); false: the ordinary cascade'))
+    cone_deg: float = param_field(ParamSpec(
+        'complete_loss_cone_deg', 10.0, 'primary axis lean from body z [deg]', 0.0, 44.9))
+    max_tilt_deg: float = param_field(ParamSpec(
+        'complete_loss_max_tilt_deg', 5.0, "steering of the spin axis towards the position "
+        "loop's direction [deg] (0: held vertical)", 0.0, 59.9))
+    steer_spin: tuple = param_field(ParamSpec(
+        'complete_loss_steer_spin', [14.0, 19.0],
+        'spin [rad/s] over which steering ramps in', 0.0, 1e3, 2),
+        convert=lambda values: tuple(float(v) for v in values))
     min_h_z: float = 0.5
-    ts: float = 0.01
-    rotor_inertia: float = 6.8e-5
-    rate_weight: float = 0.25
-    direction_weight: float = 400.0
-    torque_weight: float = 4.0
-    design_discount: float = 3.0
-    torque_limit: float = 1.0
+    ts: float = param_field(SAMPLE_TIME)
+    rotor_inertia: float = param_field(ParamSpec(
+        'complete_loss_rotor_inertia', 6.8e-5, 'rotor inertia J_T the law models [kg m^2]',
+        0.0, 1e-2))
+    rate_weight: float = param_field(ParamSpec(
+        'complete_loss_rate_weight', 0.25, 'LQR weight on the rate error [s^2]', 0.0, 1e9))
+    direction_weight: float = param_field(ParamSpec(
+        'complete_loss_direction_weight', 400.0, 'LQR weight on the direction error [-]',
+        1e-6, 1e9))
+    torque_weight: float = param_field(ParamSpec(
+        'complete_loss_torque_weight', 4.0, 'LQR weight on the torque [1/(N m)^2]', 1e-6,
+        1e9))
+    design_discount: float = param_field(ParamSpec(
+        'complete_loss_design_discount', 3.0, 'LQR design discount sigma [1/s]', 0.0, 50.0))
+    torque_limit: float = param_field(ParamSpec(
+        'complete_loss_torque_limit', 1.0, 'three-rotor torque bound [N m]', 1e-3, 100.0,
+        limit='three_rotor_torque'))
 
     @classmethod
-    def from_dict(cls, raw: dict) -> CompleteLossConfig:
-        """Build from the flat rate-controller parameters (config/rate_controller.yaml).
+    def from_params(cls, values: dict) -> CompleteLossConfig:
+        """From the flat rate-controller parameters (config/rate_controller.yaml), checked."""
+        return config_from_params(cls, values)
 
-        Keys are the attribute names prefixed with ``complete_loss_`` (``enabled`` is
-        ``complete_loss_law``); ``ts`` is shared with the rate loop.
-        """
-        values = {}
-        for name, spec in cls.__dataclass_fields__.items():
-            key = {'enabled': 'complete_loss_law', 'ts': 'ts'}.get(
-                name, f'complete_loss_{name}')
-            if key in raw:
-                kind = type(spec.default)
-                values[name] = tuple(float(v) for v in raw[key]) if kind is tuple \
-                    else kind(raw[key])
-        cfg = cls(**values)
-        cfg.validate()
-        return cfg
+    from_dict = from_params  # the older name
 
     def validate(self) -> None:
         """Raise ValueError on a value outside its range."""

@@ -30,6 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from quadftc_ros.core.airframe import Airframe
+from quadftc_ros.core.params import ParamSpec, config_from_params, param_field
 from quadftc_ros.core.rotors import allocation_matrix
 from quadftc_ros.core.types import RateSetpoint, Wrench
 
@@ -54,19 +55,19 @@ class MixerConfig:
 
     """
 
-    complete_loss_effectiveness: float = 0.45
-    yaw_giveup_effectiveness: float = 0.45
+    complete_loss_effectiveness: float = param_field(ParamSpec(
+        'complete_loss_effectiveness', 0.45,
+        'below: motor treated as lost (switched off, three-rotor law) [-]', 1e-3, 0.99))
+    yaw_giveup_effectiveness: float = param_field(ParamSpec(
+        'yaw_giveup_effectiveness', 0.45, 'below: yaw control given up [-]', 0.0, 1.0))
     thrust_margin: float = 0.0
 
     @classmethod
-    def from_dict(cls, raw: dict) -> MixerConfig:
-        """From the rate controller's flat parameters (config/rate_controller.yaml)."""
-        cfg = cls(complete_loss_effectiveness=float(raw.get('complete_loss_effectiveness',
-                                                            cls.complete_loss_effectiveness)),
-                  yaw_giveup_effectiveness=float(raw.get('yaw_giveup_effectiveness',
-                                                         cls.yaw_giveup_effectiveness)))
-        cfg.validate()
-        return cfg
+    def from_params(cls, values: dict) -> MixerConfig:
+        """From the rate controller's flat parameters (config/rate_controller.yaml), checked."""
+        return config_from_params(cls, values)
+
+    from_dict = from_params  # the older name
 
     def validate(self) -> None:
         """Raise ValueError on a value outside its range."""

@@ -10,11 +10,13 @@ direction of the error). Scaling by the nominal inertia makes the gains accelera
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from quadftc_ros.core.airframe import Airframe
+from quadftc_ros.core.params import SAMPLE_TIME, ParamSpec, config_from_params, param_field
+from quadftc_ros.core.rate_control import TORQUE_LIMIT, YAW_DAMPING
 from quadftc_ros.core.types import RateSetpoint, Wrench, axis_vector, is_positive
 
 __all__ = ['PidRateConfig', 'PidRateController']
@@ -35,30 +37,26 @@ class PidRateConfig:
 
     """
 
-    ts: float = 0.01
-    kp: np.ndarray = field(default_factory=lambda: np.array([12.0, 12.0, 6.0]))
-    ki: np.ndarray = field(default_factory=lambda: np.array([20.0, 20.0, 5.0]))
-    kd: np.ndarray = field(default_factory=lambda: np.array([0.1, 0.1, 0.0]))
-    integrator_limit: np.ndarray = field(default_factory=lambda: np.array([0.5, 0.5, 0.5]))
-    derivative_cutoff_hz: float = 20.0
-    torque_limit: np.ndarray = field(default_factory=lambda: np.array([2.0, 2.0, 0.4]))
-    yaw_damping_time_constant: float = 1.0
+    ts: float = param_field(SAMPLE_TIME)
+    kp: np.ndarray = param_field(ParamSpec('pid_kp', [12.0, 12.0, 6.0],
+                                           'PID proportional gain [1/s]', 0.0, 1e3, 3))
+    ki: np.ndarray = param_field(ParamSpec('pid_ki', [20.0, 20.0, 5.0],
+                                           'PID integral gain [1/s^2]', 0.0, 1e4, 3))
+    kd: np.ndarray = param_field(ParamSpec('pid_kd', [0.1, 0.1, 0.0],
+                                           'PID derivative gain [-]', 0.0, 10.0, 3))
+    integrator_limit: np.ndarray = param_field(ParamSpec(
+        'pid_integrator_limit', [0.5, 0.5, 0.5], 'PID integrator bound [rad]', 1e-6, 10.0, 3))
+    derivative_cutoff_hz: float = param_field(ParamSpec(
+        'pid_derivative_cutoff_hz', 20.0, 'PID derivative filter cutoff [Hz]', 0.1, 1e3))
+    torque_limit: np.ndarray = param_field(TORQUE_LIMIT)
+    yaw_damping_time_constant: float = param_field(YAW_DAMPING)
 
     @classmethod
-    def from_dict(cls, raw: dict) -> PidRateConfig:
-        """Build from a flat dict of YAML parameter names (config/rate_controller.yaml)."""
-        cfg = cls(
-            ts=float(raw.get('ts', 0.01)),
-            kp=axis_vector(raw.get('pid_kp', [12.0, 12.0, 6.0])),
-            ki=axis_vector(raw.get('pid_ki', [20.0, 20.0, 5.0])),
-            kd=axis_vector(raw.get('pid_kd', [0.1, 0.1, 0.0])),
-            integrator_limit=axis_vector(raw.get('pid_integrator_limit', [0.5, 0.5, 0.5])),
-            derivative_cutoff_hz=float(raw.get('pid_derivative_cutoff_hz', 20.0)),
-            torque_limit=axis_vector(raw.get('torque_limit', [2.0, 2.0, 0.4])),
-            yaw_damping_time_constant=float(raw.get('yaw_damping_time_constant', 1.0)),
-        )
-        cfg.validate()
-        return cfg
+    def from_params(cls, values: dict) -> PidRateConfig:
+        """From the flat rate-controller parameters (config/rate_controller.yaml), checked."""
+        return config_from_params(cls, values)
+
+    from_dict = from_params  # the older name
 
     def validate(self) -> None:
         """Raise ValueError on a negative gain or a non-positive limit."""

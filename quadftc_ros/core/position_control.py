@@ -21,12 +21,13 @@ the rate loop, so the state is predicted over that delay first.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from quadftc_ros.core.airframe import Airframe
 from quadftc_ros.core.frames import vector_norm, wrap_angle
+from quadftc_ros.core.params import SAMPLE_TIME, ParamSpec, config_from_params, param_field
 from quadftc_ros.core.types import (
     AttitudeSetpoint,
     EstimatedState,
@@ -63,39 +64,41 @@ class PositionControlConfig:
 
     """
 
-    ts: float = 0.01
-    kp: np.ndarray = field(default_factory=lambda: np.array([3.0, 3.0, 6.75]))
-    ki: np.ndarray = field(default_factory=lambda: np.array([1.0, 1.0, 3.4]))
-    kd: np.ndarray = field(default_factory=lambda: np.array([3.0, 3.0, 4.5]))
-    accel_limit: np.ndarray = field(default_factory=lambda: np.array([4.0, 4.0, 4.0]))
-    tilt_max: float = math.radians(30.0)
-    thrust_min_ratio: float = 0.3
-    thrust_max_ratio: float = 1.9
-    delay_steps: int = 2
-    yaw_rate_limit: float = 1.5
-    jerk_limit: float = 10.0
-    tilt_rate_ff_limit: float = 1.0
+    ts: float = param_field(SAMPLE_TIME)
+    kp: np.ndarray = param_field(ParamSpec(
+        'kp', [3.0, 3.0, 6.75], 'proportional gain per axis [1/s^2]', 0.0, 1e3, 3))
+    ki: np.ndarray = param_field(ParamSpec(
+        'ki', [1.0, 1.0, 3.4], 'integral gain per axis [1/s^3]', 0.0, 1e3, 3))
+    kd: np.ndarray = param_field(ParamSpec(
+        'kd', [3.0, 3.0, 4.5], 'derivative gain per axis [1/s]', 0.0, 1e3, 3))
+    accel_limit: np.ndarray = param_field(ParamSpec(
+        'accel_limit', [4.0, 4.0, 4.0], 'bound of the PID acceleration [m/s^2]', 1e-3, 50.0, 3))
+    tilt_max: float = param_field(ParamSpec('tilt_max_deg', 30.0, 'tilt limit [deg]', 1.0,
+                                            79.0), convert=lambda deg: math.radians(deg))
+    thrust_min_ratio: float = param_field(ParamSpec(
+        'thrust_min_ratio', 0.3, 'minimum thrust / weight [-]', 0.01, 0.99))
+    thrust_max_ratio: float = param_field(ParamSpec(
+        'thrust_max_ratio', 1.9, 'maximum thrust / weight [-]', 1.01, 4.0,
+        limit='thrust_max_ratio'))
+    delay_steps: int = param_field(ParamSpec(
+        'delay_steps', 2, 'transport delay compensated by prediction [steps]', 0, 10))
+    yaw_rate_limit: float = param_field(ParamSpec(
+        'yaw_rate_limit', 1.5, 'heading-rate feed-forward bound [rad/s]', 1e-3, 10.0))
+    jerk_limit: float = param_field(ParamSpec(
+        'jerk_limit', 10.0, 'bound of the setpoint jerk used for feed-forward [m/s^3]', 0.0,
+        1e3))
+    tilt_rate_ff_limit: float = param_field(ParamSpec(
+        'tilt_rate_ff_limit', 1.0, 'roll/pitch-rate feed-forward bound [rad/s]', 0.0, 10.0))
 
     @classmethod
-    def from_dict(cls, raw: dict) -> PositionControlConfig:
-        """Build from a flat dict of YAML parameter names (config/position_controller.yaml)."""
-        d = cls()  # a missing key keeps the default
-        cfg = cls(ts=float(raw.get('ts', d.ts)),
-                  kp=_vec3(raw.get('kp', d.kp)),
-                  ki=_vec3(raw.get('ki', d.ki)),
-                  kd=_vec3(raw.get('kd', d.kd)),
-                  accel_limit=_vec3(raw.get('accel_limit', d.accel_limit)),
-                  tilt_max=math.radians(float(raw.get('tilt_max_deg',
-                                                      math.degrees(d.tilt_max)))),
-                  thrust_min_ratio=float(raw.get('thrust_min_ratio', d.thrust_min_ratio)),
-                  thrust_max_ratio=float(raw.get('thrust_max_ratio', d.thrust_max_ratio)),
-                  delay_steps=int(raw.get('delay_steps', d.delay_steps)),
-                  yaw_rate_limit=float(raw.get('yaw_rate_limit', d.yaw_rate_limit)),
-                  jerk_limit=float(raw.get('jerk_limit', d.jerk_limit)),
-                  tilt_rate_ff_limit=float(raw.get('tilt_rate_ff_limit',
-                                                   d.tilt_rate_ff_limit)))
-        cfg.validate()
-        return cfg
+    def from_params(cls, values: dict) -> PositionControlConfig:
+        """From the flat position-controller parameters (config/position_controller.yaml).
+
+        ``tilt_max_deg`` [deg] becomes ``tilt_max`` [rad] (its field's convert).
+        """
+        return config_from_params(cls, values)
+
+    from_dict = from_params  # the older name
 
     def validate(self) -> None:
         """Raise ValueError on a negative gain, an empty range or a bad limit."""

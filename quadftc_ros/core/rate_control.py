@@ -28,11 +28,12 @@ Stability (Eq 39): G(z^-1) = 1 / C2(z^-1) must be strictly positive real; see
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from quadftc_ros.core.airframe import Airframe
+from quadftc_ros.core.params import SAMPLE_TIME, ParamSpec, config_from_params, param_field
 from quadftc_ros.core.types import RateSetpoint, Wrench, axis_vector, is_positive
 
 __all__ = ['AdaptiveNdiConfig', 'AdaptiveNdiRateController', 'nominal_rate_drift',
@@ -41,6 +42,16 @@ __all__ = ['AdaptiveNdiConfig', 'AdaptiveNdiRateController', 'nominal_rate_drift
 
 #: Reference-model shapes (per axis, ``AdaptiveNdiConfig.reference_model``).
 REFERENCE_MODELS = ('first_order', 'second_order')
+
+#: Parameters both rate laws have (one ParamSpec each: core/params.merge_specs).
+TORQUE_LIMIT = ParamSpec('torque_limit', [2.0, 2.0, 0.4], 'torque demand bound [N m]', 1e-6,
+                         100.0, 3, limit='torque_limit')
+YAW_DAMPING = ParamSpec('yaw_damping_time_constant', 1.0,
+                        'spin damping when yaw is given up [s]', 0.01, 100.0)
+
+
+def _floats(values) -> tuple[float, ...]:
+    return tuple(float(v) for v in values)
 
 
 def nominal_rate_drift(airframe: Airframe, rates: np.ndarray) -> np.ndarray:
@@ -103,14 +114,6 @@ def reference_settling_steps(model: str, a: float, band: float = 0.02,
     return int(outside[-1]) + 2 if outside.size else 1
 
 
-def _model_names(value) -> tuple[str, ...]:
-    """A list of reference-model names as a tuple (ValueError for a lone string or a number)."""
-    if isinstance(value, str) or not isinstance(value, (list, tuple)):
-        raise ValueError(f'reference_model must be a list of 3 of {REFERENCE_MODELS}, '
-                         f'got {value!r}')
-    return tuple(value)
-
-
 def _rotate_xy(v: np.ndarray, angle: float) -> np.ndarray:
     """Rotate the 2-vector v by ``angle`` [rad] about +z."""
     c, s = math.cos(angle), math.sin(angle)
@@ -151,16 +154,26 @@ class AdaptiveNdiConfig:
 
     """
 
-    ts: float = 0.01
-    reference_time_constant: np.ndarray = field(
-        default_factory=lambda: np.array([0.1, 0.1, 0.15]))
-    reference_model: tuple[str, str, str] = ('first_order', 'first_order', 'first_order')
-    c2_poles: tuple[float, float] = (0.86, 0.3)
-    k_m: float = 0.0
-    delta_filter: float = 0.3
-    delta_limit: float = 2.0
-    torque_limit: np.ndarray = field(default_factory=lambda: np.array([2.0, 2.0, 0.4]))
-    yaw_damping_time_constant: float = 1.0
+    ts: float = param_field(SAMPLE_TIME)
+    reference_time_constant: np.ndarray = param_field(ParamSpec(
+        'ndi_reference_time_constant', [0.1, 0.1, 0.15],
+        'reference model tau_m [s] (its pole; double pole for second_order)', 1e-3, 10.0, 3,
+        limit='reference_tau'))
+    reference_model: tuple[str, str, str] = param_field(ParamSpec(
+        'ndi_reference_model', ['first_order', 'first_order', 'first_order'],
+        'reference model per axis (second_order follows a ramping rate command without lag)',
+        length=3, choices=REFERENCE_MODELS))
+    c2_poles: tuple[float, float] = param_field(ParamSpec(
+        'ndi_c2_poles', [0.86, 0.3], 'roots of C2(z^-1) [-] (1/C2 must be SPR)', -0.999,
+        0.999, 2), convert=_floats)
+    k_m: float = param_field(ParamSpec('ndi_k_m', 0.0, 'feedback gain k_m of Eq 25 [-]',
+                                       -0.999, 0.999))
+    delta_filter: float = param_field(ParamSpec(
+        'ndi_delta_filter', 0.3, 'weight of the newest Delta sample [-]', 1e-3, 1.0))
+    delta_limit: float = param_field(ParamSpec(
+        'ndi_delta_limit', 2.0, 'bound on |Delta_hat| [rad/s per step]', 1e-3, 100.0))
+    torque_limit: np.ndarray = param_field(TORQUE_LIMIT)
+    yaw_damping_time_constant: float = param_field(YAW_DAMPING)
 
     @property
     def c2(self) -> np.ndarray:
@@ -169,24 +182,11 @@ class AdaptiveNdiConfig:
         return np.array([-(p1 + p2), p1 * p2])
 
     @classmethod
-    def from_dict(cls, raw: dict) -> AdaptiveNdiConfig:
-        """Build from a flat dict of the YAML parameter names (see config/rate_controller.yaml)."""
-        d = cls()  # a missing key keeps the default
-        cfg = cls(
-            ts=float(raw.get('ts', d.ts)),
-            reference_time_constant=axis_vector(raw.get('ndi_reference_time_constant',
-                                                        d.reference_time_constant)),
-            reference_model=_model_names(raw.get('ndi_reference_model', d.reference_model)),
-            c2_poles=tuple(float(v) for v in raw.get('ndi_c2_poles', d.c2_poles)),
-            k_m=float(raw.get('ndi_k_m', d.k_m)),
-            delta_filter=float(raw.get('ndi_delta_filter', d.delta_filter)),
-            delta_limit=float(raw.get('ndi_delta_limit', d.delta_limit)),
-            torque_limit=axis_vector(raw.get('torque_limit', d.torque_limit)),
-            yaw_damping_time_constant=float(raw.get('yaw_damping_time_constant',
-                                                    d.yaw_damping_time_constant)),
-        )
-        cfg.validate()
-        return cfg
+    def from_params(cls, values: dict) -> AdaptiveNdiConfig:
+        """From the flat rate-controller parameters (config/rate_controller.yaml), checked."""
+        return config_from_params(cls, values)
+
+    from_dict = from_params  # the older name
 
     def validate(self) -> None:
         """Raise ValueError when a gain would make the loop meaningless or unstable."""

@@ -12,19 +12,15 @@ from sensor_msgs.msg import JointState
 
 from quadftc_ros import wire
 from quadftc_ros.core.attitude_control import AttitudeControlConfig, AttitudeController
+from quadftc_ros.core.params import config_specs
 from quadftc_ros.core.trim import trim_attitude_setpoint, trim_rate_setpoint
 from quadftc_ros.core.types import EstimatedState
-from quadftc_ros.nodes.common import ParamSpec, run_node
+from quadftc_ros.nodes.common import run_node
 from quadftc_ros.nodes.control_common import OdomDrivenNode
 from quadftc_ros.nodes.step_node import StepInput
 
-PARAMETERS = (
-    ParamSpec('gain', [6.0, 6.0, 2.5], 'desired-dynamics gain per Euler angle [1/s]', 1e-3,
-              49.0, 3, limit='attitude_gain'),
-    ParamSpec('rate_limit', [3.5, 3.5, 1.5], 'body-rate command bound [rad/s]', 1e-3, 50.0, 3),
-    ParamSpec('delay_steps', 1, 'transport delay compensated by prediction [steps]', 0, 10),
-    ParamSpec('feedforward', True, 'add the setpoint Euler-rate feed-forward'),
-)
+#: The gains: written once, on the core config (core/params.py).
+PARAMETERS = config_specs(AttitudeControlConfig, exclude=('ts',))
 
 
 class AttitudeControllerNode(OdomDrivenNode):

@@ -7,12 +7,10 @@ shares (QoS, ParamSpec validation, the params-file check, the Jazzy main).
 from __future__ import annotations
 
 import ctypes
-import math
 import os
 import signal
 import sys
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
 from typing import Any
 
 import rclpy
@@ -36,6 +34,12 @@ from quadftc_ros.core.param_files import (
     check_params_files,
     params_file_arguments,
     read_params_file,
+)
+from quadftc_ros.core.params import (
+    ParamSpec,
+    context_or_default,
+    limit_context,
+    validate_value,
 )
 from quadftc_ros.nodes import dds_profile, gc_policy
 
@@ -127,33 +131,6 @@ LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
-@dataclass(frozen=True)
-class ParamSpec:
-    """One parameter: default, description with unit, optional numeric range and length.
-
-    Attributes:
-        name: parameter name. default: default value (its type is the parameter's type).
-        description: what it is, with the unit in brackets. minimum/maximum: inclusive
-        bounds for numbers (and for each element of numeric arrays): what the type can
-        hold. length: required array length, or None. choices: allowed string values, or
-        None. read_only: fixed once declared (rclpy refuses any later change: the node's
-        structure, e.g. its step, topics, mode). limit: the name of a rule in
-        core/live_limits.RULES, the *safe* range derived from the airframe, sensors or
-        world (a value inside minimum/maximum can still break a flight), or None.
-
-    """
-
-    name: str
-    default: Any
-    description: str
-    minimum: float | None = None
-    maximum: float | None = None
-    length: int | None = None
-    choices: tuple[str, ...] | None = None
-    read_only: bool = False
-    limit: str | None = None
-
-
 def _descriptor(spec: ParamSpec, context: live_limits.LimitContext | None = None
                 ) -> ParameterDescriptor:
     descriptor = ParameterDescriptor(description=spec.description, read_only=spec.read_only)
@@ -178,69 +155,6 @@ def _descriptor(spec: ParamSpec, context: live_limits.LimitContext | None = None
         constraints.append(f'range [{spec.minimum}, {spec.maximum}]')
     descriptor.additional_constraints = '; '.join(constraints)
     return descriptor
-
-
-def validate_value(spec: ParamSpec, value: Any,
-                   context: live_limits.LimitContext | None = None) -> str | None:
-    """Return the reason ``value`` is invalid for ``spec``, or None when it is valid.
-
-    The declared range first, then the safe range of ``spec.limit`` (core/live_limits.py)
-    in ``context`` (the node's vehicle; default the package's own, as the runner's
-    pre-launch check of a scenario's overrides sees it).
-    """
-    items: Sequence[Any]
-    if isinstance(spec.default, (list, tuple)):
-        if isinstance(value, str) or (not isinstance(value, (list, tuple))
-                                       and not hasattr(value, '__len__')):
-            return f'{spec.name} must be an array'
-        items = list(value)
-        if spec.length is not None and len(items) != spec.length:
-            return f'{spec.name} must have {spec.length} elements, got {len(items)}'
-    else:
-        items = [value]
-    for item in items:
-        if isinstance(item, (int, float)) and not isinstance(item, bool):
-            if isinstance(item, float) and not math.isfinite(item):
-                return f'{spec.name} must be finite, got {item}'
-            if spec.minimum is not None and item < spec.minimum:
-                return f'{spec.name} must be >= {spec.minimum}, got {item}'
-            if spec.maximum is not None and item > spec.maximum:
-                return f'{spec.name} must be <= {spec.maximum}, got {item}'
-    if spec.choices is not None:
-        for item in items:     # each element of a string array, or the one value
-            if item not in spec.choices:
-                return f'{spec.name} must be one of {list(spec.choices)}, got {item!r}'
-    if spec.limit is not None:
-        return live_limits.check_value(spec.limit, spec.name, value, context)
-    return None
-
-
-def limit_context(values: dict[str, Any]) -> live_limits.LimitContext:
-    """The safe-range context of a node from its own start-up values.
-
-    Its nominal airframe (``airframe_file``), its step (``ts`` or ``period``) and world
-    (``world``, else the package's); the sensor model and the neighbouring loops' gains are
-    the package's (config/), since a node cannot see another node's parameters.
-    """
-    airframe = values.get('airframe_file') or ''
-    ts = values.get('ts', values.get('period', 0.01))
-    output_rate = values.get('output_rate_hz')
-    if output_rate:
-        ts = 1.0 / float(output_rate)
-    world = values.get('world') or ''
-    return live_limits.context_for(str(airframe), float(ts), str(world))
-
-
-def _context_or_default(values: dict[str, Any]) -> live_limits.LimitContext:
-    """The node's context; the package's when its airframe or world cannot be loaded.
-
-    A file the node cannot load is the node's own error to report, as it did before (the
-    sim's airframe file, say, needs no nominal section): not a reason to refuse it here.
-    """
-    try:
-        return limit_context(values)
-    except ValueError:
-        return live_limits.default_context()
 
 
 def declare_parameters(node: Node, specs: Sequence[ParamSpec],
@@ -280,11 +194,11 @@ def declare_parameters(node: Node, specs: Sequence[ParamSpec],
     context: live_limits.LimitContext | None = None
     for spec in sorted(specs, key=lambda item: item.limit is not None):
         if spec.limit is not None and context is None:
-            context = _context_or_default(values)
+            context = context_or_default(values)
         param = node.declare_parameter(spec.name, spec.default, _descriptor(spec, context))
         values[spec.name] = param.value
     if context is None:
-        context = _context_or_default(values)
+        context = context_or_default(values)
     rule = table_rule or node.get_name()
     for spec in specs:
         reason = validate_value(spec, values[spec.name], context)

@@ -14,6 +14,7 @@ from nav_msgs.msg import Odometry
 
 from quadftc_ros import wire
 from quadftc_ros.core.airframe import load_airframe
+from quadftc_ros.core.params import SAMPLE_TIME
 from quadftc_ros.core.types import EstimatedState
 from quadftc_ros.nodes.common import ParamSpec
 from quadftc_ros.nodes.step_node import StepInput, StepNode
@@ -25,7 +26,7 @@ __all__ = ['BASE_PARAMETERS', 'OdomDrivenNode', 'LockstepControllerNode']
 BASE_PARAMETERS = (
     ParamSpec('airframe_file', '', "airframe YAML ('' = the package's), nominal section used",
               read_only=True),
-    ParamSpec('ts', 0.01, 'loop period = sim output step [s]', 1e-4, 1.0, read_only=True),
+    SAMPLE_TIME,
     ParamSpec('odom_topic', '/ekf/odom', 'state estimate input (nav_msgs/Odometry)',
               read_only=True),
     *StepNode.base_parameters(),

@@ -14,6 +14,7 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from quadftc_ros import wire
+from quadftc_ros.core.params import config_specs
 from quadftc_ros.core.position_control import (
     PositionControlConfig,
     PositionController,
@@ -27,19 +28,7 @@ from quadftc_ros.nodes.step_node import StepInput
 
 P = ParamSpec
 PARAMETERS = (
-    P('kp', [3.0, 3.0, 6.75], 'proportional gain per axis [1/s^2]', 0.0, 1e3, 3),
-    P('ki', [1.0, 1.0, 3.4], 'integral gain per axis [1/s^3]', 0.0, 1e3, 3),
-    P('kd', [3.0, 3.0, 4.5], 'derivative gain per axis [1/s]', 0.0, 1e3, 3),
-    P('accel_limit', [4.0, 4.0, 4.0], 'bound of the PID acceleration [m/s^2]', 1e-3, 50.0, 3),
-    P('tilt_max_deg', 30.0, 'tilt limit [deg]', 1.0, 79.0),
-    P('thrust_min_ratio', 0.3, 'minimum thrust / weight [-]', 0.01, 0.99),
-    P('thrust_max_ratio', 1.9, 'maximum thrust / weight [-]', 1.01, 4.0,
-      limit='thrust_max_ratio'),
-    P('delay_steps', 2, 'transport delay compensated by prediction [steps]', 0, 10),
-    P('yaw_rate_limit', 1.5, 'heading-rate feed-forward bound [rad/s]', 1e-3, 10.0),
-    P('jerk_limit', 10.0, 'bound of the setpoint jerk used for feed-forward [m/s^3]', 0.0,
-      1e3),
-    P('tilt_rate_ff_limit', 1.0, 'roll/pitch-rate feed-forward bound [rad/s]', 0.0, 10.0),
+    *config_specs(PositionControlConfig, exclude=('ts',)),  # the gains, on the core config
     P('setpoint_source', 'topic', 'where setpoints come from', choices=('topic', 'waypoints'),
       read_only=True),
     P('waypoints', [0.0, 0.0, 2.0], 'flat x, y, z list [m, map] (waypoints mode)',

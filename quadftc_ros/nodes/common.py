@@ -376,6 +376,10 @@ def run_node(node_factory: Callable[[], Node], args: Sequence[str] | None = None
     in a callback instead would be logged by the executor as a fatal exception. A node that
     fails to construct (e.g. an invalid parameter) prints the reason and exits 2.
 
+    ``-h``/``--help`` (also after ``--ros-args``) prints the node's help and exits 0, and an
+    unknown or unparsable ROS argument, or one outside ``--ros-args``, is one line on stderr
+    and exit 2, both before ``rclpy.init`` (nodes/help.py).
+
     Before ``rclpy.init`` the process's DDS set-up is applied (nodes/dds_profile.py): Fast
     DDS bound to 127.0.0.1 when discovery is loopback-only, and with
     ``ROS_SECURITY_ENABLE=true`` security enforced or the process refused: one line on
@@ -393,6 +397,13 @@ def run_nodes(node_factories: Sequence[Callable[[], Node]], args: Sequence[str] 
     component container; the process ends when any node's ``done`` Future completes or on
     a signal. ``executor`` as a function is asked about the first node.
     """
+    # -h/--help and a bad command line are answered before rclpy: no context, no node, no
+    # DDS participant (nodes/help.py; rcl would start the node, or raise a traceback).
+    from quadftc_ros.nodes import help as node_help
+
+    early = node_help.preflight(list(sys.argv if args is None else args), node_factories)
+    if early is not None:
+        return early
     default = os.environ.get('QUADFTC_EXECUTOR', 'events')
     choice = executor if isinstance(executor, str) else default
     if choice not in ('events', 'single_threaded'):

@@ -134,10 +134,12 @@ def load_plan(path: str | os.PathLike, *, include: Iterable[str] = (),
             time): the log time is used instead.
 
     Raises:
-        ValueError: on an unknown order, or when remapping merges two different types.
+        ValueError: an empty path, an unknown order, or a remap merging two types.
         quadftc_ros.bag.BagReadError: the path is not an MCAP bag or has no readable chunk.
 
     """
+    if not str(path).strip():  # Path('') is '.', the current folder: never a default
+        raise ValueError('no bag given (an empty path)')
     if order not in ('stamp', 'log'):
         raise ValueError(f'order must be "stamp" or "log", got {order!r}')
     include, exclude, remap = set(include), set(exclude), dict(remap or {})

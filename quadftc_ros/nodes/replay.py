@@ -56,6 +56,12 @@ PARAMS = (
 )
 
 
+def _message_class(type_name: str) -> type:
+    """The rclpy message class of ``pkg/msg/Type`` (ImportError when not installed)."""
+    pkg, kind, name = type_name.split('/')
+    return getattr(import_module(f'{pkg}.{kind}'), name)
+
+
 class Replay(Node):
     """Publishes the frames of a bag on a wall-clock timer."""
 
@@ -64,6 +70,11 @@ class Replay(Node):
         #: Result = exit code once the bag is played out (run_node stops spinning).
         self.done = Future()
         self._p = p = declare_parameters(self, PARAMS)
+        if not p['bag'].strip():
+            # Never a default: Path('') is the current folder, whose first .mcap would go
+            # out on the live domain, /clock included (issue 20.4).
+            raise ValueError("parameter 'bag' is required (no bag given): "
+                             'ros2 run quadftc_ros replay --ros-args -p bag:=RUN.mcap')
         clean = [t for t in p['exclude_topics'] if t]
         try:
             plan = load_plan(p['bag'], include=[t for t in p['topics'] if t], exclude=clean,
@@ -82,8 +93,14 @@ class Replay(Node):
         for topic, (type_name, qos) in plan.topics.items():
             if skip_recorded_clock and topic == '/clock':
                 continue
-            pkg, kind, name = type_name.split('/')
-            msg_class = getattr(import_module(f'{pkg}.{kind}'), name)
+            try:
+                msg_class = _message_class(type_name)
+            except (ImportError, AttributeError, ValueError):
+                # No Python typesupport here (tf2_msgs/msg/TFMessage of /tf, /tf_static:
+                # no wheel exists): that topic stays in the bag, for Foxglove and rosbags.
+                self.get_logger().warning(f'not replaying {topic}: no typesupport for '
+                                          f'{type_name} installed')
+                continue
             # The recorded reliability and durability: a latched topic (/sim/episode,
             # /aela/mode) stays latched for the graph's transient-local readers, and a
             # volatile one does not hand a late joiner up to queue_depth old samples.
@@ -111,8 +128,7 @@ class Replay(Node):
         types = dict(self.get_topic_names_and_types()).get(topic)
         if not types:
             return False
-        pkg, kind, name = types[0].split('/')
-        msg_class = getattr(import_module(f'{pkg}.{kind}'), name)
+        msg_class = _message_class(types[0])
 
         def _on_pace(data: bytes) -> None:
             stamp = stamp_ns(types[0], data)

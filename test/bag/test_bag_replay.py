@@ -127,3 +127,14 @@ def test_a_bag_logged_on_wall_time_replays_on_sim_time_through_its_clock(tmp_pat
     assert [f.time_ns for f in plan.frames] == [0, STEP_NS, 1.5 * STEP_NS, 2 * STEP_NS]
     assert [m.topic for m in plan.frames[2].messages] == ['/aela/mode']
 
+
+
+@pytest.mark.parametrize('path', ['', '  '])
+def test_an_empty_bag_path_is_refused_not_taken_for_the_current_folder(tmp_path, monkeypatch,
+                                                                      path):
+    # Path('') is '.': the first .mcap of the current folder would have been replayed.
+    with BagWriter(tmp_path / 'there.mcap') as bag:
+        bag.add_topic('/p', 'geometry_msgs/msg/PointStamped', [qos_profile()])
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(ValueError, match='no bag given'):
+        load_plan(path)

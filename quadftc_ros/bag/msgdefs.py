@@ -16,11 +16,25 @@ import sys
 from functools import lru_cache
 from pathlib import Path
 
-__all__ = ['DEFINITION_SEPARATOR', 'MessageDefinitionError', 'full_definition',
-           'normalize_type_name', 'share_dirs', 'type_hash']
+__all__ = ['BUNDLED_DEFINITIONS', 'BUNDLED_TYPE_HASHES', 'DEFINITION_SEPARATOR',
+           'MessageDefinitionError', 'full_definition', 'normalize_type_name', 'share_dirs',
+           'type_hash']
 
 #: The delimiter line rosbag2 puts between the concatenated definitions.
 DEFINITION_SEPARATOR = '=' * 80
+
+#: .msg texts of types the bags carry whose package has no wheel here: tf2_msgs (/tf,
+#: /tf_static: bag/tf.py). The text is the interface file's one field; its dependencies
+#: (geometry_msgs/TransformStamped, ...) come from the installed packages as usual.
+BUNDLED_DEFINITIONS: dict[str, str] = {
+    'tf2_msgs/msg/TFMessage': 'geometry_msgs/TransformStamped[] transforms\n',
+}
+#: Their REP-2011 type hashes (what the missing .json would say; test/bag/test_bag_tf.py
+#: checks each against rosbags' own computation from the definition).
+BUNDLED_TYPE_HASHES: dict[str, str] = {
+    'tf2_msgs/msg/TFMessage':
+        'RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087',
+}
 
 #: Field types that are not messages (rosidl primitive types).
 _PRIMITIVES = frozenset({
@@ -76,7 +90,14 @@ def _interface_file(type_name: str, suffix: str) -> Path:
 
 @lru_cache(maxsize=256)
 def _msg_text(type_name: str) -> str:
-    return _interface_file(type_name, '.msg').read_text(encoding='utf-8')
+    """The .msg text: the installed file, else the bundled one (a package with no wheel)."""
+    try:
+        return _interface_file(type_name, '.msg').read_text(encoding='utf-8')
+    except MessageDefinitionError:
+        bundled = BUNDLED_DEFINITIONS.get(normalize_type_name(type_name))
+        if bundled is None:
+            raise
+        return bundled
 
 
 def _dependencies(type_name: str, text: str) -> list[str]:
@@ -150,7 +171,7 @@ def type_hash(type_name: str) -> str:
     try:
         data = json.loads(_interface_file(root, '.json').read_text(encoding='utf-8'))
     except (MessageDefinitionError, ValueError):
-        return ''
+        return BUNDLED_TYPE_HASHES.get(root, '')
     for entry in data.get('type_hashes', []):
         if entry.get('type_name') == root:
             return str(entry.get('hash_string', ''))

@@ -16,6 +16,17 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from quadftc_ros.bag.replay import stamp_ns
+from quadftc_ros.bag.tf import (
+    TF_QOS,
+    TF_STATIC_QOS,
+    TF_STATIC_TOPIC,
+    TF_TOPIC,
+    TF_TYPE,
+    TRANSFORM_SOURCES,
+    camera_transform,
+    encode_tf,
+    odometry_transform,
+)
 from quadftc_ros.bag.writer import (
     BagStorageError,
     BagWriter,
@@ -171,6 +182,10 @@ class Recording:
         on_failure: called once, with the failure, when a storage error (disk full,
             read-only, I/O error) stops the recording; messages after it are counted as
             ``failed`` and not written.
+        transform_topics: which of ``/tf`` and ``/tf_static`` to derive (bag/tf.py): once a
+            source topic (``TRANSFORM_SOURCES``) is registered, each of its written
+            messages adds its transform on ``/tf``, and the first one the camera mount on
+            ``/tf_static``; () derives nothing.
 
     """
 
@@ -178,7 +193,11 @@ class Recording:
     summary_file: Path | None = None
     drop_republished: bool = True
     on_failure: Callable[[StorageFailure], None] | None = None
+    transform_topics: tuple[str, ...] = ()
     stats: dict[str, TopicStats] = field(default_factory=dict)
+    #: Source messages that gave no transform (malformed, not finite, not a unit quaternion).
+    transforms_skipped: int = 0
+    _static_written: bool = False
     _channels: dict[str, int] = field(default_factory=dict)
     _types: dict[str, str] = field(default_factory=dict)
     _summary: dict[str, object] | None = None
@@ -215,6 +234,10 @@ class Recording:
         self._channels[topic] = self.writer.add_topic(topic, type_name, offered)
         self._types[topic] = type_name
         self.stats.setdefault(topic, TopicStats())
+        if topic in TRANSFORM_SOURCES:
+            for derived, qos in ((TF_TOPIC, TF_QOS), (TF_STATIC_TOPIC, TF_STATIC_QOS)):
+                if derived in self.transform_topics and derived not in self._channels:
+                    self.add_topic(derived, TF_TYPE, [qos])
 
     def on_message(self, topic: str, log_time_ns: int, data: bytes,
                    publication_sequence: int | None = None, single_publisher: bool = False,
@@ -274,7 +297,28 @@ class Recording:
             stats.failed += 1
             return False
         stats.written += 1
+        if topic in TRANSFORM_SOURCES:
+            self._derive_transforms(topic, log_time_ns, data)
         return True
+
+    def _derive_transforms(self, topic: str, log_time_ns: int, data: bytes) -> None:
+        """The transform of a written odometry message on /tf (and the camera's, once).
+
+        Called only for a message that was written (not for a republish), so /tf holds one
+        transform per source message, at the source's log time and stamp.
+        """
+        transform = odometry_transform(data, TRANSFORM_SOURCES[topic])
+        if transform is None:
+            self.transforms_skipped += 1
+            return
+        if not self._static_written and TF_STATIC_TOPIC in self._channels:
+            self._static_written = True
+            self.on_message(TF_STATIC_TOPIC, log_time_ns,
+                            encode_tf([camera_transform(transform.stamp_ns)]),
+                            publish_time_ns=transform.stamp_ns)
+        if TF_TOPIC in self._channels:
+            self.on_message(TF_TOPIC, log_time_ns, encode_tf([transform]),
+                            publish_time_ns=transform.stamp_ns)
 
     def totals(self) -> dict[str, int]:
         """Sums over topics: received, written, republished, failed, gaps, dropped."""
@@ -296,6 +340,8 @@ class Recording:
             report['failed_at_s'] = (self._failed_at_ns or 0) * 1e-9
             # Written to the writer but in the chunk the failure cut off: lost too.
             report['dropped'] = int(report['dropped']) + failure.messages_lost
+        if self.transform_topics:
+            report['transforms_skipped'] = self.transforms_skipped
         report['per_topic'] = {
             topic: {'received': s.received, 'written': s.written,
                     'republished': s.republished, 'failed': s.failed, 'gaps': s.gaps,

@@ -8,6 +8,9 @@ the recorder takes anyway (with use_sim_time, rclpy would add a second, deserial
 subscription per node: the recorder switches that off). A republished message (lockstep:
 same stamp, same bytes) is written once. SIGINT or SIGTERM take every message still
 queued, then close the bag with its summary and index and print the received/written counts.
+Every bag also gets ``/tf`` (``map -> base_link`` from /sim/ground_truth, ``map ->
+base_link_estimate`` from /ekf/odom) and ``/tf_static`` (``base_link -> camera``), derived
+from the recorded bytes (bag/tf.py; no tf2_msgs typesupport exists here, so not live).
 A full disk, a read-only file system or an I/O error stops the recording, not the node: one
 error line, one ERROR status on /diagnostics (reason, messages and bytes kept), no more
 writes; the bag keeps its complete chunks (bag/writer.py).
@@ -36,6 +39,7 @@ from quadftc_ros.bag import BagWriter, BagWriterError
 from quadftc_ros.bag.qos import qos_from_profile_dict, qos_to_profile_dict
 from quadftc_ros.bag.recording import ALWAYS_RECORDED, Recording, TopicSelector, subscription_qos
 from quadftc_ros.bag.replay import stamp_ns
+from quadftc_ros.bag.tf import TF_STATIC_TOPIC, TF_TOPIC
 from quadftc_ros.bag.writer import StorageFailure
 from quadftc_ros.nodes.common import ParamSpec, declare_parameters, run_node
 
@@ -120,9 +124,14 @@ class Recorder(Node):
                                overwrite=self._p['overwrite'])
         except BagWriterError as err:
             raise ValueError(str(err)) from err
+        # /tf and /tf_static are derived from the recorded odometry (bag/tf.py), unless
+        # excluded or left out of an explicit topic list.
         self.recording = Recording(writer, self._p['summary_file'] or None,
                                    drop_republished=self._p['drop_republished'],
-                                   on_failure=self._on_storage_failure)
+                                   on_failure=self._on_storage_failure,
+                                   transform_topics=tuple(
+                                       t for t in (TF_TOPIC, TF_STATIC_TOPIC)
+                                       if self._selector.wants(t)))
         self._stopped = False
         self._subs: dict[str, object] = {}
         # (subscription, callback, takes message info) of every raw reader, for the drain.

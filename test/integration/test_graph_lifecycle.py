@@ -35,6 +35,10 @@ WALL_CLOCK_KEYS = ('ignored_commands', 'timeouts', 'overruns', 'latency_p50_ms',
 #: Topics with several publishers (every step-driven node's input report): the order in
 #: which two nodes' messages of one step arrive is not defined, their contents are.
 MULTI_PUBLISHER_TOPICS = ('/diagnostics',)
+#: Topics the recorder writes from two recorded topics (/tf: the transforms of
+#: /sim/ground_truth and /ekf/odom, bag/tf.py): the two sources arrive in no defined
+#: order, so the transforms are compared as a set of messages; each is compared exactly.
+MERGED_TOPICS = ('/tf',)
 #: Known not to repeat yet, and why (remove the entry with the fix): only the counts are
 #: compared.
 KNOWN_RACES: dict[str, str] = {}  # none left (the supervisor's camera frame race is fixed)
@@ -88,12 +92,14 @@ def test_same_seed_gives_the_same_bag_topic_by_topic_even_with_both_cores_busy(t
     assert set(quiet) == set(loaded)
     steps = int(round(_short_hover().duration_s / 0.01)) + 1  # steps 0..N, each once
     assert len(quiet['/sim/ground_truth'][1]) == steps
+    assert len(quiet['/tf_static'][1]) == 1
+    assert len(quiet['/tf'][1]) == steps + len(quiet['/ekf/odom'][1])  # one per odometry
     mismatches = []
     for topic in sorted(set(quiet) - set(EVENT_TOPICS)):
         a, b = quiet[topic][1], loaded[topic][1]
         if topic == '/sim/status':
             a, b = _without_wall_clock_keys(a), _without_wall_clock_keys(b)
-        if topic in MULTI_PUBLISHER_TOPICS:
+        if topic in MULTI_PUBLISHER_TOPICS or topic in MERGED_TOPICS:
             a, b = sorted(a), sorted(b)
         if len(a) != len(b):
             mismatches.append(f'{topic}: {len(a)} messages idle, {len(b)} loaded')

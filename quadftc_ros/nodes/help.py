@@ -28,17 +28,21 @@ from typing import Any, TextIO
 from quadftc_ros.entry_points import NODE_EXECUTABLES
 from quadftc_ros.nodes.common import ParamSpec
 
-__all__ = ['HELP_FLAGS', 'NODE_TOPICS', 'EXAMPLES', 'executable_of', 'parameter_table',
-           'format_help', 'help_requested', 'argument_error', 'preflight']
+__all__ = ['HELP_FLAGS', 'RCLPY_PARAMETERS', 'NODE_TOPICS', 'EXAMPLES', 'executable_of',
+           'parameter_table', 'format_help', 'help_requested', 'argument_error', 'preflight']
 
 HELP_FLAGS = ('-h', '--help')
 #: rcl's ROS arguments that take the next token as their value (rcl/arguments.h): that
 #: token is never read as a help flag (``--params-file -h`` names a file).
 _VALUE_FLAGS = frozenset({'-p', '--param', '-r', '--remap', '--params-file', '--log-level',
                           '--log-config-file', '-e', '--enclave'})
-#: rclpy declares it on every node.
+#: rclpy declares these on every node (Jazzy).
 USE_SIM_TIME = ParamSpec('use_sim_time', False, 'run on /clock (rclpy built-in; the '
                          "graph's config files set it true)")
+RCLPY_PARAMETERS = (USE_SIM_TIME,
+                    ParamSpec('start_type_description_service', True,
+                              "serve ~/get_type_description (rclpy built-in)",
+                              read_only=True))
 
 #: executable -> (published, subscribed, services), names in the root namespace
 #: (GRAPH.md). Every step-driven node also publishes its input report on /diagnostics and
@@ -102,7 +106,7 @@ def parameter_table(executable: str) -> tuple[ParamSpec, ...]:
     """Every parameter the node of ``executable`` declares, in declaration order.
 
     The node's own table on top of its base's (nodes/step_node.py, nodes/control_common.py),
-    as its ``__init__`` declares them; rclpy's ``use_sim_time`` last.
+    as its ``__init__`` declares them; rclpy's own (RCLPY_PARAMETERS) last.
 
     Raises:
         KeyError: an unknown executable.
@@ -127,7 +131,7 @@ def parameter_table(executable: str) -> tuple[ParamSpec, ...]:
         own = module.SupervisorNode.PARAMETERS if executable == 'supervisor' \
             else module.PARAMETERS
         specs = (*BASE_PARAMETERS, *own)
-    return (*specs, USE_SIM_TIME)
+    return (*specs, *RCLPY_PARAMETERS)
 
 
 def _ros_type(default: Any) -> str:

@@ -122,7 +122,7 @@ def test_the_help_table_is_the_one_docs_parameters_md_is_generated_from():
     tables = _tool_tables()
     assert set(tables) == set(NODE_EXECUTABLES)
     for name, specs in tables.items():
-        assert node_help.parameter_table(name) == (*specs, node_help.USE_SIM_TIME), name
+        assert node_help.parameter_table(name) == (*specs, *node_help.RCLPY_PARAMETERS), name
 
 
 def test_the_topic_lists_hold_every_chain_connection_and_single_writer():

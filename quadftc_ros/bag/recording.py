@@ -196,8 +196,8 @@ class Recording:
     transform_topics: tuple[str, ...] = ()
     stats: dict[str, TopicStats] = field(default_factory=dict)
     #: Source messages that gave no transform (malformed, not finite, not a unit quaternion).
-    transforms_skipped: int = 0
-    _static_written: bool = False
+    transforms_skipped: int = field(default=0, init=False)
+    _static_written: bool = field(default=False, init=False, repr=False)
     _channels: dict[str, int] = field(default_factory=dict)
     _types: dict[str, str] = field(default_factory=dict)
     _summary: dict[str, object] | None = None

@@ -301,7 +301,8 @@ def preflight(argv: Sequence[str], factories: Sequence[Callable[..., Any]],
             out.write(format_help(name))
         out.flush()
         return 0
-    reason = argument_error(argv, names[0] if len(names) == 1 and names[0] else program)
+    # The hint names an executable whose -h works: the node's own (a container's first).
+    reason = argument_error(argv, names[0] if names and names[0] else program)
     if reason is not None:
         print(f'[{program}] error: {reason}', file=err)
         return 2

@@ -6,6 +6,7 @@ trim rate setpoint for k (zero rates, hover thrust) so that the chain can start.
 
 from __future__ import annotations
 
+import sys
 from typing import Any
 
 from sensor_msgs.msg import JointState
@@ -71,3 +72,7 @@ class AttitudeControllerNode(OdomDrivenNode):
 def main(args=None) -> int:
     """Entry point of ``ros2 run quadftc_ros attitude_controller``."""
     return run_node(AttitudeControllerNode, args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

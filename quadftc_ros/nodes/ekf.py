@@ -11,6 +11,7 @@ the estimation itself is core/ekf.py.
 from __future__ import annotations
 
 import dataclasses
+import sys
 from typing import Any
 
 from geometry_msgs.msg import PointStamped, Vector3Stamped
@@ -158,3 +159,7 @@ class EkfNode(StepNode):
 def main(args=None) -> int:
     """Entry point of ``ros2 run quadftc_ros ekf``."""
     return run_node(EkfNode, args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

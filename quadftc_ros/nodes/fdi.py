@@ -16,6 +16,7 @@ the detection itself is core/fdi.py.
 from __future__ import annotations
 
 import math
+import sys
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -167,3 +168,7 @@ def clear_message(cleared: FaultEstimate | None) -> str:
 def main(args=None) -> int:
     """Entry point of ``ros2 run quadftc_ros fdi``."""
     return run_node(FdiNode, args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

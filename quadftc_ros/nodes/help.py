@@ -96,6 +96,9 @@ EXAMPLES: dict[str, str] = {
 def executable_of(factory: Callable[..., Any]) -> str | None:
     """The executable (NODE_EXECUTABLES key) whose module defines ``factory``, or None."""
     module = getattr(factory, '__module__', None)
+    if module == '__main__':  # ``python -m quadftc_ros.nodes.NAME``: the module's real name
+        spec = getattr(sys.modules.get('__main__'), '__spec__', None)
+        module = getattr(spec, 'name', None)
     for name, target in NODE_EXECUTABLES.items():
         if target.split(':')[0] == module:
             return name

@@ -8,6 +8,7 @@ runs): minimum-jerk segments and a constant heading rate, starting at the first 
 
 from __future__ import annotations
 
+import sys
 from typing import Any
 
 from sensor_msgs.msg import JointState
@@ -111,3 +112,7 @@ class PositionControllerNode(OdomDrivenNode):
 def main(args=None) -> int:
     """Entry point of ``ros2 run quadftc_ros position_controller``."""
     return run_node(PositionControllerNode, args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

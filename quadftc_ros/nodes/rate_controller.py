@@ -6,6 +6,7 @@ Computes motor_command(k) and wrench(k) from odom(k), rate_setpoint(k) and fdi_s
 
 from __future__ import annotations
 
+import sys
 from typing import Any
 
 import numpy as np
@@ -106,3 +107,7 @@ class RateControllerNode(OdomDrivenNode):
 def main(args=None) -> int:
     """Entry point of ``ros2 run quadftc_ros rate_controller``."""
     return run_node(RateControllerNode, args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

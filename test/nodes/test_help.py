@@ -134,3 +134,13 @@ def test_the_topic_lists_hold_every_chain_connection_and_single_writer():
     for topic, writers in SINGLE_WRITERS.items():
         assert topic in node_help.NODE_TOPICS[writers[0]][0], (writers[0], topic)
     assert set(node_help.NODE_TOPICS) == set(node_help.EXAMPLES) == set(NODE_EXECUTABLES)
+
+
+@pytest.mark.parametrize('name', ['ekf', 'fdi', 'rate_controller', 'attitude_controller',
+                                  'position_controller', 'recorder', 'replay'])
+def test_python_dash_m_gives_the_same_help(name):
+    module = NODE_EXECUTABLES[name].split(':')[0]
+    done = subprocess.run([sys.executable, '-m', module, '-h'], capture_output=True,
+                          text=True, timeout=60.0)
+    assert done.returncode == 0, done.stderr
+    assert 'example:\n  ros2 run quadftc_ros ' + name in done.stdout

@@ -18,6 +18,7 @@ if str(ROOT) not in sys.path:
 
 from quadftc_ros.core import live_limits  # noqa: E402
 from quadftc_ros.core.param_files import load_node_parameters  # noqa: E402
+from quadftc_ros.nodes.help import format_value  # noqa: E402
 
 DOC = ROOT / 'docs' / 'parameters.md'
 BEGIN = '<!-- BEGIN GENERATED: tools/parameter_table.py -->'
@@ -26,31 +27,10 @@ END = '<!-- END GENERATED -->'
 
 def node_tables() -> dict[str, tuple]:
     """{node name: its ParamSpecs, in declaration order} for every executable's node."""
-    from quadftc_ros.nodes import (
-        attitude_controller,
-        ekf,
-        fdi,
-        position_controller,
-        rate_controller,
-        recorder,
-        replay,
-        sim_params,
-        supervisor,
-    )
-    from quadftc_ros.nodes.control_common import BASE_PARAMETERS
-    from quadftc_ros.nodes.step_node import StepNode
+    from quadftc_ros.entry_points import NODE_EXECUTABLES
+    from quadftc_ros.nodes.help import parameter_table
 
-    return {
-        'sim': sim_params.SIM_PARAMETERS,
-        'ekf': (*StepNode.base_parameters(), *ekf.PARAMETERS),
-        'fdi': (*BASE_PARAMETERS, *fdi.PARAMETERS),
-        'rate_controller': (*BASE_PARAMETERS, *rate_controller.PARAMETERS),
-        'attitude_controller': (*BASE_PARAMETERS, *attitude_controller.PARAMETERS),
-        'position_controller': (*BASE_PARAMETERS, *position_controller.PARAMETERS),
-        'supervisor': (*BASE_PARAMETERS, *supervisor.SupervisorNode.PARAMETERS),
-        'recorder': recorder.PARAMS,
-        'replay': replay.PARAMS,
-    }
+    return {name: parameter_table(name, with_rclpy=False) for name in NODE_EXECUTABLES}
 
 
 #: Parameters bounded by a whole-table rule (in the node's own world): the rule's bound.
@@ -85,23 +65,11 @@ def _unit(description: str) -> str:
     return '' if unit.startswith(('lo', '"')) or numeric_range else unit
 
 
-def _value(value) -> str:
-    if isinstance(value, bool):
-        return 'true' if value else 'false'
-    if isinstance(value, float):
-        return f'{value:g}'
-    if isinstance(value, (list, tuple)):
-        return '[' + ', '.join(_value(v) for v in value) + ']'
-    if isinstance(value, str):
-        return f"'{value}'" if value == '' or ' ' in value else value
-    return str(value)
-
-
 def _declared(spec) -> str:
     parts = []
     if spec.minimum is not None or spec.maximum is not None:
-        low = '-inf' if spec.minimum is None else _value(spec.minimum)
-        high = 'inf' if spec.maximum is None else _value(spec.maximum)
+        low = '-inf' if spec.minimum is None else format_value(spec.minimum)
+        high = 'inf' if spec.maximum is None else format_value(spec.maximum)
         parts.append(f'[{low}, {high}]')
     if spec.choices:
         parts.append(' \\| '.join(spec.choices))
@@ -139,7 +107,7 @@ def render() -> str:
             else:
                 safe, source = '-', ''
             lines.append(f'| `{spec.name}` | {_cell(_unit(spec.description))} | '
-                         f'{_cell(_value(value))} | {_declared(spec)} | {safe} | '
+                         f'{_cell(format_value(value))} | {_declared(spec)} | {safe} | '
                          f'{_cell(source)} | {_when(node, spec)} |')
         rule = live_limits.TABLE_RULES.get(node)
         if rule is not None:

@@ -105,11 +105,13 @@ def executable_of(factory: Callable[..., Any]) -> str | None:
     return None
 
 
-def parameter_table(executable: str) -> tuple[ParamSpec, ...]:
+def parameter_table(executable: str, with_rclpy: bool = True) -> tuple[ParamSpec, ...]:
     """Every parameter the node of ``executable`` declares, in declaration order.
 
     The node's own table on top of its base's (nodes/step_node.py, nodes/control_common.py),
-    as its ``__init__`` declares them; rclpy's own (RCLPY_PARAMETERS) last.
+    as its ``__init__`` declares them; rclpy's own (RCLPY_PARAMETERS) last, unless not
+    ``with_rclpy``. The one map from executable to table (docs/parameters.md's generator
+    reads it too).
 
     Raises:
         KeyError: an unknown executable.
@@ -134,7 +136,7 @@ def parameter_table(executable: str) -> tuple[ParamSpec, ...]:
         own = module.SupervisorNode.PARAMETERS if executable == 'supervisor' \
             else module.PARAMETERS
         specs = (*BASE_PARAMETERS, *own)
-    return (*specs, *RCLPY_PARAMETERS)
+    return (*specs, *RCLPY_PARAMETERS) if with_rclpy else tuple(specs)
 
 
 def _ros_type(default: Any) -> str:
@@ -152,13 +154,14 @@ def _ros_type(default: Any) -> str:
     return scalar(default)
 
 
-def _value(value: Any) -> str:
+def format_value(value: Any) -> str:
+    """A parameter value as YAML and `ros2 param` write it ('' and spaced strings quoted)."""
     if isinstance(value, bool):
         return 'true' if value else 'false'
     if isinstance(value, float):
         return f'{value:g}'
     if isinstance(value, (list, tuple)):
-        return '[' + ', '.join(_value(v) for v in value) + ']'
+        return '[' + ', '.join(format_value(v) for v in value) + ']'
     if isinstance(value, str):
         return repr(value) if value == '' or ' ' in value else value
     return str(value)
@@ -178,8 +181,8 @@ def _unit(description: str) -> str:
 def _ranges(spec: ParamSpec) -> list[str]:
     parts = []
     if spec.minimum is not None or spec.maximum is not None:
-        low = '-inf' if spec.minimum is None else _value(spec.minimum)
-        high = 'inf' if spec.maximum is None else _value(spec.maximum)
+        low = '-inf' if spec.minimum is None else format_value(spec.minimum)
+        high = 'inf' if spec.maximum is None else format_value(spec.maximum)
         parts.append(f'range [{low}, {high}]')
     if spec.length is not None:
         parts.append(f'length {spec.length}')
@@ -215,7 +218,8 @@ def format_help(executable: str, width: int = 99) -> str:
                       "package's airframe; unit; read-only = fixed at start-up), as "
                       f'`ros2 param describe /{executable} NAME` shows them:', rest='')]
     for spec in parameter_table(executable):
-        facts = [_ros_type(spec.default), f'default {_value(spec.default)}', *_ranges(spec)]
+        facts = [_ros_type(spec.default), f'default {format_value(spec.default)}',
+                 *_ranges(spec)]
         unit = _unit(spec.description)
         if unit:
             facts.append(f'unit {unit}')

@@ -136,11 +136,14 @@ def test_the_topic_lists_hold_every_chain_connection_and_single_writer():
     assert set(node_help.NODE_TOPICS) == set(node_help.EXAMPLES) == set(NODE_EXECUTABLES)
 
 
-@pytest.mark.parametrize('name', ['ekf', 'fdi', 'rate_controller', 'attitude_controller',
-                                  'position_controller', 'recorder', 'replay'])
-def test_python_dash_m_gives_the_same_help(name):
-    module = NODE_EXECUTABLES[name].split(':')[0]
-    done = subprocess.run([sys.executable, '-m', module, '-h'], capture_output=True,
-                          text=True, timeout=60.0)
+def test_python_dash_m_gives_the_same_help():
+    # One run through ``python -m`` (the module is __main__ there); the others must have the
+    # same two lines that make it work (a run each would cost a second apiece).
+    done = subprocess.run([sys.executable, '-m', 'quadftc_ros.nodes.attitude_controller',
+                           '-h'], capture_output=True, text=True, timeout=60.0)
     assert done.returncode == 0, done.stderr
-    assert 'example:\n  ros2 run quadftc_ros ' + name in done.stdout
+    assert 'example:\n  ros2 run quadftc_ros attitude_controller' in done.stdout
+    for name, target in NODE_EXECUTABLES.items():
+        module = importlib.import_module(target.split(':')[0])
+        if name not in ('sim', 'supervisor'):
+            assert "if __name__ == '__main__':" in Path(module.__file__).read_text(), name

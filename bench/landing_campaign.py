@@ -164,7 +164,7 @@ def run_one(world_name: str, motor: int, loss: float, t_fault: float, seed: int)
     config_dir = default_config_dir()
     raw = load_node_parameters('supervisor', config_dir / 'supervisor.yaml')
     raw['mission.waypoints'] = MISSIONS[world_name]
-    config = SupervisorConfig.from_dict(raw, NOMINAL)
+    config = SupervisorConfig.from_dict(SupervisorConfig.own(raw), NOMINAL)  # not the node's keys
     supervisor = Supervisor(config, NOMINAL, world)
     x0, y0 = TAKEOFF.get(world_name, (0.0, 0.0))
     sim_cfg = SimConfig(initial_position=(x0, y0, world.ground_z), seed=seed,

@@ -303,7 +303,8 @@ def build_headless(scenario: Any) -> HeadlessRun:
                       # The sim node's generator: Simulator seeds it from SimConfig.seed.
                       rng=None)
     sup_values = {k: v for k, v in values['supervisor'].items() if k != 'odom_topic'}
-    supervisor = Supervisor(SupervisorConfig.from_dict(sup_values, nominal), nominal, world)
+    supervisor = Supervisor(SupervisorConfig.from_dict(SupervisorConfig.own(sup_values), nominal),
+                            nominal, world)
     camera = camera_from_values(sim_values, world) if world is not None else None
     loop.supervisor = _CameraSupervisor(supervisor, loop.sim, camera, int(sim_values['seed']),
                                         case.fdi_enabled)

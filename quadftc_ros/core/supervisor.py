@@ -1,4 +1,4 @@
-"""AELA supervisor: mode machine, fault decision table, mission, health watchdog (paper §2).
+"""AELA supervisor: a state machine over mission, fault decisions, landing and watchdog (§2).
 
 The paper's Fig. 1 supervisor "monitors vehicle health and mission and, on a fault that ends
 the mission, picks a landing site, plans a trajectory the damaged vehicle can fly, and lands
@@ -8,15 +8,24 @@ once per estimator step with the estimate and the FDI output (and, when a frame 
 the camera image) and returns the position-loop setpoint for the *next* step
 (docs/architecture.md pipelining: odom(k) + fdi_status(k) -> setpoint(k + 1)).
 
-Modes: NOMINAL -> FAULT_DETECTED -> RECONFIGURED -> EMERGENCY_LANDING -> LANDED, and
-FAILSAFE from anywhere (watchdog). The decision table is ``decide``; docs/aela.md has it
-in full with the reasons that are published on /aela/mode.
+Modes (core/supervisor_modes.py): NOMINAL -> FAULT_DETECTED -> RECONFIGURED ->
+EMERGENCY_LANDING -> LANDED, and FAILSAFE from any flying mode (watchdog). One step: the
+mission's progress, the fault decision (``decide``) and an operator's order as events, then
+one handler per mode (``_handlers``, visited in ``HANDLER_ORDER``). Every mode change goes
+through a row of ``TRANSITIONS`` (``_fire``); docs/aela.md has the table.
+The configuration is core/supervisor_config.py, the watchdog's input
+core/supervisor_health.py, the site search core/supervisor_search.py, the plan clock
+core/supervisor_plan.py; the names are re-exported here.
+
+Size: the state machine's handlers and the landing-site choice they share one state
+(mode, phase, plan, tracked sites); the pure parts live in the modules named above.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from collections.abc import Callable
+from dataclasses import replace
 
 import numpy as np
 
@@ -27,15 +36,31 @@ from quadftc_ros.core.landing_site import (
     CLASS_OBSTACLE,
     CLASS_PERSON,
     CameraModel,
-    LandingSiteConfig,
     LandingSiteDetector,
     SiteTracker,
 )
+from quadftc_ros.core.supervisor_config import SupervisorConfig
+from quadftc_ros.core.supervisor_health import WATCHED, HealthReport
+from quadftc_ros.core.supervisor_modes import (
+    FLYING,
+    FOREIGN_NOTE,
+    HANDLER_ORDER,
+    LAST_RESORT,
+    MODES,
+    TIMING_NOTE,
+    TRANSITIONS,
+    Action,
+    Decision,
+    Event,
+    Mode,
+    Phase,
+    decide,
+    transition,
+)
+from quadftc_ros.core.supervisor_plan import PlanClock
+from quadftc_ros.core.supervisor_search import SiteSearch, search_pattern
 from quadftc_ros.core.trajectory import (
     FlightLimits,
-    LandingPlanConfig,
-    LimitsConfig,
-    TouchdownConfig,
     TouchdownDetector,
     Trajectory,
     flight_limits,
@@ -45,421 +70,21 @@ from quadftc_ros.core.trajectory import (
 from quadftc_ros.core.types import EstimatedState, FaultEstimate, Setpoint
 
 __all__ = ['NOMINAL', 'FAULT_DETECTED', 'RECONFIGURED', 'EMERGENCY_LANDING', 'LANDED',
-           'FAILSAFE', 'MODES', 'SupervisorConfig', 'HealthReport', 'Decision', 'decide',
-           'SiteSearch', 'search_pattern', 'Supervisor', 'LAST_RESORT']
+           'FAILSAFE', 'MODES', 'Mode', 'Phase', 'Action', 'Event', 'TRANSITIONS',
+           'SupervisorConfig', 'HealthReport', 'WATCHED', 'Decision', 'decide', 'SiteSearch',
+           'search_pattern', 'Supervisor', 'LAST_RESORT', 'TIMING_NOTE', 'FOREIGN_NOTE']
 
-#: How a landing in place over ground the camera showed unsafe begins its reason.
-LAST_RESORT = 'LAST RESORT'
-
-
-NOMINAL = 'NOMINAL'
-FAULT_DETECTED = 'FAULT_DETECTED'
-RECONFIGURED = 'RECONFIGURED'
-EMERGENCY_LANDING = 'EMERGENCY_LANDING'
-LANDED = 'LANDED'
-FAILSAFE = 'FAILSAFE'
-MODES = (NOMINAL, FAULT_DETECTED, RECONFIGURED, EMERGENCY_LANDING, LANDED, FAILSAFE)
-
-#: Inputs the watchdog knows: the estimator and the three controller outputs.
-WATCHED = ('odom', 'attitude_setpoint', 'rate_setpoint', 'motor_command')
-
-
-@dataclass(frozen=True)
-class SupervisorConfig:
-    """Supervisor parameters (config/supervisor.yaml maps onto these one to one).
-
-    Attributes:
-        ts: estimator / setpoint step [s].
-        minor_loss: below this loss a fault is minor: continue the mission [-].
-        minor_loss_margin: the estimate must be below minor_loss by this much to count as
-            minor [-]: the FDI's magnitude estimate is uncertain by about this, and the
-            safe side of the continue/land boundary is landing.
-        major_loss: above this (or a lost rotor) land at once with yaw given up [-].
-        continue_on_moderate_fault: for minor_loss <= loss <= major_loss, continue the
-            mission (reduced limits) instead of landing at the best site.
-        max_faulty_motors: more faulty motors than this -> land at once, yaw given up.
-        settle_rate: body rates below this count as recovered [rad/s].
-        settle_speed: and horizontal speed below this [m/s] (braked to the new limits).
-        settle_time_min, settle_time_max: FAULT_DETECTED lasts at least / at most [s].
-        low_altitude: below this height a faulty vehicle lands where it is [m].
-        immediate_radius: a "land at once" uses a known site only within this [m].
-        site_wait: hover this long for a site before searching for one [s].
-        site_search_time: then search this long at most [s] (an expanding square around
-            where the wait began, ``site_search_spacing`` apart, within
-            ``site_search_radius``); after it the least bad site seen, and only if there
-            is none, landing in place as the last resort (docs/aela.md, "No free site").
-        site_search_radius: the search stays within this of its centre, per axis [m].
-        site_search_spacing: distance between the search's parallel legs [m] (below the
-            camera's ground footprint at the search height, so that the views overlap).
-        health_timeout: an input missing this long (sim time) -> FAILSAFE [s].
-        health_wall_timeout: ... and silent this long in wall time [s] (0 = sim time only):
-            tells a dead node from one lagging behind a busy machine.
-        on_foreign_publisher: 'failsafe' (default) or 'report': what a publisher that
-            breaks a single-writer topic's rule (quadftc_ros/topology.py) does. The graph
-            cannot tell its messages from the genuine ones, so by default it is a FAILSAFE;
-            'report' only notes it in the mode's reason (test benches that inject).
-        failsafe_descent_rate: vertical speed of the failsafe descent [m/s].
-        plan_slow_error, plan_stop_error: the plan's clock slows down once the vehicle is
-            this far behind it horizontally [m] and stops at the second distance, so that a
-            vehicle that cannot follow (three rotors, 5 deg of steering) is waited for
-            instead of being led down far from where the plan assumes it is.
-        plan_wait_max: at most this much plan time is lost per plan [s]; then the plan runs
-            on at full rate (reported).
-        plan_rate_time: the clock's rate changes by at most 1 in this time [s] (smooth
-            feed-forward).
-        waypoints: mission, N x 3 [m, map]; flown in order within the limits.
-        cruise_speed: horizontal speed of the mission legs [m/s] (capped by the limits).
-        mission_yaw: heading at the mission start [rad]; heading_rate: constant heading
-            rate during the mission [rad/s] (the paper's Section 5 runs turn at a constant
-            rate); after a landing decision the heading is held.
-        mission_end: 'hold' (hover at the last waypoint) or 'land' (land there).
-        takeoff_height: a vehicle lower than this above its resting height is on the ground [m].
-        ground_z: ground height [m, map]; rest_height: base_link height when landed [m].
-        limits, landing, touchdown, landing_site: the sub-cores' configurations.
-
-    """
-
-    ts: float = 0.01
-    minor_loss: float = 0.10
-    minor_loss_margin: float = 0.02
-    major_loss: float = 0.50
-    continue_on_moderate_fault: bool = False
-    max_faulty_motors: int = 1
-    settle_rate: float = 0.35
-    settle_speed: float = 0.5
-    settle_time_min: float = 0.5
-    settle_time_max: float = 4.0
-    low_altitude: float = 1.5
-    immediate_radius: float = 4.0
-    site_wait: float = 4.0
-    site_search_time: float = 60.0
-    site_search_radius: float = 20.0
-    site_search_spacing: float = 6.0
-    health_timeout: float = 0.2
-    health_wall_timeout: float = 0.2
-    on_foreign_publisher: str = 'failsafe'
-    failsafe_descent_rate: float = 0.5
-    plan_slow_error: float = 0.5
-    plan_stop_error: float = 1.5
-    plan_wait_max: float = 60.0
-    plan_rate_time: float = 0.5
-    waypoints: tuple[tuple[float, float, float], ...] = ((0.0, 0.0, 8.0),)
-    cruise_speed: float = 2.0
-    mission_yaw: float = 0.0
-    heading_rate: float = 0.0
-    mission_end: str = 'hold'
-    takeoff_height: float = 0.2
-    ground_z: float = 0.0
-    rest_height: float = 0.0
-    limits: LimitsConfig = LimitsConfig()
-    landing: LandingPlanConfig = LandingPlanConfig()
-    touchdown: TouchdownConfig = TouchdownConfig()
-    landing_site: LandingSiteConfig = LandingSiteConfig()
-
-    #: Flat keys of config/supervisor.yaml that are node plumbing, not core parameters.
-    NODE_KEYS = ('use_sim_time', 'airframe_file', 'lockstep', 'input_timeout',
-                 'marker_period', 'world', 'use_fdi')
-    #: The scenario runner's mission keys (config/scenarios/*.yaml `mission:`) -> fields.
-    MISSION_KEYS = {'mission.waypoints': 'waypoints', 'mission.cruise_speed_mps': 'cruise_speed',
-                    'mission.heading_rate_radps': 'heading_rate', 'mission.yaw': 'mission_yaw',
-                    'mission.end': 'mission_end', 'mission.on_fault': 'on_fault'}
-
-    @classmethod
-    def from_dict(cls, raw: dict, airframe: Airframe | None = None) -> SupervisorConfig:
-        """From the flat ``ros__parameters`` of config/supervisor.yaml (docs/aela.md).
-
-        ``vehicle_radius`` <= 0 takes the airframe's body_radius. Unknown keys raise
-        ValueError (a typo in a YAML must not silently fall back to a default).
-        """
-        flat: dict = {}
-        for key, value in raw.items():  # a YAML `mission:` block -> dotted ROS names
-            if isinstance(value, dict):
-                flat.update({f'{key}.{k}': v for k, v in value.items()})
-            else:
-                flat[key] = value
-        raw = {k: v for k, v in flat.items() if k not in cls.NODE_KEYS}
-        for key, name in cls.MISSION_KEYS.items():
-            if key in raw:
-                raw[name] = raw.pop(key)
-        if 'on_fault' in raw:
-            on_fault = raw.pop('on_fault')
-            if on_fault not in ('land', 'continue'):
-                raise ValueError(f"mission.on_fault must be 'land' or 'continue', got "
-                                 f'{on_fault!r}')
-            raw['continue_on_moderate_fault'] = on_fault == 'continue'
-        top = {'ts', 'minor_loss', 'minor_loss_margin', 'major_loss', 'continue_on_moderate_fault',
-               'max_faulty_motors', 'settle_rate', 'settle_speed', 'settle_time_min',
-               'settle_time_max', 'low_altitude', 'immediate_radius', 'site_wait',
-               'site_search_time', 'site_search_radius', 'site_search_spacing',
-               'health_timeout', 'health_wall_timeout', 'on_foreign_publisher',
-               'failsafe_descent_rate',
-               'plan_slow_error', 'plan_stop_error', 'plan_wait_max', 'plan_rate_time',
-               'mission_yaw', 'mission_end', 'cruise_speed', 'heading_rate',
-               'takeoff_height', 'ground_z', 'rest_height'}
-        limit_keys = {'speed_xy', 'climb_rate', 'descent_rate', 'accel_xy', 'accel_up',
-                      'accel_down'}
-        limits_cfg = {'attitude_reserve', 'accel_tilt_fraction', 'stop_distance',
-                      'stop_height'}
-        landing_keys = {'approach_altitude_min', 'flare_height', 'final_descent_rate',
-                        'sink_depth'}
-        touchdown_keys = {'touchdown_max_height': 'max_height',
-                          'touchdown_speed': 'speed_threshold',
-                          'touchdown_lag': 'lag_threshold',
-                          'touchdown_confirm_time': 'confirm_time'}
-        site_keys = {'vehicle_radius': 'vehicle_radius', 'site_margin': 'margin',
-                     'person_margin': 'person_margin', 'free_band': 'free_band',
-                     'person_band': 'person_band', 'median_size': 'median_size',
-                     'site_min_hits': 'min_hits', 'site_switch_margin': 'switch_margin',
-                     'site_associate_radius': 'associate_radius',
-                     'site_min_altitude': 'min_altitude',
-                     'site_fallback_margin': 'fallback_margin'}
-        known = (top | limit_keys | limits_cfg | landing_keys | set(touchdown_keys)
-                 | set(site_keys) | {'waypoints', 'tilt_max_deg'})
-        unknown = sorted(set(raw) - known - {'waypoints'})
-        if unknown:
-            raise ValueError(f'unknown supervisor parameters: {unknown}')
-        base = cls()
-        kwargs = {k: raw[k] for k in top if k in raw}
-        for key in ('max_faulty_motors',):
-            if key in kwargs:
-                kwargs[key] = int(kwargs[key])
-        if 'waypoints' in raw:
-            flat = [float(v) for v in raw['waypoints']]
-            if not flat or len(flat) % 3:
-                raise ValueError('waypoints must be a flat list of x, y, z triples')
-            kwargs['waypoints'] = tuple(tuple(flat[i:i + 3]) for i in range(0, len(flat), 3))
-        nominal = base.limits.nominal
-        nominal = replace(nominal, **{k: float(raw[k]) for k in limit_keys if k in raw})
-        if 'tilt_max_deg' in raw:
-            nominal = replace(nominal, tilt=math.radians(float(raw['tilt_max_deg'])))
-        kwargs['limits'] = replace(base.limits, nominal=nominal,
-                                   **{k: float(raw[k]) for k in limits_cfg if k in raw})
-        kwargs['landing'] = replace(base.landing, **{k: float(raw[k]) for k in landing_keys
-                                                     if k in raw})
-        kwargs['touchdown'] = replace(base.touchdown, **{
-            v: float(raw[k]) for k, v in touchdown_keys.items() if k in raw})
-        site = {}
-        for key, name in site_keys.items():
-            if key not in raw:
-                continue
-            value = raw[key]
-            if name in ('free_band', 'person_band'):
-                value = tuple(int(v) for v in value)
-            elif name in ('median_size', 'min_hits'):
-                value = int(value)
-            else:
-                value = float(value)
-            site[name] = value
-        if site.get('vehicle_radius', 0.0) <= 0.0:
-            site['vehicle_radius'] = (airframe.body_radius if airframe is not None
-                                      else base.landing_site.vehicle_radius)
-        kwargs['landing_site'] = replace(base.landing_site, **site)
-        config = cls(**kwargs)
-        config.validate()
-        return config
-
-    def validate(self) -> None:
-        """Raise ValueError on an inconsistent configuration."""
-        if not self.ts > 0.0:
-            raise ValueError('ts must be > 0')
-        if not 0.0 <= self.minor_loss <= self.major_loss <= 1.0:
-            raise ValueError('need 0 <= minor_loss <= major_loss <= 1')
-        if not 0.0 <= self.minor_loss_margin <= self.minor_loss:
-            raise ValueError('need 0 <= minor_loss_margin <= minor_loss')
-        if self.max_faulty_motors < 1:
-            raise ValueError('max_faulty_motors must be >= 1')
-        if self.mission_end not in ('hold', 'land'):
-            raise ValueError("mission_end must be 'hold' or 'land'")
-        if self.on_foreign_publisher not in ('failsafe', 'report'):
-            raise ValueError("on_foreign_publisher must be 'failsafe' or 'report'")
-        wp = np.asarray(self.waypoints, dtype=float)
-        if wp.ndim != 2 or wp.shape[1] != 3 or len(wp) == 0 or not np.all(np.isfinite(wp)):
-            raise ValueError('waypoints must be a non-empty N x 3 array of finite numbers')
-        if np.any(wp[:, 2] < self.ground_z + self.rest_height + self.low_altitude):
-            raise ValueError('every waypoint must be above low_altitude')
-        for name in ('health_timeout', 'failsafe_descent_rate', 'site_wait', 'settle_rate',
-                     'cruise_speed', 'site_search_radius', 'site_search_spacing'):
-            if not getattr(self, name) > 0.0:
-                raise ValueError(f'{name} must be > 0')
-        if not self.site_search_time >= 0.0:
-            raise ValueError('site_search_time must be >= 0 (0 = no search)')
-        for name in ('site_search_time', 'site_search_radius', 'site_search_spacing'):
-            if not math.isfinite(getattr(self, name)):
-                raise ValueError(f'{name} must be finite')
-        if self.settle_time_max < self.settle_time_min:
-            raise ValueError('settle_time_max must be >= settle_time_min')
-        if not 0.0 < self.plan_slow_error < self.plan_stop_error:
-            raise ValueError('need 0 < plan_slow_error < plan_stop_error')
-        if not (self.plan_wait_max >= 0.0 and self.plan_rate_time > 0.0):
-            raise ValueError('need plan_wait_max >= 0 and plan_rate_time > 0')
-        self.landing_site.validate()
-
-
-#: How a timing problem is appended to the mode's reason ('... [timing: <problem>]').
-TIMING_NOTE = ' [timing: '
-#: How a foreign publisher is appended to the reason when only reported.
-FOREIGN_NOTE = ' [foreign publisher: '
-
-
-@dataclass
-class HealthReport:
-    """What the node saw of the graph: for each watched input, what its consumer accepted.
-
-    The watchdog watches what the consumers could use, never what was published: a NaN
-    setpoint that the rate loop dropped is a dropped message, and only when the rate loop
-    has had no usable setpoint for ``timeout`` does the graph go to FAILSAFE (the consumer
-    holds its last usable input meanwhile).
-
-    Attributes:
-        last_seen: input name (``WATCHED``) -> stamp of the newest message its consumer
-            accepted [s, sim] (odom: the supervisor itself; the controller outputs: the
-            consumer's input report; the motor command: the sim's status); an input never
-            seen yet is not watched (the graph may still be starting).
-        silent_for: input name -> wall time since ``last_seen`` last moved [s]; absent =
-            unknown (treated as silent). In lockstep a dead node stops both; a node that is
-            alive but lagging behind a busy machine still moves on (old stamps), and is
-            not a reason for FAILSAFE.
-        dropped: input name -> what its consumer dropped, for the reason text (e.g. '3
-            dropped, last: non-finite thrust').
-
-    """
-
-    last_seen: dict[str, float] = field(default_factory=dict)
-    silent_for: dict[str, float] = field(default_factory=dict)
-    dropped: dict[str, str] = field(default_factory=dict)
-
-    def problem(self, t: float, timeout: float, wall_timeout: float = 0.0) -> str | None:
-        """The first health problem at sim time t [s], as a reason string, or None.
-
-        An input is missing when the newest message its consumer accepted is ``timeout`` [s
-        sim] old and that has not changed for ``wall_timeout`` [s wall] (0 = sim time only).
-        """
-        for name in WATCHED:
-            seen = self.last_seen.get(name)
-            if seen is None or t - seen < timeout - 1e-9:
-                continue
-            if self.silent_for.get(name, math.inf) >= wall_timeout:
-                why = self.dropped.get(name)
-                return f'no {name} for {t - seen:.2f} s' + (f' ({why})' if why else '')
-        return None
-
-
-@dataclass(frozen=True)
-class Decision:
-    """Outcome of the decision table.
-
-    Attributes:
-        action: 'none', 'continue', 'reconfigure_continue', 'reconfigure_land',
-            'land_now' (nearby site or in place, no waiting), 'land_in_place', 'stay_down'.
-        yaw_enabled: False when yaw control is given up.
-        reason: human-readable rule that fired.
-
-    """
-
-    action: str
-    yaw_enabled: bool
-    reason: str
-
-
-def decide(config: SupervisorConfig, fault: FaultEstimate, *, height: float, speed: float,
-           phase: str) -> Decision:
-    """The AELA decision table (docs/aela.md): fault, altitude, speed, phase -> action.
-
-    Fault size and number of faulty motors first, then altitude and flight phase; speed
-    is reported (every action brakes within the new limits); obstacles enter later through
-    site availability.
-
-    Args:
-        config: thresholds.
-        fault: the FDI estimate (detected motors, effectiveness).
-        height: height above the ground [m].
-        speed: horizontal speed [m/s] (only reported: braking is part of every action).
-        phase: 'ground', 'takeoff', 'cruise', 'hold' or 'landing'.
-
-    """
-    detected = np.asarray(fault.detected, dtype=bool)
-    if not detected.any():
-        return Decision('none', True, 'no fault')
-    losses = 1.0 - np.clip(np.asarray(fault.effectiveness, dtype=float), 0.0, 1.0)
-    loss = float(np.max(np.where(detected, losses, 0.0)))
-    motors = ', '.join(str(i + 1) for i in np.flatnonzero(detected))
-    n_faulty = int(detected.sum())
-    what = f'motor {motors} loss {100.0 * loss:.0f} %'
-    if phase == 'ground':
-        return Decision('stay_down', True, f'{what} on the ground: take-off inhibited')
-    if n_faulty > config.max_faulty_motors:
-        return Decision('land_now', False,
-                        f'{n_faulty} faulty motors ({what}): land at once, yaw given up')
-    if loss > config.major_loss:
-        return Decision('land_now', False, f'{what} > {100 * config.major_loss:.0f} %: '
-                        'land at once, yaw given up')
-    if loss < config.minor_loss - config.minor_loss_margin:
-        return Decision('continue', True, f'{what} < {100 * config.minor_loss:.0f} %: '
-                        'continue mission')
-    if phase == 'takeoff':
-        return Decision('land_in_place', True, f'{what} during take-off: land back in place')
-    if height < config.low_altitude:
-        return Decision('land_in_place', True,
-                        f'{what} at {height:.1f} m (< {config.low_altitude} m): land in place')
-    if phase == 'landing':
-        return Decision('reconfigure_land', True, f'{what} while landing: land, reduced limits')
-    if config.continue_on_moderate_fault:
-        return Decision('reconfigure_continue', True,
-                        f'{what}: reconfigure, continue mission (configured), '
-                        f'{speed:.1f} m/s')
-    return Decision('reconfigure_land', True,
-                    f'{what}: reconfigure, then land at the best site ({speed:.1f} m/s)')
-
-
-def search_pattern(center, spacing: float, radius: float) -> list[np.ndarray]:
-    """Corners of an expanding square spiral around ``center`` (x, y) [m, map].
-
-    Legs of 1, 1, 2, 2, 3, 3, ... x ``spacing`` [m], turning left (east, north, west,
-    south, ...), so that parallel legs are ``spacing`` apart and every point within
-    ``radius`` [m] per axis of the centre is passed within spacing / 2 [m]. The spiral
-    ends with the leg that would leave that square, cut at its edge.
-    """
-    if not (spacing > 0.0 and radius > 0.0 and math.isfinite(spacing)
-            and math.isfinite(radius)):
-        raise ValueError(f'need spacing > 0 and radius > 0, got {spacing}, {radius}')
-    center = np.asarray(center, dtype=float)[:2]
-    directions = ((1.0, 0.0), (0.0, 1.0), (-1.0, 0.0), (0.0, -1.0))
-    corners = []
-    point = center.copy()
-    leg = 0
-    while True:
-        length = (leg // 2 + 1) * spacing
-        step = np.array(directions[leg % 4]) * length
-        target = point + step
-        if np.max(np.abs(target - center)) > radius + 1e-9:
-            corners.append(np.clip(target, center - radius, center + radius))
-            return corners
-        corners.append(target)
-        point = target
-        leg += 1
-
-
-@dataclass
-class SiteSearch:
-    """The search for a landing site once ``site_wait`` gave none (one per landing).
-
-    Attributes:
-        center: where the wait began (x, y) [m, map]; t_start: when the search began [s].
-        height: flight height of the search [m, map]; waypoints: the spiral's corners.
-        leg: index of the corner flown to next; waited: the wait before it [s].
-
-    """
-
-    center: np.ndarray
-    t_start: float
-    height: float
-    waypoints: list[np.ndarray]
-    waited: float
-    leg: int = 0
-
-
-_SEVERITY = {'none': 0, 'continue': 1, 'reconfigure_continue': 2, 'reconfigure_land': 3,
-             'land_in_place': 4, 'land_now': 5, 'stay_down': 6}
+NOMINAL = Mode.NOMINAL
+FAULT_DETECTED = Mode.FAULT_DETECTED
+RECONFIGURED = Mode.RECONFIGURED
+EMERGENCY_LANDING = Mode.EMERGENCY_LANDING
+LANDED = Mode.LANDED
+FAILSAFE = Mode.FAILSAFE
+#: The modes in which the mission runs on (its legs, a landing at its end, a site choice).
+_MISSION = (NOMINAL, RECONFIGURED)
+#: Which event a touchdown is, by the mode it happens in.
+_TOUCHDOWN_EVENT = {EMERGENCY_LANDING: Event.TOUCHDOWN, NOMINAL: Event.MISSION_LANDED,
+                    RECONFIGURED: Event.MISSION_LANDED, FAILSAFE: Event.FAILSAFE_TOUCHDOWN}
 
 
 class Supervisor:
@@ -472,7 +97,9 @@ class Supervisor:
             to the supervisor only through the camera, never from the world model.
 
     Attributes:
-        mode, mode_reason: current mode and why; transitions: [(t, mode, reason)].
+        mode, mode_reason: current Mode and why; transitions: [(t, mode, reason)].
+        phase: the Phase within the mode (what the plan does; an input of ``decide``).
+        decision: the most severe Decision applied so far.
         events: [(t, text)] other decisions (site changes, replans) for the log.
         chosen_site: the committed landing point [m, map] or None.
         trajectory: the active plan; limits: the limits it was planned with.
@@ -494,6 +121,11 @@ class Supervisor:
         self.airframe = airframe
         self.detector = LandingSiteDetector(config.landing_site)
         self.tracker = SiteTracker(config.landing_site)
+        #: Mode -> what one step does in it (after the events: ``_step``).
+        self._handlers: dict[Mode, Callable[[float, EstimatedState, FaultEstimate], None]] = {
+            NOMINAL: self._on_mission, FAULT_DETECTED: self._on_fault_detected,
+            RECONFIGURED: self._on_mission, EMERGENCY_LANDING: self._on_emergency_landing,
+            FAILSAFE: self._on_failsafe, LANDED: self._on_landed}
         self.reset()
 
     # ----------------------------------------------------------------- state
@@ -502,7 +134,7 @@ class Supervisor:
         cfg = self.config
         self.mode = NOMINAL
         self.mode_reason = 'start'
-        self.transitions: list[tuple[float, str, str]] = []
+        self.transitions: list[tuple[float, Mode, str]] = []
         self.events: list[tuple[float, str]] = []
         self.timing_problem = ''
         self.foreign_problem = ''
@@ -510,14 +142,14 @@ class Supervisor:
         self.touchdown = TouchdownDetector(cfg.touchdown, ground_z=cfg.ground_z,
                                            rest_height=cfg.rest_height)
         self.limits: FlightLimits = flight_limits(self.airframe, np.ones(4), cfg.limits)
-        self.plan_rate = 1.0
-        self._plan_waiting_since: float | None = None
+        self.clock = PlanClock(cfg.ts, cfg.plan_slow_error, cfg.plan_stop_error,
+                               cfg.plan_wait_max, cfg.plan_rate_time)
         self.trajectory = None
         self.chosen_site: np.ndarray | None = None
-        self.phase = 'ground'
+        self.phase = Phase.GROUND
         self.yaw_enabled = True
         self.yaw = cfg.mission_yaw
-        self.decision = Decision('none', True, 'no fault')
+        self.decision = Decision(Action.NONE, True, 'no fault')
         self.last_frame = None
         self._started = False
         self._waypoint = 0
@@ -542,56 +174,37 @@ class Supervisor:
 
     @trajectory.setter
     def trajectory(self, plan: Trajectory | None) -> None:
-        # Every new plan starts at the step it was made in, with its own wait budget.
         self._trajectory = plan
-        self.plan_clock = plan.t_start if plan is not None else None
-        self._plan_wait_lost = 0.0
+        self.clock.restart(plan)
+
+    @property
+    def plan_clock(self) -> float | None:
+        """The plan time of the latest step [s] (None without a plan)."""
+        return self.clock.t
+
+    @property
+    def plan_rate(self) -> float:
+        """Plan seconds per sim second [-]: below 1 while waiting for the vehicle."""
+        return self.clock.rate
 
     def _advance_plan_clock(self, t: float, est: EstimatedState) -> None:
-        """Move the plan's clock on by one step, slower while the vehicle lags behind.
-
-        The rate falls linearly from 1 at ``plan_slow_error`` to 0 at ``plan_stop_error``
-        of horizontal distance between the estimate and the plan's point, changing by at
-        most ts / plan_rate_time per step; feed-forward velocity and acceleration are
-        scaled with it (``_setpoint``). Not in FAILSAFE (the estimate may be gone).
-        """
-        cfg = self.config
-        plan = self._trajectory
-        if plan is None or self.plan_clock is None:
+        """Move the plan's clock on by one step (on sim time in FAILSAFE: no estimate)."""
+        if self._trajectory is None or self.clock.t is None:
             return
         if self.mode == FAILSAFE:
-            self._failsafe_clock(t)
+            self.clock.follow_sim_time(t, self._trajectory)
             return
-        target = 1.0
-        may_wait = self._plan_wait_lost < cfg.plan_wait_max
-        if may_wait:
-            behind = float(np.hypot(*(plan.sample(self.plan_clock)[0][:2]
-                                      - est.position[:2])))
-            target = float(np.clip((cfg.plan_stop_error - behind)
-                                   / (cfg.plan_stop_error - cfg.plan_slow_error), 0.0, 1.0))
-            if target < 1.0 and self._plan_waiting_since is None:
-                self._plan_waiting_since = t
-                self.events.append((t, f'plan waits: vehicle {behind:.1f} m behind it'))
-        step = cfg.ts / cfg.plan_rate_time
-        self.plan_rate = float(np.clip(target, self.plan_rate - step, self.plan_rate + step))
-        self._plan_wait_lost += cfg.ts * (1.0 - self.plan_rate)
-        if self._plan_waiting_since is not None and self.plan_rate >= 1.0:
-            self.events.append((t, f'plan resumes after {t - self._plan_waiting_since:.1f} s'))
-            self._plan_waiting_since = None
-        if may_wait and self._plan_wait_lost >= cfg.plan_wait_max:
-            # Said once: from now on this plan runs on at full rate.
-            self.events.append((t, f'plan wait limit {cfg.plan_wait_max:.0f} s reached: '
-                                'running on'))
-        self.plan_clock += cfg.ts * self.plan_rate
+        self.events.extend((t, text) for text in self.clock.advance(t, self._trajectory,
+                                                                     est.position))
 
-    def _failsafe_clock(self, t: float) -> None:
-        """In FAILSAFE the plan runs on sim time (it may be driven by /clock alone)."""
-        self.plan_rate = 1.0
-        self._plan_waiting_since = None
-        if self._trajectory is not None:
-            self.plan_clock = max(t, self._trajectory.t_start)
+    def _fire(self, t: float, event: Event, **fields) -> str:
+        """Take the transition table's row for ``event`` in the current mode; its reason."""
+        row = transition(self.mode, event)
+        reason = row.reason.format(**fields)
+        self._set_mode(t, self.mode if row.target is None else row.target, reason)
+        return reason
 
-    def _set_mode(self, t: float, mode: str, reason: str) -> None:
+    def _set_mode(self, t: float, mode: Mode, reason: str) -> None:
         if self.foreign_problem and self.config.on_foreign_publisher == 'report' and \
                 FOREIGN_NOTE not in reason:
             reason = f'{reason}{FOREIGN_NOTE}{self.foreign_problem}]'
@@ -615,7 +228,7 @@ class Supervisor:
         if problem.split(':')[0] == self.timing_problem.split(':')[0]:
             return
         self.timing_problem = problem
-        self._set_mode(t, self.mode, self._base_reason())
+        self._fire(t, Event.TIMING_CHANGED, reason=self._base_reason())
 
     def _base_reason(self) -> str:
         return self.mode_reason.split(FOREIGN_NOTE)[0].split(TIMING_NOTE)[0]
@@ -633,9 +246,9 @@ class Supervisor:
             return
         self.foreign_problem = problem
         if problem and self.config.on_foreign_publisher == 'failsafe':
-            self._failsafe(t, f'foreign publisher {problem}')
+            self._failsafe(t, Event.FOREIGN_PUBLISHER, f'foreign publisher {problem}')
             return
-        self._set_mode(t, self.mode, self._base_reason())
+        self._fire(t, Event.FOREIGN_REPORTED, reason=self._base_reason())
 
     @property
     def last_time(self) -> float | None:
@@ -749,13 +362,15 @@ class Supervisor:
         finite = all(np.all(np.isfinite(np.asarray(x, dtype=float))) for x in (
             est.position, est.velocity, est.euler, est.body_rates)) and math.isfinite(t)
         if not finite or not est.valid:
-            return self._failsafe(t if math.isfinite(t) else (self._last_t or 0.0),
-                                  'ekf published NaN' if not finite else 'estimate invalid')
+            t_bad = t if math.isfinite(t) else (self._last_t or 0.0)
+            if not finite:
+                return self._failsafe(t_bad, Event.ESTIMATE_NAN, 'ekf published NaN')
+            return self._failsafe(t_bad, Event.ESTIMATE_INVALID, 'estimate invalid')
         self._last_t = t
         if health is not None and self.mode not in (LANDED, FAILSAFE):
             problem = health.problem(t, cfg.health_timeout, cfg.health_wall_timeout)
             if problem is not None:
-                return self._failsafe(t, problem)
+                return self._failsafe(t, Event.INPUT_MISSING, problem)
         self._last_good = est
         if image is not None and camera is not None:
             self._process_image(t, est, image, camera)
@@ -763,10 +378,7 @@ class Supervisor:
             self._start(t, est)  # (a FAILSAFE before the first estimate stays one)
         else:
             self._advance_plan_clock(t, est)
-        if self.mode == FAILSAFE:
-            self._check_touchdown(t, est, 'touchdown after failsafe descent')
-        elif self.mode != LANDED:
-            self._step_modes(t, est, fault)
+        self._step(t, est, fault)
         return self._setpoint(t + cfg.ts, est)
 
     def tick(self, t: float, health: HealthReport) -> Setpoint | None:
@@ -782,79 +394,80 @@ class Supervisor:
                                      self.config.health_wall_timeout)
             if problem is None:
                 return None
-            return self._failsafe(t, problem)
+            return self._failsafe(t, Event.INPUT_MISSING, problem)
         self._failsafe_clock(t)
         return self._setpoint(t + self.config.ts, self._last_good)
 
-    # ----------------------------------------------------------------- mode logic
+    # ----------------------------------------------------------------- the step
+    def _step(self, t: float, est: EstimatedState, fault: FaultEstimate) -> None:
+        """The events of step k, then the handler of each mode the step is in (in order)."""
+        if self.mode in _MISSION:
+            self._advance_mission(t, est)  # first: a leg's end changes the phase decided on
+        if self.mode in FLYING:
+            self._on_fault_estimate(t, est, fault)
+            self._on_landing_order(t, est)
+        for mode in HANDLER_ORDER:
+            if self.mode == mode:
+                self._handlers[mode](t, est, fault)
+
     def _start(self, t: float, est: EstimatedState) -> None:
         self._started = True
         self.yaw = self.config.mission_yaw
         self._yaw_t0 = t
         wp = np.asarray(self.config.waypoints, dtype=float)
         if self._height(est.position[2]) < self.config.takeoff_height:
-            self.phase = 'takeoff'
+            self.phase = Phase.TAKEOFF
             above = np.array([est.position[0], est.position[1], wp[0][2]])
             self.trajectory = plan_hold(t, (est.position.copy(), np.zeros(3), np.zeros(3)),
                                         above, self.limits, 'takeoff')
             self._waypoint = 0
         else:
-            self.phase = 'cruise'
+            self.phase = Phase.CRUISE
             self._plan_mission_leg(t, est)
-        self._set_mode(t, NOMINAL, f'mission: {len(wp)} waypoints, {self.phase}')
+        self._fire(t, Event.START, waypoints=len(wp), phase=self.phase)
 
     def _advance_mission(self, t: float, est: EstimatedState) -> None:
         traj = self.trajectory
         if traj is None or self.plan_clock < traj.t_end:
             return
         wp = np.asarray(self.config.waypoints, dtype=float)
-        if self.phase == 'takeoff':
-            self.phase = 'cruise'
+        if self.phase == Phase.TAKEOFF:
+            self.phase = Phase.CRUISE
             self._plan_mission_leg(t, est)
-        elif self.phase == 'cruise':
+        elif self.phase == Phase.CRUISE:
             if self._waypoint + 1 < len(wp):
                 self._waypoint += 1
                 self._plan_mission_leg(t, est)
             elif self.config.mission_end == 'land':
-                self.phase = 'landing'
+                self.phase = Phase.LANDING
                 self._plan_landing(t, est, wp[-1][:2], approach_min=0.0)
                 self.events.append((t, 'mission complete: landing'))
             else:
-                self.phase = 'hold'
+                self.phase = Phase.HOLD
                 self.events.append((t, 'mission complete: holding'))
 
-    def _step_modes(self, t: float, est: EstimatedState, fault: FaultEstimate) -> None:
-        cfg = self.config
+    # ----------------------------------------------------------------- events
+    def _on_fault_estimate(self, t: float, est: EstimatedState, fault: FaultEstimate) -> None:
+        """The decision table on this step's FDI estimate; acted on only when more severe."""
         height = self._height(est.position[2])
         speed = float(np.hypot(*est.velocity[:2]))
-        if self.mode in (NOMINAL, RECONFIGURED):
-            self._advance_mission(t, est)
-        decision = decide(cfg, fault, height=height, speed=speed, phase=self.phase)
-        escalated = _SEVERITY[decision.action] > _SEVERITY[self.decision.action]
-        if self.mode == EMERGENCY_LANDING or self.phase == 'landing':
+        decision = decide(self.config, fault, height=height, speed=speed, phase=self.phase)
+        escalated = decision.action.severity > self.decision.action.severity
+        if self.mode == EMERGENCY_LANDING or self.phase == Phase.LANDING:
             # Already landing: the descent itself crosses low_altitude, so only a fault
             # that now forces yaw to be given up changes the plan (limits, same site).
             escalated = escalated and not decision.yaw_enabled and self.yaw_enabled
         if escalated:
             self._on_new_decision(t, est, fault, decision)
-        if self._land_requested and self.mode in (NOMINAL, RECONFIGURED) and (
-                self._await_site_since is None):
-            # Operator order: stop, then land at the best site (same path as a fault).
+
+    def _on_landing_order(self, t: float, est: EstimatedState) -> None:
+        """Operator order (/aela/land): stop, then land at the best site (as for a fault)."""
+        if self._land_requested and self.mode in _MISSION and self._await_site_since is None:
             self._await_site_since = t
             self._hold_yaw(est)
             self._brake(t, est)
-            self.phase = 'hold'
+            self.phase = Phase.HOLD
             self.events.append((t, self._land_requested))
-        if self.mode == FAULT_DETECTED:
-            self._settle(t, est, fault)
-        if self.mode in (NOMINAL, RECONFIGURED) and self._await_site_since is not None and (
-                self.phase != 'landing'):
-            self._select_site(t, est)
-        if self.mode == EMERGENCY_LANDING or (self.phase == 'landing'
-                                              and self.mode in (NOMINAL, RECONFIGURED)):
-            self._watch_site(t, est)
-            self._check_touchdown(t, est, 'touchdown' if self.mode == EMERGENCY_LANDING
-                                  else 'mission landed')
 
     def _on_new_decision(self, t, est, fault, decision: Decision) -> None:
         """A fault got worse (or appeared): apply the table's new action."""
@@ -862,35 +475,34 @@ class Supervisor:
         self.yaw_enabled = decision.yaw_enabled
         if self._fault_time is None:
             self._fault_time = t
-        if decision.action == 'stay_down':
-            self._set_mode(t, LANDED, decision.reason)
-            self.phase = 'ground'
+        if decision.action == Action.STAY_DOWN:
+            self._fire(t, Event.FAULT_ON_GROUND, decision=decision.reason)
+            self.phase = Phase.GROUND
             return
         # Limits of what is left (from the FDI's effectiveness, yaw as decided).
         self.limits = flight_limits(self.airframe, fault.effectiveness, self.config.limits,
                                     yaw_enabled=decision.yaw_enabled)
-        if self.mode in (EMERGENCY_LANDING,):
+        if self.mode == EMERGENCY_LANDING:
             # Already landing: keep the site, re-plan within the new limits.
             self.events.append((t, f'fault worse while landing: {decision.reason}'))
             site = self.chosen_site if self.chosen_site is not None else est.position
             self._plan_landing(t, est, site[:2])
             return
-        if self.mode in (NOMINAL, RECONFIGURED):
-            self._set_mode(t, FAULT_DETECTED, decision.reason)
+        if self.mode in _MISSION:
+            self._fire(t, Event.FAULT, decision=decision.reason)
             self._fault_time = t
         else:
             self.events.append((t, f'decision changed: {decision.reason}'))
-        if decision.action in ('land_now', 'land_in_place'):
+        if decision.action in (Action.LAND_NOW, Action.LAND_IN_PLACE):
             self._hold_yaw(est)
             site = None
-            if decision.action == 'land_now':
+            if decision.action == Action.LAND_NOW:
                 site = self._best_site(est, self.config.immediate_radius)
             if site is None:
                 if self._below_is_unsafe(est):
                     self._await_site_since = t
                     self._brake(t, est)
-                    self._set_mode(t, RECONFIGURED, decision.reason + '; ground below '
-                                   'not clear: waiting for a site')
+                    self._fire(t, Event.GROUND_BELOW_UNSAFE, decision=decision.reason)
                     return
                 site = est.position[:2]
                 where = 'in place'
@@ -899,21 +511,22 @@ class Supervisor:
             # No re-checking of the site here: a vehicle that gave up yaw spins, its frames
             # come from a fast-changing heading, and there is no time for a second choice.
             self._plan_landing(t, est, site[:2], watch=False)
-            self.phase = 'landing'
-            self._set_mode(t, EMERGENCY_LANDING, f'{decision.reason}: landing {where}')
+            self.phase = Phase.LANDING
+            self._fire(t, Event.LAND_AT_ONCE, decision=decision.reason, where=where)
             return
         # continue / reconfigure_*: brake within the new limits, then settle.
-        if decision.action == 'reconfigure_land':
+        if decision.action == Action.RECONFIGURE_LAND:
             self._hold_yaw(est)
             self._brake(t, est)
 
-    def _settle(self, t: float, est: EstimatedState, fault: FaultEstimate) -> None:
+    # ----------------------------------------------------------------- mode handlers
+    def _on_fault_detected(self, t: float, est: EstimatedState, fault: FaultEstimate) -> None:
         """FAULT_DETECTED -> RECONFIGURED once the reconfigured loop has recovered."""
         cfg = self.config
         elapsed = t - self._fault_time
         rates_ok = float(np.max(np.abs(est.body_rates[:2]))) < cfg.settle_rate
         speed = float(np.hypot(*est.velocity[:2]))
-        braking = self.decision.action == 'reconfigure_land'
+        braking = self.decision.action == Action.RECONFIGURE_LAND
         speed_ok = speed < cfg.settle_speed or not braking
         if elapsed < cfg.settle_time_min or not (
                 (rates_ok and speed_ok) or elapsed >= cfg.settle_time_max):
@@ -923,16 +536,36 @@ class Supervisor:
                                           yaw_enabled=self.decision.yaw_enabled)
         detail = (f'limits: {lim.speed_xy:.1f} m/s, tilt {math.degrees(lim.tilt):.0f} deg, '
                   f'thrust ratio {lim.thrust_ratio:.2f}')
-        if self.decision.action == 'reconfigure_land':
-            self._set_mode(t, RECONFIGURED, f'recovered after {elapsed:.2f} s, {detail}; '
-                           'selecting a landing site')
+        if braking:
+            self._fire(t, Event.RECOVERED_LAND, elapsed=elapsed, limits=detail)
             self._await_site_since = t
         else:
-            self._set_mode(t, RECONFIGURED, f'recovered after {elapsed:.2f} s, {detail}; '
-                           'continue mission')
-            if self.phase == 'cruise':
+            self._fire(t, Event.RECOVERED_CONTINUE, elapsed=elapsed, limits=detail)
+            if self.phase == Phase.CRUISE:
                 self._plan_mission_leg(t, est)
 
+    def _on_mission(self, t: float, est: EstimatedState, fault: FaultEstimate) -> None:
+        """NOMINAL, RECONFIGURED: choose a site once a landing is decided; a mission landing."""
+        if self._await_site_since is not None and self.phase != Phase.LANDING:
+            self._select_site(t, est)
+        elif self.phase == Phase.LANDING:
+            self._watch_site(t, est)
+            self._check_touchdown(t, est)
+
+    def _on_emergency_landing(self, t: float, est: EstimatedState,
+                              fault: FaultEstimate) -> None:
+        """EMERGENCY_LANDING: re-check the site in each frame; LANDED on touchdown."""
+        self._watch_site(t, est)
+        self._check_touchdown(t, est)
+
+    def _on_failsafe(self, t: float, est: EstimatedState, fault: FaultEstimate) -> None:
+        """FAILSAFE: the vertical descent runs on; LANDED on touchdown."""
+        self._check_touchdown(t, est)
+
+    def _on_landed(self, t: float, est: EstimatedState, fault: FaultEstimate) -> None:
+        """LANDED: nothing more (motors stopped, ``_setpoint``)."""
+
+    # ----------------------------------------------------------------- site choice
     def _select_site(self, t: float, est: EstimatedState) -> None:
         """RECONFIGURED (landing decided) -> EMERGENCY_LANDING once a site is chosen.
 
@@ -948,13 +581,14 @@ class Supervisor:
         waited = t - (self._await_site_since if self._await_site_since is not None else t)
         watch, required, last_resort = site is not None, None, False
         search = self.search
+        order = f'{self._land_requested}; ' if self._land_requested else ''
         if site is not None:
-            dist = float(np.hypot(*(site[:2] - est.position[:2])))
-            clearance = self.tracker.chosen.clearance
-            reason = (f'site ({site[0]:.2f}, {site[1]:.2f}) clearance {clearance:.1f} m, '
-                      f'{dist:.1f} m away')
-            if search is not None:
-                reason += f' (found after {t - search.t_start:.1f} s of search)'
+            event = Event.SITE_CHOSEN
+            found = ('' if search is None else
+                     f' (found after {t - search.t_start:.1f} s of search)')
+            fields = dict(x=site[0], y=site[1], clearance=self.tracker.chosen.clearance,
+                          distance=float(np.hypot(*(site[:2] - est.position[:2]))),
+                          found=found)
         elif waited < cfg.site_wait:
             return
         elif search is None and cfg.site_search_time > 0.0:
@@ -972,20 +606,20 @@ class Supervisor:
             if fallback is not None:
                 site, required = fallback.position, self.detector.config.fallback_required
                 watch = True
-                dist = float(np.hypot(*(site[:2] - est.position[:2])))
-                reason = (f'no free site found in {looked:.1f} s{where}: least bad site '
-                          f'({site[0]:.2f}, {site[1]:.2f}) clearance {fallback.clearance:.2f} '
-                          f'm (< {self.detector.config.required_clearance:.2f} m required), '
-                          f'{dist:.1f} m away')
+                event = Event.LEAST_BAD_SITE
+                fields = dict(looked=looked, where=where, x=site[0], y=site[1],
+                              clearance=fallback.clearance,
+                              required=self.detector.config.required_clearance,
+                              distance=float(np.hypot(*(site[:2] - est.position[:2]))))
             else:
                 site = est.position[:2]
-                below = self._below_text(est)
-                reason = (f'{LAST_RESORT}: no landable ground seen in {looked:.1f} s{where} '
-                          f'({self.tracker.last_status}): landing in place{below}')
-                self.events.append((t, reason))
+                event = Event.NO_LANDABLE_GROUND
+                fields = dict(looked=looked, where=where, status=self.tracker.last_status,
+                              below=self._below_text(est))
+                # Logged without the operator's order, as the landing's own words.
+                self.events.append((t, transition(self.mode, event).reason.format(
+                    order='', **fields)))
                 last_resort = True
-        if self._land_requested:
-            reason = f'{self._land_requested}; {reason}'
         self._plan_landing(t, est, site[:2], watch=watch)
         self._site_required = required
         if last_resort:
@@ -995,8 +629,8 @@ class Supervisor:
             self.touchdown = TouchdownDetector(replace(cfg.touchdown, max_height=math.inf),
                                                ground_z=cfg.ground_z,
                                                rest_height=cfg.rest_height)
-        self.phase = 'landing'
-        self._set_mode(t, EMERGENCY_LANDING, reason)
+        self.phase = Phase.LANDING
+        self._fire(t, event, order=order, **fields)
 
     def _start_search(self, t: float, est: EstimatedState, waited: float) -> None:
         """No site after site_wait: fly the spiral at a height the camera maps well."""
@@ -1006,15 +640,13 @@ class Supervisor:
         corners = search_pattern(est.position[:2], cfg.site_search_spacing,
                                  cfg.site_search_radius)
         self.search = SiteSearch(est.position[:2].copy(), t, height, corners, waited)
-        self.phase = 'hold'
+        self.phase = Phase.HOLD
         self._search_step(t, est)
-        reason = (f'no free site found in {waited:.1f} s ({self.tracker.last_status}): '
-                  f'searching {cfg.site_search_radius:.0f} m around '
-                  f'({est.position[0]:.1f}, {est.position[1]:.1f}) for up to '
-                  f'{cfg.site_search_time:.0f} s')
-        if self._land_requested:
-            reason = f'{self._land_requested}; {reason}'
-        self._set_mode(t, self.mode, reason)
+        self._fire(t, Event.SEARCH_STARTED,
+                   order=f'{self._land_requested}; ' if self._land_requested else '',
+                   waited=waited, status=self.tracker.last_status,
+                   radius=cfg.site_search_radius, x=est.position[0], y=est.position[1],
+                   budget=cfg.site_search_time)
 
     def _search_step(self, t: float, est: EstimatedState) -> bool:
         """Fly the next leg once the current one is flown; False when the spiral is done."""
@@ -1079,35 +711,39 @@ class Supervisor:
         self.events.append((t, 'chosen site blocked: holding for a new site'))
         self._brake(t, est)
         self.chosen_site = None
-        self.phase = 'hold'
+        self.phase = Phase.HOLD
         self._await_site_since = t
-        self._set_mode(t, RECONFIGURED, 'chosen site blocked: selecting a new site')
+        self._fire(t, Event.SITE_BLOCKED)
 
-    def _check_touchdown(self, t: float, est: EstimatedState, reason: str) -> None:
+    def _check_touchdown(self, t: float, est: EstimatedState) -> None:
         if self.trajectory is None:
             return
         z_sp = self.trajectory.sample(self.plan_clock)[0][2]
         if self.touchdown.update(t, est.position[2], est.velocity[2], z_sp):
             self._touch_position = est.position.copy()
-            self.phase = 'ground'
-            self._set_mode(t, LANDED, f'{reason}, motors stopped')
+            self.phase = Phase.GROUND
+            self._fire(t, _TOUCHDOWN_EVENT[self.mode])
 
-    def _failsafe(self, t: float, problem: str) -> Setpoint:
+    def _failsafe(self, t: float, event: Event, problem: str) -> Setpoint:
         """Enter FAILSAFE (once) and descend vertically from the last good estimate."""
         if self.mode != FAILSAFE and self.mode != LANDED:
             last = self._last_good
-            self._set_mode(t, FAILSAFE, f'{problem}: descending in place')
+            self._fire(t, event, problem=problem)
             self.yaw_enabled = self.yaw_enabled and self.decision.yaw_enabled
             if last is not None:
                 self._hold_yaw(last)
                 self._last_cmd = None  # plan from the last estimate
                 self._plan_landing(t, last, None, approach_min=0.0,
                                    descent_rate=self.config.failsafe_descent_rate)
-                self.phase = 'landing'
+                self.phase = Phase.LANDING
         elif self.mode == FAILSAFE and problem not in self.mode_reason:
             self.events.append((t, f'failsafe: also {problem}'))
         self._failsafe_clock(t)
         return self._setpoint(t + self.config.ts, self._last_good)
+
+    def _failsafe_clock(self, t: float) -> None:
+        """In FAILSAFE the plan runs on sim time (it may be driven by /clock alone)."""
+        self.clock.follow_sim_time(t, self._trajectory)
 
     # ----------------------------------------------------------------- output
     def _setpoint(self, t_next: float, est: EstimatedState | None) -> Setpoint:

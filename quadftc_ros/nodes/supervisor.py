@@ -42,7 +42,11 @@ from quadftc_ros.nodes.step_node import (
     input_report_name,
 )
 from quadftc_ros.nodes.supervisor_markers import aela_markers
-from quadftc_ros.nodes.supervisor_params import STARTUP_ONLY, SUPERVISOR_PARAMETERS
+from quadftc_ros.nodes.supervisor_params import (
+    STARTUP_ONLY,
+    SUPERVISOR_PARAMETERS,
+    core_values,
+)
 from quadftc_ros.nodes.writer_check import WriterCheck
 from quadftc_ros.topology import SINGLE_WRITERS
 
@@ -132,7 +136,7 @@ class SupervisorNode(OdomDrivenNode):
         self._build()
 
     def _build(self) -> None:
-        config = SupervisorConfig.from_dict(self._core_parameters(self.params), self.nominal)
+        config = SupervisorConfig.from_dict(core_values(self.params), self.nominal)
         self.core = Supervisor(config, self.nominal, self.world)
         self.health = HealthReport()
         self.moved: dict[str, float] = {}  # wall time each watched input's stamp last moved
@@ -147,16 +151,12 @@ class SupervisorNode(OdomDrivenNode):
         self.logged_events = 0
         self.next_markers = -math.inf
 
-    @staticmethod
-    def _core_parameters(params: dict[str, Any]) -> dict[str, Any]:
-        return {k: v for k, v in params.items() if k != 'odom_topic'}  # a shell key
-
     def live_change(self, changes: dict[str, Any]) -> str | None:
         """Validated now, applied at the next episode (marker_period at once)."""
         if set(STARTUP_ONLY) & set(changes):
             return f'{", ".join(STARTUP_ONLY)} are fixed at start-up'
         try:
-            SupervisorConfig.from_dict(self._core_parameters({**self.params, **changes}),
+            SupervisorConfig.from_dict(core_values({**self.params, **changes}),
                                        self.nominal)
         except ValueError as error:
             return str(error)

@@ -1,6 +1,7 @@
 """The supervisor node's parameter table (config/supervisor.yaml mirrors these defaults).
 
-Every entry maps one to one onto core/supervisor.SupervisorConfig.from_dict (docs/aela.md);
+Every entry but the shell's (``SHELL_KEYS``) maps one to one onto
+core/supervisor_config.SupervisorConfig.from_dict (docs/aela.md);
 no rclpy here, so the table is importable by tests and tools.
 
 Size: a parameter table, one entry per supervisor parameter, no node logic.
@@ -16,7 +17,8 @@ from quadftc_ros.core.live_limits import check_table
 from quadftc_ros.core.supervisor import SupervisorConfig
 from quadftc_ros.nodes.common import ParamSpec
 
-__all__ = ['SUPERVISOR_PARAMETERS', 'STARTUP_ONLY', 'check_supervisor_parameters']
+__all__ = ['SUPERVISOR_PARAMETERS', 'STARTUP_ONLY', 'SHELL_KEYS', 'core_values',
+           'check_supervisor_parameters']
 
 S = ParamSpec
 SUPERVISOR_PARAMETERS = (
@@ -131,6 +133,21 @@ SUPERVISOR_PARAMETERS = (
 STARTUP_ONLY = ('airframe_file', 'ts', 'lockstep', 'world', 'use_fdi')
 
 
+#: The node's own keys (its wiring, clock, world and markers; the base node's odom_topic):
+#: every other key of its table is the core's (SupervisorConfig.KEYS), which knows none of
+#: these.
+SHELL_KEYS = ('use_sim_time', 'airframe_file', 'lockstep', 'input_timeout', 'marker_period',
+              'world', 'use_fdi', 'odom_topic')
+
+
+def core_values(values: Mapping[str, Any]) -> dict[str, Any]:
+    """The node's parameter table without its shell keys: what SupervisorConfig.from_dict reads.
+
+    Any other key goes on to the core, which refuses one it does not know (a typo).
+    """
+    return {k: v for k, v in values.items() if k not in SHELL_KEYS}
+
+
 def check_supervisor_parameters(values: Mapping[str, Any], nominal: Airframe | None = None
                                 ) -> SupervisorConfig:
     """The supervisor's whole-table rule: its table through SupervisorConfig.from_dict.
@@ -155,7 +172,7 @@ def check_supervisor_parameters(values: Mapping[str, Any], nominal: Airframe | N
         airframe = nominal or load_airframe(values.get('airframe_file') or None, 'nominal')
     except (OSError, KeyError) as error:
         raise ValueError(str(error)) from error
-    config = SupervisorConfig.from_dict(core, airframe)
+    config = SupervisorConfig.from_dict(core_values(core), airframe)
     reason = check_table('supervisor', {**{s.name: s.default for s in SUPERVISOR_PARAMETERS},
                                         **core})
     if reason is not None:

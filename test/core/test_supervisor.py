@@ -464,8 +464,9 @@ def test_bad_config_is_rejected():
 
 def test_config_from_the_node_yaml_and_the_scenario_mission_keys():
     from quadftc_ros.core.param_files import load_node_parameters
+    from quadftc_ros.nodes.supervisor_params import core_values
 
-    raw = load_node_parameters('supervisor')
+    raw = core_values(load_node_parameters('supervisor'))  # the node strips its shell keys
     config = SupervisorConfig.from_dict(raw, AIRFRAME)
     assert config.landing_site.vehicle_radius == AIRFRAME.body_radius
     raw = {**raw, 'mission': {'waypoints': [0.0, 0.0, 8.0, 12.0, 0.0, 8.0],

@@ -96,7 +96,7 @@ def test_moderate_fault_mid_mission_lands_at_a_clear_site(ros_graph):
     # The site, from the EMERGENCY_LANDING reason, is clear of every obstacle and person.
     site = _landing_site(text)
     world = load_world(WORLD)
-    config = SupervisorConfig.from_dict(load_node_parameters('supervisor'),
+    config = SupervisorConfig.from_dict(SupervisorConfig.own(load_node_parameters('supervisor')),
                                         load_airframe(section='nominal'))
     assert float(world.clearance(*site, 'obstacle')) >= (
         config.landing_site.required_clearance - 0.15)

@@ -181,10 +181,12 @@ class Event(enum.StrEnum):
     TOUCHDOWN = 'touchdown detected'
     MISSION_LANDED = "touchdown at the end of the mission (mission.end: land)"
     FAILSAFE_TOUCHDOWN = 'touchdown detected during the failsafe descent'
-    ESTIMATE_NAN = 'the estimate has a NaN'
-    ESTIMATE_INVALID = 'the estimate is flagged invalid'
-    INPUT_MISSING = 'odom or a controller output missing (watchdog)'
-    FOREIGN_PUBLISHER = 'a foreign publisher on a single-writer topic (failsafe policy)'
+    ESTIMATE_NAN = "the estimate has a NaN (problem: 'ekf published NaN')"
+    ESTIMATE_INVALID = "the estimate is flagged invalid (problem: 'estimate invalid')"
+    INPUT_MISSING = ('odom or a controller output missing for health_timeout (problem: '
+                     "'no <input> for <age> s (<drops>)')")
+    FOREIGN_PUBLISHER = ('a foreign publisher on a single-writer topic, on_foreign_publisher: '
+                         "failsafe (problem: 'foreign publisher on <topic>: <node>')")
     TIMING_CHANGED = 'the timing problem starts, changes kind or ends'
     FOREIGN_REPORTED = 'a foreign publisher appears or goes (report policy)'
 

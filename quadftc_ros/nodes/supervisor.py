@@ -28,7 +28,8 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from visualization_msgs.msg import MarkerArray
 
 from quadftc_ros import wire
-from quadftc_ros.core.supervisor import HealthReport, Supervisor, SupervisorConfig
+from quadftc_ros.core.supervisor import Supervisor, SupervisorConfig
+from quadftc_ros.core.supervisor_health import HealthMonitor, LatenessGuard
 from quadftc_ros.core.trim import hold_setpoint
 from quadftc_ros.core.types import EstimatedState, FaultEstimate, Setpoint
 from quadftc_ros.core.world import load_world
@@ -41,7 +42,7 @@ from quadftc_ros.nodes.step_node import (
     StepInput,
     input_report_name,
 )
-from quadftc_ros.nodes.supervisor_markers import aela_markers
+from quadftc_ros.nodes.supervisor_markers import supervisor_markers
 from quadftc_ros.nodes.supervisor_params import (
     STARTUP_ONLY,
     SUPERVISOR_PARAMETERS,
@@ -64,14 +65,6 @@ SMALL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2,
 #: its input report). The motor command's consumer is the sim (/sim/status).
 WATCHED_CONSUMERS = {'attitude_setpoint': ('attitude_controller', 'attitude_setpoint'),
                      'rate_setpoint': ('rate_controller', 'rate_setpoint')}
-#: Realtime: the supervisor is behind its own input queue when it processes a sim time more
-#: than this much later (wall) than its best recent delay [s]. It then measures its own
-#: lateness as everybody's silence, so it defers judging for at most LATE_DEFER_MAX_S.
-LATE_S = 0.05
-LATE_DEFER_MAX_S = 1.0
-#: How fast the best recent delay (wall - sim) may grow [s per s wall]: it follows the
-#: sim's re-anchoring after its own overruns, not the supervisor's lateness.
-LATE_BASELINE_CREEP = 0.1
 #: rosgraph_msgs/Clock on the wire: int32 sec, uint32 nanosec after the 4-byte CDR header.
 _CLOCK_STAMP = struct.Struct('<iI')
 #: The base's parameters are part of the supervisor's own table (supervisor_params).
@@ -86,7 +79,6 @@ class SupervisorNode(OdomDrivenNode):
 
     def __init__(self, **node_options: Any) -> None:
         self.core: Supervisor | None = None
-        self.late_deferrals = 0  # times the watchdog waited for the supervisor to catch up
         super().__init__('supervisor', **node_options)
         self.pub_sp = self.publisher(MultiDOFJointTrajectory, '/aela/setpoint')
         # Latched with depth 1, as a ROS 2 user expects of a state topic: a late joiner
@@ -138,13 +130,9 @@ class SupervisorNode(OdomDrivenNode):
     def _build(self) -> None:
         config = SupervisorConfig.from_dict(core_values(self.params), self.nominal)
         self.core = Supervisor(config, self.nominal, self.world)
-        self.health = HealthReport()
-        self.moved: dict[str, float] = {}  # wall time each watched input's stamp last moved
-        self._delay_baseline: float | None = None  # best recent wall - sim [s] (realtime)
-        self._baseline_wall = 0.0
-        self._late_since: float | None = None
-        self._listening_since = -math.inf  # wall time silence counts from
-        self._last_activity: float | None = None  # wall time of its previous step or tick
+        self.monitor = HealthMonitor()  # what the watched inputs' consumers accepted
+        self.health = self.monitor.report
+        self.guard = LatenessGuard(REPORT_STEPS * self.period)  # realtime: see _behind
         self.camera = None
         self.frames: dict[int, np.ndarray] = {}  # camera frames by step
         self.published = 0
@@ -177,9 +165,7 @@ class SupervisorNode(OdomDrivenNode):
 
     def _seen(self, name: str, t: float) -> None:
         """Watched input ``name`` was accepted with stamp t [s sim] by its consumer."""
-        if t > self.health.last_seen.get(name, -math.inf):
-            self.health.last_seen[name] = t
-            self.moved[name] = time.monotonic()
+        self.monitor.seen(name, t, time.monotonic())
 
     def _on_diagnostics(self, data: bytes) -> None:
         """The consumers' input reports: what they accepted of the controller outputs."""
@@ -222,47 +208,19 @@ class SupervisorNode(OdomDrivenNode):
         self._watchdog(sec + nanosec * 1e-9)
 
     def _behind(self, t: float) -> bool:
-        """Realtime: True while the supervisor is processing sim time t [s] late (see LATE_S).
+        """Realtime: True while the supervisor processes sim time t [s] late (its own queue).
 
-        A supervisor that was not scheduled for a while (it runs at the lowest priority of the
-        graph) finds its queue full of old messages and every input silent for as long as it
-        was itself: judging then would be a FAILSAFE of its own making (seen with both cores
-        busy: 'no odom for 0.22 s' while the EKF published every step). It defers until it
-        has caught up, but never longer than LATE_DEFER_MAX_S, so that a supervisor that
-        stays behind still acts on a real silence. Never in lockstep (sim time is not wall).
+        It would take its own lateness for everybody's silence (core/supervisor_health.py
+        ``LatenessGuard``). Never in lockstep (sim time is not wall time there).
         """
         if self.lockstep:
             return False
-        now = time.monotonic()
-        if self._last_activity is not None and now - self._last_activity > LATE_S:
-            # It was not running (a process not scheduled, stopped, swapped): its readers
-            # of depth 1 hand it only fresh messages, so no stamp shows the pause; what it
-            # did not hear meanwhile is its own silence. Count from one report period on.
-            self._listening_since = now + REPORT_STEPS * self.period
-        self._last_activity = now
-        delay = now - t
-        if self._delay_baseline is None:
-            self._delay_baseline = delay
-        else:
-            crept = self._delay_baseline + LATE_BASELINE_CREEP * (now - self._baseline_wall)
-            self._delay_baseline = min(delay, crept)
-        self._baseline_wall = now
-        if delay - self._delay_baseline <= LATE_S:
-            if self._late_since is not None:
-                # Caught up: silence counts from one report period on (what it missed
-                # meanwhile, e.g. a 10 Hz input report lost from a full queue, comes again
-                # within that period).
-                self._listening_since = now + REPORT_STEPS * self.period
-                self._late_since = None
-            return False
-        if self._late_since is None:
-            self._late_since = now
-            self.late_deferrals += 1
+        behind = self.guard.behind(t, time.monotonic())
+        if self.guard.lateness is not None:
             self.get_logger().warning(
-                f't={t:.2f}: supervisor {1e3 * (delay - self._delay_baseline):.0f} ms behind '
-                'its inputs: the watchdog waits until it has caught up',
-                throttle_duration_sec=1.0)
-        return now - self._late_since < LATE_DEFER_MAX_S
+                f't={t:.2f}: supervisor {1e3 * self.guard.lateness:.0f} ms behind its inputs: '
+                'the watchdog waits until it has caught up', throttle_duration_sec=1.0)
+        return behind
 
     def _watchdog(self, t: float) -> None:
         if t - self.health.last_seen.get('odom', -math.inf) <= 1.5 * self.period:
@@ -302,9 +260,7 @@ class SupervisorNode(OdomDrivenNode):
 
     def _silence(self) -> None:
         """Wall time each watched input has been silent while the supervisor listened."""
-        now = time.monotonic()
-        self.health.silent_for = {n: now - max(t, self._listening_since)
-                                  for n, t in self.moved.items()}
+        self.monitor.silence(time.monotonic(), self.guard.listening_since)
 
     # --- the step ---------------------------------------------------------------------------
     def trim(self, step: int, est: EstimatedState) -> None:
@@ -342,12 +298,7 @@ class SupervisorNode(OdomDrivenNode):
         self._publish_modes()
         if est.t >= self.next_markers:
             self.next_markers = est.t + float(self.params['marker_period'])
-            core = self.core
-            path = core.trajectory.positions(0.2) if core.trajectory is not None else None
-            self.pub_markers.publish(aela_markers(
-                est.t, site=core.chosen_site, path=path, mode=core.mode_text,
-                site_radius=core.config.landing_site.required_clearance,
-                candidates=[tr.position for tr in core.tracker.tracks]))
+            self.pub_markers.publish(supervisor_markers(self.core, est.t))
 
     def _publish_modes(self) -> None:
         for t, mode, reason in self.core.transitions[self.published:]:

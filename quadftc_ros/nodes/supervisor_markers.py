@@ -6,7 +6,7 @@ from geometry_msgs.msg import Vector3
 
 from quadftc_ros.nodes.msgs.stamps import time_to_msg
 
-__all__ = ['aela_markers']
+__all__ = ['aela_markers', 'supervisor_markers']
 
 
 def aela_markers(t: float, *, site=None, site_radius: float = 0.0, path=None,
@@ -69,3 +69,11 @@ def aela_markers(t: float, *, site=None, site_radius: float = 0.0, path=None,
         text.pose.position = Point(x=float(site[0]), y=float(site[1]), z=float(site[2]) + 2.0)
     out.markers.append(text)
     return out
+
+
+def supervisor_markers(core, t: float):
+    """The markers of a core/supervisor.Supervisor's state at sim time t [s]."""
+    path = core.trajectory.positions(0.2) if core.trajectory is not None else None
+    return aela_markers(t, site=core.chosen_site, path=path, mode=core.mode_text,
+                        site_radius=core.config.landing_site.required_clearance,
+                        candidates=[track.position for track in core.tracker.tracks])

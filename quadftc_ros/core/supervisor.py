@@ -31,14 +31,6 @@ import numpy as np
 
 from quadftc_ros.core.airframe import Airframe
 from quadftc_ros.core.frames import wrap_angle
-from quadftc_ros.core.landing_site import (
-    CLASS_FREE,
-    CLASS_OBSTACLE,
-    CLASS_PERSON,
-    CameraModel,
-    LandingSiteDetector,
-    SiteTracker,
-)
 from quadftc_ros.core.supervisor_config import SupervisorConfig
 from quadftc_ros.core.supervisor_health import WATCHED, HealthReport
 from quadftc_ros.core.supervisor_modes import (
@@ -59,6 +51,7 @@ from quadftc_ros.core.supervisor_modes import (
 )
 from quadftc_ros.core.supervisor_plan import PlanClock
 from quadftc_ros.core.supervisor_search import SiteSearch, search_pattern
+from quadftc_ros.core.supervisor_sites import SiteSelector
 from quadftc_ros.core.trajectory import (
     FlightLimits,
     TouchdownDetector,
@@ -119,8 +112,7 @@ class Supervisor:
                                                       ground_z=config.ground_z))
         self.config = config
         self.airframe = airframe
-        self.detector = LandingSiteDetector(config.landing_site)
-        self.tracker = SiteTracker(config.landing_site)
+        self.sites = SiteSelector(config.landing_site)
         #: Mode -> what one step does in it (after the events: ``_step``).
         self._handlers: dict[Mode, Callable[[float, EstimatedState, FaultEstimate], None]] = {
             NOMINAL: self._on_mission, FAULT_DETECTED: self._on_fault_detected,
@@ -138,7 +130,7 @@ class Supervisor:
         self.events: list[tuple[float, str]] = []
         self.timing_problem = ''
         self.foreign_problem = ''
-        self.tracker.reset()
+        self.sites.reset()
         self.touchdown = TouchdownDetector(cfg.touchdown, ground_z=cfg.ground_z,
                                            rest_height=cfg.rest_height)
         self.limits: FlightLimits = flight_limits(self.airframe, np.ones(4), cfg.limits)
@@ -150,7 +142,6 @@ class Supervisor:
         self.yaw_enabled = True
         self.yaw = cfg.mission_yaw
         self.decision = Decision(Action.NONE, True, 'no fault')
-        self.last_frame = None
         self._started = False
         self._waypoint = 0
         self._fault_time: float | None = None
@@ -162,10 +153,26 @@ class Supervisor:
         self._touch_position: np.ndarray | None = None
         self._watch_site_enabled = False
         self._yaw_t0: float | None = None
-        self.search: SiteSearch | None = None
-        # Clearances (obstacle, person) [m] the chosen site is watched against during the
-        # descent: None = the detector's own; a least bad site's are lower.
-        self._site_required: tuple[float, float] | None = None
+
+    @property
+    def detector(self):
+        """The landing-site detector (core/landing_site.py)."""
+        return self.sites.detector
+
+    @property
+    def tracker(self):
+        """The landing-site tracker (core/landing_site.py)."""
+        return self.sites.tracker
+
+    @property
+    def last_frame(self):
+        """The latest analysed camera frame, or None."""
+        return self.sites.last_frame
+
+    @property
+    def search(self) -> SiteSearch | None:
+        """The site search under way, or None."""
+        return self.sites.search
 
     @property
     def trajectory(self) -> Trajectory | None:
@@ -317,30 +324,6 @@ class Supervisor:
         stop[2] = max(stop[2], est.position[2])
         self.trajectory = plan_hold(t, self._start_state(est), stop, self.limits, 'brake')
 
-    def _best_site(self, est: EstimatedState, radius: float | None = None):
-        chosen = self.tracker.chosen
-        if chosen is None:
-            return None
-        if radius is not None and np.hypot(*(chosen.position[:2] - est.position[:2])) > radius:
-            return None
-        return chosen.position
-
-    def _below_is_unsafe(self, est: EstimatedState) -> bool:
-        return self.last_frame is not None and self.last_frame.is_safe(
-            est.position[:2]) is False
-
-    # ----------------------------------------------------------------- perception
-    def _process_image(self, t: float, est: EstimatedState, image, camera) -> None:
-        if isinstance(camera, dict):
-            camera = CameraModel.from_k(**camera)
-        try:
-            frame = self.detector.analyse(image, camera, est.position, est.euler, t)
-        except ValueError as err:
-            self.events.append((t, f'image rejected: {err}'))
-            return
-        self.last_frame = frame
-        self.tracker.update(frame, est.position[:2])
-
     # ----------------------------------------------------------------- main entry
     def update(self, est: EstimatedState, fault: FaultEstimate, *, image=None, camera=None,
                health: HealthReport | None = None) -> Setpoint:
@@ -373,7 +356,9 @@ class Supervisor:
                 return self._failsafe(t, Event.INPUT_MISSING, problem)
         self._last_good = est
         if image is not None and camera is not None:
-            self._process_image(t, est, image, camera)
+            rejected = self.sites.analyse(t, est.position, est.euler, image, camera)
+            if rejected:
+                self.events.append((t, rejected))
         if not self._started and self.mode != FAILSAFE:
             self._start(t, est)  # (a FAILSAFE before the first estimate stays one)
         else:
@@ -497,9 +482,9 @@ class Supervisor:
             self._hold_yaw(est)
             site = None
             if decision.action == Action.LAND_NOW:
-                site = self._best_site(est, self.config.immediate_radius)
+                site = self.sites.best(est.position, self.config.immediate_radius)
             if site is None:
-                if self._below_is_unsafe(est):
+                if self.sites.below_is_unsafe(est.position):
                     self._await_site_since = t
                     self._brake(t, est)
                     self._fire(t, Event.GROUND_BELOW_UNSAFE, decision=decision.reason)
@@ -574,21 +559,12 @@ class Supervisor:
         named LAST_RESORT (docs/aela.md, "No free site").
         """
         cfg = self.config
-        site = self._best_site(est)
-        if site is not None and self.last_frame is not None and self.last_frame.is_safe(
-                site[:2]) is False:
-            site = None  # the tracker has not caught up with what this frame shows
+        site = self.sites.in_view(est.position)
         waited = t - (self._await_site_since if self._await_site_since is not None else t)
-        watch, required, last_resort = site is not None, None, False
         search = self.search
-        order = f'{self._land_requested}; ' if self._land_requested else ''
+        required = None
         if site is not None:
-            event = Event.SITE_CHOSEN
-            found = ('' if search is None else
-                     f' (found after {t - search.t_start:.1f} s of search)')
-            fields = dict(x=site[0], y=site[1], clearance=self.tracker.chosen.clearance,
-                          distance=float(np.hypot(*(site[:2] - est.position[:2]))),
-                          found=found)
+            event, fields = Event.SITE_CHOSEN, self.sites.chosen_fields(t, site, est.position)
         elif waited < cfg.site_wait:
             return
         elif search is None and cfg.site_search_time > 0.0:
@@ -598,31 +574,14 @@ class Supervisor:
                 self._search_step(t, est)):
             return
         else:
-            looked = waited if search is None else search.waited + t - search.t_start
-            where = ('' if search is None else
-                     f' ({search.leg} of {len(search.waypoints)} search legs around '
-                     f'({search.center[0]:.1f}, {search.center[1]:.1f}))')
-            fallback = self._least_bad_site()
-            if fallback is not None:
-                site, required = fallback.position, self.detector.config.fallback_required
-                watch = True
-                event = Event.LEAST_BAD_SITE
-                fields = dict(looked=looked, where=where, x=site[0], y=site[1],
-                              clearance=fallback.clearance,
-                              required=self.detector.config.required_clearance,
-                              distance=float(np.hypot(*(site[:2] - est.position[:2]))))
-            else:
-                site = est.position[:2]
-                event = Event.NO_LANDABLE_GROUND
-                fields = dict(looked=looked, where=where, status=self.tracker.last_status,
-                              below=self._below_text(est))
-                # Logged without the operator's order, as the landing's own words.
-                self.events.append((t, transition(self.mode, event).reason.format(
-                    order='', **fields)))
-                last_resort = True
-        self._plan_landing(t, est, site[:2], watch=watch)
-        self._site_required = required
-        if last_resort:
+            event, site, fields, required = self.sites.after_search(t, est.position, waited)
+        if event == Event.NO_LANDABLE_GROUND:
+            # Logged without the operator's order, as the landing's own words.
+            self.events.append((t, transition(self.mode, event).reason.format(
+                order='', **fields)))
+        self._plan_landing(t, est, site[:2], watch=event != Event.NO_LANDABLE_GROUND)
+        self.sites.required = required
+        if event == Event.NO_LANDABLE_GROUND:
             # What it comes down on may stand above the ground (a roof, a slab: a mono
             # camera cannot tell its height): touchdown is the descent stopping while the
             # setpoint goes on down, at any height.
@@ -630,82 +589,54 @@ class Supervisor:
                                                ground_z=cfg.ground_z,
                                                rest_height=cfg.rest_height)
         self.phase = Phase.LANDING
-        self._fire(t, event, order=order, **fields)
+        self._fire(t, event, order=self._order_prefix(), **fields)
+
+    def _order_prefix(self) -> str:
+        """'<operator's order>; ' once /aela/land was called, else ''."""
+        return f'{self._land_requested}; ' if self._land_requested else ''
 
     def _start_search(self, t: float, est: EstimatedState, waited: float) -> None:
         """No site after site_wait: fly the spiral at a height the camera maps well."""
         cfg = self.config
         height = max(float(est.position[2]), cfg.ground_z + cfg.rest_height
                      + cfg.landing.approach_altitude_min)
-        corners = search_pattern(est.position[:2], cfg.site_search_spacing,
-                                 cfg.site_search_radius)
-        self.search = SiteSearch(est.position[:2].copy(), t, height, corners, waited)
+        self.sites.start_search(t, est.position, waited, height, cfg.site_search_spacing,
+                                cfg.site_search_radius)
         self.phase = Phase.HOLD
         self._search_step(t, est)
-        self._fire(t, Event.SEARCH_STARTED,
-                   order=f'{self._land_requested}; ' if self._land_requested else '',
-                   waited=waited, status=self.tracker.last_status,
-                   radius=cfg.site_search_radius, x=est.position[0], y=est.position[1],
-                   budget=cfg.site_search_time)
+        self._fire(t, Event.SEARCH_STARTED, order=self._order_prefix(), waited=waited,
+                   status=self.tracker.last_status, radius=cfg.site_search_radius,
+                   x=est.position[0], y=est.position[1], budget=cfg.site_search_time)
 
     def _search_step(self, t: float, est: EstimatedState) -> bool:
         """Fly the next leg once the current one is flown; False when the spiral is done."""
-        search = self.search
         traj = self.trajectory
         if traj is not None and traj.segments and traj.segments[0].phase == 'search' and \
                 self.plan_clock < traj.t_end:
             return True
-        if search.leg >= len(search.waypoints):
+        corner = self.sites.next_leg()
+        if corner is None:
             return False
-        x, y = search.waypoints[search.leg]
-        search.leg += 1
         limits = replace(self.limits, speed_xy=min(self.limits.speed_xy,
                                                    self.config.cruise_speed))
-        self.trajectory = plan_hold(t, self._start_state(est), (x, y, search.height), limits,
-                                    phase='search')
+        self.trajectory = plan_hold(t, self._start_state(est), corner, limits, phase='search')
         return True
-
-    def _least_bad_site(self):
-        """The tracker's least bad site, unless the latest frame shows it worse."""
-        fallback = self.tracker.fallback
-        if fallback is None:
-            return None
-        if self.last_frame is not None and self.last_frame.is_safe(
-                fallback.position[:2], self.detector.config.fallback_required) is False:
-            return None
-        return fallback
-
-    def _below_text(self, est: EstimatedState) -> str:
-        """What the latest frame shows under the vehicle, for the last resort's reason."""
-        frame = self.last_frame
-        if frame is None:
-            return ' (no camera frame)'
-        cls = frame.observed_class(est.position[:2])
-        return {CLASS_FREE: ' (free ground, too little of it)',
-                CLASS_OBSTACLE: ' over an obstacle', CLASS_PERSON: ' over a person'}.get(
-                    cls, ' (ground below not seen)')
 
     def _watch_site(self, t: float, est: EstimatedState) -> None:
         """During the landing: lock the site low down; move or hold if it is seen blocked."""
         if self.chosen_site is None or self.trajectory is None or not self._watch_site_enabled:
             return
         low = self._height(est.position[2]) < self.config.landing.approach_altitude_min * 0.5
-        self.tracker.lock(low)
-        frame = self.last_frame
-        if self.mode != EMERGENCY_LANDING or frame is None or frame.t != t:
+        blocked, alternative = self.sites.recheck(t, self.chosen_site, low=low,
+                                                  judge=self.mode == EMERGENCY_LANDING)
+        if not blocked:
             return
-        if frame.is_safe(self.chosen_site[:2], self._site_required) is not False:
-            return
-        blocked = self.chosen_site
-        alternative = self.tracker.chosen
-        if alternative is not None and np.hypot(*(alternative.position[:2] - blocked[:2])) > (
-                self.config.landing_site.associate_radius) and frame.is_safe(
-                    alternative.position[:2]) is not False:
-            site = alternative.position
-            self.events.append((t, f'site ({blocked[0]:.2f}, {blocked[1]:.2f}) blocked: '
-                                f'moving to ({site[0]:.2f}, {site[1]:.2f})'))
-            self._plan_landing(t, est, site[:2], watch=True)
-            self._site_required = None
+        if alternative is not None:
+            old = self.chosen_site
+            self.events.append((t, f'site ({old[0]:.2f}, {old[1]:.2f}) blocked: moving to '
+                                f'({alternative[0]:.2f}, {alternative[1]:.2f})'))
+            self._plan_landing(t, est, alternative[:2], watch=True)
+            self.sites.required = None
             return
         # Blocked and no alternative yet: stop the descent and hold for a new site.
         self.events.append((t, 'chosen site blocked: holding for a new site'))

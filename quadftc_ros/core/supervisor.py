@@ -14,11 +14,12 @@ mission's progress, the fault decision (``decide``) and an operator's order as e
 one handler per mode (``_handlers``, visited in ``HANDLER_ORDER``). Every mode change goes
 through a row of ``TRANSITIONS`` (``_fire``); docs/aela.md has the table.
 The configuration is core/supervisor_config.py, the watchdog's input
-core/supervisor_health.py, the site search core/supervisor_search.py, the plan clock
-core/supervisor_plan.py; the names are re-exported here.
+core/supervisor_health.py, the landing-site choice core/supervisor_sites.py (its search:
+core/supervisor_search.py), the plan clock core/supervisor_plan.py; the names are
+re-exported here.
 
-Size: the state machine's handlers and the landing-site choice they share one state
-(mode, phase, plan, tracked sites); the pure parts live in the modules named above.
+Size: one class, the state machine: its step, one handler per mode and the planning they
+share (mode, phase, plan, limits, heading); everything separable is in the modules above.
 """
 
 from __future__ import annotations

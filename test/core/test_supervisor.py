@@ -637,3 +637,18 @@ def test_an_overload_whose_figures_move_is_one_transition_not_one_per_report():
     assert '5 of the last 100' in sup.mode_reason
     sup.report_timing(1.7, '')
     assert len(sup.transitions) == before + 2 and '[timing: ' not in sup.mode_reason
+
+
+def test_the_core_config_knows_no_shell_key_and_the_node_table_is_shell_or_core():
+    from quadftc_ros.nodes.supervisor_params import SHELL_KEYS, SUPERVISOR_PARAMETERS, core_values
+
+    names = {spec.name for spec in SUPERVISOR_PARAMETERS}
+    assert not set(SHELL_KEYS) & SupervisorConfig.KEYS
+    assert names - set(SHELL_KEYS) <= SupervisorConfig.KEYS  # every other entry: the core's
+    for key in SHELL_KEYS:
+        with pytest.raises(ValueError, match=f"unknown supervisor parameters: \\['{key}'\\]"):
+            SupervisorConfig.from_dict({key: True})
+    table = {spec.name: spec.default for spec in SUPERVISOR_PARAMETERS}
+    assert SupervisorConfig.from_dict(core_values({**table, 'odom_topic': '/ekf/odom'}),
+                                      AIRFRAME) == SupervisorConfig.from_dict(
+        SupervisorConfig.own(table), AIRFRAME)

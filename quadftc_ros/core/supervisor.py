@@ -94,6 +94,8 @@ class Supervisor:
         mode, mode_reason: current Mode and why; transitions: [(t, mode, reason)].
         phase: the Phase within the mode (what the plan does; an input of ``decide``).
         decision: the most severe Decision applied so far.
+        sites: the landing-site perception and choice (core/supervisor_sites.py); its
+            ``detector``, ``tracker``, ``last_frame`` and ``search`` are properties here.
         events: [(t, text)] other decisions (site changes, replans) for the log.
         chosen_site: the committed landing point [m, map] or None.
         trajectory: the active plan; limits: the limits it was planned with.

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 import struct
+import sys
 import time
 from typing import Any
 
@@ -314,3 +315,7 @@ class SupervisorNode(OdomDrivenNode):
 def main(args=None) -> int:
     """Entry point of ``ros2 run quadftc_ros supervisor``."""
     return run_node(SupervisorNode, args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

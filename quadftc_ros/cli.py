@@ -58,8 +58,24 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from quadftc_ros.runner.graph import check_rt_priority, parse_compose, run_scenario
     from quadftc_ros.runner.scenario import ScenarioError, load_scenario
 
+    replay_row = None
     try:
-        scenario = load_scenario(args.scenario)
+        if args.from_campaign is not None:
+            if args.scenario is not None or args.row is None:
+                raise ScenarioError('--from-campaign TABLE takes --row N and no scenario name')
+            from quadftc_ros.campaign.replay import scenario_for_row
+
+            try:
+                scenario, replay_row = scenario_for_row(args.from_campaign, args.row,
+                                                        mode=args.mode or 'lockstep')
+            except (KeyError, OSError) as error:
+                message = error.args[0] if isinstance(error, KeyError) and error.args \
+                    else error
+                raise ScenarioError(f'--from-campaign: {message}') from None
+        elif args.scenario is None or args.row is not None:
+            raise ScenarioError('name a scenario, or --from-campaign TABLE --row N')
+        else:
+            scenario = load_scenario(args.scenario)
         compose = parse_compose(args.compose) if args.compose else None
         if args.rt_priority is not None:
             check_rt_priority(args.rt_priority)
@@ -120,14 +136,45 @@ def _cmd_run(args: argparse.Namespace) -> int:
         if result.recording_error:
             # The flight's verdict above stands; the bag is incomplete (exit code 5).
             print(f'   recording stopped: {result.recording_error}', flush=True)
-        if bag is not None and (bag.is_dir() or (bag.is_file() and bag.stat().st_size)):
+        recorded = bag is not None and (bag.is_dir() or (bag.is_file() and bag.stat().st_size))
+        if recorded:
             print(f'   bag: {bag} ({bag.stat().st_size / 1e6:.1f} MB)')
             _print_summary(bag)
+        if replay_row is not None:
+            agrees = _print_replay(bag if recorded else None, result.modes, replay_row)
+            if not agrees and result.exit_code == 0:
+                exit_code = 6
         if result.exit_code != 0 and exit_code == 0:
             exit_code = result.exit_code
         if result.exit_code == 130:
             break
     return exit_code
+
+
+def _print_replay(bag: Path | None, modes: list[str], row: dict) -> bool:
+    """The campaign row's headless outcome beside the graph's; True when they agree."""
+    from quadftc_ros.campaign.replay import compare, format_checks, graph_figures
+
+    print(f'   campaign row {row["run"]} (headless, seed {row["seed"]}): '
+          f'{row.get("mode_sequence") or row.get("final_mode")}')
+    if bag is None:
+        # Without a bag only the modes the runner saw can be compared.
+        seen: list[str] = []
+        for text in modes:
+            mode = text.split(':')[0].strip()
+            if not seen or seen[-1] != mode:
+                seen.append(mode)
+        graph = ' '.join(seen)
+        same = graph == row.get('mode_sequence', '')
+        print(f'   modes: graph {graph!r}, row {row.get("mode_sequence")!r}: '
+              f'{"same" if same else "DIFFER"} (record a bag for the other figures)')
+        return same
+    checks = compare(graph_figures(bag), row)
+    print(format_checks(checks))
+    differ = [c.name for c in checks if not c.agrees]
+    print('   graph and campaign row agree' if not differ else
+          f'   graph and campaign row DIFFER in: {", ".join(differ)}')
+    return not differ
 
 
 def _workers(text: str) -> int:
@@ -243,7 +290,13 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog='quadftc', description=__doc__)
     sub = parser.add_subparsers(dest='command', required=True)
     run = sub.add_parser('run', help='run a scenario as a graph of node processes')
-    run.add_argument('scenario', help='name under config/scenarios/ or a YAML path')
+    run.add_argument('scenario', nargs='?',
+                     help='name under config/scenarios/ or a YAML path')
+    run.add_argument('--from-campaign', metavar='TABLE',
+                     help="a campaign's results.parquet: run its row --row N through the "
+                          'graph and compare with the row (docs/campaigns.md; exit 6 when '
+                          'they differ)')
+    run.add_argument('--row', type=int, metavar='N', help='the run index of --from-campaign')
     run.add_argument('--bag', help='MCAP output path (default out/<scenario>.mcap)')
     run.add_argument('--no-bag', action='store_true', help='do not record')
     run.add_argument('--mode', choices=('lockstep', 'realtime'))

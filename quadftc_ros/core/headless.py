@@ -326,6 +326,7 @@ OUTCOME_FIELDS = {
     'touchdown_tilt_deg': 'tilt at the first contact [deg] (NaN: none)',
     'violations': '10 Hz path samples inside an obstacle (+1 for a touchdown too close)',
     'final_mode': "the supervisor's last mode",
+    'mode_sequence': "the supervisor's modes in order, space-separated (NOMINAL ... LANDED)",
     'sim_time_s': 'sim time flown [s]',
     'wall_time_s': 'wall time of the run [s]',
 }
@@ -349,6 +350,7 @@ class Outcome:
     touchdown_tilt_deg: float = math.nan
     violations: int = 0
     final_mode: str = ''
+    mode_sequence: str = ''
     sim_time_s: float = 0.0
     wall_time_s: float = 0.0
 
@@ -429,6 +431,12 @@ def _outcome(run: HeadlessRun, log: ClosedLoopLog) -> Outcome:
                 violations += 1
     out.violations = violations
     out.final_mode = str(run.supervisor.mode)
+    # What /aela/mode carried, one entry per change (a graph replay compares it).
+    sequence: list[str] = []
+    for _, mode, _ in run.supervisor.transitions:
+        if not sequence or sequence[-1] != str(mode):
+            sequence.append(str(mode))
+    out.mode_sequence = ' '.join(sequence)
     out.sim_time_s = round(float(loop.t), 6)
     return out
 

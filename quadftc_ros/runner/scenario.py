@@ -27,7 +27,7 @@ from quadftc_ros.core.types import is_non_negative, is_positive
 from quadftc_ros.nodes.common import ParamSpec
 
 __all__ = ['FaultSpec', 'Scenario', 'load_scenario', 'scenario_path', 'ScenarioError',
-           'GRAPH_NODES', 'parameter_specs', 'declared_parameters', 'check_node_parameters']
+           'scenario_from_case', 'GRAPH_NODES', 'parameter_specs', 'declared_parameters', 'check_node_parameters']
 
 #: Every node of the graph, in start order (the simulator last: it drives the clock).
 GRAPH_NODES = ('recorder', 'ekf', 'fdi', 'rate_controller', 'attitude_controller',
@@ -494,6 +494,37 @@ def load_scenario(name_or_path: str) -> Scenario:
             return run
     names = [run.variant for run in runs if run.variant]
     raise ScenarioError(f'{path.stem} has no variant {variant!r}; variants: {names}')
+
+
+def scenario_from_case(case: Any, *, name: str | None = None, mode: str = 'lockstep',
+                       description: str = '') -> Scenario:
+    """A runnable Scenario from a headless case (core/headless.HeadlessScenario's fields).
+
+    The inverse of ``HeadlessScenario.from_scenario``: every field a headless run reads
+    becomes the scenario key the graph derives the same node parameters from, and the
+    mapping is validated by the same rules as a scenario file (ScenarioError on a value
+    the nodes would refuse). ``mode``: lockstep (the headless loop's timing, the only one
+    that repeats a run step for step) or realtime. ``name``: the run's label (default the
+    case's name with characters unfit for a file name replaced).
+    """
+    label = name if name is not None else ''.join(
+        c if c.isalnum() or c in '-_.' else '_' for c in str(case.name))
+    raw: dict[str, Any] = {
+        'description': description or f'replay of {case.name}',
+        'duration_s': float(case.duration_s), 'mode': mode, 'seed': int(case.seed),
+        'world': str(case.world),
+        'initial_position': [float(v) for v in case.initial_position],
+        'initial_yaw': float(case.initial_yaw), 'noise': bool(case.noise),
+        'faults': [{'t': float(t), 'motor': int(m), 'loss': float(f)}
+                   for t, m, f in case.faults],
+        'rate_loop': str(case.rate_loop), 'fdi': bool(case.fdi_enabled),
+        'mission': copy.deepcopy(dict(case.mission)),
+        'end': {'on_landed': bool(case.end_on_landed),
+                'settle_s': float(case.settle_after_landed_s)},
+        'parameters': {node: copy.deepcopy(dict(values))
+                       for node, values in case.parameters.items()},
+    }
+    return _build(label, raw)
 
 
 def _one_line(error: Exception) -> str:

@@ -30,7 +30,9 @@ NONDETERMINISTIC_COLUMNS = ('wall_time_s',)
 FAULT_COLUMNS = ('motor', 'loss', 'fault_t')
 _ARROW_TYPES = {'motor': pa.int64(), 'loss': pa.float64(), 'fault_t': pa.float64(),
                 'world': pa.string(), 'initial_position': pa.list_(pa.float64(), 3),
-                'noise_seed': pa.int64(), 'rate_loop': pa.string(), 'use_fdi': pa.bool_()}
+                'noise_seed': pa.int64(), 'rate_loop': pa.string(), 'use_fdi': pa.bool_(),
+                'reference': pa.string(), 'after_fault_s': pa.float64(),
+                'duration_s': pa.float64(), 'label': pa.string()}
 
 
 def input_columns(keys: Iterable[str]) -> list[str]:

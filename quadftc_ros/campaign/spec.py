@@ -21,7 +21,7 @@ import numpy as np
 import yaml
 
 from quadftc_ros.core.airframe import default_config_dir
-from quadftc_ros.core.headless import HeadlessScenario
+from quadftc_ros.core.headless import REFERENCES, HeadlessScenario
 from quadftc_ros.core.rate_control import RATE_CONTROLLERS
 
 __all__ = ['CampaignError', 'Campaign', 'Run', 'VARY_KEYS', 'load_campaign', 'parse_campaign',
@@ -37,8 +37,13 @@ VARY_KEYS = {
     'noise_seed': 'the sensor-noise seed (default: the run\'s seed)',
     'rate_loop': f'the rate loop, one of {sorted(RATE_CONTROLLERS)}',
     'use_fdi': 'the FDI on or off (true/false)',
+    'reference': "headless-only setpoint reference instead of the supervisor's mission "
+                 f"(one of {sorted(REFERENCES)})",
+    'after_fault_s': 'fly to the first fault + this [s] (replaces the duration)',
+    'duration_s': 'the run\'s duration [s] (replaces the campaign\'s)',
+    'label': 'free text carried to the table (e.g. a bench\'s group of cases); flies nothing',
 }
-TOP_KEYS = ('scenario', 'seed', 'count', 'vary', 'description', 'duration_s')
+TOP_KEYS = ('scenario', 'seed', 'count', 'vary', 'runs', 'description', 'duration_s')
 #: Largest seed the sim accepts (its ``seed`` parameter's range).
 MAX_SEED = 2**31 - 1
 #: Decimals kept of range values (0.15 + 17 * 0.05 is 1.0000000000000002 otherwise).
@@ -108,6 +113,16 @@ def apply_inputs(base: HeadlessScenario, inputs: dict[str, Any], seed: int, name
         changes['rate_loop'] = str(inputs['rate_loop'])
     if 'use_fdi' in inputs:
         changes['fdi_enabled'] = bool(inputs['use_fdi'])
+    if 'reference' in inputs:
+        changes['reference'] = str(inputs['reference'])
+    if 'duration_s' in inputs:
+        changes['duration_s'] = float(inputs['duration_s'])
+    if 'after_fault_s' in inputs:
+        faults = changes.get('faults', base.faults)
+        if not faults:
+            raise CampaignError(f'{where}: after_fault_s needs a fault (fault_t, motor, loss)')
+        # The sum as the benches form it: round((t + after) / Ts) steps are flown.
+        changes['duration_s'] = float(faults[0][0]) + float(inputs['after_fault_s'])
     return base.replace(**changes)
 
 
@@ -185,6 +200,19 @@ def _check_value(where: str, key: str, value: Any) -> Any:
         except ValueError as error:
             _fail(f'{where}: world {value!r}: {error}')
         return value
+    if key == 'reference':
+        if value not in REFERENCES:
+            _fail(f'{where}: reference must be one of {sorted(REFERENCES)}, got {value!r}'
+                  f'{_did_you_mean(value, REFERENCES)}')
+        return str(value)
+    if key == 'label':
+        if not isinstance(value, str):
+            _fail(f'{where}: label must be a string, got {value!r}')
+        return value
+    if key in ('after_fault_s', 'duration_s'):
+        if not (_is_number(value) and math.isfinite(value) and value > 0):
+            _fail(f'{where}: {key} must be a number of seconds > 0, got {value!r}')
+        return float(value)
     raise AssertionError(key)  # keys are checked before values
 
 
@@ -262,7 +290,7 @@ def _random_spec(where: str, key: str, spec: dict) -> _Random:
     if stray:
         _fail(f'{where}: uniform takes only grid besides, got {stray}')
     items = spec['uniform']
-    if key in ('world', 'rate_loop', 'use_fdi'):
+    if key in ('world', 'rate_loop', 'use_fdi', 'reference', 'label'):
         _fail(f'{where}: {key} cannot be drawn uniformly; use {{choice: [...]}}')
     if not (isinstance(items, list) and len(items) == 2):
         _fail(f'{where}: uniform must be [low, high], got {items!r}')
@@ -328,13 +356,21 @@ def parse_campaign(raw: Any, name: str = 'campaign', base_dir: Path | None = Non
                   f'[...]}}, got {spec!r}')
     if count is not None and not randoms:
         _fail(f'{name}: count is the number of random draws, but nothing is drawn at random')
+    explicit = _explicit_runs(name, raw.get('runs'))
+    if explicit is not None and vary:
+        _fail(f'{name}: give either vary (a product of values) or runs (a list of cases), '
+              'not both')
     draws = (count or 1) if randoms else 1
     scenario = _load_base(name, raw['scenario'], base_dir)
     if duration is not None:
         scenario = scenario.replace(duration_s=float(duration))
     keys = tuple(lists) + tuple(r.key for r in randoms)
     runs = []
-    for combo in itertools.product(*lists.values()):
+    if explicit is not None:
+        # Every key any case sets, in the order they first appear (the table's columns).
+        keys = tuple(dict.fromkeys(k for inputs in explicit for k in inputs))
+        runs = [Run(i, inputs, run_seed(seed, i)) for i, inputs in enumerate(explicit)]
+    for combo in itertools.product(*lists.values()) if explicit is None else ():
         for draw in range(draws):
             rng = np.random.default_rng(np.random.SeedSequence([seed, 1, draw]))
             inputs = dict(zip(lists, combo, strict=True))
@@ -343,9 +379,32 @@ def parse_campaign(raw: Any, name: str = 'campaign', base_dir: Path | None = Non
             runs.append(Run(index, inputs, run_seed(seed, index)))
     campaign = Campaign(name=name, scenario_name=raw['scenario'], scenario=scenario,
                         seed=seed, keys=keys, runs=runs, description=description)
-    if runs:
-        campaign.case(runs[0])  # a fault key on a scenario without a fault: now, not later
+    # A fault key on a scenario without a fault: now, not later (every explicit case: each
+    # may set other keys).
+    for run in runs if explicit is not None else runs[:1]:
+        campaign.case(run)
     return campaign
+
+
+def _explicit_runs(name: str, items: Any) -> list[dict[str, Any]] | None:
+    """``runs:``: a list of cases, each a mapping of VARY_KEYS to one value (None: absent)."""
+    if items is None:
+        return None
+    if not isinstance(items, list) or not items:
+        _fail(f'{name}: runs must be a non-empty list of cases ({{motor: 1, loss: 0.3, '
+              f'fault_t: 5.0, ...}}), got {items!r}')
+    out = []
+    for i, item in enumerate(items):
+        where = f'{name}: runs[{i}]'
+        if not isinstance(item, dict):
+            _fail(f'{where}: a case is a mapping of {list(VARY_KEYS)}, got {item!r}')
+        for key in item:
+            if key not in VARY_KEYS:
+                _fail(f'{where}: unknown key {key!r}{_did_you_mean(key, VARY_KEYS)}; '
+                      f'keys: {list(VARY_KEYS)}')
+        out.append({key: _check_value(f'{where}.{key}', key, value)
+                    for key, value in item.items()})
+    return out
 
 
 def _load_base(name: str, scenario: str, base_dir: Path | None) -> HeadlessScenario:

@@ -26,7 +26,7 @@ import dataclasses
 import functools
 import math
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -45,7 +45,8 @@ from quadftc_ros.core.supervisor import LANDED, Supervisor, SupervisorConfig
 from quadftc_ros.core.types import EstimatedState, FaultEstimate, Setpoint
 from quadftc_ros.core.world import World, load_world
 
-__all__ = ['HeadlessScenario', 'HeadlessRun', 'Outcome', 'OUTCOME_FIELDS', 'build_headless',
+__all__ = ['HeadlessScenario', 'HeadlessRun', 'Outcome', 'OUTCOME_FIELDS', 'REFERENCES',
+           'build_headless',
            'run_headless', 'sim_config_from_values', 'camera_from_values',
            'PERSON_STANDOFF_M']
 
@@ -68,7 +69,10 @@ class HeadlessScenario:
         fdi_enabled: the fdi node runs and the rate loop / supervisor use it.
         mission: supervisor ``mission.*`` overrides. end_on_landed, settle_after_landed_s
         [s]: end settle_s after the touchdown once LANDED. parameters: {node: {name: value}}
-        overrides on top of config/<node>.yaml.
+        overrides on top of config/<node>.yaml. reference: '' (the supervisor flies the
+        mission, as the graph) or a headless-only setpoint reference of REFERENCES (the
+        benches' hover hold, circle manoeuvre, random steps): no supervisor then, and the
+        case cannot be replayed through the graph.
 
     """
 
@@ -86,6 +90,7 @@ class HeadlessScenario:
     end_on_landed: bool = True
     settle_after_landed_s: float = 1.0
     parameters: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+    reference: str = ''
 
     @classmethod
     def from_scenario(cls, scenario: Any) -> HeadlessScenario:
@@ -129,6 +134,34 @@ class HeadlessScenario:
                 values[key if key.startswith('mission') else f'mission.{key}'] = value
         values.update(self.parameters.get(node, {}))
         return values
+
+
+def _hover_reference(case: HeadlessScenario) -> Callable[[float], Setpoint]:
+    from quadftc_ros.core.fdi_calibration import hover_setpoint
+
+    return hover_setpoint(case.initial_position)
+
+
+def _manoeuvre_reference(case: HeadlessScenario) -> Callable[[float], Setpoint]:
+    from quadftc_ros.core.fdi_calibration import manoeuvre_setpoint
+
+    return manoeuvre_setpoint
+
+
+def _aggressive_reference(case: HeadlessScenario) -> Callable[[float], Setpoint]:
+    from quadftc_ros.core.fdi_calibration import aggressive_setpoint
+
+    # The steps are drawn from the run's own seed (bench/fdi_campaign.py's nominal flights).
+    return aggressive_setpoint(case.seed)
+
+
+#: Headless-only setpoint references (HeadlessScenario.reference) -> a builder of the
+#: setpoint function of a case: what the benches fly without the supervisor.
+REFERENCES: dict[str, Callable[[HeadlessScenario], Callable[[float], Setpoint]]] = {
+    'hover': _hover_reference,          # hold the initial position [m, map], yaw 0
+    'manoeuvre': _manoeuvre_reference,  # core/fdi_calibration.manoeuvre_setpoint (circle)
+    'aggressive': _aggressive_reference,  # the manoeuvre + 2 m steps every 4 s (seeded)
+}
 
 
 @functools.cache
@@ -262,7 +295,7 @@ class HeadlessRun:
     scenario: HeadlessScenario
     loop: ClosedLoop
     world: World | None
-    supervisor: Supervisor
+    supervisor: Supervisor | None  # None: a bench reference flies (HeadlessScenario.reference)
     detector: _LatestDetector | None
     truth: Airframe
 
@@ -278,6 +311,9 @@ def build_headless(scenario: Any) -> HeadlessRun:
         else HeadlessScenario.from_scenario(scenario)
     if not (math.isfinite(case.duration_s) and case.duration_s > 0.0):
         raise ValueError(f'duration_s must be a finite number > 0, got {case.duration_s}')
+    if case.reference and case.reference not in REFERENCES:
+        raise ValueError(f'reference must be one of {sorted(REFERENCES)} (or empty: the '
+                         f'supervisor), got {case.reference!r}')
     sim_values = case.node_values('sim')
     world = load_world(case.world) if case.world else None
     ground_z = world.ground_z if world is not None else 0.0
@@ -302,6 +338,10 @@ def build_headless(scenario: Any) -> HeadlessRun:
                       position_config=case.node_values('position_controller'),
                       # The sim node's generator: Simulator seeds it from SimConfig.seed.
                       rng=None)
+    if case.reference:
+        # A bench reference instead of the mission: no supervisor (nothing decides modes).
+        loop.setpoint_fn = REFERENCES[case.reference](case)
+        return HeadlessRun(case, loop, world, None, detector, truth)
     sup_values = {k: v for k, v in values['supervisor'].items() if k != 'odom_topic'}
     supervisor = Supervisor(SupervisorConfig.from_dict(sup_values, nominal), nominal, world)
     camera = camera_from_values(sim_values, world) if world is not None else None
@@ -367,7 +407,8 @@ def _fly(run: HeadlessRun) -> ClosedLoopLog:
     end_step = None
     for _ in range(steps):
         loop.step()
-        if end_step is None and case.end_on_landed and run.supervisor.mode == LANDED:
+        if end_step is None and case.end_on_landed and run.supervisor is not None \
+                and run.supervisor.mode == LANDED:
             touch = loop.sim.touchdown
             end = (touch.t if touch is not None else loop.t) + case.settle_after_landed_s
             end_step = max(round(end / ts), loop.sim.step_index)
@@ -409,9 +450,11 @@ def _outcome(run: HeadlessRun, log: ClosedLoopLog) -> Outcome:
         elif not math.isfinite(fault_t):
             out.altitude_drop_m = 0.0
     touch = loop.sim.touchdown
-    site = run.supervisor.chosen_site
-    out.landed = bool(run.supervisor.mode == LANDED and touch is not None
-                      and log.t.size and np.allclose(log.motor_command[-1], 0.0))
+    supervisor = run.supervisor
+    site = supervisor.chosen_site if supervisor is not None else None
+    out.landed = bool(supervisor is not None and supervisor.mode == LANDED
+                      and touch is not None and log.t.size
+                      and np.allclose(log.motor_command[-1], 0.0))
     radius = run.truth.body_radius
     violations = 0
     if touch is not None:
@@ -430,10 +473,10 @@ def _outcome(run: HeadlessRun, log: ClosedLoopLog) -> Outcome:
             if row % every == 0 and run.world.collision(log.position[row], radius) is not None:
                 violations += 1
     out.violations = violations
-    out.final_mode = str(run.supervisor.mode)
+    out.final_mode = str(supervisor.mode) if supervisor is not None else ''
     # What /aela/mode carried, one entry per change (a graph replay compares it).
     sequence: list[str] = []
-    for _, mode, _ in run.supervisor.transitions:
+    for _, mode, _ in supervisor.transitions if supervisor is not None else ():
         if not sequence or sequence[-1] != str(mode):
             sequence.append(str(mode))
     out.mode_sequence = ' '.join(sequence)

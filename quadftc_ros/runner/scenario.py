@@ -506,7 +506,16 @@ def scenario_from_case(case: Any, *, name: str | None = None, mode: str = 'locks
     the nodes would refuse). ``mode``: lockstep (the headless loop's timing, the only one
     that repeats a run step for step) or realtime. ``name``: the run's label (default the
     case's name with characters unfit for a file name replaced).
+
+    Raises:
+        ScenarioError: a value the nodes refuse, or a case flying a headless-only
+            ``reference`` (core/headless.REFERENCES).
+
     """
+    if getattr(case, 'reference', ''):
+        raise ScenarioError(f'{case.name} flies the headless-only reference '
+                            f'{case.reference!r}, not the supervisor\'s mission: the graph has '
+                            'no such setpoint source')
     label = name if name is not None else ''.join(
         c if c.isalnum() or c in '-_.' else '_' for c in str(case.name))
     raw: dict[str, Any] = {

@@ -111,7 +111,8 @@ def write_spec(path: Path, raw: dict) -> None:
               '# cases of the FDI bench, in its order, with its noise seeds and fault times.\n'
               '# label: the bench group (hover, maneuver, offgrid, small, nominal).\n')
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(header + yaml.safe_dump(raw, sort_keys=False, width=100),
+    path.write_text(header + yaml.safe_dump(raw, sort_keys=False, width=100,
+                                                    default_flow_style=None),
                     encoding='utf-8')
 
 

@@ -6,2359 +6,409 @@ description: 'FDI campaign (bench/fdi_campaign.py): fault runs at hover and mano
 scenario: hover_2m.yaml
 seed: 2021
 runs:
-- label: hover
-  reference: hover
-  motor: 1
-  loss: 0.1
-  fault_t: 5.03
-  noise_seed: 1001
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 1
-  loss: 0.1
-  fault_t: 5.02
-  noise_seed: 1002
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 1
-  loss: 0.1
-  fault_t: 3.99
-  noise_seed: 1003
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 1
-  loss: 0.1
-  fault_t: 5.76
-  noise_seed: 1004
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 1
-  loss: 0.1
-  fault_t: 4.65
-  noise_seed: 1005
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 1
-  loss: 0.2
-  fault_t: 4.36
-  noise_seed: 1006
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 1
-  loss: 0.2
-  fault_t: 4.08
-  noise_seed: 1007
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 1
-  loss: 0.2
-  fault_t: 3.27
-  noise_seed: 1008
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 1
-  loss: 0.2
-  fault_t: 4.42
-  noise_seed: 1009
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 1
-  loss: 0.2
-  fault_t: 4.5
-  noise_seed: 1010
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 1
-  loss: 0.3
-  fault_t: 4.33
-  noise_seed: 1011
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 1
-  loss: 0.3
-  fault_t: 2.14
-  noise_seed: 1012
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 1
-  loss: 0.3
-  fault_t: 3.07
-  noise_seed: 1013
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 1
-  loss: 0.3
-  fault_t: 3.0
-  noise_seed: 1014
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 1
-  loss: 0.3
-  fault_t: 5.02
-  noise_seed: 1015
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 1
-  loss: 0.4
-  fault_t: 3.94
-  noise_seed: 1016
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 1
-  loss: 0.4
-  fault_t: 2.23
-  noise_seed: 1017
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 1
-  loss: 0.4
-  fault_t: 3.2
-  noise_seed: 1018
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 1
-  loss: 0.4
-  fault_t: 5.78
-  noise_seed: 1019
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 1
-  loss: 0.4
-  fault_t: 4.88
-  noise_seed: 1020
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 1
-  loss: 0.5
-  fault_t: 3.27
-  noise_seed: 1021
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 1
-  loss: 0.5
-  fault_t: 5.71
-  noise_seed: 1022
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 1
-  loss: 0.5
-  fault_t: 2.86
-  noise_seed: 1023
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 1
-  loss: 0.5
-  fault_t: 5.63
-  noise_seed: 1024
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 1
-  loss: 0.5
-  fault_t: 2.59
-  noise_seed: 1025
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 1
-  loss: 1.0
-  fault_t: 2.33
-  noise_seed: 1026
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 1
-  loss: 1.0
-  fault_t: 2.19
-  noise_seed: 1027
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 1
-  loss: 1.0
-  fault_t: 3.08
-  noise_seed: 1028
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 1
-  loss: 1.0
-  fault_t: 4.13
-  noise_seed: 1029
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 1
-  loss: 1.0
-  fault_t: 5.88
-  noise_seed: 1030
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 2
-  loss: 0.1
-  fault_t: 4.29
-  noise_seed: 1031
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 2
-  loss: 0.1
-  fault_t: 3.04
-  noise_seed: 1032
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 2
-  loss: 0.1
-  fault_t: 2.55
-  noise_seed: 1033
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 2
-  loss: 0.1
-  fault_t: 5.2
-  noise_seed: 1034
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 2
-  loss: 0.1
-  fault_t: 5.44
-  noise_seed: 1035
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 2
-  loss: 0.2
-  fault_t: 5.19
-  noise_seed: 1036
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 2
-  loss: 0.2
-  fault_t: 5.65
-  noise_seed: 1037
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 2
-  loss: 0.2
-  fault_t: 4.57
-  noise_seed: 1038
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 2
-  loss: 0.2
-  fault_t: 3.06
-  noise_seed: 1039
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 2
-  loss: 0.2
-  fault_t: 4.67
-  noise_seed: 1040
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 2
-  loss: 0.3
-  fault_t: 5.21
-  noise_seed: 1041
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 2
-  loss: 0.3
-  fault_t: 2.94
-  noise_seed: 1042
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 2
-  loss: 0.3
-  fault_t: 5.96
-  noise_seed: 1043
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 2
-  loss: 0.3
-  fault_t: 2.08
-  noise_seed: 1044
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 2
-  loss: 0.3
-  fault_t: 3.64
-  noise_seed: 1045
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 2
-  loss: 0.4
-  fault_t: 2.51
-  noise_seed: 1046
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 2
-  loss: 0.4
-  fault_t: 5.89
-  noise_seed: 1047
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 2
-  loss: 0.4
-  fault_t: 2.49
-  noise_seed: 1048
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 2
-  loss: 0.4
-  fault_t: 3.29
-  noise_seed: 1049
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 2
-  loss: 0.4
-  fault_t: 3.81
-  noise_seed: 1050
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 2
-  loss: 0.5
-  fault_t: 3.23
-  noise_seed: 1051
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 2
-  loss: 0.5
-  fault_t: 3.9
-  noise_seed: 1052
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 2
-  loss: 0.5
-  fault_t: 2.68
-  noise_seed: 1053
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 2
-  loss: 0.5
-  fault_t: 4.66
-  noise_seed: 1054
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 2
-  loss: 0.5
-  fault_t: 2.86
-  noise_seed: 1055
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 2
-  loss: 1.0
-  fault_t: 5.2
-  noise_seed: 1056
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 2
-  loss: 1.0
-  fault_t: 3.0
-  noise_seed: 1057
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 2
-  loss: 1.0
-  fault_t: 3.68
-  noise_seed: 1058
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 2
-  loss: 1.0
-  fault_t: 4.59
-  noise_seed: 1059
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 2
-  loss: 1.0
-  fault_t: 2.45
-  noise_seed: 1060
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 3
-  loss: 0.1
-  fault_t: 5.76
-  noise_seed: 1061
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 3
-  loss: 0.1
-  fault_t: 3.02
-  noise_seed: 1062
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 3
-  loss: 0.1
-  fault_t: 4.42
-  noise_seed: 1063
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 3
-  loss: 0.1
-  fault_t: 3.95
-  noise_seed: 1064
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 3
-  loss: 0.1
-  fault_t: 3.81
-  noise_seed: 1065
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 3
-  loss: 0.2
-  fault_t: 2.34
-  noise_seed: 1066
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 3
-  loss: 0.2
-  fault_t: 5.39
-  noise_seed: 1067
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 3
-  loss: 0.2
-  fault_t: 4.86
-  noise_seed: 1068
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 3
-  loss: 0.2
-  fault_t: 3.43
-  noise_seed: 1069
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 3
-  loss: 0.2
-  fault_t: 3.32
-  noise_seed: 1070
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 3
-  loss: 0.3
-  fault_t: 3.6
-  noise_seed: 1071
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 3
-  loss: 0.3
-  fault_t: 4.44
-  noise_seed: 1072
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 3
-  loss: 0.3
-  fault_t: 2.08
-  noise_seed: 1073
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 3
-  loss: 0.3
-  fault_t: 4.39
-  noise_seed: 1074
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 3
-  loss: 0.3
-  fault_t: 2.57
-  noise_seed: 1075
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 3
-  loss: 0.4
-  fault_t: 5.3
-  noise_seed: 1076
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 3
-  loss: 0.4
-  fault_t: 3.11
-  noise_seed: 1077
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 3
-  loss: 0.4
-  fault_t: 5.54
-  noise_seed: 1078
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 3
-  loss: 0.4
-  fault_t: 5.13
-  noise_seed: 1079
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 3
-  loss: 0.4
-  fault_t: 5.4
-  noise_seed: 1080
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 3
-  loss: 0.5
-  fault_t: 3.63
-  noise_seed: 1081
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 3
-  loss: 0.5
-  fault_t: 4.11
-  noise_seed: 1082
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 3
-  loss: 0.5
-  fault_t: 4.74
-  noise_seed: 1083
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 3
-  loss: 0.5
-  fault_t: 3.84
-  noise_seed: 1084
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 3
-  loss: 0.5
-  fault_t: 3.87
-  noise_seed: 1085
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 3
-  loss: 1.0
-  fault_t: 2.09
-  noise_seed: 1086
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 3
-  loss: 1.0
-  fault_t: 3.34
-  noise_seed: 1087
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 3
-  loss: 1.0
-  fault_t: 5.73
-  noise_seed: 1088
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 3
-  loss: 1.0
-  fault_t: 3.81
-  noise_seed: 1089
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 3
-  loss: 1.0
-  fault_t: 3.34
-  noise_seed: 1090
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 4
-  loss: 0.1
-  fault_t: 4.86
-  noise_seed: 1091
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 4
-  loss: 0.1
-  fault_t: 2.53
-  noise_seed: 1092
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 4
-  loss: 0.1
-  fault_t: 2.74
-  noise_seed: 1093
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 4
-  loss: 0.1
-  fault_t: 2.78
-  noise_seed: 1094
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 4
-  loss: 0.1
-  fault_t: 3.95
-  noise_seed: 1095
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 4
-  loss: 0.2
-  fault_t: 3.44
-  noise_seed: 1096
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 4
-  loss: 0.2
-  fault_t: 5.53
-  noise_seed: 1097
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 4
-  loss: 0.2
-  fault_t: 2.93
-  noise_seed: 1098
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 4
-  loss: 0.2
-  fault_t: 2.86
-  noise_seed: 1099
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 4
-  loss: 0.2
-  fault_t: 2.6
-  noise_seed: 1100
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 4
-  loss: 0.3
-  fault_t: 3.14
-  noise_seed: 1101
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 4
-  loss: 0.3
-  fault_t: 3.7
-  noise_seed: 1102
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 4
-  loss: 0.3
-  fault_t: 3.37
-  noise_seed: 1103
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 4
-  loss: 0.3
-  fault_t: 5.16
-  noise_seed: 1104
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 4
-  loss: 0.3
-  fault_t: 2.92
-  noise_seed: 1105
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 4
-  loss: 0.4
-  fault_t: 4.91
-  noise_seed: 1106
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 4
-  loss: 0.4
-  fault_t: 4.01
-  noise_seed: 1107
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 4
-  loss: 0.4
-  fault_t: 2.09
-  noise_seed: 1108
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 4
-  loss: 0.4
-  fault_t: 4.4
-  noise_seed: 1109
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 4
-  loss: 0.4
-  fault_t: 3.01
-  noise_seed: 1110
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 4
-  loss: 0.5
-  fault_t: 4.78
-  noise_seed: 1111
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 4
-  loss: 0.5
-  fault_t: 5.67
-  noise_seed: 1112
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 4
-  loss: 0.5
-  fault_t: 4.53
-  noise_seed: 1113
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 4
-  loss: 0.5
-  fault_t: 5.73
-  noise_seed: 1114
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 4
-  loss: 0.5
-  fault_t: 3.5
-  noise_seed: 1115
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 4
-  loss: 1.0
-  fault_t: 3.24
-  noise_seed: 1116
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 4
-  loss: 1.0
-  fault_t: 2.1
-  noise_seed: 1117
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 4
-  loss: 1.0
-  fault_t: 5.07
-  noise_seed: 1118
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 4
-  loss: 1.0
-  fault_t: 5.7
-  noise_seed: 1119
-  after_fault_s: 0.5
-- label: hover
-  reference: hover
-  motor: 4
-  loss: 1.0
-  fault_t: 2.18
-  noise_seed: 1120
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 1
-  loss: 0.1
-  fault_t: 5.51
-  noise_seed: 1121
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 1
-  loss: 0.1
-  fault_t: 8.53
-  noise_seed: 1122
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 1
-  loss: 0.1
-  fault_t: 5.4
-  noise_seed: 1123
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 1
-  loss: 0.1
-  fault_t: 4.85
-  noise_seed: 1124
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 1
-  loss: 0.1
-  fault_t: 6.83
-  noise_seed: 1125
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 1
-  loss: 0.2
-  fault_t: 5.68
-  noise_seed: 1126
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 1
-  loss: 0.2
-  fault_t: 7.93
-  noise_seed: 1127
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 1
-  loss: 0.2
-  fault_t: 5.89
-  noise_seed: 1128
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 1
-  loss: 0.2
-  fault_t: 7.13
-  noise_seed: 1129
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 1
-  loss: 0.2
-  fault_t: 6.69
-  noise_seed: 1130
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 1
-  loss: 0.3
-  fault_t: 5.44
-  noise_seed: 1131
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 1
-  loss: 0.3
-  fault_t: 6.52
-  noise_seed: 1132
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 1
-  loss: 0.3
-  fault_t: 5.21
-  noise_seed: 1133
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 1
-  loss: 0.3
-  fault_t: 4.64
-  noise_seed: 1134
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 1
-  loss: 0.3
-  fault_t: 4.42
-  noise_seed: 1135
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 1
-  loss: 0.4
-  fault_t: 4.51
-  noise_seed: 1136
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 1
-  loss: 0.4
-  fault_t: 8.71
-  noise_seed: 1137
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 1
-  loss: 0.4
-  fault_t: 4.7
-  noise_seed: 1138
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 1
-  loss: 0.4
-  fault_t: 4.66
-  noise_seed: 1139
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 1
-  loss: 0.4
-  fault_t: 4.41
-  noise_seed: 1140
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 1
-  loss: 0.5
-  fault_t: 6.97
-  noise_seed: 1141
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 1
-  loss: 0.5
-  fault_t: 5.1
-  noise_seed: 1142
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 1
-  loss: 0.5
-  fault_t: 7.06
-  noise_seed: 1143
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 1
-  loss: 0.5
-  fault_t: 7.58
-  noise_seed: 1144
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 1
-  loss: 0.5
-  fault_t: 5.24
-  noise_seed: 1145
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 1
-  loss: 1.0
-  fault_t: 7.67
-  noise_seed: 1146
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 1
-  loss: 1.0
-  fault_t: 8.34
-  noise_seed: 1147
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 1
-  loss: 1.0
-  fault_t: 7.7
-  noise_seed: 1148
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 1
-  loss: 1.0
-  fault_t: 5.91
-  noise_seed: 1149
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 1
-  loss: 1.0
-  fault_t: 4.69
-  noise_seed: 1150
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 2
-  loss: 0.1
-  fault_t: 4.5
-  noise_seed: 1151
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 2
-  loss: 0.1
-  fault_t: 8.54
-  noise_seed: 1152
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 2
-  loss: 0.1
-  fault_t: 8.7
-  noise_seed: 1153
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 2
-  loss: 0.1
-  fault_t: 5.75
-  noise_seed: 1154
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 2
-  loss: 0.1
-  fault_t: 4.87
-  noise_seed: 1155
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 2
-  loss: 0.2
-  fault_t: 4.77
-  noise_seed: 1156
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 2
-  loss: 0.2
-  fault_t: 5.2
-  noise_seed: 1157
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 2
-  loss: 0.2
-  fault_t: 4.45
-  noise_seed: 1158
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 2
-  loss: 0.2
-  fault_t: 6.13
-  noise_seed: 1159
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 2
-  loss: 0.2
-  fault_t: 4.65
-  noise_seed: 1160
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 2
-  loss: 0.3
-  fault_t: 8.2
-  noise_seed: 1161
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 2
-  loss: 0.3
-  fault_t: 8.09
-  noise_seed: 1162
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 2
-  loss: 0.3
-  fault_t: 7.25
-  noise_seed: 1163
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 2
-  loss: 0.3
-  fault_t: 7.12
-  noise_seed: 1164
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 2
-  loss: 0.3
-  fault_t: 7.22
-  noise_seed: 1165
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 2
-  loss: 0.4
-  fault_t: 6.11
-  noise_seed: 1166
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 2
-  loss: 0.4
-  fault_t: 4.01
-  noise_seed: 1167
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 2
-  loss: 0.4
-  fault_t: 6.31
-  noise_seed: 1168
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 2
-  loss: 0.4
-  fault_t: 5.14
-  noise_seed: 1169
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 2
-  loss: 0.4
-  fault_t: 6.34
-  noise_seed: 1170
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 2
-  loss: 0.5
-  fault_t: 7.68
-  noise_seed: 1171
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 2
-  loss: 0.5
-  fault_t: 6.62
-  noise_seed: 1172
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 2
-  loss: 0.5
-  fault_t: 8.89
-  noise_seed: 1173
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 2
-  loss: 0.5
-  fault_t: 4.22
-  noise_seed: 1174
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 2
-  loss: 0.5
-  fault_t: 4.77
-  noise_seed: 1175
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 2
-  loss: 1.0
-  fault_t: 7.33
-  noise_seed: 1176
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 2
-  loss: 1.0
-  fault_t: 4.11
-  noise_seed: 1177
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 2
-  loss: 1.0
-  fault_t: 6.59
-  noise_seed: 1178
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 2
-  loss: 1.0
-  fault_t: 8.7
-  noise_seed: 1179
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 2
-  loss: 1.0
-  fault_t: 4.37
-  noise_seed: 1180
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 3
-  loss: 0.1
-  fault_t: 4.86
-  noise_seed: 1181
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 3
-  loss: 0.1
-  fault_t: 4.16
-  noise_seed: 1182
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 3
-  loss: 0.1
-  fault_t: 6.27
-  noise_seed: 1183
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 3
-  loss: 0.1
-  fault_t: 7.68
-  noise_seed: 1184
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 3
-  loss: 0.1
-  fault_t: 8.49
-  noise_seed: 1185
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 3
-  loss: 0.2
-  fault_t: 6.72
-  noise_seed: 1186
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 3
-  loss: 0.2
-  fault_t: 7.99
-  noise_seed: 1187
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 3
-  loss: 0.2
-  fault_t: 4.63
-  noise_seed: 1188
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 3
-  loss: 0.2
-  fault_t: 5.42
-  noise_seed: 1189
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 3
-  loss: 0.2
-  fault_t: 5.84
-  noise_seed: 1190
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 3
-  loss: 0.3
-  fault_t: 7.14
-  noise_seed: 1191
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 3
-  loss: 0.3
-  fault_t: 7.19
-  noise_seed: 1192
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 3
-  loss: 0.3
-  fault_t: 7.56
-  noise_seed: 1193
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 3
-  loss: 0.3
-  fault_t: 5.54
-  noise_seed: 1194
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 3
-  loss: 0.3
-  fault_t: 7.17
-  noise_seed: 1195
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 3
-  loss: 0.4
-  fault_t: 6.51
-  noise_seed: 1196
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 3
-  loss: 0.4
-  fault_t: 8.29
-  noise_seed: 1197
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 3
-  loss: 0.4
-  fault_t: 5.01
-  noise_seed: 1198
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 3
-  loss: 0.4
-  fault_t: 5.22
-  noise_seed: 1199
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 3
-  loss: 0.4
-  fault_t: 7.17
-  noise_seed: 1200
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 3
-  loss: 0.5
-  fault_t: 7.99
-  noise_seed: 1201
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 3
-  loss: 0.5
-  fault_t: 7.43
-  noise_seed: 1202
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 3
-  loss: 0.5
-  fault_t: 5.39
-  noise_seed: 1203
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 3
-  loss: 0.5
-  fault_t: 5.11
-  noise_seed: 1204
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 3
-  loss: 0.5
-  fault_t: 7.35
-  noise_seed: 1205
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 3
-  loss: 1.0
-  fault_t: 4.33
-  noise_seed: 1206
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 3
-  loss: 1.0
-  fault_t: 8.32
-  noise_seed: 1207
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 3
-  loss: 1.0
-  fault_t: 4.86
-  noise_seed: 1208
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 3
-  loss: 1.0
-  fault_t: 5.44
-  noise_seed: 1209
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 3
-  loss: 1.0
-  fault_t: 4.14
-  noise_seed: 1210
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 4
-  loss: 0.1
-  fault_t: 5.61
-  noise_seed: 1211
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 4
-  loss: 0.1
-  fault_t: 6.67
-  noise_seed: 1212
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 4
-  loss: 0.1
-  fault_t: 8.1
-  noise_seed: 1213
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 4
-  loss: 0.1
-  fault_t: 8.87
-  noise_seed: 1214
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 4
-  loss: 0.1
-  fault_t: 8.75
-  noise_seed: 1215
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 4
-  loss: 0.2
-  fault_t: 5.83
-  noise_seed: 1216
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 4
-  loss: 0.2
-  fault_t: 4.98
-  noise_seed: 1217
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 4
-  loss: 0.2
-  fault_t: 6.38
-  noise_seed: 1218
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 4
-  loss: 0.2
-  fault_t: 8.79
-  noise_seed: 1219
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 4
-  loss: 0.2
-  fault_t: 7.34
-  noise_seed: 1220
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 4
-  loss: 0.3
-  fault_t: 8.06
-  noise_seed: 1221
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 4
-  loss: 0.3
-  fault_t: 8.84
-  noise_seed: 1222
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 4
-  loss: 0.3
-  fault_t: 6.74
-  noise_seed: 1223
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 4
-  loss: 0.3
-  fault_t: 5.05
-  noise_seed: 1224
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 4
-  loss: 0.3
-  fault_t: 7.45
-  noise_seed: 1225
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 4
-  loss: 0.4
-  fault_t: 5.56
-  noise_seed: 1226
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 4
-  loss: 0.4
-  fault_t: 7.62
-  noise_seed: 1227
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 4
-  loss: 0.4
-  fault_t: 7.37
-  noise_seed: 1228
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 4
-  loss: 0.4
-  fault_t: 5.29
-  noise_seed: 1229
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 4
-  loss: 0.4
-  fault_t: 5.62
-  noise_seed: 1230
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 4
-  loss: 0.5
-  fault_t: 5.53
-  noise_seed: 1231
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 4
-  loss: 0.5
-  fault_t: 6.19
-  noise_seed: 1232
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 4
-  loss: 0.5
-  fault_t: 6.67
-  noise_seed: 1233
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 4
-  loss: 0.5
-  fault_t: 4.52
-  noise_seed: 1234
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 4
-  loss: 0.5
-  fault_t: 5.9
-  noise_seed: 1235
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 4
-  loss: 1.0
-  fault_t: 8.98
-  noise_seed: 1236
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 4
-  loss: 1.0
-  fault_t: 8.44
-  noise_seed: 1237
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 4
-  loss: 1.0
-  fault_t: 7.2
-  noise_seed: 1238
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 4
-  loss: 1.0
-  fault_t: 5.82
-  noise_seed: 1239
-  after_fault_s: 0.5
-- label: maneuver
-  reference: manoeuvre
-  motor: 4
-  loss: 1.0
-  fault_t: 8.29
-  noise_seed: 1240
-  after_fault_s: 0.5
-- label: offgrid
-  reference: hover
-  motor: 1
-  loss: 0.1
-  fault_t: 3.741552734019295
-  noise_seed: 1241
-  after_fault_s: 0.5
-- label: offgrid
-  reference: hover
-  motor: 1
-  loss: 0.1
-  fault_t: 3.084731722949887
-  noise_seed: 1242
-  after_fault_s: 0.5
-- label: offgrid
-  reference: hover
-  motor: 1
-  loss: 0.2
-  fault_t: 3.151799471671436
-  noise_seed: 1243
-  after_fault_s: 0.5
-- label: offgrid
-  reference: hover
-  motor: 1
-  loss: 0.2
-  fault_t: 4.9034211898949085
-  noise_seed: 1244
-  after_fault_s: 0.5
-- label: offgrid
-  reference: hover
-  motor: 1
-  loss: 0.3
-  fault_t: 5.288315828269106
-  noise_seed: 1245
-  after_fault_s: 0.5
-- label: offgrid
-  reference: hover
-  motor: 1
-  loss: 0.3
-  fault_t: 5.685797177440995
-  noise_seed: 1246
-  after_fault_s: 0.5
-- label: offgrid
-  reference: hover
-  motor: 1
-  loss: 0.4
-  fault_t: 2.1005904239870805
-  noise_seed: 1247
-  after_fault_s: 0.5
-- label: offgrid
-  reference: hover
-  motor: 1
-  loss: 0.4
-  fault_t: 4.117880761619491
-  noise_seed: 1248
-  after_fault_s: 0.5
-- label: offgrid
-  reference: hover
-  motor: 1
-  loss: 0.5
-  fault_t: 4.345670806452227
-  noise_seed: 1249
-  after_fault_s: 0.5
-- label: offgrid
-  reference: hover
-  motor: 1
-  loss: 0.5
-  fault_t: 4.9545562741157445
-  noise_seed: 1250
-  after_fault_s: 0.5
-- label: offgrid
-  reference: hover
-  motor: 1
-  loss: 1.0
-  fault_t: 5.464424507621602
-  noise_seed: 1251
-  after_fault_s: 0.5
-- label: offgrid
-  reference: hover
-  motor: 1
-  loss: 1.0
-  fault_t: 4.069422081912657
-  noise_seed: 1252
-  after_fault_s: 0.5
-- label: offgrid
-  reference: hover
-  motor: 2
-  loss: 0.1
-  fault_t: 5.6429681548451835
-  noise_seed: 1253
-  after_fault_s: 0.5
-- label: offgrid
-  reference: hover
-  motor: 2
-  loss: 0.1
-  fault_t: 3.949679556753054
-  noise_seed: 1254
-  after_fault_s: 0.5
-- label: offgrid
-  reference: hover
-  motor: 2
-  loss: 0.2
-  fault_t: 5.6213620477289865
-  noise_seed: 1255
-  after_fault_s: 0.5
-- label: offgrid
-  reference: hover
-  motor: 2
-  loss: 0.2
-  fault_t: 5.053709823887354
-  noise_seed: 1256
-  after_fault_s: 0.5
-- label: offgrid
-  reference: hover
-  motor: 2
-  loss: 0.3
-  fault_t: 2.8696801180002014
-  noise_seed: 1257
-  after_fault_s: 0.5
-- label: offgrid
-  reference: hover
-  motor: 2
-  loss: 0.3
-  fault_t: 3.092480432139937
-  noise_seed: 1258
-  after_fault_s: 0.5
-- label: offgrid
-  reference: hover
-  motor: 2
-  loss: 0.4
-  fault_t: 4.03388822456272
-  noise_seed: 1259
-  after_fault_s: 0.5
-- label: offgrid
-  reference: hover
-  motor: 2
-  loss: 0.4
-  fault_t: 4.225075132821695
-  noise_seed: 1260
-  after_fault_s: 0.5
-- label: offgrid
-  reference: hover
-  motor: 2
-  loss: 0.5
-  fault_t: 5.779494388318426
-  noise_seed: 1261
-  after_fault_s: 0.5
-- label: offgrid
-  reference: hover
-  motor: 2
-  loss: 0.5
-  fault_t: 2.3157178859543395
-  noise_seed: 1262
-  after_fault_s: 0.5
-- label: offgrid
-  reference: hover
-  motor: 2
-  loss: 1.0
-  fault_t: 4.422750757488512
-  noise_seed: 1263
-  after_fault_s: 0.5
-- label: offgrid
-  reference: hover
-  motor: 2
-  loss: 1.0
-  fault_t: 4.4743325036040025
-  noise_seed: 1264
-  after_fault_s: 0.5
-- label: offgrid
-  reference: hover
-  motor: 3
-  loss: 0.1
-  fault_t: 3.707402207246548
-  noise_seed: 1265
-  after_fault_s: 0.5
-- label: offgrid
-  reference: hover
-  motor: 3
-  loss: 0.1
-  fault_t: 4.325592215465538
-  noise_seed: 1266
-  after_fault_s: 0.5
-- label: offgrid
-  reference: hover
-  motor: 3
-  loss: 0.2
-  fault_t: 3.531260399195812
-  noise_seed: 1267
-  after_fault_s: 0.5
-- label: offgrid
-  reference: hover
-  motor: 3
-  loss: 0.2
-  fault_t: 2.2870660780166854
-  noise_seed: 1268
-  after_fault_s: 0.5
-- label: offgrid
-  reference: hover
-  motor: 3
-  loss: 0.3
-  fault_t: 3.0263599943686774
-  noise_seed: 1269
-  after_fault_s: 0.5
-- label: offgrid
-  reference: hover
-  motor: 3
-  loss: 0.3
-  fault_t: 3.921300714662699
-  noise_seed: 1270
-  after_fault_s: 0.5
-- label: offgrid
-  reference: hover
-  motor: 3
-  loss: 0.4
-  fault_t: 4.08838486600826
-  noise_seed: 1271
-  after_fault_s: 0.5
-- label: offgrid
-  reference: hover
-  motor: 3
-  loss: 0.4
-  fault_t: 3.2518532384588483
-  noise_seed: 1272
-  after_fault_s: 0.5
-- label: offgrid
-  reference: hover
-  motor: 3
-  loss: 0.5
-  fault_t: 3.985449115518787
-  noise_seed: 1273
-  after_fault_s: 0.5
-- label: offgrid
-  reference: hover
-  motor: 3
-  loss: 0.5
-  fault_t: 2.321122117771054
-  noise_seed: 1274
-  after_fault_s: 0.5
-- label: offgrid
-  reference: hover
-  motor: 3
-  loss: 1.0
-  fault_t: 5.337443779581072
-  noise_seed: 1275
-  after_fault_s: 0.5
-- label: offgrid
-  reference: hover
-  motor: 3
-  loss: 1.0
-  fault_t: 3.3951762644933305
-  noise_seed: 1276
-  after_fault_s: 0.5
-- label: offgrid
-  reference: hover
-  motor: 4
-  loss: 0.1
-  fault_t: 4.724494410452966
-  noise_seed: 1277
-  after_fault_s: 0.5
-- label: offgrid
-  reference: hover
-  motor: 4
-  loss: 0.1
-  fault_t: 4.0685039479614895
-  noise_seed: 1278
-  after_fault_s: 0.5
-- label: offgrid
-  reference: hover
-  motor: 4
-  loss: 0.2
-  fault_t: 5.6589463686952985
-  noise_seed: 1279
-  after_fault_s: 0.5
-- label: offgrid
-  reference: hover
-  motor: 4
-  loss: 0.2
-  fault_t: 5.647962297240223
-  noise_seed: 1280
-  after_fault_s: 0.5
-- label: offgrid
-  reference: hover
-  motor: 4
-  loss: 0.3
-  fault_t: 3.151904768874676
-  noise_seed: 1281
-  after_fault_s: 0.5
-- label: offgrid
-  reference: hover
-  motor: 4
-  loss: 0.3
-  fault_t: 3.235991375257752
-  noise_seed: 1282
-  after_fault_s: 0.5
-- label: offgrid
-  reference: hover
-  motor: 4
-  loss: 0.4
-  fault_t: 2.7759243951740613
-  noise_seed: 1283
-  after_fault_s: 0.5
-- label: offgrid
-  reference: hover
-  motor: 4
-  loss: 0.4
-  fault_t: 4.105000354746371
-  noise_seed: 1284
-  after_fault_s: 0.5
-- label: offgrid
-  reference: hover
-  motor: 4
-  loss: 0.5
-  fault_t: 2.825252998279384
-  noise_seed: 1285
-  after_fault_s: 0.5
-- label: offgrid
-  reference: hover
-  motor: 4
-  loss: 0.5
-  fault_t: 2.5339644969262833
-  noise_seed: 1286
-  after_fault_s: 0.5
-- label: offgrid
-  reference: hover
-  motor: 4
-  loss: 1.0
-  fault_t: 5.519764238539269
-  noise_seed: 1287
-  after_fault_s: 0.5
-- label: offgrid
-  reference: hover
-  motor: 4
-  loss: 1.0
-  fault_t: 3.4423225106733155
-  noise_seed: 1288
-  after_fault_s: 0.5
-- label: small
-  reference: hover
-  motor: 1
-  loss: 0.05
-  fault_t: 2.06
-  noise_seed: 1289
-  after_fault_s: 2.0
-- label: small
-  reference: hover
-  motor: 1
-  loss: 0.05
-  fault_t: 4.39
-  noise_seed: 1290
-  after_fault_s: 2.0
-- label: small
-  reference: hover
-  motor: 1
-  loss: 0.05
-  fault_t: 4.95
-  noise_seed: 1291
-  after_fault_s: 2.0
-- label: small
-  reference: hover
-  motor: 1
-  loss: 0.05
-  fault_t: 5.69
-  noise_seed: 1292
-  after_fault_s: 2.0
-- label: small
-  reference: hover
-  motor: 1
-  loss: 0.05
-  fault_t: 5.06
-  noise_seed: 1293
-  after_fault_s: 2.0
-- label: small
-  reference: hover
-  motor: 2
-  loss: 0.05
-  fault_t: 3.9
-  noise_seed: 1294
-  after_fault_s: 2.0
-- label: small
-  reference: hover
-  motor: 2
-  loss: 0.05
-  fault_t: 3.52
-  noise_seed: 1295
-  after_fault_s: 2.0
-- label: small
-  reference: hover
-  motor: 2
-  loss: 0.05
-  fault_t: 3.42
-  noise_seed: 1296
-  after_fault_s: 2.0
-- label: small
-  reference: hover
-  motor: 2
-  loss: 0.05
-  fault_t: 5.37
-  noise_seed: 1297
-  after_fault_s: 2.0
-- label: small
-  reference: hover
-  motor: 2
-  loss: 0.05
-  fault_t: 4.49
-  noise_seed: 1298
-  after_fault_s: 2.0
-- label: small
-  reference: hover
-  motor: 3
-  loss: 0.05
-  fault_t: 3.87
-  noise_seed: 1299
-  after_fault_s: 2.0
-- label: small
-  reference: hover
-  motor: 3
-  loss: 0.05
-  fault_t: 4.18
-  noise_seed: 1300
-  after_fault_s: 2.0
-- label: small
-  reference: hover
-  motor: 3
-  loss: 0.05
-  fault_t: 4.75
-  noise_seed: 1301
-  after_fault_s: 2.0
-- label: small
-  reference: hover
-  motor: 3
-  loss: 0.05
-  fault_t: 4.89
-  noise_seed: 1302
-  after_fault_s: 2.0
-- label: small
-  reference: hover
-  motor: 3
-  loss: 0.05
-  fault_t: 2.11
-  noise_seed: 1303
-  after_fault_s: 2.0
-- label: small
-  reference: hover
-  motor: 4
-  loss: 0.05
-  fault_t: 5.57
-  noise_seed: 1304
-  after_fault_s: 2.0
-- label: small
-  reference: hover
-  motor: 4
-  loss: 0.05
-  fault_t: 4.3
-  noise_seed: 1305
-  after_fault_s: 2.0
-- label: small
-  reference: hover
-  motor: 4
-  loss: 0.05
-  fault_t: 2.69
-  noise_seed: 1306
-  after_fault_s: 2.0
-- label: small
-  reference: hover
-  motor: 4
-  loss: 0.05
-  fault_t: 4.59
-  noise_seed: 1307
-  after_fault_s: 2.0
-- label: small
-  reference: hover
-  motor: 4
-  loss: 0.05
-  fault_t: 4.64
-  noise_seed: 1308
-  after_fault_s: 2.0
-- label: nominal
-  reference: aggressive
-  noise_seed: 5000
-  duration_s: 60.0
-- label: nominal
-  reference: aggressive
-  noise_seed: 5001
-  duration_s: 60.0
-- label: nominal
-  reference: aggressive
-  noise_seed: 5002
-  duration_s: 60.0
-- label: nominal
-  reference: aggressive
-  noise_seed: 5003
-  duration_s: 60.0
-- label: nominal
-  reference: aggressive
-  noise_seed: 5004
-  duration_s: 60.0
-- label: nominal
-  reference: aggressive
-  noise_seed: 5005
-  duration_s: 60.0
-- label: nominal
-  reference: aggressive
-  noise_seed: 5006
-  duration_s: 60.0
-- label: nominal
-  reference: aggressive
-  noise_seed: 5007
-  duration_s: 60.0
-- label: nominal
-  reference: aggressive
-  noise_seed: 5008
-  duration_s: 60.0
-- label: nominal
-  reference: aggressive
-  noise_seed: 5009
-  duration_s: 60.0
-- label: nominal
-  reference: aggressive
-  noise_seed: 5010
-  duration_s: 60.0
-- label: nominal
-  reference: aggressive
-  noise_seed: 5011
-  duration_s: 60.0
-- label: nominal
-  reference: aggressive
-  noise_seed: 5012
-  duration_s: 60.0
-- label: nominal
-  reference: aggressive
-  noise_seed: 5013
-  duration_s: 60.0
-- label: nominal
-  reference: aggressive
-  noise_seed: 5014
-  duration_s: 60.0
-- label: nominal
-  reference: aggressive
-  noise_seed: 5015
-  duration_s: 60.0
-- label: nominal
-  reference: aggressive
-  noise_seed: 5016
-  duration_s: 60.0
-- label: nominal
-  reference: aggressive
-  noise_seed: 5017
-  duration_s: 60.0
-- label: nominal
-  reference: aggressive
-  noise_seed: 5018
-  duration_s: 60.0
-- label: nominal
-  reference: aggressive
-  noise_seed: 5019
-  duration_s: 60.0
-- label: nominal
-  reference: aggressive
-  noise_seed: 5020
-  duration_s: 60.0
-- label: nominal
-  reference: aggressive
-  noise_seed: 5021
-  duration_s: 60.0
-- label: nominal
-  reference: aggressive
-  noise_seed: 5022
-  duration_s: 60.0
-- label: nominal
-  reference: aggressive
-  noise_seed: 5023
-  duration_s: 60.0
-- label: nominal
-  reference: aggressive
-  noise_seed: 5024
-  duration_s: 60.0
-- label: nominal
-  reference: aggressive
-  noise_seed: 5025
-  duration_s: 60.0
-- label: nominal
-  reference: aggressive
-  noise_seed: 5026
-  duration_s: 60.0
-- label: nominal
-  reference: aggressive
-  noise_seed: 5027
-  duration_s: 60.0
-- label: nominal
-  reference: aggressive
-  noise_seed: 5028
-  duration_s: 60.0
-- label: nominal
-  reference: aggressive
-  noise_seed: 5029
-  duration_s: 60.0
-- label: nominal
-  reference: aggressive
-  noise_seed: 5030
-  duration_s: 60.0
-- label: nominal
-  reference: aggressive
-  noise_seed: 5031
-  duration_s: 60.0
-- label: nominal
-  reference: aggressive
-  noise_seed: 5032
-  duration_s: 60.0
-- label: nominal
-  reference: aggressive
-  noise_seed: 5033
-  duration_s: 60.0
-- label: nominal
-  reference: aggressive
-  noise_seed: 5034
-  duration_s: 60.0
-- label: nominal
-  reference: aggressive
-  noise_seed: 5035
-  duration_s: 60.0
-- label: nominal
-  reference: aggressive
-  noise_seed: 5036
-  duration_s: 60.0
-- label: nominal
-  reference: aggressive
-  noise_seed: 5037
-  duration_s: 60.0
-- label: nominal
-  reference: aggressive
-  noise_seed: 5038
-  duration_s: 60.0
-- label: nominal
-  reference: aggressive
-  noise_seed: 5039
-  duration_s: 60.0
-- label: nominal
-  reference: aggressive
-  noise_seed: 5040
-  duration_s: 60.0
-- label: nominal
-  reference: aggressive
-  noise_seed: 5041
-  duration_s: 60.0
-- label: nominal
-  reference: aggressive
-  noise_seed: 5042
-  duration_s: 60.0
-- label: nominal
-  reference: aggressive
-  noise_seed: 5043
-  duration_s: 60.0
-- label: nominal
-  reference: aggressive
-  noise_seed: 5044
-  duration_s: 60.0
-- label: nominal
-  reference: aggressive
-  noise_seed: 5045
-  duration_s: 60.0
-- label: nominal
-  reference: aggressive
-  noise_seed: 5046
-  duration_s: 60.0
-- label: nominal
-  reference: aggressive
-  noise_seed: 5047
-  duration_s: 60.0
-- label: nominal
-  reference: aggressive
-  noise_seed: 5048
-  duration_s: 60.0
-- label: nominal
-  reference: aggressive
-  noise_seed: 5049
-  duration_s: 60.0
+- {label: hover, reference: hover, motor: 1, loss: 0.1, fault_t: 5.03, noise_seed: 1001, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 1, loss: 0.1, fault_t: 5.02, noise_seed: 1002, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 1, loss: 0.1, fault_t: 3.99, noise_seed: 1003, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 1, loss: 0.1, fault_t: 5.76, noise_seed: 1004, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 1, loss: 0.1, fault_t: 4.65, noise_seed: 1005, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 1, loss: 0.2, fault_t: 4.36, noise_seed: 1006, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 1, loss: 0.2, fault_t: 4.08, noise_seed: 1007, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 1, loss: 0.2, fault_t: 3.27, noise_seed: 1008, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 1, loss: 0.2, fault_t: 4.42, noise_seed: 1009, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 1, loss: 0.2, fault_t: 4.5, noise_seed: 1010, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 1, loss: 0.3, fault_t: 4.33, noise_seed: 1011, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 1, loss: 0.3, fault_t: 2.14, noise_seed: 1012, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 1, loss: 0.3, fault_t: 3.07, noise_seed: 1013, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 1, loss: 0.3, fault_t: 3.0, noise_seed: 1014, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 1, loss: 0.3, fault_t: 5.02, noise_seed: 1015, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 1, loss: 0.4, fault_t: 3.94, noise_seed: 1016, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 1, loss: 0.4, fault_t: 2.23, noise_seed: 1017, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 1, loss: 0.4, fault_t: 3.2, noise_seed: 1018, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 1, loss: 0.4, fault_t: 5.78, noise_seed: 1019, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 1, loss: 0.4, fault_t: 4.88, noise_seed: 1020, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 1, loss: 0.5, fault_t: 3.27, noise_seed: 1021, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 1, loss: 0.5, fault_t: 5.71, noise_seed: 1022, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 1, loss: 0.5, fault_t: 2.86, noise_seed: 1023, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 1, loss: 0.5, fault_t: 5.63, noise_seed: 1024, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 1, loss: 0.5, fault_t: 2.59, noise_seed: 1025, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 1, loss: 1.0, fault_t: 2.33, noise_seed: 1026, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 1, loss: 1.0, fault_t: 2.19, noise_seed: 1027, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 1, loss: 1.0, fault_t: 3.08, noise_seed: 1028, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 1, loss: 1.0, fault_t: 4.13, noise_seed: 1029, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 1, loss: 1.0, fault_t: 5.88, noise_seed: 1030, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 2, loss: 0.1, fault_t: 4.29, noise_seed: 1031, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 2, loss: 0.1, fault_t: 3.04, noise_seed: 1032, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 2, loss: 0.1, fault_t: 2.55, noise_seed: 1033, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 2, loss: 0.1, fault_t: 5.2, noise_seed: 1034, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 2, loss: 0.1, fault_t: 5.44, noise_seed: 1035, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 2, loss: 0.2, fault_t: 5.19, noise_seed: 1036, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 2, loss: 0.2, fault_t: 5.65, noise_seed: 1037, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 2, loss: 0.2, fault_t: 4.57, noise_seed: 1038, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 2, loss: 0.2, fault_t: 3.06, noise_seed: 1039, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 2, loss: 0.2, fault_t: 4.67, noise_seed: 1040, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 2, loss: 0.3, fault_t: 5.21, noise_seed: 1041, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 2, loss: 0.3, fault_t: 2.94, noise_seed: 1042, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 2, loss: 0.3, fault_t: 5.96, noise_seed: 1043, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 2, loss: 0.3, fault_t: 2.08, noise_seed: 1044, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 2, loss: 0.3, fault_t: 3.64, noise_seed: 1045, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 2, loss: 0.4, fault_t: 2.51, noise_seed: 1046, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 2, loss: 0.4, fault_t: 5.89, noise_seed: 1047, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 2, loss: 0.4, fault_t: 2.49, noise_seed: 1048, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 2, loss: 0.4, fault_t: 3.29, noise_seed: 1049, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 2, loss: 0.4, fault_t: 3.81, noise_seed: 1050, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 2, loss: 0.5, fault_t: 3.23, noise_seed: 1051, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 2, loss: 0.5, fault_t: 3.9, noise_seed: 1052, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 2, loss: 0.5, fault_t: 2.68, noise_seed: 1053, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 2, loss: 0.5, fault_t: 4.66, noise_seed: 1054, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 2, loss: 0.5, fault_t: 2.86, noise_seed: 1055, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 2, loss: 1.0, fault_t: 5.2, noise_seed: 1056, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 2, loss: 1.0, fault_t: 3.0, noise_seed: 1057, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 2, loss: 1.0, fault_t: 3.68, noise_seed: 1058, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 2, loss: 1.0, fault_t: 4.59, noise_seed: 1059, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 2, loss: 1.0, fault_t: 2.45, noise_seed: 1060, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 3, loss: 0.1, fault_t: 5.76, noise_seed: 1061, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 3, loss: 0.1, fault_t: 3.02, noise_seed: 1062, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 3, loss: 0.1, fault_t: 4.42, noise_seed: 1063, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 3, loss: 0.1, fault_t: 3.95, noise_seed: 1064, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 3, loss: 0.1, fault_t: 3.81, noise_seed: 1065, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 3, loss: 0.2, fault_t: 2.34, noise_seed: 1066, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 3, loss: 0.2, fault_t: 5.39, noise_seed: 1067, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 3, loss: 0.2, fault_t: 4.86, noise_seed: 1068, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 3, loss: 0.2, fault_t: 3.43, noise_seed: 1069, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 3, loss: 0.2, fault_t: 3.32, noise_seed: 1070, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 3, loss: 0.3, fault_t: 3.6, noise_seed: 1071, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 3, loss: 0.3, fault_t: 4.44, noise_seed: 1072, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 3, loss: 0.3, fault_t: 2.08, noise_seed: 1073, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 3, loss: 0.3, fault_t: 4.39, noise_seed: 1074, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 3, loss: 0.3, fault_t: 2.57, noise_seed: 1075, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 3, loss: 0.4, fault_t: 5.3, noise_seed: 1076, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 3, loss: 0.4, fault_t: 3.11, noise_seed: 1077, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 3, loss: 0.4, fault_t: 5.54, noise_seed: 1078, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 3, loss: 0.4, fault_t: 5.13, noise_seed: 1079, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 3, loss: 0.4, fault_t: 5.4, noise_seed: 1080, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 3, loss: 0.5, fault_t: 3.63, noise_seed: 1081, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 3, loss: 0.5, fault_t: 4.11, noise_seed: 1082, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 3, loss: 0.5, fault_t: 4.74, noise_seed: 1083, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 3, loss: 0.5, fault_t: 3.84, noise_seed: 1084, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 3, loss: 0.5, fault_t: 3.87, noise_seed: 1085, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 3, loss: 1.0, fault_t: 2.09, noise_seed: 1086, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 3, loss: 1.0, fault_t: 3.34, noise_seed: 1087, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 3, loss: 1.0, fault_t: 5.73, noise_seed: 1088, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 3, loss: 1.0, fault_t: 3.81, noise_seed: 1089, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 3, loss: 1.0, fault_t: 3.34, noise_seed: 1090, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 4, loss: 0.1, fault_t: 4.86, noise_seed: 1091, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 4, loss: 0.1, fault_t: 2.53, noise_seed: 1092, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 4, loss: 0.1, fault_t: 2.74, noise_seed: 1093, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 4, loss: 0.1, fault_t: 2.78, noise_seed: 1094, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 4, loss: 0.1, fault_t: 3.95, noise_seed: 1095, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 4, loss: 0.2, fault_t: 3.44, noise_seed: 1096, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 4, loss: 0.2, fault_t: 5.53, noise_seed: 1097, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 4, loss: 0.2, fault_t: 2.93, noise_seed: 1098, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 4, loss: 0.2, fault_t: 2.86, noise_seed: 1099, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 4, loss: 0.2, fault_t: 2.6, noise_seed: 1100, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 4, loss: 0.3, fault_t: 3.14, noise_seed: 1101, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 4, loss: 0.3, fault_t: 3.7, noise_seed: 1102, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 4, loss: 0.3, fault_t: 3.37, noise_seed: 1103, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 4, loss: 0.3, fault_t: 5.16, noise_seed: 1104, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 4, loss: 0.3, fault_t: 2.92, noise_seed: 1105, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 4, loss: 0.4, fault_t: 4.91, noise_seed: 1106, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 4, loss: 0.4, fault_t: 4.01, noise_seed: 1107, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 4, loss: 0.4, fault_t: 2.09, noise_seed: 1108, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 4, loss: 0.4, fault_t: 4.4, noise_seed: 1109, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 4, loss: 0.4, fault_t: 3.01, noise_seed: 1110, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 4, loss: 0.5, fault_t: 4.78, noise_seed: 1111, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 4, loss: 0.5, fault_t: 5.67, noise_seed: 1112, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 4, loss: 0.5, fault_t: 4.53, noise_seed: 1113, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 4, loss: 0.5, fault_t: 5.73, noise_seed: 1114, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 4, loss: 0.5, fault_t: 3.5, noise_seed: 1115, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 4, loss: 1.0, fault_t: 3.24, noise_seed: 1116, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 4, loss: 1.0, fault_t: 2.1, noise_seed: 1117, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 4, loss: 1.0, fault_t: 5.07, noise_seed: 1118, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 4, loss: 1.0, fault_t: 5.7, noise_seed: 1119, after_fault_s: 0.5}
+- {label: hover, reference: hover, motor: 4, loss: 1.0, fault_t: 2.18, noise_seed: 1120, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 1, loss: 0.1, fault_t: 5.51, noise_seed: 1121, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 1, loss: 0.1, fault_t: 8.53, noise_seed: 1122, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 1, loss: 0.1, fault_t: 5.4, noise_seed: 1123, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 1, loss: 0.1, fault_t: 4.85, noise_seed: 1124, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 1, loss: 0.1, fault_t: 6.83, noise_seed: 1125, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 1, loss: 0.2, fault_t: 5.68, noise_seed: 1126, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 1, loss: 0.2, fault_t: 7.93, noise_seed: 1127, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 1, loss: 0.2, fault_t: 5.89, noise_seed: 1128, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 1, loss: 0.2, fault_t: 7.13, noise_seed: 1129, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 1, loss: 0.2, fault_t: 6.69, noise_seed: 1130, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 1, loss: 0.3, fault_t: 5.44, noise_seed: 1131, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 1, loss: 0.3, fault_t: 6.52, noise_seed: 1132, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 1, loss: 0.3, fault_t: 5.21, noise_seed: 1133, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 1, loss: 0.3, fault_t: 4.64, noise_seed: 1134, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 1, loss: 0.3, fault_t: 4.42, noise_seed: 1135, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 1, loss: 0.4, fault_t: 4.51, noise_seed: 1136, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 1, loss: 0.4, fault_t: 8.71, noise_seed: 1137, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 1, loss: 0.4, fault_t: 4.7, noise_seed: 1138, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 1, loss: 0.4, fault_t: 4.66, noise_seed: 1139, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 1, loss: 0.4, fault_t: 4.41, noise_seed: 1140, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 1, loss: 0.5, fault_t: 6.97, noise_seed: 1141, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 1, loss: 0.5, fault_t: 5.1, noise_seed: 1142, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 1, loss: 0.5, fault_t: 7.06, noise_seed: 1143, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 1, loss: 0.5, fault_t: 7.58, noise_seed: 1144, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 1, loss: 0.5, fault_t: 5.24, noise_seed: 1145, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 1, loss: 1.0, fault_t: 7.67, noise_seed: 1146, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 1, loss: 1.0, fault_t: 8.34, noise_seed: 1147, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 1, loss: 1.0, fault_t: 7.7, noise_seed: 1148, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 1, loss: 1.0, fault_t: 5.91, noise_seed: 1149, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 1, loss: 1.0, fault_t: 4.69, noise_seed: 1150, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 2, loss: 0.1, fault_t: 4.5, noise_seed: 1151, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 2, loss: 0.1, fault_t: 8.54, noise_seed: 1152, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 2, loss: 0.1, fault_t: 8.7, noise_seed: 1153, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 2, loss: 0.1, fault_t: 5.75, noise_seed: 1154, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 2, loss: 0.1, fault_t: 4.87, noise_seed: 1155, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 2, loss: 0.2, fault_t: 4.77, noise_seed: 1156, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 2, loss: 0.2, fault_t: 5.2, noise_seed: 1157, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 2, loss: 0.2, fault_t: 4.45, noise_seed: 1158, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 2, loss: 0.2, fault_t: 6.13, noise_seed: 1159, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 2, loss: 0.2, fault_t: 4.65, noise_seed: 1160, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 2, loss: 0.3, fault_t: 8.2, noise_seed: 1161, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 2, loss: 0.3, fault_t: 8.09, noise_seed: 1162, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 2, loss: 0.3, fault_t: 7.25, noise_seed: 1163, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 2, loss: 0.3, fault_t: 7.12, noise_seed: 1164, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 2, loss: 0.3, fault_t: 7.22, noise_seed: 1165, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 2, loss: 0.4, fault_t: 6.11, noise_seed: 1166, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 2, loss: 0.4, fault_t: 4.01, noise_seed: 1167, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 2, loss: 0.4, fault_t: 6.31, noise_seed: 1168, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 2, loss: 0.4, fault_t: 5.14, noise_seed: 1169, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 2, loss: 0.4, fault_t: 6.34, noise_seed: 1170, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 2, loss: 0.5, fault_t: 7.68, noise_seed: 1171, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 2, loss: 0.5, fault_t: 6.62, noise_seed: 1172, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 2, loss: 0.5, fault_t: 8.89, noise_seed: 1173, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 2, loss: 0.5, fault_t: 4.22, noise_seed: 1174, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 2, loss: 0.5, fault_t: 4.77, noise_seed: 1175, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 2, loss: 1.0, fault_t: 7.33, noise_seed: 1176, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 2, loss: 1.0, fault_t: 4.11, noise_seed: 1177, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 2, loss: 1.0, fault_t: 6.59, noise_seed: 1178, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 2, loss: 1.0, fault_t: 8.7, noise_seed: 1179, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 2, loss: 1.0, fault_t: 4.37, noise_seed: 1180, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 3, loss: 0.1, fault_t: 4.86, noise_seed: 1181, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 3, loss: 0.1, fault_t: 4.16, noise_seed: 1182, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 3, loss: 0.1, fault_t: 6.27, noise_seed: 1183, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 3, loss: 0.1, fault_t: 7.68, noise_seed: 1184, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 3, loss: 0.1, fault_t: 8.49, noise_seed: 1185, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 3, loss: 0.2, fault_t: 6.72, noise_seed: 1186, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 3, loss: 0.2, fault_t: 7.99, noise_seed: 1187, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 3, loss: 0.2, fault_t: 4.63, noise_seed: 1188, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 3, loss: 0.2, fault_t: 5.42, noise_seed: 1189, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 3, loss: 0.2, fault_t: 5.84, noise_seed: 1190, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 3, loss: 0.3, fault_t: 7.14, noise_seed: 1191, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 3, loss: 0.3, fault_t: 7.19, noise_seed: 1192, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 3, loss: 0.3, fault_t: 7.56, noise_seed: 1193, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 3, loss: 0.3, fault_t: 5.54, noise_seed: 1194, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 3, loss: 0.3, fault_t: 7.17, noise_seed: 1195, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 3, loss: 0.4, fault_t: 6.51, noise_seed: 1196, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 3, loss: 0.4, fault_t: 8.29, noise_seed: 1197, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 3, loss: 0.4, fault_t: 5.01, noise_seed: 1198, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 3, loss: 0.4, fault_t: 5.22, noise_seed: 1199, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 3, loss: 0.4, fault_t: 7.17, noise_seed: 1200, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 3, loss: 0.5, fault_t: 7.99, noise_seed: 1201, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 3, loss: 0.5, fault_t: 7.43, noise_seed: 1202, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 3, loss: 0.5, fault_t: 5.39, noise_seed: 1203, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 3, loss: 0.5, fault_t: 5.11, noise_seed: 1204, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 3, loss: 0.5, fault_t: 7.35, noise_seed: 1205, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 3, loss: 1.0, fault_t: 4.33, noise_seed: 1206, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 3, loss: 1.0, fault_t: 8.32, noise_seed: 1207, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 3, loss: 1.0, fault_t: 4.86, noise_seed: 1208, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 3, loss: 1.0, fault_t: 5.44, noise_seed: 1209, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 3, loss: 1.0, fault_t: 4.14, noise_seed: 1210, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 4, loss: 0.1, fault_t: 5.61, noise_seed: 1211, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 4, loss: 0.1, fault_t: 6.67, noise_seed: 1212, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 4, loss: 0.1, fault_t: 8.1, noise_seed: 1213, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 4, loss: 0.1, fault_t: 8.87, noise_seed: 1214, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 4, loss: 0.1, fault_t: 8.75, noise_seed: 1215, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 4, loss: 0.2, fault_t: 5.83, noise_seed: 1216, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 4, loss: 0.2, fault_t: 4.98, noise_seed: 1217, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 4, loss: 0.2, fault_t: 6.38, noise_seed: 1218, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 4, loss: 0.2, fault_t: 8.79, noise_seed: 1219, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 4, loss: 0.2, fault_t: 7.34, noise_seed: 1220, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 4, loss: 0.3, fault_t: 8.06, noise_seed: 1221, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 4, loss: 0.3, fault_t: 8.84, noise_seed: 1222, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 4, loss: 0.3, fault_t: 6.74, noise_seed: 1223, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 4, loss: 0.3, fault_t: 5.05, noise_seed: 1224, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 4, loss: 0.3, fault_t: 7.45, noise_seed: 1225, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 4, loss: 0.4, fault_t: 5.56, noise_seed: 1226, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 4, loss: 0.4, fault_t: 7.62, noise_seed: 1227, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 4, loss: 0.4, fault_t: 7.37, noise_seed: 1228, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 4, loss: 0.4, fault_t: 5.29, noise_seed: 1229, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 4, loss: 0.4, fault_t: 5.62, noise_seed: 1230, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 4, loss: 0.5, fault_t: 5.53, noise_seed: 1231, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 4, loss: 0.5, fault_t: 6.19, noise_seed: 1232, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 4, loss: 0.5, fault_t: 6.67, noise_seed: 1233, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 4, loss: 0.5, fault_t: 4.52, noise_seed: 1234, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 4, loss: 0.5, fault_t: 5.9, noise_seed: 1235, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 4, loss: 1.0, fault_t: 8.98, noise_seed: 1236, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 4, loss: 1.0, fault_t: 8.44, noise_seed: 1237, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 4, loss: 1.0, fault_t: 7.2, noise_seed: 1238, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 4, loss: 1.0, fault_t: 5.82, noise_seed: 1239, after_fault_s: 0.5}
+- {label: maneuver, reference: manoeuvre, motor: 4, loss: 1.0, fault_t: 8.29, noise_seed: 1240, after_fault_s: 0.5}
+- {label: offgrid, reference: hover, motor: 1, loss: 0.1, fault_t: 3.741552734019295, noise_seed: 1241,
+  after_fault_s: 0.5}
+- {label: offgrid, reference: hover, motor: 1, loss: 0.1, fault_t: 3.084731722949887, noise_seed: 1242,
+  after_fault_s: 0.5}
+- {label: offgrid, reference: hover, motor: 1, loss: 0.2, fault_t: 3.151799471671436, noise_seed: 1243,
+  after_fault_s: 0.5}
+- {label: offgrid, reference: hover, motor: 1, loss: 0.2, fault_t: 4.9034211898949085, noise_seed: 1244,
+  after_fault_s: 0.5}
+- {label: offgrid, reference: hover, motor: 1, loss: 0.3, fault_t: 5.288315828269106, noise_seed: 1245,
+  after_fault_s: 0.5}
+- {label: offgrid, reference: hover, motor: 1, loss: 0.3, fault_t: 5.685797177440995, noise_seed: 1246,
+  after_fault_s: 0.5}
+- {label: offgrid, reference: hover, motor: 1, loss: 0.4, fault_t: 2.1005904239870805, noise_seed: 1247,
+  after_fault_s: 0.5}
+- {label: offgrid, reference: hover, motor: 1, loss: 0.4, fault_t: 4.117880761619491, noise_seed: 1248,
+  after_fault_s: 0.5}
+- {label: offgrid, reference: hover, motor: 1, loss: 0.5, fault_t: 4.345670806452227, noise_seed: 1249,
+  after_fault_s: 0.5}
+- {label: offgrid, reference: hover, motor: 1, loss: 0.5, fault_t: 4.9545562741157445, noise_seed: 1250,
+  after_fault_s: 0.5}
+- {label: offgrid, reference: hover, motor: 1, loss: 1.0, fault_t: 5.464424507621602, noise_seed: 1251,
+  after_fault_s: 0.5}
+- {label: offgrid, reference: hover, motor: 1, loss: 1.0, fault_t: 4.069422081912657, noise_seed: 1252,
+  after_fault_s: 0.5}
+- {label: offgrid, reference: hover, motor: 2, loss: 0.1, fault_t: 5.6429681548451835, noise_seed: 1253,
+  after_fault_s: 0.5}
+- {label: offgrid, reference: hover, motor: 2, loss: 0.1, fault_t: 3.949679556753054, noise_seed: 1254,
+  after_fault_s: 0.5}
+- {label: offgrid, reference: hover, motor: 2, loss: 0.2, fault_t: 5.6213620477289865, noise_seed: 1255,
+  after_fault_s: 0.5}
+- {label: offgrid, reference: hover, motor: 2, loss: 0.2, fault_t: 5.053709823887354, noise_seed: 1256,
+  after_fault_s: 0.5}
+- {label: offgrid, reference: hover, motor: 2, loss: 0.3, fault_t: 2.8696801180002014, noise_seed: 1257,
+  after_fault_s: 0.5}
+- {label: offgrid, reference: hover, motor: 2, loss: 0.3, fault_t: 3.092480432139937, noise_seed: 1258,
+  after_fault_s: 0.5}
+- {label: offgrid, reference: hover, motor: 2, loss: 0.4, fault_t: 4.03388822456272, noise_seed: 1259,
+  after_fault_s: 0.5}
+- {label: offgrid, reference: hover, motor: 2, loss: 0.4, fault_t: 4.225075132821695, noise_seed: 1260,
+  after_fault_s: 0.5}
+- {label: offgrid, reference: hover, motor: 2, loss: 0.5, fault_t: 5.779494388318426, noise_seed: 1261,
+  after_fault_s: 0.5}
+- {label: offgrid, reference: hover, motor: 2, loss: 0.5, fault_t: 2.3157178859543395, noise_seed: 1262,
+  after_fault_s: 0.5}
+- {label: offgrid, reference: hover, motor: 2, loss: 1.0, fault_t: 4.422750757488512, noise_seed: 1263,
+  after_fault_s: 0.5}
+- {label: offgrid, reference: hover, motor: 2, loss: 1.0, fault_t: 4.4743325036040025, noise_seed: 1264,
+  after_fault_s: 0.5}
+- {label: offgrid, reference: hover, motor: 3, loss: 0.1, fault_t: 3.707402207246548, noise_seed: 1265,
+  after_fault_s: 0.5}
+- {label: offgrid, reference: hover, motor: 3, loss: 0.1, fault_t: 4.325592215465538, noise_seed: 1266,
+  after_fault_s: 0.5}
+- {label: offgrid, reference: hover, motor: 3, loss: 0.2, fault_t: 3.531260399195812, noise_seed: 1267,
+  after_fault_s: 0.5}
+- {label: offgrid, reference: hover, motor: 3, loss: 0.2, fault_t: 2.2870660780166854, noise_seed: 1268,
+  after_fault_s: 0.5}
+- {label: offgrid, reference: hover, motor: 3, loss: 0.3, fault_t: 3.0263599943686774, noise_seed: 1269,
+  after_fault_s: 0.5}
+- {label: offgrid, reference: hover, motor: 3, loss: 0.3, fault_t: 3.921300714662699, noise_seed: 1270,
+  after_fault_s: 0.5}
+- {label: offgrid, reference: hover, motor: 3, loss: 0.4, fault_t: 4.08838486600826, noise_seed: 1271,
+  after_fault_s: 0.5}
+- {label: offgrid, reference: hover, motor: 3, loss: 0.4, fault_t: 3.2518532384588483, noise_seed: 1272,
+  after_fault_s: 0.5}
+- {label: offgrid, reference: hover, motor: 3, loss: 0.5, fault_t: 3.985449115518787, noise_seed: 1273,
+  after_fault_s: 0.5}
+- {label: offgrid, reference: hover, motor: 3, loss: 0.5, fault_t: 2.321122117771054, noise_seed: 1274,
+  after_fault_s: 0.5}
+- {label: offgrid, reference: hover, motor: 3, loss: 1.0, fault_t: 5.337443779581072, noise_seed: 1275,
+  after_fault_s: 0.5}
+- {label: offgrid, reference: hover, motor: 3, loss: 1.0, fault_t: 3.3951762644933305, noise_seed: 1276,
+  after_fault_s: 0.5}
+- {label: offgrid, reference: hover, motor: 4, loss: 0.1, fault_t: 4.724494410452966, noise_seed: 1277,
+  after_fault_s: 0.5}
+- {label: offgrid, reference: hover, motor: 4, loss: 0.1, fault_t: 4.0685039479614895, noise_seed: 1278,
+  after_fault_s: 0.5}
+- {label: offgrid, reference: hover, motor: 4, loss: 0.2, fault_t: 5.6589463686952985, noise_seed: 1279,
+  after_fault_s: 0.5}
+- {label: offgrid, reference: hover, motor: 4, loss: 0.2, fault_t: 5.647962297240223, noise_seed: 1280,
+  after_fault_s: 0.5}
+- {label: offgrid, reference: hover, motor: 4, loss: 0.3, fault_t: 3.151904768874676, noise_seed: 1281,
+  after_fault_s: 0.5}
+- {label: offgrid, reference: hover, motor: 4, loss: 0.3, fault_t: 3.235991375257752, noise_seed: 1282,
+  after_fault_s: 0.5}
+- {label: offgrid, reference: hover, motor: 4, loss: 0.4, fault_t: 2.7759243951740613, noise_seed: 1283,
+  after_fault_s: 0.5}
+- {label: offgrid, reference: hover, motor: 4, loss: 0.4, fault_t: 4.105000354746371, noise_seed: 1284,
+  after_fault_s: 0.5}
+- {label: offgrid, reference: hover, motor: 4, loss: 0.5, fault_t: 2.825252998279384, noise_seed: 1285,
+  after_fault_s: 0.5}
+- {label: offgrid, reference: hover, motor: 4, loss: 0.5, fault_t: 2.5339644969262833, noise_seed: 1286,
+  after_fault_s: 0.5}
+- {label: offgrid, reference: hover, motor: 4, loss: 1.0, fault_t: 5.519764238539269, noise_seed: 1287,
+  after_fault_s: 0.5}
+- {label: offgrid, reference: hover, motor: 4, loss: 1.0, fault_t: 3.4423225106733155, noise_seed: 1288,
+  after_fault_s: 0.5}
+- {label: small, reference: hover, motor: 1, loss: 0.05, fault_t: 2.06, noise_seed: 1289, after_fault_s: 2.0}
+- {label: small, reference: hover, motor: 1, loss: 0.05, fault_t: 4.39, noise_seed: 1290, after_fault_s: 2.0}
+- {label: small, reference: hover, motor: 1, loss: 0.05, fault_t: 4.95, noise_seed: 1291, after_fault_s: 2.0}
+- {label: small, reference: hover, motor: 1, loss: 0.05, fault_t: 5.69, noise_seed: 1292, after_fault_s: 2.0}
+- {label: small, reference: hover, motor: 1, loss: 0.05, fault_t: 5.06, noise_seed: 1293, after_fault_s: 2.0}
+- {label: small, reference: hover, motor: 2, loss: 0.05, fault_t: 3.9, noise_seed: 1294, after_fault_s: 2.0}
+- {label: small, reference: hover, motor: 2, loss: 0.05, fault_t: 3.52, noise_seed: 1295, after_fault_s: 2.0}
+- {label: small, reference: hover, motor: 2, loss: 0.05, fault_t: 3.42, noise_seed: 1296, after_fault_s: 2.0}
+- {label: small, reference: hover, motor: 2, loss: 0.05, fault_t: 5.37, noise_seed: 1297, after_fault_s: 2.0}
+- {label: small, reference: hover, motor: 2, loss: 0.05, fault_t: 4.49, noise_seed: 1298, after_fault_s: 2.0}
+- {label: small, reference: hover, motor: 3, loss: 0.05, fault_t: 3.87, noise_seed: 1299, after_fault_s: 2.0}
+- {label: small, reference: hover, motor: 3, loss: 0.05, fault_t: 4.18, noise_seed: 1300, after_fault_s: 2.0}
+- {label: small, reference: hover, motor: 3, loss: 0.05, fault_t: 4.75, noise_seed: 1301, after_fault_s: 2.0}
+- {label: small, reference: hover, motor: 3, loss: 0.05, fault_t: 4.89, noise_seed: 1302, after_fault_s: 2.0}
+- {label: small, reference: hover, motor: 3, loss: 0.05, fault_t: 2.11, noise_seed: 1303, after_fault_s: 2.0}
+- {label: small, reference: hover, motor: 4, loss: 0.05, fault_t: 5.57, noise_seed: 1304, after_fault_s: 2.0}
+- {label: small, reference: hover, motor: 4, loss: 0.05, fault_t: 4.3, noise_seed: 1305, after_fault_s: 2.0}
+- {label: small, reference: hover, motor: 4, loss: 0.05, fault_t: 2.69, noise_seed: 1306, after_fault_s: 2.0}
+- {label: small, reference: hover, motor: 4, loss: 0.05, fault_t: 4.59, noise_seed: 1307, after_fault_s: 2.0}
+- {label: small, reference: hover, motor: 4, loss: 0.05, fault_t: 4.64, noise_seed: 1308, after_fault_s: 2.0}
+- {label: nominal, reference: aggressive, noise_seed: 5000, duration_s: 60.0}
+- {label: nominal, reference: aggressive, noise_seed: 5001, duration_s: 60.0}
+- {label: nominal, reference: aggressive, noise_seed: 5002, duration_s: 60.0}
+- {label: nominal, reference: aggressive, noise_seed: 5003, duration_s: 60.0}
+- {label: nominal, reference: aggressive, noise_seed: 5004, duration_s: 60.0}
+- {label: nominal, reference: aggressive, noise_seed: 5005, duration_s: 60.0}
+- {label: nominal, reference: aggressive, noise_seed: 5006, duration_s: 60.0}
+- {label: nominal, reference: aggressive, noise_seed: 5007, duration_s: 60.0}
+- {label: nominal, reference: aggressive, noise_seed: 5008, duration_s: 60.0}
+- {label: nominal, reference: aggressive, noise_seed: 5009, duration_s: 60.0}
+- {label: nominal, reference: aggressive, noise_seed: 5010, duration_s: 60.0}
+- {label: nominal, reference: aggressive, noise_seed: 5011, duration_s: 60.0}
+- {label: nominal, reference: aggressive, noise_seed: 5012, duration_s: 60.0}
+- {label: nominal, reference: aggressive, noise_seed: 5013, duration_s: 60.0}
+- {label: nominal, reference: aggressive, noise_seed: 5014, duration_s: 60.0}
+- {label: nominal, reference: aggressive, noise_seed: 5015, duration_s: 60.0}
+- {label: nominal, reference: aggressive, noise_seed: 5016, duration_s: 60.0}
+- {label: nominal, reference: aggressive, noise_seed: 5017, duration_s: 60.0}
+- {label: nominal, reference: aggressive, noise_seed: 5018, duration_s: 60.0}
+- {label: nominal, reference: aggressive, noise_seed: 5019, duration_s: 60.0}
+- {label: nominal, reference: aggressive, noise_seed: 5020, duration_s: 60.0}
+- {label: nominal, reference: aggressive, noise_seed: 5021, duration_s: 60.0}
+- {label: nominal, reference: aggressive, noise_seed: 5022, duration_s: 60.0}
+- {label: nominal, reference: aggressive, noise_seed: 5023, duration_s: 60.0}
+- {label: nominal, reference: aggressive, noise_seed: 5024, duration_s: 60.0}
+- {label: nominal, reference: aggressive, noise_seed: 5025, duration_s: 60.0}
+- {label: nominal, reference: aggressive, noise_seed: 5026, duration_s: 60.0}
+- {label: nominal, reference: aggressive, noise_seed: 5027, duration_s: 60.0}
+- {label: nominal, reference: aggressive, noise_seed: 5028, duration_s: 60.0}
+- {label: nominal, reference: aggressive, noise_seed: 5029, duration_s: 60.0}
+- {label: nominal, reference: aggressive, noise_seed: 5030, duration_s: 60.0}
+- {label: nominal, reference: aggressive, noise_seed: 5031, duration_s: 60.0}
+- {label: nominal, reference: aggressive, noise_seed: 5032, duration_s: 60.0}
+- {label: nominal, reference: aggressive, noise_seed: 5033, duration_s: 60.0}
+- {label: nominal, reference: aggressive, noise_seed: 5034, duration_s: 60.0}
+- {label: nominal, reference: aggressive, noise_seed: 5035, duration_s: 60.0}
+- {label: nominal, reference: aggressive, noise_seed: 5036, duration_s: 60.0}
+- {label: nominal, reference: aggressive, noise_seed: 5037, duration_s: 60.0}
+- {label: nominal, reference: aggressive, noise_seed: 5038, duration_s: 60.0}
+- {label: nominal, reference: aggressive, noise_seed: 5039, duration_s: 60.0}
+- {label: nominal, reference: aggressive, noise_seed: 5040, duration_s: 60.0}
+- {label: nominal, reference: aggressive, noise_seed: 5041, duration_s: 60.0}
+- {label: nominal, reference: aggressive, noise_seed: 5042, duration_s: 60.0}
+- {label: nominal, reference: aggressive, noise_seed: 5043, duration_s: 60.0}
+- {label: nominal, reference: aggressive, noise_seed: 5044, duration_s: 60.0}
+- {label: nominal, reference: aggressive, noise_seed: 5045, duration_s: 60.0}
+- {label: nominal, reference: aggressive, noise_seed: 5046, duration_s: 60.0}
+- {label: nominal, reference: aggressive, noise_seed: 5047, duration_s: 60.0}
+- {label: nominal, reference: aggressive, noise_seed: 5048, duration_s: 60.0}
+- {label: nominal, reference: aggressive, noise_seed: 5049, duration_s: 60.0}

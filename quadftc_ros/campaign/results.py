@@ -32,7 +32,10 @@ _ARROW_TYPES = {'motor': pa.int64(), 'loss': pa.float64(), 'fault_t': pa.float64
                 'world': pa.string(), 'initial_position': pa.list_(pa.float64(), 3),
                 'noise_seed': pa.int64(), 'rate_loop': pa.string(), 'use_fdi': pa.bool_(),
                 'reference': pa.string(), 'after_fault_s': pa.float64(),
-                'duration_s': pa.float64(), 'label': pa.string()}
+                'duration_s': pa.float64(), 'label': pa.string(),
+                'waypoints': pa.list_(pa.float64()), 'noise': pa.bool_(),
+                # {node: {name: value}} as JSON text (sorted keys): one column of any shape.
+                'parameters': pa.string()}
 
 
 def input_columns(keys: Iterable[str]) -> list[str]:
@@ -121,6 +124,9 @@ def rows_to_table(rows: Iterable[dict[str, Any]], keys: Sequence[str],
     columns = {}
     for field in table_schema:
         values = [row.get(field.name, defaults.get(field.name)) for row in ordered]
+        if field.name == 'parameters':
+            values = [json.dumps(v, sort_keys=True) if isinstance(v, dict) else v
+                      for v in values]
         columns[field.name] = pa.array(values, type=field.type)
     table = pa.table(columns, schema=table_schema)
     return table.replace_schema_metadata({BASE_KEY: base}) if base is not None else table

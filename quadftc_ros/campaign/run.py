@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
+import json
 import logging
 import math
 import os
@@ -88,6 +89,8 @@ def _matching_rows(table: pa.Table | None, campaign: Campaign) -> dict[int, dict
 
 
 def _same(a: Any, b: Any) -> bool:
+    if isinstance(b, dict):  # ``parameters``: the table holds its JSON text
+        return a == json.dumps(b, sort_keys=True) or a == b
     if isinstance(b, (list, tuple)):
         return isinstance(a, (list, tuple)) and len(a) == len(b) and all(
             _same(x, y) for x, y in zip(a, b, strict=True))

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import difflib
 import itertools
+import json
 import math
 from collections.abc import Iterable
 from dataclasses import dataclass
@@ -41,6 +42,9 @@ VARY_KEYS = {
                  f"(one of {sorted(REFERENCES)})",
     'after_fault_s': 'fly to the first fault + this [s] (replaces the duration)',
     'duration_s': 'the run\'s duration [s] (replaces the campaign\'s)',
+    'waypoints': "the mission's waypoints [m, map], x, y, z triples (the supervisor's route)",
+    'noise': 'sensor noise on or off (true/false)',
+    'parameters': 'node parameter overrides {node: {name: value}} on top of the scenario\'s',
     'label': 'free text carried to the table (e.g. a bench\'s group of cases); flies nothing',
 }
 TOP_KEYS = ('scenario', 'seed', 'count', 'vary', 'runs', 'description', 'duration_s')
@@ -113,6 +117,16 @@ def apply_inputs(base: HeadlessScenario, inputs: dict[str, Any], seed: int, name
         changes['rate_loop'] = str(inputs['rate_loop'])
     if 'use_fdi' in inputs:
         changes['fdi_enabled'] = bool(inputs['use_fdi'])
+    if 'waypoints' in inputs:
+        route = [float(v) for v in inputs['waypoints']]
+        changes['mission'] = {**base.mission, 'waypoints': route}
+    if 'noise' in inputs:
+        changes['noise'] = bool(inputs['noise'])
+    if 'parameters' in inputs:
+        merged = {node: dict(values) for node, values in base.parameters.items()}
+        for node, values in _parameters(inputs['parameters']).items():
+            merged.setdefault(node, {}).update(values)
+        changes['parameters'] = merged
     if 'reference' in inputs:
         changes['reference'] = str(inputs['reference'])
     if 'duration_s' in inputs:
@@ -124,6 +138,11 @@ def apply_inputs(base: HeadlessScenario, inputs: dict[str, Any], seed: int, name
         # The sum as the benches form it: round((t + after) / Ts) steps are flown.
         changes['duration_s'] = float(faults[0][0]) + float(inputs['after_fault_s'])
     return base.replace(**changes)
+
+
+def _parameters(value: Any) -> dict[str, dict[str, Any]]:
+    """A ``parameters`` input: the mapping, or its JSON text as a table column holds it."""
+    return json.loads(value) if isinstance(value, str) else value
 
 
 def run_seed(campaign_seed: int, index: int) -> int:
@@ -205,6 +224,22 @@ def _check_value(where: str, key: str, value: Any) -> Any:
             _fail(f'{where}: reference must be one of {sorted(REFERENCES)}, got {value!r}'
                   f'{_did_you_mean(value, REFERENCES)}')
         return str(value)
+    if key == 'waypoints':
+        if not (isinstance(value, (list, tuple)) and value and len(value) % 3 == 0
+                and all(_is_number(v) and math.isfinite(v) for v in value)):
+            _fail(f'{where}: waypoints must be x, y, z triples of finite numbers [m], '
+                  f'got {value!r}')
+        return [float(v) for v in value]
+    if key == 'noise':
+        if not isinstance(value, bool):
+            _fail(f'{where}: noise must be true or false, got {value!r}')
+        return value
+    if key == 'parameters':
+        if not (isinstance(value, dict) and all(
+                isinstance(node, str) and isinstance(values, dict)
+                for node, values in value.items())):
+            _fail(f'{where}: parameters must be {{node: {{name: value}}}}, got {value!r}')
+        return {node: dict(values) for node, values in value.items()}
     if key == 'label':
         if not isinstance(value, str):
             _fail(f'{where}: label must be a string, got {value!r}')
@@ -290,7 +325,8 @@ def _random_spec(where: str, key: str, spec: dict) -> _Random:
     if stray:
         _fail(f'{where}: uniform takes only grid besides, got {stray}')
     items = spec['uniform']
-    if key in ('world', 'rate_loop', 'use_fdi', 'reference', 'label'):
+    if key in ('world', 'rate_loop', 'use_fdi', 'reference', 'label', 'waypoints', 'noise',
+               'parameters'):
         _fail(f'{where}: {key} cannot be drawn uniformly; use {{choice: [...]}}')
     if not (isinstance(items, list) and len(items) == 2):
         _fail(f'{where}: uniform must be [low, high], got {items!r}')

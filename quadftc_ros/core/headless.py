@@ -26,7 +26,7 @@ import dataclasses
 import functools
 import math
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -39,6 +39,7 @@ from quadftc_ros.core.ekf import EkfConfig, Estimator
 from quadftc_ros.core.fdi import FaultDetector, FdiConfig
 from quadftc_ros.core.landing_site import CameraModel
 from quadftc_ros.core.param_files import load_node_parameters
+from quadftc_ros.core.references import REFERENCES
 from quadftc_ros.core.sensors import SensorNoiseConfig
 from quadftc_ros.core.simulator import FaultEvent, SimConfig, Simulator
 from quadftc_ros.core.supervisor import LANDED, Supervisor, SupervisorConfig
@@ -46,7 +47,7 @@ from quadftc_ros.core.types import EstimatedState, FaultEstimate, Setpoint
 from quadftc_ros.core.world import World, load_world
 
 __all__ = ['HeadlessScenario', 'HeadlessRun', 'Outcome', 'OUTCOME_FIELDS', 'REFERENCES',
-           'build_headless',
+           'build_headless', 'fly_headless',
            'run_headless', 'sim_config_from_values', 'camera_from_values',
            'PERSON_STANDOFF_M']
 
@@ -72,7 +73,7 @@ class HeadlessScenario:
         overrides on top of config/<node>.yaml. reference: '' (the supervisor flies the
         mission, as the graph) or a headless-only setpoint reference of REFERENCES (the
         benches' hover hold, circle manoeuvre, random steps): no supervisor then, and the
-        case cannot be replayed through the graph.
+        case cannot be replayed through the graph (core/references.py).
 
     """
 
@@ -134,34 +135,6 @@ class HeadlessScenario:
                 values[key if key.startswith('mission') else f'mission.{key}'] = value
         values.update(self.parameters.get(node, {}))
         return values
-
-
-def _hover_reference(case: HeadlessScenario) -> Callable[[float], Setpoint]:
-    from quadftc_ros.core.fdi_calibration import hover_setpoint
-
-    return hover_setpoint(case.initial_position)
-
-
-def _manoeuvre_reference(case: HeadlessScenario) -> Callable[[float], Setpoint]:
-    from quadftc_ros.core.fdi_calibration import manoeuvre_setpoint
-
-    return manoeuvre_setpoint
-
-
-def _aggressive_reference(case: HeadlessScenario) -> Callable[[float], Setpoint]:
-    from quadftc_ros.core.fdi_calibration import aggressive_setpoint
-
-    # The steps are drawn from the run's own seed (bench/fdi_campaign.py's nominal flights).
-    return aggressive_setpoint(case.seed)
-
-
-#: Headless-only setpoint references (HeadlessScenario.reference) -> a builder of the
-#: setpoint function of a case: what the benches fly without the supervisor.
-REFERENCES: dict[str, Callable[[HeadlessScenario], Callable[[float], Setpoint]]] = {
-    'hover': _hover_reference,          # hold the initial position [m, map], yaw 0
-    'manoeuvre': _manoeuvre_reference,  # core/fdi_calibration.manoeuvre_setpoint (circle)
-    'aggressive': _aggressive_reference,  # the manoeuvre + 2 m steps every 4 s (seeded)
-}
 
 
 @functools.cache
@@ -397,6 +370,14 @@ class Outcome:
     def as_dict(self) -> dict[str, Any]:
         """Flat {field: value} in OUTCOME_FIELDS order."""
         return dataclasses.asdict(self)
+
+
+def fly_headless(run: HeadlessRun) -> ClosedLoopLog:
+    """Fly a built run (``build_headless``) as ``run_headless`` does; returns its log.
+
+    For the benches that measure more than the Outcome from the log and the cores.
+    """
+    return _fly(run)
 
 
 def _fly(run: HeadlessRun) -> ClosedLoopLog:

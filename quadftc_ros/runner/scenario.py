@@ -27,7 +27,8 @@ from quadftc_ros.core.types import is_non_negative, is_positive
 from quadftc_ros.nodes.common import ParamSpec
 
 __all__ = ['FaultSpec', 'Scenario', 'load_scenario', 'scenario_path', 'ScenarioError',
-           'scenario_from_case', 'GRAPH_NODES', 'parameter_specs', 'declared_parameters', 'check_node_parameters']
+           'scenario_from_case', 'GRAPH_NODES', 'parameter_specs', 'declared_parameters',
+           'check_node_parameters']
 
 #: Every node of the graph, in start order (the simulator last: it drives the clock).
 GRAPH_NODES = ('recorder', 'ekf', 'fdi', 'rate_controller', 'attitude_controller',

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -129,3 +130,65 @@ def test_cli_bad_spec_exits_2_with_one_line(tmp_path):
     assert done.returncode == 2
     lines = done.stderr.strip().splitlines()
     assert len(lines) == 1 and "did you mean 'motor'?" in lines[0]
+
+
+def test_explicit_runs_are_the_cases_in_file_order_with_their_keys(tmp_path):
+    calm = tmp_path / 'calm.yaml'
+    calm.write_text('duration_s: 2.0\n', encoding='utf-8')
+    campaign = parse_campaign({'scenario': str(calm), 'seed': 3, 'runs': [
+        {'label': 'a', 'motor': 2, 'loss': 0.4, 'fault_t': 1.25, 'after_fault_s': 0.5,
+         'reference': 'hover', 'noise_seed': 17},
+        {'label': 'b', 'duration_s': 3.0, 'noise': False, 'reference': 'aggressive',
+         'parameters': {'rate_controller': {'ndi_reference_time_constant': [0.1, 0.1, 0.2]}}},
+        {'waypoints': [0, 0, 3, 4, 0, 3]}]})
+    assert [r.index for r in campaign.runs] == [0, 1, 2]
+    assert campaign.keys == ('label', 'motor', 'loss', 'fault_t', 'after_fault_s', 'reference',
+                             'noise_seed', 'duration_s', 'noise', 'parameters', 'waypoints')
+    first, second, third = (campaign.case(r) for r in campaign.runs)
+    # after_fault_s: the duration is the fault time plus it, summed as the benches sum it.
+    assert first.faults == ((1.25, 2, 0.4),) and first.duration_s == 1.25 + 0.5
+    assert (first.reference, first.seed) == ('hover', 17)
+    assert (second.faults, second.duration_s, second.noise) == ((), 3.0, False)
+    assert second.parameters['rate_controller']['ndi_reference_time_constant'] == \
+        [0.1, 0.1, 0.2]
+    assert second.seed == campaign.runs[1].seed  # no noise_seed: the run's own seed
+    assert third.mission['waypoints'] == [0.0, 0.0, 3.0, 4.0, 0.0, 3.0]
+    assert third.duration_s == 2.0 and third.reference == ''
+
+
+@pytest.mark.parametrize(('runs', 'message'), [
+    ([], 'runs must be a non-empty list'),
+    ([{'moter': 1}], "runs[0]: unknown key 'moter'; did you mean 'motor'?"),
+    ([{'reference': 'circle'}], 'reference must be one of'),
+    ([{'after_fault_s': 0.5}], 'after_fault_s needs a fault'),
+    ([{'after_fault_s': -1.0}], 'after_fault_s must be a number of seconds > 0'),
+    ([{'waypoints': [0, 0]}], 'waypoints must be x, y, z triples'),
+    ([{'noise': 'off'}], 'noise must be true or false'),
+    ([{'parameters': {'sim': 3}}], 'parameters must be {node: {name: value}}'),
+    ([{'label': 7}], 'label must be a string'),
+    ([3], 'a case is a mapping'),
+])
+def test_bad_explicit_runs_are_one_clear_error(tmp_path, runs, message):
+    calm = tmp_path / 'calm.yaml'
+    calm.write_text('duration_s: 2.0\n', encoding='utf-8')
+    with pytest.raises(CampaignError) as error:
+        parse_campaign({'scenario': str(calm), 'seed': 1, 'runs': runs})
+    assert message in str(error.value)
+    assert '\n' not in str(error.value)
+
+
+def test_vary_and_runs_together_are_refused():
+    with pytest.raises(CampaignError, match='either vary .* or runs'):
+        parse_campaign({**spec(), 'runs': [{'motor': 1}]})
+
+
+def test_bench_campaign_files_load_with_their_case_counts():
+    bench = Path(__file__).resolve().parents[2] / 'bench' / 'campaigns'
+    fdi = load_campaign(str(bench / 'fdi.yaml'))
+    labels = [r.inputs['label'] for r in fdi.runs]
+    assert len(fdi.runs) == 358
+    assert {name: labels.count(name) for name in dict.fromkeys(labels)} == {
+        'hover': 120, 'maneuver': 120, 'offgrid': 48, 'small': 20, 'nominal': 50}
+    assert len(load_campaign(str(bench / 'landing.yaml')).runs) == 40
+    control = load_campaign(str(bench / 'control.yaml'))
+    assert len({r.inputs['label'] for r in control.runs}) == len(control.runs) == 50

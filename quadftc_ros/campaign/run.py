@@ -1,9 +1,10 @@
 """Run a campaign on Dask: a LocalCluster on this machine, or an existing scheduler.
 
-Runs are submitted in a window of a few per worker (not all at once: 10 000 futures would
-cost the scheduler more than the runs), gathered as they complete, and the table is
-written every few seconds and at the end, sorted by run index, so that it is the same
-whatever the completion order and ``--resume`` can pick up after an interruption.
+Runs are submitted longest first (by sim duration) in a window of a few per worker (not all
+at once: 10 000 futures would cost the scheduler more than the runs), gathered as they
+complete, and the table is written every few seconds and at the end, sorted by run index,
+so that it is the same whatever the completion order and ``--resume`` can pick up after an
+interruption.
 """
 
 from __future__ import annotations
@@ -172,7 +173,11 @@ def run_campaign(campaign: Campaign, out_dir: Path, *, workers: int | None = Non
                                 'duration): its rows would not be this campaign\'s; use '
                                 'another --out')
     rows = _matching_rows(existing, campaign)
-    todo = [run for run in campaign.runs if run.index not in rows]
+    # Longest first (by sim duration; stable, so equal ones keep their order): the last run
+    # to finish is then a short one and no worker idles long at the end. The table is sorted
+    # by run index whatever the completion order.
+    todo = sorted((run for run in campaign.runs if run.index not in rows),
+                  key=lambda run: -campaign.case(run).duration_s)
     jit = os.environ.get('QUADFTC_JIT')
     cluster = None
     started = time.monotonic()

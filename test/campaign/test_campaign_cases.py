@@ -94,3 +94,32 @@ def test_descent_and_hop_references_follow_their_definition():
     assert down(2.0).position[2] == pytest.approx(1.5, abs=1e-12)
     assert down(2.0).velocity[2] == -0.5
     assert down(6.0).position[2] == 0.0 and down(6.0).velocity[2] == 0.0
+
+
+@pytest.mark.parametrize('label', ['hover', 'maneuver', 'offgrid', 'small'])
+def test_fdi_bench_cases_fly_as_the_calibration_helpers_fly_them(label):
+    """bench/campaigns/fdi.yaml through the headless setup = core/fdi_calibration.run_fault.
+
+    The first case of each group: same detected motor, detection time to 1 ns (the table
+    rounds it there), the same final effectiveness to the bit, no other motor flagged (the
+    5 % case: undetected by both).
+    """
+    from pathlib import Path
+
+    from quadftc_ros.core.fdi_calibration import run_fault
+
+    campaign = load_campaign(str(Path(__file__).resolve().parents[2] / 'bench' / 'campaigns'
+                                 / 'fdi.yaml'))
+    run = next(r for r in campaign.runs if r.inputs['label'] == label)
+    case = campaign.case(run)
+    (t_fault, motor, loss), = case.faults
+    out = run_headless(case)
+    reference = run_fault(motor - 1, loss, t_fault, manoeuvre=label == 'maneuver',
+                          seed=case.seed, after=run.inputs['after_fault_s'])
+    if label == 'small':  # 5 %: below the threshold, neither detects
+        assert not out.detected and reference.detected_motor == -1
+        return
+    assert out.detected_motor == reference.detected_motor + 1 == motor
+    assert out.detection_delay_s == pytest.approx(reference.delay, abs=1e-9)
+    assert out.identified_loss == 1.0 - reference.effectiveness
+    assert out.isolation_correct == (reference.false_motors == 0)

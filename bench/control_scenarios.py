@@ -16,6 +16,7 @@ line per scenario and, last, one JSON object with the issue's fields.
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import math
 import sys
@@ -30,8 +31,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from quadftc_ros.core.closed_loop import ClosedLoopLog, rms  # noqa: E402
 from quadftc_ros.core.frames import wrap_angle  # noqa: E402
-from quadftc_ros.core.headless import build_headless, fly_headless  # noqa: E402
-from quadftc_ros.core.references import HOP_START_S  # noqa: E402
+from quadftc_ros.core.headless import HeadlessScenario, build_headless, fly_headless  # noqa: E402
+from quadftc_ros.core.references import (  # noqa: E402
+    HOP_START_S,
+    descent_after,
+    waypoint_reference,
+)
 
 SPEC = Path(__file__).resolve().parent / 'campaigns' / 'control.yaml'
 T_FAULT = 10.0
@@ -41,6 +46,53 @@ RECOVERY_M = 0.10
 SECOND_ORDER_REFERENCE = {'ndi_reference_model': ['second_order', 'second_order', 'first_order'],
                           'ndi_reference_time_constant': [0.08, 0.08, 0.15]}
 LARGE_LOSSES = (0.6, 0.7, 0.8, 0.9, 1.0)
+
+
+START = (0.0, 0.0, 2.0)
+
+
+@functools.cache
+def _base():
+    """bench/campaigns/control_base.yaml as a HeadlessScenario (read once)."""
+    from quadftc_ros.runner.scenario import load_scenario
+
+    return HeadlessScenario.from_scenario(load_scenario(str(SPEC.parent / 'control_base.yaml')))
+
+
+def reference():
+    """The tracked trajectory: the base scenario's waypoint run (same for every scenario)."""
+    return waypoint_reference(_base().node_values('position_controller'))
+
+
+def descent_after_fault(descent_rate: float = 0.5):
+    """Setpoints of what the supervisor does on a large loss (the ``descent`` reference)."""
+    return descent_after(reference(), T_FAULT, descent_rate)
+
+
+def run(*, motor: int | None = None, loss: float = 0.0, fdi: bool = True,
+        rate_controller: str = 'adaptive_ndi', duration: float = 20.0, seed: int = 1,
+        setpoint_fn=None, return_loop: bool = False, noise: bool = True,
+        rate_settings: dict | None = None, start=START):
+    """One run of the headless setup on the base scenario; ``motor`` is 1..4 (None = no fault).
+
+    The campaign file's cases fly the same way; this form serves tools/closed_loop_logs.py
+    (and any caller with a setpoint function of its own: ``setpoint_fn`` replaces the
+    waypoint run). ``rate_settings``: rate_controller parameters on top of the shipped
+    ones. Returns the log (and the ClosedLoop when ``return_loop``).
+    """
+    base = _base()
+    parameters = {node: dict(values) for node, values in base.parameters.items()}
+    parameters.setdefault('rate_controller', {}).update(rate_settings or {})
+    case = base.replace(seed=int(seed), duration_s=float(duration),
+                        initial_position=tuple(float(v) for v in start), noise=bool(noise),
+                        faults=() if motor is None else ((T_FAULT, int(motor), float(loss)),),
+                        rate_loop=rate_controller, fdi_enabled=bool(fdi),
+                        reference='waypoints', parameters=parameters)
+    built = build_headless(case)
+    if setpoint_fn is not None:
+        built.loop.setpoint_fn = setpoint_fn
+    log = fly_headless(built)
+    return (log, built.loop) if return_loop else log
 
 
 def _case(label: str, duration: float, *, motor: int | None = None, loss: float = 0.0,

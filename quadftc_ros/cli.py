@@ -165,7 +165,7 @@ def _print_replay(bag: Path | None, modes: list[str], row: dict) -> bool:
             if not seen or seen[-1] != mode:
                 seen.append(mode)
         graph = ' '.join(seen)
-        same = graph == row.get('mode_sequence', '')
+        same = row.get('mode_sequence') is None or graph == row['mode_sequence']
         print(f'   modes: graph {graph!r}, row {row.get("mode_sequence")!r}: '
               f'{"same" if same else "DIFFER"} (record a bag for the other figures)')
         return same

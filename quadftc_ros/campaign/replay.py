@@ -178,9 +178,12 @@ def compare(graph: dict[str, Any], row: dict[str, Any]) -> list[ReplayCheck]:
     delay = row.get('detection_delay_s')
     row_step = int(round(float(delay) / _TS)) if delay is not None and \
         math.isfinite(float(delay)) else None
+    recorded_modes = row.get('mode_sequence')
     checks = [
-        ReplayCheck('modes', graph['mode_sequence'], row.get('mode_sequence', ''),
-                    graph['mode_sequence'] == row.get('mode_sequence', '')),
+        # A table made before the column existed has no modes to compare: not a difference.
+        ReplayCheck('modes', graph['mode_sequence'],
+                    recorded_modes if recorded_modes is not None else '(not in the table)',
+                    recorded_modes is None or graph['mode_sequence'] == recorded_modes),
         ReplayCheck('detected motor', graph['detected_motor'], row.get('detected_motor'),
                     graph['detected_motor'] == row.get('detected_motor')),
         ReplayCheck('detection step', graph['detection_step'], row_step,

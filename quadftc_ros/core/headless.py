@@ -39,13 +39,15 @@ from quadftc_ros.core.ekf import EkfConfig, Estimator
 from quadftc_ros.core.fdi import FaultDetector, FdiConfig
 from quadftc_ros.core.landing_site import CameraModel
 from quadftc_ros.core.param_files import load_node_parameters
+from quadftc_ros.core.references import REFERENCES
 from quadftc_ros.core.sensors import SensorNoiseConfig
 from quadftc_ros.core.simulator import FaultEvent, SimConfig, Simulator
 from quadftc_ros.core.supervisor import LANDED, Supervisor, SupervisorConfig
 from quadftc_ros.core.types import EstimatedState, FaultEstimate, Setpoint
 from quadftc_ros.core.world import World, load_world
 
-__all__ = ['HeadlessScenario', 'HeadlessRun', 'Outcome', 'OUTCOME_FIELDS', 'build_headless',
+__all__ = ['HeadlessScenario', 'HeadlessRun', 'Outcome', 'OUTCOME_FIELDS', 'REFERENCES',
+           'build_headless', 'fly_headless',
            'run_headless', 'sim_config_from_values', 'camera_from_values',
            'PERSON_STANDOFF_M']
 
@@ -68,7 +70,10 @@ class HeadlessScenario:
         fdi_enabled: the fdi node runs and the rate loop / supervisor use it.
         mission: supervisor ``mission.*`` overrides. end_on_landed, settle_after_landed_s
         [s]: end settle_s after the touchdown once LANDED. parameters: {node: {name: value}}
-        overrides on top of config/<node>.yaml.
+        overrides on top of config/<node>.yaml. reference: '' (the supervisor flies the
+        mission, as the graph) or a headless-only setpoint reference of REFERENCES (the
+        benches' hover hold, circle manoeuvre, random steps): no supervisor then, and the
+        case cannot be replayed through the graph (core/references.py).
 
     """
 
@@ -86,6 +91,7 @@ class HeadlessScenario:
     end_on_landed: bool = True
     settle_after_landed_s: float = 1.0
     parameters: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+    reference: str = ''
 
     @classmethod
     def from_scenario(cls, scenario: Any) -> HeadlessScenario:
@@ -262,7 +268,7 @@ class HeadlessRun:
     scenario: HeadlessScenario
     loop: ClosedLoop
     world: World | None
-    supervisor: Supervisor
+    supervisor: Supervisor | None  # None: a bench reference flies (HeadlessScenario.reference)
     detector: _LatestDetector | None
     truth: Airframe
 
@@ -278,6 +284,9 @@ def build_headless(scenario: Any) -> HeadlessRun:
         else HeadlessScenario.from_scenario(scenario)
     if not (math.isfinite(case.duration_s) and case.duration_s > 0.0):
         raise ValueError(f'duration_s must be a finite number > 0, got {case.duration_s}')
+    if case.reference and case.reference not in REFERENCES:
+        raise ValueError(f'reference must be one of {sorted(REFERENCES)} (or empty: the '
+                         f'supervisor), got {case.reference!r}')
     sim_values = case.node_values('sim')
     world = load_world(case.world) if case.world else None
     ground_z = world.ground_z if world is not None else 0.0
@@ -302,6 +311,10 @@ def build_headless(scenario: Any) -> HeadlessRun:
                       position_config=case.node_values('position_controller'),
                       # The sim node's generator: Simulator seeds it from SimConfig.seed.
                       rng=None)
+    if case.reference:
+        # A bench reference instead of the mission: no supervisor (nothing decides modes).
+        loop.setpoint_fn = REFERENCES[case.reference](case)
+        return HeadlessRun(case, loop, world, None, detector, truth)
     sup_values = {k: v for k, v in values['supervisor'].items() if k != 'odom_topic'}
     supervisor = Supervisor(SupervisorConfig.from_dict(SupervisorConfig.own(sup_values), nominal),
                             nominal, world)
@@ -327,6 +340,7 @@ OUTCOME_FIELDS = {
     'touchdown_tilt_deg': 'tilt at the first contact [deg] (NaN: none)',
     'violations': '10 Hz path samples inside an obstacle (+1 for a touchdown too close)',
     'final_mode': "the supervisor's last mode",
+    'mode_sequence': "the supervisor's modes in order, space-separated (NOMINAL ... LANDED)",
     'sim_time_s': 'sim time flown [s]',
     'wall_time_s': 'wall time of the run [s]',
 }
@@ -350,12 +364,21 @@ class Outcome:
     touchdown_tilt_deg: float = math.nan
     violations: int = 0
     final_mode: str = ''
+    mode_sequence: str = ''
     sim_time_s: float = 0.0
     wall_time_s: float = 0.0
 
     def as_dict(self) -> dict[str, Any]:
         """Flat {field: value} in OUTCOME_FIELDS order."""
         return dataclasses.asdict(self)
+
+
+def fly_headless(run: HeadlessRun) -> ClosedLoopLog:
+    """Fly a built run (``build_headless``) as ``run_headless`` does; returns its log.
+
+    For the benches that measure more than the Outcome from the log and the cores.
+    """
+    return _fly(run)
 
 
 def _fly(run: HeadlessRun) -> ClosedLoopLog:
@@ -366,7 +389,8 @@ def _fly(run: HeadlessRun) -> ClosedLoopLog:
     end_step = None
     for _ in range(steps):
         loop.step()
-        if end_step is None and case.end_on_landed and run.supervisor.mode == LANDED:
+        if end_step is None and case.end_on_landed and run.supervisor is not None \
+                and run.supervisor.mode == LANDED:
             touch = loop.sim.touchdown
             end = (touch.t if touch is not None else loop.t) + case.settle_after_landed_s
             end_step = max(round(end / ts), loop.sim.step_index)
@@ -408,9 +432,11 @@ def _outcome(run: HeadlessRun, log: ClosedLoopLog) -> Outcome:
         elif not math.isfinite(fault_t):
             out.altitude_drop_m = 0.0
     touch = loop.sim.touchdown
-    site = run.supervisor.chosen_site
-    out.landed = bool(run.supervisor.mode == LANDED and touch is not None
-                      and log.t.size and np.allclose(log.motor_command[-1], 0.0))
+    supervisor = run.supervisor
+    site = supervisor.chosen_site if supervisor is not None else None
+    out.landed = bool(supervisor is not None and supervisor.mode == LANDED
+                      and touch is not None and log.t.size
+                      and np.allclose(log.motor_command[-1], 0.0))
     radius = run.truth.body_radius
     violations = 0
     if touch is not None:
@@ -429,7 +455,13 @@ def _outcome(run: HeadlessRun, log: ClosedLoopLog) -> Outcome:
             if row % every == 0 and run.world.collision(log.position[row], radius) is not None:
                 violations += 1
     out.violations = violations
-    out.final_mode = str(run.supervisor.mode)
+    out.final_mode = str(supervisor.mode) if supervisor is not None else ''
+    # What /aela/mode carried, one entry per change (a graph replay compares it).
+    sequence: list[str] = []
+    for _, mode, _ in supervisor.transitions if supervisor is not None else ():
+        if not sequence or sequence[-1] != str(mode):
+            sequence.append(str(mode))
+    out.mode_sequence = ' '.join(sequence)
     out.sim_time_s = round(float(loop.t), 6)
     return out
 

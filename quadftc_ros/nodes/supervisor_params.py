@@ -14,8 +14,8 @@ from typing import Any
 
 from quadftc_ros.core.airframe import Airframe, load_airframe
 from quadftc_ros.core.live_limits import check_table
+from quadftc_ros.core.params import ParamSpec
 from quadftc_ros.core.supervisor import SupervisorConfig
-from quadftc_ros.nodes.common import ParamSpec
 
 __all__ = ['SUPERVISOR_PARAMETERS', 'STARTUP_ONLY', 'SHELL_KEYS', 'core_values',
            'check_supervisor_parameters']

@@ -21,10 +21,10 @@ import yaml
 
 from quadftc_ros.core.airframe import default_config_dir
 from quadftc_ros.core.param_files import load_node_parameters
+from quadftc_ros.core.params import ParamSpec
 from quadftc_ros.core.rate_control import RATE_CONTROLLERS
 from quadftc_ros.core.sim_session import MODES
 from quadftc_ros.core.types import is_non_negative, is_positive
-from quadftc_ros.nodes.common import ParamSpec
 
 __all__ = ['FaultSpec', 'Scenario', 'load_scenario', 'scenario_path', 'ScenarioError',
            'scenario_from_case', 'GRAPH_NODES', 'parameter_specs', 'declared_parameters',

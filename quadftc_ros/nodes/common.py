@@ -315,7 +315,8 @@ def run_nodes(node_factories: Sequence[Callable[[], Node]], args: Sequence[str] 
     # DDS participant (nodes/help.py; rcl would start the node, or raise a traceback).
     from quadftc_ros.nodes import help as node_help
 
-    early = node_help.preflight(list(sys.argv if args is None else args), node_factories)
+    argv = list(sys.argv if args is None else args)
+    early = node_help.preflight(argv, node_factories, check_arguments=False)
     if early is not None:
         return early
     default = os.environ.get('QUADFTC_EXECUTOR', 'events')
@@ -323,10 +324,14 @@ def run_nodes(node_factories: Sequence[Callable[[], Node]], args: Sequence[str] 
     if choice not in ('events', 'single_threaded'):
         print(f'unknown executor {choice!r}: events | single_threaded', file=sys.stderr)
         return 2
-    # rcl would turn a bad --params-file into a traceback, or ignore it: check it first.
-    params_files = _read_params_files(sys.argv if args is None else args)
+    # rcl would turn a bad --params-file into a traceback, or ignore it: check it first
+    # (with our messages: file, line, key), then the rest of the command line with rcl.
+    params_files = _read_params_files(argv)
     if params_files is None:
         return 2
+    early = node_help.preflight(argv, node_factories)
+    if early is not None:
+        return early
     # rclpy.init after the DDS set-up: loopback profile, and security enforced or refused.
     try:
         args, refusal, held = dds_profile.init_rclpy(args)

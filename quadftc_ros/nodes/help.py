@@ -284,7 +284,8 @@ def argument_error(argv: Sequence[str], program: str) -> str | None:
 
 
 def preflight(argv: Sequence[str], factories: Sequence[Callable[..., Any]],
-              out: TextIO | None = None, err: TextIO | None = None) -> int | None:
+              out: TextIO | None = None, err: TextIO | None = None, *,
+              check_arguments: bool = True) -> int | None:
     """Help or a bad command line, before rclpy: the exit code (0, 2), or None to go on.
 
     Args:
@@ -292,6 +293,9 @@ def preflight(argv: Sequence[str], factories: Sequence[Callable[..., Any]],
         factories: the node classes the process would build (their modules name them).
         out: where the help goes (default stdout).
         err: where an error goes (default stderr).
+        check_arguments: also parse the ROS arguments with rcl (False: help only; the
+            caller checks its params files first, whose own messages are clearer than
+            rcl's "Couldn't parse params file").
 
     """
     out = out or sys.stdout
@@ -308,6 +312,8 @@ def preflight(argv: Sequence[str], factories: Sequence[Callable[..., Any]],
             out.write(format_help(name))
         out.flush()
         return 0
+    if not check_arguments:
+        return None
     # The hint names an executable whose -h works: the node's own (a container's first).
     reason = argument_error(argv, names[0] if names and names[0] else program)
     if reason is not None:

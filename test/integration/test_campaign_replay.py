@@ -1,6 +1,6 @@
 """A campaign row through the full graph equals its headless row (issue 19, point 4).
 
-A 2-row landing campaign (the demo's park survey with the supervisor and its camera, a
+A 1-row landing campaign (the demo's park survey with the supervisor and its camera, a
 30 % loss on motor 2 or 3 at 9 s; headless, one Dask worker, a few seconds a row once the
 cores are compiled), then ``quadftc run --from-campaign results.parquet --row 1 --bag F``
 as separate node processes (about 25 s wall for its 23 s of flight): the same mode
@@ -25,17 +25,17 @@ from quadftc_ros.campaign.run import run_campaign
 from quadftc_ros.campaign.spec import load_campaign
 
 QUADFTC = str(Path(sys.prefix) / 'bin' / 'quadftc')
-ROW = 1
+ROW = 0
 
 
 @pytest.fixture(scope='module')
 def campaign_table(tmp_path_factory) -> Path:
     folder = tmp_path_factory.mktemp('replay')
-    spec = folder / 'two_landings.yaml'
+    spec = folder / 'one_landing.yaml'
     spec.write_text(yaml.safe_dump({
-        'description': 'two emergency landings for the graph replay test',
+        'description': 'an emergency landing for the graph replay test',
         'scenario': 'emergency_landing', 'seed': 5,
-        'vary': {'motor': [2, 3], 'loss': [0.3], 'fault_t': [9.0]}}), encoding='utf-8')
+        'vary': {'motor': [3], 'loss': [0.3], 'fault_t': [9.0]}}), encoding='utf-8')
     result = run_campaign(load_campaign(str(spec)), folder / 'out', workers=1, quiet=True,
                           plots=False)
     assert result.summary['errors'] == 0

@@ -143,7 +143,8 @@ class SupervisorConfig:
     plan_stop_error: float = 1.5
     plan_wait_max: float = 60.0
     plan_rate_time: float = 0.5
-    waypoints: tuple[tuple[float, float, float], ...] = ((0.0, 0.0, 8.0),)
+    waypoints: tuple[tuple[float, float, float], ...] = (
+        (0.0, 0.0, 6.0), (20.0, 0.0, 6.0), (20.0, 20.0, 6.0))  # = the node default
     cruise_speed: float = 2.0
     mission_yaw: float = 0.0
     heading_rate: float = 0.0

@@ -96,3 +96,31 @@ def test_checking_parameters_loads_no_rclpy():
     code = ('import sys; import quadftc_ros.core.params, quadftc_ros.core.rate_control; '
             'sys.exit(int("rclpy" in sys.modules))')
     assert subprocess.run([sys.executable, '-c', code], check=False).returncode == 0
+
+
+def _differences(built, default, path: str = '') -> list[str]:
+    """Field paths where two (nested) config dataclasses differ."""
+    import dataclasses
+
+    if dataclasses.is_dataclass(built):
+        return [d for f in dataclasses.fields(built)
+                for d in _differences(getattr(built, f.name), getattr(default, f.name),
+                                      f'{path}.{f.name}')]
+    if isinstance(built, (str, bool, int, float, type(None))):
+        return [] if built == default else [f'{path}: {built!r} != {default!r}']
+    same = np.array_equal(np.asarray(built, dtype=float), np.asarray(default, dtype=float))
+    return [] if same else [f'{path}: {built!r} != {default!r}']
+
+
+def test_the_supervisors_table_defaults_are_its_core_defaults():
+    # Its table is still written beside the core config (issue 18.1 for the controllers
+    # only so far): until it moves onto SupervisorConfig, the two must not drift (the
+    # mission once defaulted to ((0, 0, 8),) in the core and three waypoints in the table).
+    from quadftc_ros.core.airframe import load_airframe
+    from quadftc_ros.core.supervisor import SupervisorConfig
+    from quadftc_ros.nodes.supervisor_params import SUPERVISOR_PARAMETERS, core_values
+
+    nominal = load_airframe(section='nominal')
+    built = SupervisorConfig.from_dict(
+        core_values({s.name: s.default for s in SUPERVISOR_PARAMETERS}), nominal)
+    assert _differences(built, SupervisorConfig()) == []

@@ -124,3 +124,15 @@ def test_the_supervisors_table_defaults_are_its_core_defaults():
     built = SupervisorConfig.from_dict(
         core_values({s.name: s.default for s in SUPERVISOR_PARAMETERS}), nominal)
     assert _differences(built, SupervisorConfig()) == []
+
+
+def test_the_ekf_and_fdi_table_defaults_are_their_core_defaults():
+    from quadftc_ros.core.ekf import EkfConfig
+    from quadftc_ros.core.fdi import FdiConfig
+    from quadftc_ros.nodes import ekf, fdi
+
+    values = {s.name: s.default for s in ekf.PARAMETERS if s.name in ekf._CONFIG_KEYS}
+    assert _differences(EkfConfig.from_dict(values), EkfConfig()) == []
+    values = {s.name: s.default for s in fdi.PARAMETERS}
+    assert _differences(FdiConfig.from_node_parameters({**values, 'hold_steps': 0}),
+                        FdiConfig()) == []

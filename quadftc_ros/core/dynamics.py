@@ -23,6 +23,12 @@ Model choices (see docs/simulator.md):
   paper.
 - Rotor fault (Eqs 9-10): T_i = (1 - f_i) b Omega_i^2 and Q_i = (1 - f_i) d Omega_i^2, acting
   at once (a propeller fault bypasses the motor lag).
+- Wind (the ``*_air`` functions, used only when a wind is configured, core/wind.py): the
+  drag acts on the air velocity, -k (v - w), and each rotor's thrust gets the first-order
+  inflow correction of blade-element momentum theory, T_i = (1 - f_i) max(0, b Omega_i^2 -
+  k_v Omega_i a_i), a_i the axial (body z) air velocity at rotor i: the vehicle's velocity
+  minus the wind, plus the rotation omega x r_i, minus the vertical-gust gradient across the
+  rotor plane. Without wind the plain functions run, so still air is today's model to the bit.
 """
 
 from __future__ import annotations
@@ -36,7 +42,8 @@ from quadftc_ros.core.airframe import Airframe
 
 __all__ = ['STATE_SIZE', 'DynamicsParams', 'params_from_airframe', 'rotor_inputs',
            'derivative', 'rk4_step', 'normalize_state', 'integrate_period',
-           'period_integrator']
+           'period_integrator', 'period_integrator_air', 'air_thrusts', 'rk4_step_air', 'integrate_period_air',
+           'derivative_air']
 
 #: Length of the flat state tuple.
 STATE_SIZE = 13
@@ -184,6 +191,132 @@ def rk4_step(params: DynamicsParams, x: Sequence[float], h: float, w_start: Sequ
         r + h6 * (dr1 + 2.0 * (dr2 + dr3) + dr4),
     )
 
+def air_thrusts(params: DynamicsParams, air: Sequence[float], vx: float, vy: float,
+                vz: float, qw: float, qx: float, qy: float, qz: float, p: float, q: float,
+                speeds: Sequence[float], effectiveness: Sequence[float]
+                ) -> tuple[float, float, float, float]:
+    """Rotor thrusts T_1..4 [N] with the first-order inflow correction (module docstring).
+
+    Args:
+        params: from :func:`params_from_airframe`.
+        air: (wx, wy, wz [m/s, map], gx, gy [1/s, map]: gradient of the vertical wind,
+            k_v [N/((rad/s)(m/s))]) (core/wind.py).
+        vx, vy, vz: vehicle velocity [m/s, map]; qw..qz: attitude; p, q: body rates [rad/s].
+        speeds: Omega_1..4 [rad/s]. effectiveness: 1 - f_i.
+
+    a_i = R e3 . (v - w) + (omega x r_i)_z - (R e3)_z (g . r_i^map): rotor 1 at +x (l, 0, 0)
+    body, (omega x r_1)_z = -q l; rotor 2 at +y, +p l; rotors 3, 4 the opposite. Positive a_i
+    (the rotor climbing through the air) lowers the thrust.
+    """
+    wx, wy, wz, gx, gy, kv = air
+    b = params.thrust_coefficient
+    arm = params.arm_length
+    bzx = 2.0 * (qx * qz + qw * qy)
+    bzy = 2.0 * (qy * qz - qw * qx)
+    bzz = 1.0 - 2.0 * (qx * qx + qy * qy)
+    axial = bzx * (vx - wx) + bzy * (vy - wy) + bzz * (vz - wz)
+    # Map horizontal offsets of rotors 1 (body +x) and 2 (body +y), per unit arm.
+    g1 = gx * (1.0 - 2.0 * (qy * qy + qz * qz)) + gy * 2.0 * (qx * qy + qw * qz)
+    g2 = gx * 2.0 * (qx * qy - qw * qz) + gy * (1.0 - 2.0 * (qx * qx + qz * qz))
+    s1 = arm * (-q - bzz * g1)
+    s2 = arm * (p - bzz * g2)
+    w1, w2, w3, w4 = speeds
+    e1, e2, e3, e4 = effectiveness
+    return (e1 * max(0.0, b * w1 * w1 - kv * w1 * (axial + s1)),
+            e2 * max(0.0, b * w2 * w2 - kv * w2 * (axial + s2)),
+            e3 * max(0.0, b * w3 * w3 - kv * w3 * (axial - s1)),
+            e4 * max(0.0, b * w4 * w4 - kv * w4 * (axial - s2)))
+
+
+def _rates_air(params: DynamicsParams, air: Sequence[float], vx: float, vy: float, vz: float,
+               qw: float, qx: float, qy: float, qz: float, p: float, q: float, r: float,
+               speeds: Sequence[float], effectiveness: Sequence[float]) -> tuple[float, ...]:
+    """:func:`_rates` in wind: drag on the air velocity, thrusts from :func:`air_thrusts`."""
+    (inv_m, g, kxm, kym, kzm, cx, cy, cz, iix, iiy, iiz, jx, jy, dx, dy, dz,
+     _b, arm, k) = params
+    t1, t2, t3, t4 = air_thrusts(params, air, vx, vy, vz, qw, qx, qy, qz, p, q, speeds,
+                                 effectiveness)
+    w1, w2, w3, w4 = speeds
+    omega = w1 - w2 + w3 - w4
+    a = (t1 + t2 + t3 + t4) * inv_m
+    u_phi = arm * (t2 - t4)
+    u_theta = arm * (t3 - t1)
+    u_psi = k * (t1 + t3 - t2 - t4)
+    return (
+        a * 2.0 * (qx * qz + qw * qy) - kxm * (vx - air[0]),
+        a * 2.0 * (qy * qz - qw * qx) - kym * (vy - air[1]),
+        a * (1.0 - 2.0 * (qx * qx + qy * qy)) - g - kzm * (vz - air[2]),
+        -0.5 * (qx * p + qy * q + qz * r),
+        0.5 * (qw * p + qy * r - qz * q),
+        0.5 * (qw * q + qz * p - qx * r),
+        0.5 * (qw * r + qx * q - qy * p),
+        cx * q * r + u_phi * iix + jx * q * omega - dx * p * abs(p),
+        cy * p * r + u_theta * iiy - jy * p * omega - dy * q * abs(q),
+        cz * p * q + u_psi * iiz - dz * r * abs(r),
+    )
+
+
+def rk4_step_air(params: DynamicsParams, air: Sequence[float], x: Sequence[float], h: float,
+                 s_start: Sequence[float], s_mid: Sequence[float], s_end: Sequence[float],
+                 effectiveness: Sequence[float]) -> State:
+    """:func:`rk4_step` in wind: the rotor *speeds* at the three stage times [rad/s] are
+    given (the thrusts depend on the state through the inflow), the wind held over h."""
+    px, py, pz, vx, vy, vz, qw, qx, qy, qz, p, q, r = x
+    e = effectiveness
+    h2 = 0.5 * h
+    ax1, ay1, az1, dw1, dx1, dy1, dz1, dp1, dq1, dr1 = _rates_air(
+        params, air, vx, vy, vz, qw, qx, qy, qz, p, q, r, s_start, e)
+    vx2, vy2, vz2 = vx + h2 * ax1, vy + h2 * ay1, vz + h2 * az1
+    ax2, ay2, az2, dw2, dx2, dy2, dz2, dp2, dq2, dr2 = _rates_air(
+        params, air, vx2, vy2, vz2, qw + h2 * dw1, qx + h2 * dx1, qy + h2 * dy1,
+        qz + h2 * dz1, p + h2 * dp1, q + h2 * dq1, r + h2 * dr1, s_mid, e)
+    vx3, vy3, vz3 = vx + h2 * ax2, vy + h2 * ay2, vz + h2 * az2
+    ax3, ay3, az3, dw3, dx3, dy3, dz3, dp3, dq3, dr3 = _rates_air(
+        params, air, vx3, vy3, vz3, qw + h2 * dw2, qx + h2 * dx2, qy + h2 * dy2,
+        qz + h2 * dz2, p + h2 * dp2, q + h2 * dq2, r + h2 * dr2, s_mid, e)
+    vx4, vy4, vz4 = vx + h * ax3, vy + h * ay3, vz + h * az3
+    ax4, ay4, az4, dw4, dx4, dy4, dz4, dp4, dq4, dr4 = _rates_air(
+        params, air, vx4, vy4, vz4, qw + h * dw3, qx + h * dx3, qy + h * dy3, qz + h * dz3,
+        p + h * dp3, q + h * dq3, r + h * dr3, s_end, e)
+    h6 = h / 6.0
+    qw += h6 * (dw1 + 2.0 * (dw2 + dw3) + dw4)
+    qx += h6 * (dx1 + 2.0 * (dx2 + dx3) + dx4)
+    qy += h6 * (dy1 + 2.0 * (dy2 + dy3) + dy4)
+    qz += h6 * (dz1 + 2.0 * (dz2 + dz3) + dz4)
+    inv = 1.0 / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+    return (
+        px + h6 * (vx + 2.0 * (vx2 + vx3) + vx4),
+        py + h6 * (vy + 2.0 * (vy2 + vy3) + vy4),
+        pz + h6 * (vz + 2.0 * (vz2 + vz3) + vz4),
+        vx + h6 * (ax1 + 2.0 * (ax2 + ax3) + ax4),
+        vy + h6 * (ay1 + 2.0 * (ay2 + ay3) + ay4),
+        vz + h6 * (az1 + 2.0 * (az2 + az3) + az4),
+        qw * inv, qx * inv, qy * inv, qz * inv,
+        p + h6 * (dp1 + 2.0 * (dp2 + dp3) + dp4),
+        q + h6 * (dq1 + 2.0 * (dq2 + dq3) + dq4),
+        r + h6 * (dr1 + 2.0 * (dr2 + dr3) + dr4),
+    )
+
+
+def integrate_period_air(params, air, x, h, decay, targets, gaps, effectiveness, substeps,
+                         ground):
+    """:func:`integrate_period` in wind (``air`` as in :func:`air_thrusts`, held)."""
+    c1, c2, c3, c4 = targets
+    g1, g2, g3, g4 = gaps
+    f = decay[0]
+    s_end = (c1 + g1 * f, c2 + g2 * f, c3 + g3 * f, c4 + g4 * f)
+    for j in range(substeps):
+        f = decay[2 * j + 1]
+        s_mid = (c1 + g1 * f, c2 + g2 * f, c3 + g3 * f, c4 + g4 * f)
+        f = decay[2 * j + 2]
+        s_next = (c1 + g1 * f, c2 + g2 * f, c3 + g3 * f, c4 + g4 * f)
+        x = rk4_step_air(params, air, x, h, s_end, s_mid, s_next, effectiveness)
+        s_end = s_next
+        if x[2] <= ground:
+            return x, False
+    return x, True
+
+
 def integrate_period(params, x, h, decay, targets, gaps, effectiveness, substeps, ground):
     """``substeps`` RK4 steps of h [s] with the exact lag speeds at the stage times.
 
@@ -214,8 +347,16 @@ def integrate_period(params, x, h, decay, targets, gaps, effectiveness, substeps
 
 
 #: Functions of the step that period_integrator compiles (each calls the others by name).
-_KERNEL_NAMES = ('rotor_inputs', '_rates', 'rk4_step', 'integrate_period')
+_KERNEL_NAMES = ('rotor_inputs', '_rates', 'rk4_step', 'integrate_period', 'air_thrusts',
+                 '_rates_air', 'rk4_step_air', 'integrate_period_air')
 _compiled_period = None
+_compiled_period_air = None
+
+
+def period_integrator_air():
+    """integrate_period_air compiled like :func:`period_integrator` (or the Python one)."""
+    period_integrator()
+    return _compiled_period_air
 
 
 def period_integrator():
@@ -227,13 +368,14 @@ def period_integrator():
     IEEE float math (no fast-math), so both give the same numbers to the bit
     (test/core/test_compiled.py); the machine code is cached next to this file.
     """
-    global _compiled_period
+    global _compiled_period, _compiled_period_air
     if _compiled_period is None:
         from quadftc_ros.core import compiled
 
         jit = compiled.jit()
         if jit is None:
             _compiled_period = integrate_period
+            _compiled_period_air = integrate_period_air
         else:
             namespace = dict(globals())
             for name in _KERNEL_NAMES:
@@ -244,6 +386,7 @@ def period_integrator():
                 clone.__module__ = function.__module__
                 namespace[name] = jit(clone)
             _compiled_period = namespace['integrate_period']
+            _compiled_period_air = namespace['integrate_period_air']
     return _compiled_period
 
 
@@ -264,6 +407,12 @@ def derivative(params: DynamicsParams, x: Sequence[float], w: Sequence[float]) -
 
     """
     return (x[3], x[4], x[5], *_rates(params, *x[3:13], w))
+
+
+def derivative_air(params: DynamicsParams, air: Sequence[float], x: Sequence[float],
+                   speeds: Sequence[float], effectiveness: Sequence[float]) -> State:
+    """x_dot in wind (``air`` as in :func:`air_thrusts`, rotor speeds [rad/s])."""
+    return (x[3], x[4], x[5], *_rates_air(params, air, *x[3:13], speeds, effectiveness))
 
 
 def normalize_state(x: Sequence[float]) -> State:

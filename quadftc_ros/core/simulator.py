@@ -20,6 +20,13 @@ The check costs ~1 us per step while the vehicle is inside a cube known to be cl
 every shape (recomputed when it leaves it); only a period that can reach a shape is
 integrated substep by substep with the check.
 
+Wind and battery (docs/simulator.md, "Wind", "Battery"): a configured wind (core/wind.py,
+its own generator seeded ``[seed, 3]``) is sampled once per output step and held over it;
+the physics then runs the air-velocity model of core/dynamics.py (``*_air``). A battery
+(core/battery.py) draws the rotors' power once per step and clamps the motor targets to the
+voltage's share of Omega_max. Both off (the defaults) leave the still-air simulator as it
+was, to the bit.
+
 Size: over ~500 lines: the step that splits substeps at fault times and runs the contact
 and crash checks in the same loop.
 """
@@ -33,16 +40,21 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from quadftc_ros.core.airframe import Airframe
+from quadftc_ros.core.battery import Battery, BatteryConfig
 from quadftc_ros.core.dynamics import (
     normalize_state,
+    air_thrusts,
     params_from_airframe,
     period_integrator,
+    period_integrator_air,
     rk4_step,
+    rk4_step_air,
     rotor_inputs,
 )
 from quadftc_ros.core.motors import motor_targets, stage_decay_factors
 from quadftc_ros.core.sensors import SensorModel, SensorNoiseConfig
 from quadftc_ros.core.types import SensorSample, TouchdownReport, VehicleState
+from quadftc_ros.core.wind import WindConfig, WindField
 from quadftc_ros.core.world import OBSTACLE, Shape
 
 __all__ = ['CrashReport', 'FaultEvent', 'SimConfig', 'Simulator', 'validate_motor_loss']
@@ -102,6 +114,8 @@ class SimConfig:
         noise: sensor noise configuration.
         fault_schedule: FaultEvents applied at their exact times.
         ground_height: z of the ground plane [m, map].
+        wind: mean wind, turbulence, gusts, rotor inflow (core/wind.py); default none.
+        battery: the flight battery (core/battery.py); default off.
 
     """
 
@@ -113,6 +127,8 @@ class SimConfig:
     noise: SensorNoiseConfig = field(default_factory=SensorNoiseConfig)
     fault_schedule: list[FaultEvent] = field(default_factory=list)
     ground_height: float = 0.0
+    wind: WindConfig = field(default_factory=WindConfig)
+    battery: BatteryConfig = field(default_factory=BatteryConfig)
 
     @property
     def substeps(self) -> int:
@@ -145,6 +161,8 @@ class SimConfig:
             if not (math.isfinite(event.loss) and 0.0 <= event.loss <= 1.0):
                 raise ValueError(f'fault loss must be in [0, 1], got {event.loss}')
         self.noise.validate()
+        self.wind.validate()
+        self.battery.validate()
 
 
 def validate_motor_loss(loss: Sequence[float]) -> list[float]:
@@ -198,6 +216,9 @@ class Simulator:
         self._rng = rng if rng is not None else np.random.default_rng(config.seed)
         # Restored on reset so that every episode sees the same noise sequence.
         self._rng_state = self._rng.bit_generator.state
+        # The wind's own stream: adding a wind changes no sensor-noise draw.
+        self._wind_rng = np.random.default_rng([int(config.seed), 3])
+        self._wind_rng_state = self._wind_rng.bit_generator.state
         self._params = params_from_airframe(airframe)
         # Per shape: (shape, top z, grown bounding box x_lo, x_hi, y_lo, y_hi) [m, map].
         self._shapes: tuple[tuple[Shape, float, float, float, float, float], ...] = ()
@@ -259,6 +280,7 @@ class Simulator:
                                           self._substeps)
         self._decay_tuple = tuple(self._decay)
         self._integrate = period_integrator()
+        self._integrate_air = period_integrator_air()
         self._decay_period = math.exp(-self.airframe.motor_bandwidth * self.output_period)
         # Per axis, one period moves the body at most |v| Ts + a_max Ts^2 / 2.
         self._reach_slack = 0.5 * self._a_max * self.output_period ** 2 + CONTACT_SLACK
@@ -291,6 +313,59 @@ class Simulator:
         self._height_since_contact = math.inf  # no contact yet: the next one is a touchdown
         self._command = [s / self.airframe.motor_gain for s in self._speeds]
         self._apply_due_events(0.0)
+        self._wind_rng.bit_generator.state = self._wind_rng_state
+        self._wind: WindField | None = None
+        self._air: tuple[float, ...] | None = None
+        if cfg.wind.active:
+            self._start_wind(cfg.wind)
+        self._battery = Battery(cfg.battery) if cfg.battery.enabled else None
+        self._speed_max = self.airframe.motor_speed_max
+
+    def _start_wind(self, config: WindConfig) -> None:
+        self._wind = WindField(config, 2.0 * self.airframe.arm_length, self.output_period,
+                               self._wind_rng)
+        self._sample_wind()
+
+    def _sample_wind(self) -> None:
+        """The wind of the step that starts now (held over it), at the current altitude."""
+        altitude = self._x[2] - self.config.ground_height
+        wx, wy, wz, gx, gy = self._wind.evaluate(self.episode_time, altitude)
+        self._air = (wx, wy, wz, gx, gy, self._wind.config.rotor_inflow)
+
+    @property
+    def wind(self) -> np.ndarray:
+        """Wind velocity at the vehicle over the current step [m/s, map] (0 in still air)."""
+        return np.zeros(3) if self._air is None else np.array(self._air[0:3])
+
+    @property
+    def wind_gradient(self) -> np.ndarray:
+        """Gradient of the vertical wind across the rotor plane [1/s, map x, y]."""
+        return np.zeros(2) if self._air is None else np.array(self._air[3:5])
+
+    @property
+    def battery(self) -> Battery | None:
+        """The battery's state (None when the battery is off)."""
+        return self._battery
+
+    def set_wind(self, speed: float, direction_deg: float, turbulence: str) -> None:
+        """Change the mean wind [m/s, deg from] and turbulence; applies from the next step.
+
+        Raises:
+            ValueError: with the reason; the wind is then unchanged.
+
+        """
+        if self._wind is None:
+            base = self.config.wind
+            candidate = WindConfig(speed=float(speed), direction_deg=float(direction_deg),
+                                   turbulence=str(turbulence), speed_min=base.speed_min,
+                                   gusts=base.gusts, rotor_inflow=base.rotor_inflow)
+            candidate.validate()
+            if not candidate.active:
+                return  # still calm: nothing to start
+            self._start_wind(candidate)
+            return
+        self._wind.set_mean(speed, direction_deg, turbulence)
+        self._sample_wind()
 
     @property
     def t(self) -> float:
@@ -366,7 +441,13 @@ class Simulator:
         if not all(math.isfinite(u) for u in command):
             raise ValueError(f'motor command is not finite: {command}')
         af = self.airframe
-        targets = motor_targets(command, af.motor_gain, af.motor_speed_min, af.motor_speed_max)
+        if self._battery is not None:
+            # The step's power at its start speeds; the voltage caps what the ESC can reach.
+            power = self._battery.electrical_power(
+                af.torque_to_thrust_ratio * af.thrust_coefficient, self._speeds, self._eff)
+            self._battery.step(power, self.output_period)
+            self._speed_max = af.motor_speed_max * self._battery.speed_scale
+        targets = motor_targets(command, af.motor_gain, af.motor_speed_min, self._speed_max)
         gaps = [s - c for s, c in zip(self._speeds, targets, strict=True)]
         c1, c2, c3, c4 = targets
         g1, g2, g3, g4 = gaps
@@ -378,6 +459,7 @@ class Simulator:
         x = self._x
         ground = self.config.ground_height
         w_end = None
+        air = self._air
         t_event = self._next_event_time()
         done = False
         near = ()
@@ -390,6 +472,7 @@ class Simulator:
                                 for c, g in zip(targets, gaps, strict=True)]
                 self._command = command
                 self.step_index += 1
+                self._next_wind()
                 return
             # Also at rest: a lift-off within the period is checked from its substep on.
             near = self._near_shapes(x)
@@ -397,8 +480,14 @@ class Simulator:
             # No event in this period and in the air: the whole period in one (compiled)
             # call; it equals the loop below to the bit. A touch of the ground falls back
             # to the loop, which handles the contact.
-            x_end, done = self._integrate(params, x, h, self._decay_tuple, tuple(targets),
-                                          tuple(gaps), tuple(self._eff), n, ground)
+            if air is None:
+                x_end, done = self._integrate(params, x, h, self._decay_tuple,
+                                              tuple(targets), tuple(gaps), tuple(self._eff),
+                                              n, ground)
+            else:
+                x_end, done = self._integrate_air(params, air, x, h, self._decay_tuple,
+                                                  tuple(targets), tuple(gaps),
+                                                  tuple(self._eff), n, ground)
             if done:
                 x = x_end
         for j in range(0 if done else n):
@@ -417,6 +506,14 @@ class Simulator:
                 x = self._rk4_piece(x, targets, gaps, t_event - t_period, t_b - t_period)
                 w_end = None
                 t_event = self._next_event_time()
+            elif air is not None:
+                eff = self._eff
+                f0, f1, f2 = decay[2 * j], decay[2 * j + 1], decay[2 * j + 2]
+                x = rk4_step_air(params, air, x, h,
+                                 (c1 + g1 * f0, c2 + g2 * f0, c3 + g3 * f0, c4 + g4 * f0),
+                                 (c1 + g1 * f1, c2 + g2 * f1, c3 + g3 * f1, c4 + g4 * f1),
+                                 (c1 + g1 * f2, c2 + g2 * f2, c3 + g3 * f2, c4 + g4 * f2),
+                                 eff)
             else:
                 # Exact lag speeds c + (Omega0 - c) exp(-w0 tau) at the stage times.
                 eff = self._eff
@@ -447,19 +544,31 @@ class Simulator:
         self._speeds = [c + g * self._decay_period for c, g in zip(targets, gaps, strict=True)]
         self._command = command
         self.step_index += 1
+        self._next_wind()
+
+    def _next_wind(self) -> None:
+        """Advance the turbulence one step and sample the wind of the step now current."""
+        if self._wind is not None:
+            self._wind.advance(self._x[2] - self.config.ground_height)
+            self._sample_wind()
 
     def _rk4_piece(self, x, targets, gaps, tau_a: float, tau_b: float):
         """RK4 from tau_a to tau_b [s after the period start] with exact lag inputs."""
         w0 = self.airframe.motor_bandwidth
 
-        def inputs(tau: float):
+        def speeds(tau: float):
             f = math.exp(-w0 * tau)
-            speeds = [c + g * f for c, g in zip(targets, gaps, strict=True)]
-            return rotor_inputs(self._params, speeds, self._eff)
+            return tuple(c + g * f for c, g in zip(targets, gaps, strict=True))
+
+        def inputs(tau: float):
+            return rotor_inputs(self._params, speeds(tau), self._eff)
 
         h = tau_b - tau_a
         if h <= 0.0:
             return x
+        if self._air is not None:
+            return rk4_step_air(self._params, self._air, x, h, speeds(tau_a),
+                                speeds(tau_a + 0.5 * h), speeds(tau_b), tuple(self._eff))
         return rk4_step(self._params, x, h, inputs(tau_a), inputs(tau_a + 0.5 * h),
                         inputs(tau_b))
 
@@ -585,9 +694,14 @@ class Simulator:
             g = self.airframe.gravity
             return (g * bx[2], g * by[2], g * bz[2])
         kx, ky, kz = self.airframe.translational_drag
-        fx, fy, fz = kx * x[3], ky * x[4], kz * x[5]
         inv_m = 1.0 / self.airframe.mass
-        u_z = rotor_inputs(self._params, self._speeds, self._eff)[0]
+        air = self._air
+        if air is None:
+            fx, fy, fz = kx * x[3], ky * x[4], kz * x[5]
+            u_z = rotor_inputs(self._params, self._speeds, self._eff)[0]
+        else:
+            fx, fy, fz = kx * (x[3] - air[0]), ky * (x[4] - air[1]), kz * (x[5] - air[2])
+            u_z = sum(air_thrusts(self._params, air, *x[3:12], self._speeds, self._eff))
         return (-(bx[0] * fx + bx[1] * fy + bx[2] * fz) * inv_m,
                 -(by[0] * fx + by[1] * fy + by[2] * fz) * inv_m,
                 (u_z - (bz[0] * fx + bz[1] * fy + bz[2] * fz)) * inv_m)

@@ -58,7 +58,8 @@ import numpy as np
 from scipy.linalg import expm, solve_continuous_lyapunov
 
 __all__ = ['INTENSITIES', 'W20_KNOTS', 'KNOT', 'FOOT', 'Gust', 'WindConfig', 'WindField',
-           'low_altitude_scales', 'low_altitude_sigmas', 'downwind_unit', 'gust_velocity']
+           'low_altitude_scales', 'low_altitude_sigmas', 'downwind_unit', 'gust_velocity',
+           'inflow_coefficient', 'S500_ROTOR_INFLOW']
 
 #: [m/s] per knot and [m] per foot (exact definitions).
 KNOT = 1852.0 / 3600.0
@@ -140,6 +141,39 @@ class WindConfig:
                              f'{self.rotor_inflow}')
         for gust in self.gusts:
             gust.validate()
+
+
+def inflow_coefficient(hover_thrust: float, hover_speed: float, radius: float,
+                       solidity: float, lift_slope: float, air_density: float = 1.225
+                       ) -> float:
+    """k_v of T = b Omega^2 - k_v Omega V_c [N/((rad/s)(m/s))], BEMT linearised at hover.
+
+    Blade element (Leishman, Principles of Helicopter Aerodynamics, 2nd ed. 2006, Eq 3.57
+    with uniform inflow): T = b Omega^2 - c Omega (V_c + v_i), c = rho A R sigma a / 4;
+    momentum theory: T = 2 rho A (V_c + v_i) v_i. Linearising both at hover (V_c = 0,
+    v_i = v_h = sqrt(T / (2 rho A))) and eliminating dv_i:
+    dT/dV_c = -(c Omega / 2) / (1 + c Omega / (4 rho A v_h)), and k_v = -dT/dV_c / Omega.
+
+    Args:
+        hover_thrust: T per rotor at hover [N]. hover_speed: Omega at hover [rad/s].
+        radius: rotor radius R [m]. solidity: sigma = N c / (pi R) [-].
+        lift_slope: blade section lift slope a [1/rad]. air_density: rho [kg/m^3].
+
+    """
+    area = math.pi * radius * radius
+    v_h = math.sqrt(hover_thrust / (2.0 * air_density * area))
+    c_omega = air_density * area * radius * solidity * lift_slope / 4.0 * hover_speed
+    slope = 0.5 * c_omega / (1.0 + c_omega / (4.0 * air_density * area * v_h))
+    return slope / hover_speed
+
+
+#: k_v of the S500's 11-inch two-blade propeller at hover (3.924 N, 325.3 rad/s):
+#: R = 0.1397 m, chord about 20 mm (sigma = 2 c / (pi R) = 0.091), a = 5.7 /rad (thin
+#: airfoil with a 3D reduction), rho = 1.225: 5.3e-4 N/((rad/s)(m/s)), i.e. a rotor climbing
+#: at 1 m/s through the air loses 4.4 % of its hover thrust. Blade geometry assumed, not
+#: measured (docs/simulator.md).
+S500_ROTOR_INFLOW = round(inflow_coefficient(3.924, 325.3, 0.1397, 2 * 0.020 / (math.pi * 0.1397),
+                                             5.7), 6)
 
 
 def _clamped_feet(altitude: float) -> float:

@@ -1,6 +1,7 @@
 # Parameters of the `sim` node (quadftc_ros/nodes/sim_params.py describes each one; units in
 # the key names' descriptions: `ros2 param describe /sim NAME`). Live: paused,
-# end_time, motor_loss, step_timeout, republish_period, status_period; mode and
+# end_time, motor_loss, step_timeout, republish_period, status_period, wind_speed,
+# wind_direction_deg, turbulence; mode and
 # output_rate_hz are read-only; the rest apply at /sim/reset (docs/parameters.md).
 /sim:
   ros__parameters:
@@ -38,3 +39,17 @@
     camera_height: 120           # [px]
     camera_fov_deg: 90.0         # [deg] horizontal
     camera_noise_std: 4.0        # [grey levels]
+    # Wind (core/wind.py, docs/simulator.md "Wind"). Live: wind_speed, wind_direction_deg,
+    # turbulence; the rest at /sim/reset. All off: the still-air simulator, to the bit.
+    wind_speed: 0.0              # [m/s] mean wind
+    wind_direction_deg: 0.0      # [deg] where it blows from, clockwise from north (map +y)
+    turbulence: none             # none | light | moderate | severe (MIL-HDBK-1797 Dryden)
+    turbulence_speed_min: 2.0    # [m/s] floor of the frozen-turbulence transport speed
+    rotor_inflow: 0.0            # [N/((rad/s)(m/s))] k_v; 5.29e-4 = the S500 estimate
+    gust_times: [-1.0]           # [s since reset] 1-cosine gusts; < 0 = unused placeholder
+    gust_amplitudes: [0.0]       # [m/s] peak
+    gust_durations: [1.0]        # [s] rise and fall
+    gust_directions_deg: [0.0]   # [deg] where each blows from
+    battery_enabled: false       # core/battery.py: 4S pack whose sag caps the rotor speed
+    battery_capacity_ah: 5.0     # [A h]
+    battery_initial_soc: 1.0     # [-]

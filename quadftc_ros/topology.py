@@ -33,6 +33,7 @@ _SIM = ('sim', 'replay')
 SINGLE_WRITERS: dict[str, tuple[str, ...]] = {
     '/sim/imu': _SIM, '/sim/position': _SIM, '/sim/velocity': _SIM,
     '/sim/motor_speeds': _SIM, '/sim/ground_truth': _SIM, '/sim/episode': _SIM,
+    '/sim/wind': _SIM,
     '/ekf/odom': ('ekf', 'replay'),
     '/fdi/status': ('fdi', 'replay'),
     '/control/wrench': ('rate_controller', 'replay'),

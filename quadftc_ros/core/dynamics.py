@@ -42,7 +42,8 @@ from quadftc_ros.core.airframe import Airframe
 
 __all__ = ['STATE_SIZE', 'DynamicsParams', 'params_from_airframe', 'rotor_inputs',
            'derivative', 'rk4_step', 'normalize_state', 'integrate_period',
-           'period_integrator', 'period_integrator_air', 'air_thrusts', 'rk4_step_air', 'integrate_period_air',
+           'period_integrator', 'period_integrator_air', 'air_thrusts', 'rk4_step_air',
+           'integrate_period_air',
            'derivative_air']
 
 #: Length of the flat state tuple.
@@ -201,12 +202,16 @@ def air_thrusts(params: DynamicsParams, air: Sequence[float], vx: float, vy: flo
         params: from :func:`params_from_airframe`.
         air: (wx, wy, wz [m/s, map], gx, gy [1/s, map]: gradient of the vertical wind,
             k_v [N/((rad/s)(m/s))]) (core/wind.py).
-        vx, vy, vz: vehicle velocity [m/s, map]; qw..qz: attitude; p, q: body rates [rad/s].
-        speeds: Omega_1..4 [rad/s]. effectiveness: 1 - f_i.
+        vx: vehicle velocity [m/s, map x]; vy, vz likewise.
+        qw: attitude quaternion [w, x, y, z] body FLU -> map; qx, qy, qz likewise.
+        p: roll rate [rad/s, FLU]; q: pitch rate.
+        speeds: Omega_1..4 [rad/s].
+        effectiveness: 1 - f_i per rotor [-].
 
     a_i = R e3 . (v - w) + (omega x r_i)_z - (R e3)_z (g . r_i^map): rotor 1 at +x (l, 0, 0)
     body, (omega x r_1)_z = -q l; rotor 2 at +y, +p l; rotors 3, 4 the opposite. Positive a_i
     (the rotor climbing through the air) lowers the thrust.
+
     """
     wx, wy, wz, gx, gy, kv = air
     b = params.thrust_coefficient
@@ -259,8 +264,11 @@ def _rates_air(params: DynamicsParams, air: Sequence[float], vx: float, vy: floa
 def rk4_step_air(params: DynamicsParams, air: Sequence[float], x: Sequence[float], h: float,
                  s_start: Sequence[float], s_mid: Sequence[float], s_end: Sequence[float],
                  effectiveness: Sequence[float]) -> State:
-    """:func:`rk4_step` in wind: the rotor *speeds* at the three stage times [rad/s] are
-    given (the thrusts depend on the state through the inflow), the wind held over h."""
+    """:func:`rk4_step` in wind, the wind held over h.
+
+    The rotor *speeds* at the three stage times [rad/s] are given, not the inputs: the
+    thrusts depend on the state through the inflow.
+    """
     px, py, pz, vx, vy, vz, qw, qx, qy, qz, p, q, r = x
     e = effectiveness
     h2 = 0.5 * h

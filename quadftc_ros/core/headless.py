@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from quadftc_ros.core.airframe import Airframe, load_airframe
+from quadftc_ros.core.battery import BatteryConfig
 from quadftc_ros.core.camera import CameraConfig, DownwardCamera
 from quadftc_ros.core.closed_loop import ClosedLoop, ClosedLoopLog, rms
 from quadftc_ros.core.ekf import EkfConfig, Estimator
@@ -43,10 +44,12 @@ from quadftc_ros.core.sensors import SensorNoiseConfig
 from quadftc_ros.core.simulator import FaultEvent, SimConfig, Simulator
 from quadftc_ros.core.supervisor import LANDED, Supervisor, SupervisorConfig
 from quadftc_ros.core.types import EstimatedState, FaultEstimate, Setpoint
+from quadftc_ros.core.wind import Gust, WindConfig
 from quadftc_ros.core.world import World, load_world
 
 __all__ = ['HeadlessScenario', 'HeadlessRun', 'Outcome', 'OUTCOME_FIELDS', 'build_headless',
            'run_headless', 'sim_config_from_values', 'camera_from_values',
+           'wind_config_from_values', 'battery_config_from_values',
            'PERSON_STANDOFF_M']
 
 #: A touchdown closer than body radius + this to a person is a violation [m]
@@ -170,6 +173,8 @@ def sim_config_from_values(values: Mapping[str, Any], ground_z: float = 0.0) -> 
         altitude_std=float(values['altitude_noise_std']),
         velocity_std=float(values['velocity_noise_std']))
     config = SimConfig(
+        wind=wind_config_from_values(values),
+        battery=battery_config_from_values(values),
         physics_rate_hz=float(values['physics_rate_hz']),
         output_rate_hz=float(values['output_rate_hz']),
         initial_position=tuple(float(v) for v in values['initial_position']),
@@ -177,6 +182,40 @@ def sim_config_from_values(values: Mapping[str, Any], ground_z: float = 0.0) -> 
         fault_schedule=schedule, ground_height=float(ground_z))
     config.validate()
     return config
+
+
+def wind_config_from_values(values: Mapping[str, Any]) -> WindConfig:
+    """The sim's wind parameters -> WindConfig (absent keys: no wind, an older table).
+
+    Raises:
+        ValueError: unequal gust arrays or an invalid wind (WindConfig.validate).
+
+    """
+    times = [float(v) for v in values.get('gust_times', [-1.0])]
+    arrays = [[float(v) for v in values.get(k, default)] for k, default in (
+        ('gust_amplitudes', [0.0]), ('gust_durations', [1.0]), ('gust_directions_deg', [0.0]))]
+    if not all(len(a) == len(times) for a in arrays):
+        raise ValueError('gust_times, gust_amplitudes, gust_durations and gust_directions_deg '
+                         'must have equal lengths, got '
+                         f'{[len(times)] + [len(a) for a in arrays]}')
+    gusts = tuple(Gust(t=t, amplitude=a, duration=d, direction_deg=g)
+                  for t, a, d, g in zip(times, *arrays, strict=True) if t >= 0.0)
+    wind = WindConfig(speed=float(values.get('wind_speed', 0.0)),
+                      direction_deg=float(values.get('wind_direction_deg', 0.0)),
+                      turbulence=str(values.get('turbulence', 'none')),
+                      speed_min=float(values.get('turbulence_speed_min', 2.0)),
+                      gusts=gusts, rotor_inflow=float(values.get('rotor_inflow', 0.0)))
+    wind.validate()
+    return wind
+
+
+def battery_config_from_values(values: Mapping[str, Any]) -> BatteryConfig:
+    """The sim's battery parameters -> BatteryConfig (absent keys: the battery off)."""
+    battery = BatteryConfig(enabled=bool(values.get('battery_enabled', False)),
+                            capacity_ah=float(values.get('battery_capacity_ah', 5.0)),
+                            initial_soc=float(values.get('battery_initial_soc', 1.0)))
+    battery.validate()
+    return battery
 
 
 def camera_from_values(values: Mapping[str, Any], world: World) -> DownwardCamera | None:

@@ -42,7 +42,8 @@ from quadftc_ros.core.sensors import SensorNoiseConfig
 from quadftc_ros.core.world import World, load_world
 
 __all__ = ['DESIGN_LOSS', 'RECOVERY_FACTOR', 'TORQUE_HEADROOM', 'NOISE_FACTOR',
-           'ALTITUDE_CEILING_M', 'POSITION_SEPARATION', 'CASCADE_DAMPING', 'LimitContext',
+           'ALTITUDE_CEILING_M', 'POSITION_SEPARATION', 'CASCADE_DAMPING', 'WIND_SPEED_MAX',
+           'LimitContext',
            'Bound', 'RULES',
            'TABLE_RULES', 'default_context', 'context_for', 'torque_envelope',
            'loss_torque', 'max_thrust_ratio', 'max_angular_accel', 'max_vertical_accel',
@@ -300,6 +301,10 @@ _R = 'within 1/3..3 x the sensor model sigma (config/sim.yaml): mean NIS within 
 _Q = ('at least the NEES-tuned value (config/ekf.yaml) / 3, at most what the airframe can '
       'physically produce (rotor envelope)')
 
+#: [m/s] Wind speeds beyond the severe W20 of MIL-HDBK-1797 (45 kt) leave the scope of the
+#: turbulence model (core/wind.py) and the S500's envelope.
+WIND_SPEED_MAX = 45.0 * 1852.0 / 3600.0
+
 #: Rule name (``ParamSpec.limit``) -> its bound.
 RULES: dict[str, Bound] = {
     'torque_limit': Bound(_torque, f'at least {RECOVERY_FACTOR:g} x the torque of a '
@@ -328,6 +333,10 @@ RULES: dict[str, Bound] = {
     'attitude_gain': Bound(_attitude_gain, 'K x the rate loop tau_m <= 1 per axis (cascade '
                            'tau_m s^2 + s + K, damping >= 0.5; config/rate_controller.yaml)',
                            '1/s'),
+    'wind_speed': Bound(lambda c: ([0.0], [WIND_SPEED_MAX]),
+                        f'at most the severe W20 of MIL-HDBK-1797 (45 kt = '
+                        f'{WIND_SPEED_MAX:.2f} m/s): beyond it the low-altitude turbulence '
+                        'model and the airframe are out of scope', 'm/s'),
     'waypoints': Bound(_waypoints, f"x, y inside the world's ground extent; z from the ground "
                        f'to {ALTITUDE_CEILING_M:g} m above it (small-UAS ceiling)', 'm'),
 }

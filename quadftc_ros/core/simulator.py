@@ -42,8 +42,8 @@ import numpy as np
 from quadftc_ros.core.airframe import Airframe
 from quadftc_ros.core.battery import Battery, BatteryConfig
 from quadftc_ros.core.dynamics import (
-    normalize_state,
     air_thrusts,
+    normalize_state,
     params_from_airframe,
     period_integrator,
     period_integrator_air,
@@ -336,6 +336,11 @@ class Simulator:
     def wind(self) -> np.ndarray:
         """Wind velocity at the vehicle over the current step [m/s, map] (0 in still air)."""
         return np.zeros(3) if self._air is None else np.array(self._air[0:3])
+
+    @property
+    def wind_active(self) -> bool:
+        """True while a wind model runs (configured, or set live)."""
+        return self._air is not None
 
     @property
     def wind_gradient(self) -> np.ndarray:

@@ -77,7 +77,8 @@ _NOISE_INTENSITY = math.pi
 @dataclass(frozen=True)
 class Gust:
     """One 1-cosine gust: from ``t`` [s since reset] over ``duration`` [s], peak ``amplitude``
-    [m/s] at its middle, blowing from ``direction_deg`` [deg clockwise from north, map]."""
+    [m/s] at its middle, blowing from ``direction_deg`` [deg clockwise from north, map].
+    """
 
     t: float
     amplitude: float
@@ -380,7 +381,8 @@ class WindField:
 
     def advance(self, altitude: float) -> None:
         """One output step of the turbulence filters (one draw of 7 normals; the exact step
-        covariance has full rank). Nothing is drawn without turbulence."""
+        covariance has full rank). Nothing is drawn without turbulence.
+        """
         if self.config.turbulence == 'none' or self._fresh:
             return
         f, lower = self._model(altitude)[0:2]

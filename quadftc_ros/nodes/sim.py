@@ -29,6 +29,7 @@ from quadftc_ros.nodes.sim_outputs import SimOutputs
 from quadftc_ros.nodes.sim_params import (
     LIVE_PARAMETERS,
     SIM_PARAMETERS,
+    WIND_PARAMETERS,
     camera_from_parameters,
     check_sim_parameters,
     sim_config_from_parameters,
@@ -179,6 +180,11 @@ class SimNode(Node):
             self._airframe = airframe
         if 'motor_loss' in changes:
             session.simulator.set_motor_loss(list(changes['motor_loss']))
+        if set(WIND_PARAMETERS) & changes.keys():
+            # Checked whole above (the candidate's WindConfig): this cannot raise.
+            session.simulator.set_wind(candidate['wind_speed'],
+                                       candidate['wind_direction_deg'],
+                                       candidate['turbulence'])
         if 'step_timeout' in changes:
             session.set_step_timeout(changes['step_timeout'])
         if 'end_time' in changes and session.set_end_time(changes['end_time']):

@@ -28,6 +28,7 @@ from quadftc_ros.core.camera import DownwardCamera
 from quadftc_ros.core.sim_session import SimSession
 from quadftc_ros.nodes import msgs as conv
 from quadftc_ros.nodes.common import LATCHED_QOS, OUTPUT_QOS, RELIABLE_QOS
+from quadftc_ros.nodes.msgs.wind import wind_to_msg
 
 __all__ = ['SimOutputs', 'CAMERA_QOS']
 
@@ -59,6 +60,7 @@ class SimOutputs:
         self._episode = pub(UInt32, '/sim/episode', LATCHED_QOS)
         self._image = pub(Image, '/sim/camera/image', CAMERA_QOS)
         self._info = pub(CameraInfo, '/sim/camera/camera_info', CAMERA_QOS)
+        self._wind = pub(Vector3Stamped, '/sim/wind', OUTPUT_QOS)
         self._messages: wire.SimOutputEncoder | None = None
         self._sent: list[tuple[Any, Any]] = []
         self._status_msg: DiagnosticArray | None = None
@@ -103,6 +105,11 @@ class SimOutputs:
         # Sensors first: the next step's critical path (sim -> ekf -> ...) starts with them.
         for publisher, msg in sent:
             publisher.publish(msg)
+        if sim.wind_active:
+            # The wind over this step, ground truth; in still air nothing (no cost, the
+            # still-air graph's traffic unchanged).
+            sent.append((self._wind, wind_to_msg(t, sim.wind)))
+            self._wind.publish(sent[-1][1])
         self._sent = sent
         self.step_published = True
         period_steps = max(1, round(status_period / sim.output_period))

@@ -17,7 +17,7 @@ from quadftc_ros.core.simulator import validate_motor_loss
 from quadftc_ros.core.world import World, load_world
 from quadftc_ros.nodes.common import ParamSpec
 
-__all__ = ['SIM_PARAMETERS', 'LIVE_PARAMETERS', 'sim_config_from_parameters',
+__all__ = ['SIM_PARAMETERS', 'LIVE_PARAMETERS', 'WIND_PARAMETERS', 'sim_config_from_parameters',
            'camera_from_parameters', 'check_sim_parameters']
 
 S = ParamSpec
@@ -72,11 +72,38 @@ SIM_PARAMETERS = (
     S('camera_height', 120, 'image height [pixels]', 8, 4096),
     S('camera_fov_deg', 90.0, 'horizontal field of view [deg]', 10.0, 170.0),
     S('camera_noise_std', 4.0, 'image noise [grey levels]', 0.0, 100.0),
+    # Wind (core/wind.py, docs/simulator.md "Wind"); the first three live like motor_loss.
+    S('wind_speed', 0.0, 'mean wind speed [m/s]; applied from the next step', 0.0, 50.0,
+      limit='wind_speed'),
+    S('wind_direction_deg', 0.0, 'where the mean wind blows from [deg clockwise from north '
+      '(map +y)]; applied from the next step', -360.0, 360.0),
+    S('turbulence', 'none', 'Dryden turbulence of MIL-HDBK-1797 at low altitude (W20 15 / '
+      '30 / 45 kt); applied from the next step',
+      choices=('none', 'light', 'moderate', 'severe')),
+    S('turbulence_speed_min', 2.0, 'floor of the speed the frozen turbulence passes the '
+      'vehicle at [m/s] (the mean wind speed above it)', 0.1, 50.0),
+    S('rotor_inflow', 0.0, 'first-order inflow coefficient k_v of each rotor, T = b W^2 - '
+      'k_v W v_axial [N/((rad/s)(m/s))]; 0 = the paper\'s T = b W^2, 5.29e-4 = the S500 '
+      'estimate (docs/simulator.md)', 0.0, 0.01),
+    S('gust_times', [-1.0], 'scheduled 1-cosine gust start times [s since reset]; entries '
+      '< 0 are unused placeholders'),
+    S('gust_amplitudes', [0.0], 'gust peak speeds [m/s], parallel to gust_times', 0.0, 50.0,
+      limit='wind_speed'),
+    S('gust_durations', [1.0], 'gust durations [s] (rise and fall), parallel to gust_times',
+      0.01, 600.0),
+    S('gust_directions_deg', [0.0], 'where each gust blows from [deg clockwise from north], '
+      'parallel to gust_times', -360.0, 360.0),
+    S('battery_enabled', False, 'model the 4S battery (core/battery.py): its sag lowers the '
+      'reachable rotor speed'),
+    S('battery_capacity_ah', 5.0, 'battery capacity [A h]', 0.01, 1000.0),
+    S('battery_initial_soc', 1.0, 'battery state of charge at reset [-]', 0.0, 1.0),
 )
 
 #: Parameters applied at once; every other one takes effect at the next /sim/reset.
 LIVE_PARAMETERS = ('paused', 'end_time', 'motor_loss', 'step_timeout', 'republish_period',
-                   'status_period')
+                   'status_period', 'wind_speed', 'wind_direction_deg', 'turbulence')
+#: The live wind parameters (Simulator.set_wind).
+WIND_PARAMETERS = ('wind_speed', 'wind_direction_deg', 'turbulence')
 
 
 # The mapping from parameter values to the simulator's and camera's configs is the headless

@@ -76,8 +76,10 @@ _NOISE_INTENSITY = math.pi
 
 @dataclass(frozen=True)
 class Gust:
-    """One 1-cosine gust: from ``t`` [s since reset] over ``duration`` [s], peak ``amplitude``
-    [m/s] at its middle, blowing from ``direction_deg`` [deg clockwise from north, map].
+    """One 1-cosine gust (times [s since reset], speeds [m/s], directions [deg from, map]).
+
+    From ``t`` over ``duration``, peak ``amplitude`` at its middle, blowing from
+    ``direction_deg`` clockwise from north.
     """
 
     t: float
@@ -149,16 +151,19 @@ def inflow_coefficient(hover_thrust: float, hover_speed: float, radius: float,
                        ) -> float:
     """k_v of T = b Omega^2 - k_v Omega V_c [N/((rad/s)(m/s))], BEMT linearised at hover.
 
-    Blade element (Leishman, Principles of Helicopter Aerodynamics, 2nd ed. 2006, Eq 3.57
-    with uniform inflow): T = b Omega^2 - c Omega (V_c + v_i), c = rho A R sigma a / 4;
+    Blade element theory with uniform inflow (Leishman, Principles of Helicopter
+    Aerodynamics, 2nd ed. 2006, ch. 3): T = b Omega^2 - c Omega (V_c + v_i), c = rho A R sigma a / 4;
     momentum theory: T = 2 rho A (V_c + v_i) v_i. Linearising both at hover (V_c = 0,
     v_i = v_h = sqrt(T / (2 rho A))) and eliminating dv_i:
     dT/dV_c = -(c Omega / 2) / (1 + c Omega / (4 rho A v_h)), and k_v = -dT/dV_c / Omega.
 
     Args:
-        hover_thrust: T per rotor at hover [N]. hover_speed: Omega at hover [rad/s].
-        radius: rotor radius R [m]. solidity: sigma = N c / (pi R) [-].
-        lift_slope: blade section lift slope a [1/rad]. air_density: rho [kg/m^3].
+        hover_thrust: T per rotor at hover [N].
+        hover_speed: Omega at hover [rad/s].
+        radius: rotor radius R [m].
+        solidity: sigma = N c / (pi R) [-].
+        lift_slope: blade section lift slope a [1/rad].
+        air_density: rho [kg/m^3].
 
     """
     area = math.pi * radius * radius
@@ -380,8 +385,9 @@ class WindField:
         return self.wind
 
     def advance(self, altitude: float) -> None:
-        """One output step of the turbulence filters (one draw of 7 normals; the exact step
-        covariance has full rank). Nothing is drawn without turbulence.
+        """One output step of the turbulence filters; nothing is drawn without turbulence.
+
+        One draw of 7 normals: the exact step covariance has full rank.
         """
         if self.config.turbulence == 'none' or self._fresh:
             return

@@ -202,9 +202,15 @@ def air_thrusts(params: DynamicsParams, air: Sequence[float], vx: float, vy: flo
         params: from :func:`params_from_airframe`.
         air: (wx, wy, wz [m/s, map], gx, gy [1/s, map]: gradient of the vertical wind,
             k_v [N/((rad/s)(m/s))]) (core/wind.py).
-        vx: vehicle velocity [m/s, map x]; vy, vz likewise.
-        qw: attitude quaternion [w, x, y, z] body FLU -> map; qx, qy, qz likewise.
-        p: roll rate [rad/s, FLU]; q: pitch rate.
+        vx: vehicle velocity, map x [m/s].
+        vy: map y [m/s].
+        vz: map z [m/s].
+        qw: attitude quaternion body FLU -> map, w [-].
+        qx: quaternion x.
+        qy: quaternion y.
+        qz: quaternion z.
+        p: roll rate [rad/s, FLU].
+        q: pitch rate [rad/s, FLU].
         speeds: Omega_1..4 [rad/s].
         effectiveness: 1 - f_i per rotor [-].
 

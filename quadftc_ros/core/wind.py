@@ -152,7 +152,8 @@ def inflow_coefficient(hover_thrust: float, hover_speed: float, radius: float,
     """k_v of T = b Omega^2 - k_v Omega V_c [N/((rad/s)(m/s))], BEMT linearised at hover.
 
     Blade element theory with uniform inflow (Leishman, Principles of Helicopter
-    Aerodynamics, 2nd ed. 2006, ch. 3): T = b Omega^2 - c Omega (V_c + v_i), c = rho A R sigma a / 4;
+    Aerodynamics, 2nd ed. 2006, ch. 3): T = b Omega^2 - c Omega (V_c + v_i),
+    c = rho A R sigma a / 4;
     momentum theory: T = 2 rho A (V_c + v_i) v_i. Linearising both at hover (V_c = 0,
     v_i = v_h = sqrt(T / (2 rho A))) and eliminating dv_i:
     dT/dV_c = -(c Omega / 2) / (1 + c Omega / (4 rho A v_h)), and k_v = -dT/dV_c / Omega.

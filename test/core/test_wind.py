@@ -1,4 +1,4 @@
-"""core/wind.py: Dryden turbulence (MIL-HDBK-1797 low altitude), gusts, mean wind; the sim in wind."""
+"""core/wind.py: Dryden turbulence (MIL-HDBK-1797 low altitude), gusts, mean wind; sim in wind."""
 
 from __future__ import annotations
 

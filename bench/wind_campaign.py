@@ -150,7 +150,9 @@ def fly(flight: Flight) -> dict:
             thr = detector.last_threshold
             res = detector.last_residual
             if thr is not None and res is not None and np.all(np.isfinite(res)):
-                residual_ratio = max(residual_ratio, float(np.max(np.abs(res[:2]) / thr)))
+                # The residual as tested: less the disturbance the detector had learnt.
+                tested = res[:2] - detector.disturbance_bias
+                residual_ratio = max(residual_ratio, float(np.max(np.abs(tested) / thr)))
             if fault.any_detected:
                 flagged = np.flatnonzero(fault.detected)
                 motor = int(flagged[np.argmin(fault.detected_at[flagged])])

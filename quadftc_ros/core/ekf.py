@@ -30,6 +30,17 @@ Design (docs/estimation.md has the derivation and the choice of Q and R):
   takes the new acceleration. Outside such events the gyro is weighted by the model and
   the estimate is far smoother than the raw gyro.
 
+* Turbulence-adaptive disturbance walk (docs/fdi.md, "In wind"): the one-step residual of
+  the estimate's own roll and pitch rates against the model, r = dw - Ts I^-1 (tau - w x Iw),
+  has a running mean and a running variance V (``turbulence_samples``). Turbulence makes
+  the torque a rough random process whose increments per step are what V measures above
+  the still-air noise floor: the walk variance of d_p, d_q is raised by
+  max(0, V - floor^2) / Ts^3 (the walk whose one-step increment Ts q Ts^2 gives that rate
+  variance), so the filter follows the disturbance instead of lagging it and snapping to
+  the gyro through the onset gate (one-sample rate jumps a fault detector takes for a
+  loss). In still air V stays below ``turbulence_floor_std``^2 and Q is the configured
+  one, to the bit.
+
 * Horizontal filter (filterpy's ``KalmanFilter`` update, the same ``ekf_update``), 6 states
   ``[x, vx, bx, y, vy, by]`` [m, m/s, m/s^2, map]: driven by the thrust direction (Eq 1,
   nominal, from the attitude filter), b the acceleration bias, corrected by GNSS position
@@ -111,6 +122,9 @@ class EkfConfig:
         initial_angle_std, initial_rate_std, initial_position_std, initial_velocity_std,
         initial_disturbance_std: initial covariance [rad, rad/s, m, m/s, rad/s^2].
         max_blind_steps: steps without any gyro sample after which the output is invalid.
+        turbulence_floor_std: still-air level of the rates' one-step model residual
+            [rad/s per step]; above it the disturbance walk grows (module docstring).
+        turbulence_samples: time constant of its running variance [steps].
 
     """
 
@@ -136,6 +150,8 @@ class EkfConfig:
     initial_velocity_std: float = 0.2
     initial_disturbance_std: float = 0.5
     max_blind_steps: int = 10
+    turbulence_floor_std: float = math.radians(0.1)
+    turbulence_samples: int = 100
 
     def __post_init__(self) -> None:
         for item in fields(self):
@@ -150,7 +166,8 @@ class EkfConfig:
         unknown = set(raw) - names
         if unknown:
             raise ValueError(f'unknown EkfConfig keys: {sorted(unknown)}')
-        return cls(**{key: (int(v) if key == 'max_blind_steps' else float(v))
+        return cls(**{key: (int(v) if key in ('max_blind_steps', 'turbulence_samples')
+                            else float(v))
                       for key, v in raw.items()})
 
 
@@ -352,6 +369,56 @@ class Estimator:
         self._hor.x = np.zeros((6, 1))
         self._hor.P = np.diag([cfg.initial_position_std**2, cfg.initial_velocity_std**2,
                                cfg.initial_disturbance_std**2] * 2)
+        # Turbulence statistics of the roll/pitch rate residual (module docstring).
+        self._turb_rates: np.ndarray | None = None
+        self._turb_bias = np.zeros(2)
+        self._turb_var = np.zeros(2)
+        self._turb_count = 0
+        self._turb_walk: np.ndarray | None = None  # extra walk variance [(rad/s^2)^2/s]
+
+    @property
+    def turbulence_walk(self) -> np.ndarray:
+        """Extra walk variance of d_p, d_q now in use [(rad/s^2)^2 / s] (0: still air)."""
+        return np.zeros(2) if self._turb_walk is None else self._turb_walk.copy()
+
+    def _track_turbulence(self, dt: float, torque: np.ndarray, rates: np.ndarray) -> None:
+        """Update the rate residual's statistics and the walk it asks for (docstring).
+
+        Args:
+            dt: the step [s].
+            torque: mean roll, pitch torque of the step's measured rotor speeds [N m].
+            rates: the new estimate's body rates [rad/s, FLU].
+
+        """
+        previous, self._turb_rates = self._turb_rates, rates
+        if previous is None or not np.all(np.isfinite(rates)):
+            return
+        cfg = self._config
+        ixx, iyy, izz = self._inertia_list
+        p, q, r = previous.tolist()
+        gyroscopic = np.array([(iyy - izz) * q * r / ixx, (izz - ixx) * p * r / iyy])
+        residual = rates[:2] - previous[:2] - dt * (torque / self._inertia[:2] + gyroscopic)
+        self._turb_count += 1
+        n = self._turb_count
+        left = residual - self._turb_bias
+        self._turb_bias = self._turb_bias + left / min(n, 3)
+        self._turb_var = self._turb_var + (left * left - self._turb_var) / \
+            min(n, cfg.turbulence_samples)
+        excess = self._turb_var - cfg.turbulence_floor_std**2
+        if n >= 10 and float(np.max(excess)) > 0.0:
+            self._turb_walk = np.maximum(excess, 0.0) / dt**3
+        else:
+            self._turb_walk = None
+
+    def _model_for(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """(F, Q) of the attitude filter with the turbulence walk added (if any)."""
+        F, Q = self._attitude_model(dt)
+        if self._turb_walk is None:
+            return F, Q
+        Q = Q.copy()
+        Q[_DIST[0], _DIST[0]] += float(self._turb_walk[0]) * dt
+        Q[_DIST[1], _DIST[1]] += float(self._turb_walk[1]) * dt
+        return F, Q
 
     # --- initialisation ---------------------------------------------------------------------
 
@@ -533,7 +600,7 @@ class Estimator:
             yaw, (q_next * sr2 + r_next * cr2) / cp2,
             z + dt * vz + 0.5 * dt * dt * a_z, vz + dt * a_z,
             d_p, d_q, d_r, d_z])
-        F, Q = self._attitude_model(dt)
+        F, Q = self._model_for(dt)
         att = self._att
         att.F = F
         att.x = x_next.reshape(-1, 1)
@@ -660,11 +727,12 @@ class Estimator:
         dt = t - self._t
         if dt > self._config.max_dt:
             self.stale_steps += 1
+        wrench = self._allocation @ self._mean_thrusts(dt, thrusts)
         if self._kernel is not None:
             estimate = self._compiled_update(t, dt, thrusts, sample)
             if estimate is not None:
+                self._track_turbulence(dt, wrench[1:3], estimate.body_rates)
                 return estimate
-        wrench = self._allocation @ self._mean_thrusts(dt, thrusts)
         before = self._att.x[:, 0]
         phi0, theta0, psi0 = float(before[0]), float(before[2]), float(before[4])
         self._predict_attitude(dt, wrench)
@@ -688,7 +756,9 @@ class Estimator:
             self._t = t
             self._thrusts = thrusts
             self._correct(sample)
-        return self._output(t)
+        estimate = self._output(t)
+        self._track_turbulence(dt, wrench[1:3], estimate.body_rates)
+        return estimate
 
     def _compiled_update(self, t: float, dt: float, thrusts: list[float],
                          sample: SensorSample) -> EstimatedState | None:
@@ -706,7 +776,7 @@ class Estimator:
                     and values.shape == (size,)):
                 return None
             arrays.append(values)
-        F, Q = self._attitude_model(dt)
+        F, Q = self._model_for(dt)
         Fh, Qh = self._horizontal_model(dt)
         att, hor = self._att, self._hor
         try:

@@ -121,6 +121,13 @@ class FdiConfig:
             measured-speed residual widens that residual's threshold by
             ``_SPEED_NOISE_SIGMAS`` of its standard deviation (docs/fdi.md, "Measured rotor
             speeds").
+        disturbance_samples: N_d, time constant [samples] of the running mean of the
+            roll/pitch residual (the slow disturbance: wind, model error) that is
+            subtracted before the test (docs/fdi.md, "In wind"); 0 = off.
+        disturbance_sigma_samples: N_s, time constant [samples] of the running variance
+            of the compensated residual.
+        disturbance_sigmas: k, the threshold is at least k times that running standard
+            deviation (in still air k sigma is far below the 2 deg/s, which then holds).
 
     """
 
@@ -133,6 +140,9 @@ class FdiConfig:
     settle_samples: int = 20
     hold_steps: int = 0
     speed_noise_std: float = 0.0
+    disturbance_samples: int = 3
+    disturbance_sigma_samples: int = 100
+    disturbance_sigmas: float = 6.0
 
     def __post_init__(self) -> None:
         for item in fields(self):
@@ -151,6 +161,13 @@ class FdiConfig:
             raise ValueError('FdiConfig hold_steps must be an integer >= 0')
         if self.speed_noise_std < 0:
             raise ValueError('FdiConfig speed_noise_std must be >= 0')
+        for name in ('disturbance_samples', 'disturbance_sigma_samples'):
+            value = getattr(self, name)
+            if int(value) != value or value < 0:
+                raise ValueError(f'FdiConfig {name} must be an integer >= 0')
+        if self.disturbance_sigma_samples < 1 or self.disturbance_sigmas < 0:
+            raise ValueError('FdiConfig disturbance_sigma_samples must be >= 1, '
+                             'disturbance_sigmas >= 0')
 
     @classmethod
     def from_node_parameters(cls, params: dict) -> FdiConfig:
@@ -175,7 +192,8 @@ class FdiConfig:
             if key.endswith('_threshold_dps'):
                 values[key.replace('_dps', '')] = math.radians(float(value))
             elif key in names:
-                integer = key in ('magnitude_samples', 'settle_samples', 'hold_steps')
+                integer = key in ('magnitude_samples', 'settle_samples', 'hold_steps',
+                                  'disturbance_samples', 'disturbance_sigma_samples')
                 values[key] = int(value) if integer else float(value)
             else:
                 raise ValueError(f'unknown FdiConfig key {key!r}')
@@ -257,6 +275,14 @@ class FaultDetector:
         return self._threshold.copy()
 
     @property
+    def disturbance_bias(self) -> np.ndarray:
+        """The learnt slow roll/pitch residual subtracted before the test [rad/s per sample].
+
+        Zero with ``disturbance_samples`` 0; frozen while a detection is latched.
+        """
+        return self._bias.copy()
+
+    @property
     def last_residual(self) -> np.ndarray:
         """Residual r(k) of the last update [rad/s per sample, body FLU] (NaN if none)."""
         return self._residual.copy()
@@ -279,6 +305,11 @@ class FaultDetector:
         self._residual = np.full(3, np.nan)
         self._threshold = np.array([self._config.p_threshold, self._config.q_threshold])
         self._tested = 0  # residual samples since reset
+        # The slow part of the roll/pitch residual (running mean) and the running variance
+        # of what is left [rad/s, rad^2/s^2]: the disturbance model of "In wind".
+        self._bias = np.zeros(2)
+        self._variance = np.zeros(2)
+        self._bias_samples = 0
         self._timing_skips = 0
         self._held_tests = 0
         self._measured_tests = 0
@@ -886,6 +917,15 @@ class FaultDetector:
         if not self._judging:
             return  # this sample is judged on the measured rotor speeds (update)
         cfg = self._config
+        learn = None
+        if cfg.disturbance_samples > 0 and np.all(np.isfinite(residual[:2])):
+            # Tested against the disturbance learnt from the samples before this one.
+            raw = residual[:2]
+            residual = residual.copy()
+            residual[:2] = raw - self._bias
+            threshold = np.maximum(threshold, cfg.disturbance_sigmas * np.sqrt(self._variance))
+            self._threshold = threshold
+            learn = (raw, residual[:2].copy())
         # Refine magnitudes of fresh detections (the first magnitude_samples samples).
         for motor in range(4):
             samples = self._samples[motor]
@@ -895,8 +935,12 @@ class FaultDetector:
                 # part of its jump in the first sample, the next one carries all of it.
                 self._effectiveness[motor] = 1.0 - float(np.clip(max(samples), 0.0, 1.0))
         self._tested += 1
-        if np.any(self._detected) or self._tested <= cfg.settle_samples:
-            return  # latched (one faulty motor at a time, until clear()) or still settling
+        if np.any(self._detected):
+            return  # latched (one faulty motor at a time, until clear()): nothing learnt
+        if self._tested <= cfg.settle_samples:
+            if learn is not None:
+                self._learn_disturbance(*learn)
+            return  # still settling
         # Isolation: the residual component beyond its threshold, largest first.
         scores = np.zeros(4)
         for motor, (axis, sign) in enumerate(ISOLATION):
@@ -909,13 +953,32 @@ class FaultDetector:
             if widening is not None and candidate is None and \
                     sign * residual[axis] <= threshold[axis] + widening[axis]:
                 self._candidate = (motor, loss)
-                return
+                return  # not learnt: if confirmed, it was the fault
             self._detected[motor] = True
             self._detected_at[motor] = t
             self._samples[motor] = [loss] if candidate is None or candidate[0] != motor \
                 else [candidate[1], loss]
             self._effectiveness[motor] = 1.0 - float(np.clip(max(self._samples[motor]),
                                                              0.0, 1.0))
+        elif learn is not None:
+            self._learn_disturbance(*learn)
+
+    def _learn_disturbance(self, raw: np.ndarray, compensated: np.ndarray) -> None:
+        """Running mean of the residual and running variance of the compensated one.
+
+        Frozen while a detection is latched: the samples after a fault carry the loss, not
+        the disturbance, and the magnitude (and a re-identification after clear()) is the
+        jump above the disturbance before it. The first N samples after a reset average
+        equally (a running mean), then exponentially with the time constants of FdiConfig.
+        A sample is learnt after its own test, and only if it detected nothing (nor became
+        a candidate).
+        """
+        cfg = self._config
+        self._bias_samples += 1
+        n = self._bias_samples
+        self._bias = self._bias + (raw - self._bias) / min(n, cfg.disturbance_samples)
+        self._variance = self._variance + (compensated * compensated - self._variance) / \
+            min(n, cfg.disturbance_sigma_samples)
 
     def _loss_from_residual(self, motor: int, residual: np.ndarray,
                             thrusts: np.ndarray) -> float:

@@ -25,6 +25,8 @@ the seeds. Deterministic: the same arguments give the same figures on any machin
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import functools
 import json
 import math
 import os
@@ -116,9 +118,17 @@ def plan(runs: int, fault_runs: int, duration: float, seed: int) -> list[Flight]
     return flights
 
 
-def fly(flight: Flight) -> dict:
-    """Fly one flight; the first detection (motor, time, effectiveness) and the final one."""
+def fly(flight: Flight, legacy: bool = False) -> dict:
+    """Fly one flight; the first detection (motor, time, effectiveness) and the final one.
+
+    ``legacy``: the detector and estimator without their disturbance models (FDI
+    ``disturbance_samples`` 0, EKF ``turbulence_floor_std`` out of reach): the still-air
+    design, as it was before issue 21.
+    """
     ekf_cfg, fdi_cfg, truth, nominal = _configs(None)
+    if legacy:
+        ekf_cfg = dataclasses.replace(ekf_cfg, turbulence_floor_std=1e3)
+        fdi_cfg = dataclasses.replace(fdi_cfg, disturbance_samples=0)
     detector = FaultDetector(fdi_cfg, nominal)
     faults = [] if flight.kind == 'nominal' else [
         FaultEvent(t=flight.t_fault, motor_index=flight.motor, loss=flight.loss)]
@@ -210,15 +220,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--seed', type=int, default=21)
     parser.add_argument('--workers', type=int, default=1)
     parser.add_argument('--verbose', action='store_true', help='one line per flight (stderr)')
+    parser.add_argument('--legacy', action='store_true',
+                        help='FDI and EKF without their disturbance models (pre-issue-21)')
     args = parser.parse_args(argv)
     fault_runs = args.runs if args.fault_runs is None else args.fault_runs
     started = time.monotonic()
     flights = plan(args.runs, fault_runs, args.duration, args.seed)
+    run = functools.partial(fly, legacy=args.legacy)
     if args.workers > 1:
         with ProcessPoolExecutor(args.workers) as pool:
-            results = list(pool.map(fly, flights, chunksize=1))
+            results = list(pool.map(run, flights, chunksize=1))
     else:
-        results = [fly(f) for f in flights]
+        results = [run(f) for f in flights]
     for r in results:
         bad = (r['kind'] == 'nominal' and r['flagged']) or (
             r['kind'] == 'fault' and r['detected_motor'] != r['motor'])
@@ -226,6 +239,7 @@ def main(argv: list[str] | None = None) -> int:
             print(('FAILED ' if bad else '') + json.dumps(r), file=sys.stderr)
     summary = summarise(results)
     summary.update(runs=len(results), seed=args.seed, duration_s=args.duration,
+                   legacy=args.legacy,
                    wall_s=round(time.monotonic() - started, 1))
     print(json.dumps(summary))
     return 0

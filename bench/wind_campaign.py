@@ -157,12 +157,9 @@ def fly(flight: Flight, legacy: bool = False) -> dict:
         fault = watched.last
         wind_max = max(wind_max, float(np.linalg.norm(loop.sim.wind)))
         if first is None:
-            thr = detector.last_threshold
-            res = detector.last_residual
-            if thr is not None and res is not None and np.all(np.isfinite(res)):
-                # The residual as tested: less the disturbance the detector had learnt.
-                tested = res[:2] - detector.disturbance_bias
-                residual_ratio = max(residual_ratio, float(np.max(np.abs(tested) / thr)))
+            ratio = detector.last_test_ratio   # the residual as tested / its threshold
+            if math.isfinite(ratio):
+                residual_ratio = max(residual_ratio, ratio)
             if fault.any_detected:
                 flagged = np.flatnonzero(fault.detected)
                 motor = int(flagged[np.argmin(fault.detected_at[flagged])])

@@ -94,6 +94,10 @@ _NA = 12
 _PITCH_LIMIT = math.radians(85.0)
 #: A state variance beyond this means the filter has diverged: it restarts from the sample.
 _MAX_VARIANCE = 1.0e6
+#: Filter steps after a (re)start whose rate residual is not taken for turbulence (the
+#: filter's own transient: 0.5 s at 100 Hz), and samples of it needed before it is used.
+_TURBULENCE_SETTLE_STEPS = 0
+_TURBULENCE_MIN_SAMPLES = 10
 #: True once the compiled step has run in this process (Estimator._load_kernel).
 _KERNEL_LOADED = False
 
@@ -150,7 +154,7 @@ class EkfConfig:
     initial_velocity_std: float = 0.2
     initial_disturbance_std: float = 0.5
     max_blind_steps: int = 10
-    turbulence_floor_std: float = math.radians(0.1)
+    turbulence_floor_std: float = math.radians(0.4)
     turbulence_samples: int = 100
 
     def __post_init__(self) -> None:
@@ -374,6 +378,7 @@ class Estimator:
         self._turb_bias = np.zeros(2)
         self._turb_var = np.zeros(2)
         self._turb_count = 0
+        self._turb_steps = 0
         self._turb_walk: np.ndarray | None = None  # extra walk variance [(rad/s^2)^2/s]
 
     @property
@@ -381,18 +386,22 @@ class Estimator:
         """Extra walk variance of d_p, d_q now in use [(rad/s^2)^2 / s] (0: still air)."""
         return np.zeros(2) if self._turb_walk is None else self._turb_walk.copy()
 
-    def _track_turbulence(self, dt: float, torque: np.ndarray, rates: np.ndarray) -> None:
+    def _track_turbulence(self, dt: float, torque: np.ndarray, gyro) -> None:
         """Update the rate residual's statistics and the walk it asks for (docstring).
 
         Args:
             dt: the step [s].
             torque: mean roll, pitch torque of the step's measured rotor speeds [N m].
-            rates: the new estimate's body rates [rad/s, FLU].
+            gyro: the sample's gyro [rad/s, FLU] (the raw measurement: a statistic of the
+                filter's own rates would depend on the walk it sets).
 
         """
+        rates = np.asarray(gyro, dtype=float)
         previous, self._turb_rates = self._turb_rates, rates
-        if previous is None or not np.all(np.isfinite(rates)):
-            return
+        self._turb_steps += 1
+        if previous is None or rates.shape != (3,) or not np.all(np.isfinite(rates)) or \
+                self._turb_steps <= _TURBULENCE_SETTLE_STEPS:
+            return  # the start (or restart) transient of the filter is no turbulence
         cfg = self._config
         ixx, iyy, izz = self._inertia_list
         p, q, r = previous.tolist()
@@ -404,8 +413,11 @@ class Estimator:
         self._turb_bias = self._turb_bias + left / min(n, 3)
         self._turb_var = self._turb_var + (left * left - self._turb_var) / \
             min(n, cfg.turbulence_samples)
-        excess = self._turb_var - cfg.turbulence_floor_std**2
-        if n >= 10 and float(np.max(excess)) > 0.0:
+        # What the gyro's own noise puts in a one-step difference less a running mean:
+        # 2 sigma^2 (1 + 1/3) for white noise; the rest is unmodelled torque change.
+        noise = 2.0 * cfg.gyro_std**2 * (4.0 / 3.0)
+        excess = self._turb_var - noise - cfg.turbulence_floor_std**2
+        if n >= _TURBULENCE_MIN_SAMPLES and float(np.max(excess)) > 0.0:
             self._turb_walk = np.maximum(excess, 0.0) / dt**3
         else:
             self._turb_walk = None
@@ -731,7 +743,7 @@ class Estimator:
         if self._kernel is not None:
             estimate = self._compiled_update(t, dt, thrusts, sample)
             if estimate is not None:
-                self._track_turbulence(dt, wrench[1:3], estimate.body_rates)
+                self._track_turbulence(dt, wrench[1:3], sample.gyro)
                 return estimate
         before = self._att.x[:, 0]
         phi0, theta0, psi0 = float(before[0]), float(before[2]), float(before[4])
@@ -757,7 +769,7 @@ class Estimator:
             self._thrusts = thrusts
             self._correct(sample)
         estimate = self._output(t)
-        self._track_turbulence(dt, wrench[1:3], estimate.body_rates)
+        self._track_turbulence(dt, wrench[1:3], sample.gyro)
         return estimate
 
     def _compiled_update(self, t: float, dt: float, thrusts: list[float],

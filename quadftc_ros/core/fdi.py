@@ -142,7 +142,7 @@ class FdiConfig:
     speed_noise_std: float = 0.0
     disturbance_samples: int = 3
     disturbance_sigma_samples: int = 100
-    disturbance_sigmas: float = 6.0
+    disturbance_sigmas: float = 7.0
 
     def __post_init__(self) -> None:
         for item in fields(self):
@@ -275,6 +275,15 @@ class FaultDetector:
         return self._threshold.copy()
 
     @property
+    def last_test_ratio(self) -> float:
+        """Max |tested roll/pitch residual| / threshold of the last judged sample [-].
+
+        The residual as tested (less the learnt disturbance); > 1 on a detection, NaN
+        before the first judged sample.
+        """
+        return self._test_ratio
+
+    @property
     def disturbance_bias(self) -> np.ndarray:
         """The learnt slow roll/pitch residual subtracted before the test [rad/s per sample].
 
@@ -310,6 +319,7 @@ class FaultDetector:
         self._bias = np.zeros(2)
         self._variance = np.zeros(2)
         self._bias_samples = 0
+        self._test_ratio = math.nan
         self._timing_skips = 0
         self._held_tests = 0
         self._measured_tests = 0
@@ -923,9 +933,14 @@ class FaultDetector:
             raw = residual[:2]
             residual = residual.copy()
             residual[:2] = raw - self._bias
-            threshold = np.maximum(threshold, cfg.disturbance_sigmas * np.sqrt(self._variance))
-            self._threshold = threshold
+            if self._tested >= cfg.settle_samples:
+                # Armed: a variance learnt from the settling samples at least.
+                threshold = np.maximum(threshold,
+                                       cfg.disturbance_sigmas * np.sqrt(self._variance))
+                self._threshold = threshold
             learn = (raw, residual[:2].copy())
+        self._test_ratio = float(np.max(np.abs(residual[:2]) / threshold)) \
+            if np.all(np.isfinite(residual[:2])) else math.nan
         # Refine magnitudes of fresh detections (the first magnitude_samples samples).
         for motor in range(4):
             samples = self._samples[motor]

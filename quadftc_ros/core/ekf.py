@@ -98,6 +98,8 @@ _MAX_VARIANCE = 1.0e6
 #: filter's own transient: 0.5 s at 100 Hz), and samples of it needed before it is used.
 _TURBULENCE_SETTLE_STEPS = 0
 _TURBULENCE_MIN_SAMPLES = 10
+#: Each sample's deviation enters V clipped to this many times the floor.
+_TURBULENCE_CLIP = 2.5
 #: True once the compiled step has run in this process (Estimator._load_kernel).
 _KERNEL_LOADED = False
 
@@ -411,6 +413,11 @@ class Estimator:
         n = self._turb_count
         left = residual - self._turb_bias
         self._turb_bias = self._turb_bias + left / min(n, 3)
+        # A rotor fault is one step of the torque, turbulence many moderate ones: clipped,
+        # a fault's step adds little to V (its one-sample 5-25 deg/s would raise the walk
+        # for a second after every fault, in still air too).
+        clip = _TURBULENCE_CLIP * cfg.turbulence_floor_std
+        left = np.clip(left, -clip, clip)
         self._turb_var = self._turb_var + (left * left - self._turb_var) / \
             min(n, cfg.turbulence_samples)
         # What the gyro's own noise puts in a one-step difference less a running mean:

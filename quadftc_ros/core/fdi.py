@@ -929,16 +929,20 @@ class FaultDetector:
         cfg = self._config
         learn = None
         if cfg.disturbance_samples > 0 and np.all(np.isfinite(residual[:2])):
-            # Tested against the disturbance learnt from the samples before this one.
             raw = residual[:2]
-            residual = residual.copy()
-            residual[:2] = raw - self._bias
-            if self._tested >= cfg.settle_samples:
-                # Armed: a variance learnt from the settling samples at least.
-                threshold = np.maximum(threshold,
-                                       cfg.disturbance_sigmas * np.sqrt(self._variance))
+            compensated = raw - self._bias
+            learn = (raw, compensated)
+            spread = cfg.disturbance_sigmas * np.sqrt(self._variance)
+            base = np.array([cfg.p_threshold, cfg.q_threshold])
+            if self._tested >= cfg.settle_samples and np.any(spread >= _ENGAGE * base):
+                # A disturbance (armed, its spread learnt from the settling samples at
+                # least): tested against the one learnt from the samples before this one.
+                # In still air the spread is ~0.15 deg/s and nothing here engages: the
+                # detector is the still-air one to the bit.
+                residual = residual.copy()
+                residual[:2] = compensated
+                threshold = np.maximum(threshold, spread)
                 self._threshold = threshold
-            learn = (raw, residual[:2].copy())
         self._test_ratio = float(np.max(np.abs(residual[:2]) / threshold)) \
             if np.all(np.isfinite(residual[:2])) else math.nan
         # Refine magnitudes of fresh detections (the first magnitude_samples samples).
@@ -1003,6 +1007,11 @@ class FaultDetector:
         lever = self._airframe.arm_length
         return float(self._inertia[axis] * max(sign * residual[axis], 0.0)
                      / (lever * thrust * self._config.period))
+
+
+#: The disturbance model engages once k sigma of the compensated residual reaches this
+#: share of the base threshold (1 deg/s of 2: sigma 0.14 deg/s, 7 x the still-air noise).
+_ENGAGE = 0.5
 
 
 def _step_index(value, name: str) -> int:

@@ -32,7 +32,7 @@ Design (docs/estimation.md has the derivation and the choice of Q and R):
 
 * Turbulence-adaptive disturbance walk (docs/fdi.md, "In wind"): the one-step residual of
   the estimate's own roll and pitch rates against the model, r = dw - Ts I^-1 (tau - w x Iw),
-  has a running mean and a running variance V (``turbulence_samples``). Turbulence makes
+  has a running mean and a running variance V (``turbulence_samples``, 3 s). Turbulence makes
   the torque a rough random process whose increments per step are what V measures above
   the still-air noise floor: the walk variance of d_p, d_q is raised by
   max(0, V - floor^2) / Ts^3 (the walk whose one-step increment Ts q Ts^2 gives that rate
@@ -157,7 +157,7 @@ class EkfConfig:
     initial_disturbance_std: float = 0.5
     max_blind_steps: int = 10
     turbulence_floor_std: float = math.radians(0.4)
-    turbulence_samples: int = 100
+    turbulence_samples: int = 300
 
     def __post_init__(self) -> None:
         for item in fields(self):

@@ -278,8 +278,8 @@ class FaultDetector:
     def last_test_ratio(self) -> float:
         """Max |tested roll/pitch residual| / threshold of the last judged sample [-].
 
-        The residual as tested (less the learnt disturbance); > 1 on a detection, NaN
-        before the first judged sample.
+        The residual as tested (less the learnt disturbance once engaged); > 1 on a
+        detection, NaN before the detector is armed.
         """
         return self._test_ratio
 
@@ -943,8 +943,8 @@ class FaultDetector:
                 residual[:2] = compensated
                 threshold = np.maximum(threshold, spread)
                 self._threshold = threshold
-        self._test_ratio = float(np.max(np.abs(residual[:2]) / threshold)) \
-            if np.all(np.isfinite(residual[:2])) else math.nan
+        if self._tested >= cfg.settle_samples and np.all(np.isfinite(residual[:2])):
+            self._test_ratio = float(np.max(np.abs(residual[:2]) / threshold))
         # Refine magnitudes of fresh detections (the first magnitude_samples samples).
         for motor in range(4):
             samples = self._samples[motor]

@@ -123,11 +123,13 @@ class FdiConfig:
             speeds").
         disturbance_samples: N_d, time constant [samples] of the running mean of the
             roll/pitch residual (the slow disturbance: wind, model error) that is
-            subtracted before the test (docs/fdi.md, "In wind"); 0 = off.
+            subtracted before the test once a disturbance is there (its k sigma at least
+            half the base threshold; docs/fdi.md, "In wind"); 0 = off.
         disturbance_sigma_samples: N_s, time constant [samples] of the running variance
             of the compensated residual.
-        disturbance_sigmas: k, the threshold is at least k times that running standard
-            deviation (in still air k sigma is far below the 2 deg/s, which then holds).
+        disturbance_sigmas: k, the threshold is then at least k times that running
+            standard deviation (in still air k sigma is far below the 2 deg/s and none of
+            this engages: the detector is the still-air one to the bit).
 
     """
 
@@ -285,9 +287,10 @@ class FaultDetector:
 
     @property
     def disturbance_bias(self) -> np.ndarray:
-        """The learnt slow roll/pitch residual subtracted before the test [rad/s per sample].
+        """The learnt slow roll/pitch residual [rad/s per sample].
 
-        Zero with ``disturbance_samples`` 0; frozen while a detection is latched.
+        Zero with ``disturbance_samples`` 0; frozen while a detection is latched; used
+        only while the disturbance model is engaged (docs/fdi.md, "In wind").
         """
         return self._bias.copy()
 

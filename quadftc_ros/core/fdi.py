@@ -931,6 +931,7 @@ class FaultDetector:
             return  # this sample is judged on the measured rotor speeds (update)
         cfg = self._config
         learn = None
+        engaged = False
         if cfg.disturbance_samples > 0 and np.all(np.isfinite(residual[:2])):
             raw = residual[:2]
             compensated = raw - self._bias
@@ -942,6 +943,7 @@ class FaultDetector:
                 # least): tested against the one learnt from the samples before this one.
                 # In still air the spread is ~0.15 deg/s and nothing here engages: the
                 # detector is the still-air one to the bit.
+                engaged = True
                 residual = residual.copy()
                 residual[:2] = compensated
                 threshold = np.maximum(threshold, spread)
@@ -972,8 +974,11 @@ class FaultDetector:
         if scores[motor] > 1.0:
             loss = self._loss_from_residual(motor, residual, thrusts)
             axis, sign = ISOLATION[motor]
-            if widening is not None and candidate is None and \
-                    sign * residual[axis] <= threshold[axis] + widening[axis]:
+            marginal = widening is not None and \
+                sign * residual[axis] <= threshold[axis] + widening[axis]
+            if candidate is None and (marginal or engaged):
+                # In a disturbance every detection waits for a second sample: a fault's step
+                # stays, the EKF's one-sample snap to the gyro in turbulence does not.
                 self._candidate = (motor, loss)
                 return  # not learnt: if confirmed, it was the fault
             self._detected[motor] = True

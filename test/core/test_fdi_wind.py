@@ -94,12 +94,13 @@ def test_moderate_turbulence_raises_today_s_detector_and_not_the_wind_aware_one(
 
 
 @pytest.mark.parametrize('motor, loss', [(1, 0.3), (0, 0.4)])
-def test_a_fault_in_moderate_turbulence_is_isolated_in_one_sample_with_its_size(motor, loss):
+def test_a_fault_in_moderate_turbulence_is_isolated_in_two_samples_with_its_size(motor, loss):
     t_fault = 3.0
     first, last, _, _ = _fly(t_fault + 0.3, faults=[FaultEvent(t_fault, motor, loss)])
     assert first is not None
     assert np.flatnonzero(first.detected).tolist() == [motor]
-    assert first.detected_at[motor] - t_fault == pytest.approx(0.01, abs=1e-9)
+    # Confirmed by the second sample in a disturbance: 20 ms.
+    assert first.detected_at[motor] - t_fault == pytest.approx(0.02, abs=1e-9)
     # Within 6 pp: the turbulence's own one-step change sits in the magnitude samples.
     assert 1.0 - last.effectiveness[motor] == pytest.approx(loss, abs=0.06)
     assert math.isfinite(last.detected_at[motor])

@@ -321,6 +321,7 @@ class FaultDetector:
         # of what is left [rad/s, rad^2/s^2]: the disturbance model of "In wind".
         self._bias = np.zeros(2)
         self._variance = np.zeros(2)
+        self._engage_variance = np.zeros(2)
         self._bias_samples = 0
         self._test_ratio = math.nan
         self._timing_skips = 0
@@ -938,7 +939,8 @@ class FaultDetector:
             learn = (raw, compensated)
             spread = cfg.disturbance_sigmas * np.sqrt(self._variance)
             base = np.array([cfg.p_threshold, cfg.q_threshold])
-            if self._tested >= cfg.settle_samples and np.any(spread >= _ENGAGE * base):
+            engage = cfg.disturbance_sigmas * np.sqrt(self._engage_variance)
+            if self._tested >= cfg.settle_samples and np.any(engage >= _ENGAGE * base):
                 # A disturbance (armed, its spread learnt from the settling samples at
                 # least): tested against the one learnt from the samples before this one.
                 # In still air the spread is ~0.15 deg/s and nothing here engages: the
@@ -1006,6 +1008,13 @@ class FaultDetector:
         self._bias = self._bias + (raw - self._bias) / min(n, cfg.disturbance_samples)
         self._variance = self._variance + (compensated * compensated - self._variance) / \
             min(n, cfg.disturbance_sigma_samples)
+        # The engagement's variance: each sample clipped at the engagement level, so that
+        # one large sample (the partial first jump of a fault that starts inside a step,
+        # not detected yet) cannot engage the model; a disturbance is many of them.
+        base = np.array([cfg.p_threshold, cfg.q_threshold])
+        clipped = np.clip(compensated, -_ENGAGE * base, _ENGAGE * base)
+        self._engage_variance = self._engage_variance + (
+            clipped * clipped - self._engage_variance) / min(n, cfg.disturbance_sigma_samples)
 
     def _loss_from_residual(self, motor: int, residual: np.ndarray,
                             thrusts: np.ndarray) -> float:

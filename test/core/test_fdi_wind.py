@@ -104,3 +104,15 @@ def test_a_fault_in_moderate_turbulence_is_isolated_in_two_samples_with_its_size
     # Within 6 pp: the turbulence's own one-step change sits in the magnitude samples.
     assert 1.0 - last.effectiveness[motor] == pytest.approx(loss, abs=0.06)
     assert math.isfinite(last.detected_at[motor])
+
+
+@pytest.mark.parametrize('t_fault, loss', [(2.005, 0.1), (2.008, 0.15), (2.0, 0.4)])
+def test_still_air_faults_are_found_as_by_the_still_air_detector_off_grid_too(t_fault, loss):
+    # A fault starting inside a step shows part of its jump in the first sample: that one
+    # large sample must not engage the disturbance model (the 10 % off-grid runs).
+    faults = [FaultEvent(t_fault, 1, loss)]
+    new, new_last, _, _ = _fly(t_fault + 0.3, turbulence='calm', faults=faults)
+    old, old_last, _, _ = _fly(t_fault + 0.3, turbulence='calm', faults=faults, legacy=True)
+    assert new is not None and old is not None
+    np.testing.assert_array_equal(new.detected_at, old.detected_at)
+    np.testing.assert_array_equal(new_last.effectiveness, old_last.effectiveness)

@@ -1008,11 +1008,12 @@ class FaultDetector:
         self._bias = self._bias + (raw - self._bias) / min(n, cfg.disturbance_samples)
         self._variance = self._variance + (compensated * compensated - self._variance) / \
             min(n, cfg.disturbance_sigma_samples)
-        # The engagement's variance: each sample clipped at the engagement level, so that
-        # one large sample (the partial first jump of a fault that starts inside a step,
-        # not detected yet) cannot engage the model; a disturbance is many of them.
+        # The engagement's variance: each sample clipped at half the engagement level, so
+        # that a few large samples (the partial first jump of a fault that starts inside a
+        # step and its full second one, not detected yet) cannot engage the model (it takes
+        # 8 such samples in 100); a disturbance is many of them.
         base = np.array([cfg.p_threshold, cfg.q_threshold])
-        clipped = np.clip(compensated, -_ENGAGE * base, _ENGAGE * base)
+        clipped = np.clip(compensated, -0.5 * _ENGAGE * base, 0.5 * _ENGAGE * base)
         self._engage_variance = self._engage_variance + (
             clipped * clipped - self._engage_variance) / min(n, cfg.disturbance_sigma_samples)
 

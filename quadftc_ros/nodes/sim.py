@@ -9,6 +9,7 @@ parameters); physics in core/, outputs in nodes/sim_outputs.py.
 
 from __future__ import annotations
 
+import sys
 import time
 from typing import Any
 
@@ -224,3 +225,7 @@ class SimNode(Node):
 def main(args=None) -> int:
     """Entry point of `ros2 run quadftc_ros sim`."""
     return run_node(SimNode, args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

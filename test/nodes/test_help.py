@@ -145,5 +145,4 @@ def test_python_dash_m_gives_the_same_help():
     assert 'example:\n  ros2 run quadftc_ros attitude_controller' in done.stdout
     for name, target in NODE_EXECUTABLES.items():
         module = importlib.import_module(target.split(':')[0])
-        if name != 'sim':
-            assert "if __name__ == '__main__':" in Path(module.__file__).read_text(), name
+        assert "if __name__ == '__main__':" in Path(module.__file__).read_text(), name

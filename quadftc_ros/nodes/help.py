@@ -50,7 +50,8 @@ RCLPY_PARAMETERS = (USE_SIM_TIME,
 _STEP = (('/diagnostics',), ('/sim/episode',))
 NODE_TOPICS: dict[str, tuple[tuple[str, ...], tuple[str, ...], tuple[str, ...]]] = {
     'sim': (('/clock', '/sim/imu', '/sim/position', '/sim/velocity', '/sim/motor_speeds',
-             '/sim/ground_truth', '/sim/status', '/sim/episode', '/sim/camera/image',
+             '/sim/ground_truth', '/sim/wind', '/sim/status', '/sim/episode',
+             '/sim/camera/image',
              '/sim/camera/camera_info'),
             ('/control/motor_command',), ('/sim/reset',)),
     'ekf': (('/ekf/odom', *_STEP[0]),

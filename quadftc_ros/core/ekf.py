@@ -376,9 +376,9 @@ class Estimator:
         self._hor.P = np.diag([cfg.initial_position_std**2, cfg.initial_velocity_std**2,
                                cfg.initial_disturbance_std**2] * 2)
         # Turbulence statistics of the roll/pitch rate residual (module docstring).
-        self._turb_rates: np.ndarray | None = None
-        self._turb_bias = np.zeros(2)
-        self._turb_var = np.zeros(2)
+        self._turb_rates: tuple[float, float, float] | None = None  # previous gyro [rad/s]
+        self._turb_bias = (0.0, 0.0)  # running mean of the roll, pitch residual
+        self._turb_var = (0.0, 0.0)   # running variance of it
         self._turb_count = 0
         self._turb_steps = 0
         self._turb_walk: np.ndarray | None = None  # extra walk variance [(rad/s^2)^2/s]
@@ -398,34 +398,48 @@ class Estimator:
                 filter's own rates would depend on the walk it sets).
 
         """
-        rates = np.asarray(gyro, dtype=float)
-        previous, self._turb_rates = self._turb_rates, rates
+        # Floats, not 2-vectors: this runs every step, and numpy's per-call cost was 30 us
+        # of it; the same IEEE operations in the same order, so the same bits.
+        try:
+            gx, gy, gz = (float(v) for v in gyro)
+        except (TypeError, ValueError):
+            gx = gy = gz = math.nan
+        previous = self._turb_rates
+        self._turb_rates = (gx, gy, gz)
         self._turb_steps += 1
-        if previous is None or rates.shape != (3,) or not np.all(np.isfinite(rates)) or \
-                self._turb_steps <= _TURBULENCE_SETTLE_STEPS:
+        if previous is None or not (math.isfinite(gx) and math.isfinite(gy)
+                                    and math.isfinite(gz)) \
+                or self._turb_steps <= _TURBULENCE_SETTLE_STEPS:
             return  # the start (or restart) transient of the filter is no turbulence
         cfg = self._config
         ixx, iyy, izz = self._inertia_list
-        p, q, r = previous.tolist()
-        gyroscopic = np.array([(iyy - izz) * q * r / ixx, (izz - ixx) * p * r / iyy])
-        residual = rates[:2] - previous[:2] - dt * (torque / self._inertia[:2] + gyroscopic)
+        p, q, r = previous
+        tx, ty = float(torque[0]), float(torque[1])
+        res_x = gx - p - dt * (tx / ixx + (iyy - izz) * q * r / ixx)
+        res_y = gy - q - dt * (ty / iyy + (izz - ixx) * p * r / iyy)
         self._turb_count += 1
         n = self._turb_count
-        left = residual - self._turb_bias
-        self._turb_bias = self._turb_bias + left / min(n, 3)
+        bias_x, bias_y = self._turb_bias
+        left_x, left_y = res_x - bias_x, res_y - bias_y
+        self._turb_bias = (bias_x + left_x / min(n, 3), bias_y + left_y / min(n, 3))
         # A rotor fault is one step of the torque, turbulence many moderate ones: clipped,
         # a fault's step adds little to V (its one-sample 5-25 deg/s would raise the walk
         # for a second after every fault, in still air too).
         clip = _TURBULENCE_CLIP * cfg.turbulence_floor_std
-        left = np.clip(left, -clip, clip)
-        self._turb_var = self._turb_var + (left * left - self._turb_var) / \
-            min(n, cfg.turbulence_samples)
+        left_x = min(max(left_x, -clip), clip)
+        left_y = min(max(left_y, -clip), clip)
+        span = min(n, cfg.turbulence_samples)
+        var_x, var_y = self._turb_var
+        var_x = var_x + (left_x * left_x - var_x) / span
+        var_y = var_y + (left_y * left_y - var_y) / span
+        self._turb_var = (var_x, var_y)
         # What the gyro's own noise puts in a one-step difference less a running mean:
         # 2 sigma^2 (1 + 1/3) for white noise; the rest is unmodelled torque change.
         noise = 2.0 * cfg.gyro_std**2 * (4.0 / 3.0)
-        excess = self._turb_var - noise - cfg.turbulence_floor_std**2
-        if n >= _TURBULENCE_MIN_SAMPLES and float(np.max(excess)) > 0.0:
-            self._turb_walk = np.maximum(excess, 0.0) / dt**3
+        floor = cfg.turbulence_floor_std**2
+        excess_x, excess_y = var_x - noise - floor, var_y - noise - floor
+        if n >= _TURBULENCE_MIN_SAMPLES and max(excess_x, excess_y) > 0.0:
+            self._turb_walk = np.array([max(excess_x, 0.0), max(excess_y, 0.0)]) / dt**3
         else:
             self._turb_walk = None
 

@@ -321,7 +321,7 @@ class FaultDetector:
         # of what is left [rad/s, rad^2/s^2]: the disturbance model of "In wind".
         self._bias = np.zeros(2)
         self._variance = np.zeros(2)
-        self._engage_variance = np.zeros(2)
+        self._engage_variance = (0.0, 0.0)  # per axis p, q
         self._bias_samples = 0
         self._test_ratio = math.nan
         self._timing_skips = 0
@@ -937,10 +937,13 @@ class FaultDetector:
             raw = residual[:2]
             compensated = raw - self._bias
             learn = (raw, compensated)
-            spread = cfg.disturbance_sigmas * np.sqrt(self._variance)
-            base = np.array([cfg.p_threshold, cfg.q_threshold])
-            engage = cfg.disturbance_sigmas * np.sqrt(self._engage_variance)
-            if self._tested >= cfg.settle_samples and np.any(engage >= _ENGAGE * base):
+            # Floats for the every-sample engagement test (numpy's per-call cost on
+            # 2-vectors was most of this; the same IEEE operations, the same bits).
+            ev_p, ev_q = self._engage_variance
+            engage = (cfg.disturbance_sigmas * math.sqrt(ev_p) >= _ENGAGE * cfg.p_threshold
+                      or cfg.disturbance_sigmas * math.sqrt(ev_q) >= _ENGAGE * cfg.q_threshold)
+            if self._tested >= cfg.settle_samples and engage:
+                spread = cfg.disturbance_sigmas * np.sqrt(self._variance)
                 # A disturbance (armed, its spread learnt from the settling samples at
                 # least): tested against the one learnt from the samples before this one.
                 # In still air the spread is ~0.15 deg/s and nothing here engages: the
@@ -1005,17 +1008,24 @@ class FaultDetector:
         cfg = self._config
         self._bias_samples += 1
         n = self._bias_samples
-        self._bias = self._bias + (raw - self._bias) / min(n, cfg.disturbance_samples)
-        self._variance = self._variance + (compensated * compensated - self._variance) / \
-            min(n, cfg.disturbance_sigma_samples)
+        mean_span, sigma_span = min(n, cfg.disturbance_samples), min(
+            n, cfg.disturbance_sigma_samples)
+        # Per axis in floats (every learnt sample; the same operations as the vector form).
+        (r_p, r_q), (c_p, c_q) = raw.tolist(), compensated.tolist()
+        b_p, b_q = self._bias.tolist()
+        v_p, v_q = self._variance.tolist()
+        e_p, e_q = self._engage_variance
+        self._bias = np.array([b_p + (r_p - b_p) / mean_span, b_q + (r_q - b_q) / mean_span])
+        self._variance = np.array([v_p + (c_p * c_p - v_p) / sigma_span,
+                                   v_q + (c_q * c_q - v_q) / sigma_span])
         # The engagement's variance: each sample clipped at half the engagement level, so
         # that a few large samples (the partial first jump of a fault that starts inside a
         # step and its full second one, not detected yet) cannot engage the model (it takes
         # 8 such samples in 100); a disturbance is many of them.
-        base = np.array([cfg.p_threshold, cfg.q_threshold])
-        clipped = np.clip(compensated, -0.5 * _ENGAGE * base, 0.5 * _ENGAGE * base)
-        self._engage_variance = self._engage_variance + (
-            clipped * clipped - self._engage_variance) / min(n, cfg.disturbance_sigma_samples)
+        lim_p, lim_q = 0.5 * _ENGAGE * cfg.p_threshold, 0.5 * _ENGAGE * cfg.q_threshold
+        k_p, k_q = min(max(c_p, -lim_p), lim_p), min(max(c_q, -lim_q), lim_q)
+        self._engage_variance = (e_p + (k_p * k_p - e_p) / sigma_span,
+                                 e_q + (k_q * k_q - e_q) / sigma_span)
 
     def _loss_from_residual(self, motor: int, residual: np.ndarray,
                             thrusts: np.ndarray) -> float:
